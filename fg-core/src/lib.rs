@@ -1,0 +1,38 @@
+//! fg-core: the foundation of the factor-graph framework.
+//!
+//! - [`manifold`]: variables ([`Rot3`], [`Pose3`], [`Pose2`], points, vectors) with their
+//!   retractions and charts;
+//! - [`key`]: variable names (`x2:15`, `l7`, plain integers);
+//! - [`values`]: the estimate, with typed access;
+//! - [`factor`]: the object-safe [`Factor`] trait, linearisation into caller buffers;
+//! - [`noise`] and [`robust`]: noise models and robust kernels;
+//! - [`graph`]: the factor graph, its cost and structure, versioned JSON;
+//! - [`registry`]: plugin registries on `inventory`;
+//! - [`jacobian_check`]: the public Jacobian checker;
+//! - [`random`] (and [`strategies`] with the `proptest` feature): random test inputs.
+
+pub mod factor;
+pub mod graph;
+pub mod jacobian_check;
+pub mod key;
+pub mod manifold;
+pub mod noise;
+pub mod random;
+pub mod registry;
+pub mod robust;
+#[cfg(feature = "proptest")]
+pub mod strategies;
+pub mod values;
+
+pub use factor::{Factor, FactorError};
+pub use graph::{FactorGraph, FactorId, GraphError};
+pub use jacobian_check::{check_jacobians, CheckOptions, JacobianReport};
+pub use key::Key;
+pub use manifold::{Point2, Point3, Pose2, Pose3, PoseChart, Rot3, Variable, VariableKind};
+pub use noise::{NoiseError, NoiseModel, NoiseSpec};
+pub use registry::{BuildError, FactorKind, FactorPlugin, FieldDoc, Plugin, RegistryError};
+pub use robust::RobustKernel;
+pub use values::{Value, Values, ValuesError};
+
+#[doc(hidden)]
+pub use inventory;

@@ -1,0 +1,180 @@
+//! Manifold variables: [`Rot3`], [`Pose3`], [`Pose2`], [`Point2`], [`Point3`] and plain vectors.
+//!
+//! Every type has one canonical retraction `x ⊕ δ` and its inverse `local(x, y)`, with
+//! `x ⊕ local(x, y) = y`. Poses and rotations use right perturbations (`x · Exp(δ)`), points and
+//! vectors addition. Factors give their Jacobians with respect to this retraction.
+
+mod coefficients;
+pub mod se2;
+pub mod se3;
+mod serde_impls;
+pub mod so3;
+
+use nalgebra::{DVector, Vector2, Vector3, Vector6};
+
+pub use se2::{adjoint2, rot2, se2_right_jacobian_inv, wrap_angle, Pose2};
+pub use se3::{adjoint, se3_left_jacobian, se3_right_jacobian_inv, Pose3, PoseChart};
+pub use so3::{left_jacobian, left_jacobian_inv, right_jacobian, right_jacobian_inv, skew, Rot3};
+
+use crate::values::Value;
+
+/// A 2-D point (retraction: `p + δ`).
+pub type Point2 = Vector2<f64>;
+/// A 3-D point (retraction: `p + δ`).
+pub type Point3 = Vector3<f64>;
+
+/// What kind of variable a [`Value`] holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VariableKind {
+    Rot3,
+    Pose2,
+    Pose3,
+    Point2,
+    Point3,
+    Vector,
+}
+
+impl VariableKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Rot3 => "rot3",
+            Self::Pose2 => "pose2",
+            Self::Pose3 => "pose3",
+            Self::Point2 => "point2",
+            Self::Point3 => "point3",
+            Self::Vector => "vector",
+        }
+    }
+
+    /// Central-difference step for the Jacobian checker, per unit of tangent coordinate.
+    /// Rotational coordinates are radians (curvature of order one); translational ones are
+    /// scaled by the magnitude of the value in [`crate::jacobian_check`].
+    pub fn default_step(self) -> f64 {
+        match self {
+            Self::Rot3 | Self::Pose2 | Self::Pose3 => 1e-5,
+            Self::Point2 | Self::Point3 | Self::Vector => 1e-5,
+        }
+    }
+}
+
+impl std::fmt::Display for VariableKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A variable type that can live in [`crate::Values`].
+pub trait Variable: Clone + std::fmt::Debug + Send + Sync + 'static {
+    const KIND: VariableKind;
+    /// Tangent dimension.
+    fn dim(&self) -> usize;
+    /// `x ⊕ δ`, `δ.len() == self.dim()`.
+    fn retract(&self, delta: &[f64]) -> Self;
+    /// `local(x, y)` written into `out` (`out.len() == self.dim()`).
+    fn local(&self, other: &Self, out: &mut [f64]);
+    fn from_value(v: &Value) -> Option<&Self>;
+    fn into_value(self) -> Value;
+}
+
+impl Variable for Rot3 {
+    const KIND: VariableKind = VariableKind::Rot3;
+    fn dim(&self) -> usize {
+        3
+    }
+    fn retract(&self, d: &[f64]) -> Self {
+        Rot3::retract(self, &Vector3::from_column_slice(d))
+    }
+    fn local(&self, other: &Self, out: &mut [f64]) {
+        out.copy_from_slice(Rot3::local(self, other).as_slice());
+    }
+    fn from_value(v: &Value) -> Option<&Self> {
+        match v {
+            Value::Rot3(x) => Some(x),
+            _ => None,
+        }
+    }
+    fn into_value(self) -> Value {
+        Value::Rot3(self)
+    }
+}
+
+impl Variable for Pose3 {
+    const KIND: VariableKind = VariableKind::Pose3;
+    fn dim(&self) -> usize {
+        6
+    }
+    fn retract(&self, d: &[f64]) -> Self {
+        Pose3::retract(self, &Vector6::from_column_slice(d))
+    }
+    fn local(&self, other: &Self, out: &mut [f64]) {
+        out.copy_from_slice(Pose3::local(self, other).as_slice());
+    }
+    fn from_value(v: &Value) -> Option<&Self> {
+        match v {
+            Value::Pose3(x) => Some(x),
+            _ => None,
+        }
+    }
+    fn into_value(self) -> Value {
+        Value::Pose3(self)
+    }
+}
+
+impl Variable for Pose2 {
+    const KIND: VariableKind = VariableKind::Pose2;
+    fn dim(&self) -> usize {
+        3
+    }
+    fn retract(&self, d: &[f64]) -> Self {
+        Pose2::retract(self, &Vector3::from_column_slice(d))
+    }
+    fn local(&self, other: &Self, out: &mut [f64]) {
+        out.copy_from_slice(Pose2::local(self, other).as_slice());
+    }
+    fn from_value(v: &Value) -> Option<&Self> {
+        match v {
+            Value::Pose2(x) => Some(x),
+            _ => None,
+        }
+    }
+    fn into_value(self) -> Value {
+        Value::Pose2(self)
+    }
+}
+
+macro_rules! additive_variable {
+    ($ty:ty, $variant:ident, $kind:ident) => {
+        impl Variable for $ty {
+            const KIND: VariableKind = VariableKind::$kind;
+            fn dim(&self) -> usize {
+                self.len()
+            }
+            fn retract(&self, d: &[f64]) -> Self {
+                let mut x = self.clone();
+                for (xi, di) in x.iter_mut().zip(d) {
+                    *xi += di;
+                }
+                x
+            }
+            fn local(&self, other: &Self, out: &mut [f64]) {
+                for ((o, a), b) in out.iter_mut().zip(self.iter()).zip(other.iter()) {
+                    *o = b - a;
+                }
+            }
+            fn from_value(v: &Value) -> Option<&Self> {
+                match v {
+                    Value::$variant(x) => Some(x),
+                    _ => None,
+                }
+            }
+            fn into_value(self) -> Value {
+                Value::$variant(self)
+            }
+        }
+    };
+}
+
+additive_variable!(Point2, Point2, Point2);
+additive_variable!(Point3, Point3, Point3);
+additive_variable!(DVector<f64>, Vector, Vector);

@@ -1,0 +1,273 @@
+//! Plugin registries on `inventory`.
+//!
+//! A plugin category (factors here; associators and solvers in their crates) is a struct that
+//! implements [`Plugin`] and is collected with `inventory::collect!`. Each plugin registers a
+//! name, a one-line description, its documented configuration fields with defaults, and a
+//! constructor from a configuration value. [`plugins`] lists a category sorted by name;
+//! [`find_plugin`] looks one up, and an unknown name is an error listing the known ones.
+
+use rand::RngCore;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+
+use crate::factor::{validate_factor, Factor, FactorError};
+use crate::values::Values;
+
+/// One documented field of a configuration or measurement.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct FieldDoc {
+    pub name: &'static str,
+    #[serde(rename = "type")]
+    pub ty: &'static str,
+    /// The default, as it would be written in JSON; `"required"` when there is none.
+    pub default: &'static str,
+    pub doc: &'static str,
+}
+
+/// The common face of every registered plugin.
+pub trait Plugin: Sync + 'static {
+    /// The category, for messages: `"factor"`, `"associator"`, `"solver"`.
+    const CATEGORY: &'static str;
+    fn name(&self) -> &'static str;
+    fn description(&self) -> &'static str;
+    fn config_fields(&self) -> &'static [FieldDoc];
+    /// The default configuration as JSON.
+    fn default_config(&self) -> serde_json::Value;
+}
+
+/// Registry lookups that failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RegistryError {
+    #[error("unknown {category} `{name}`; registered: {}", known.join(", "))]
+    Unknown {
+        category: &'static str,
+        name: String,
+        known: Vec<&'static str>,
+    },
+    #[error("{category} `{name}` is registered more than once")]
+    Duplicate {
+        category: &'static str,
+        name: &'static str,
+    },
+}
+
+/// All registered plugins of a category, sorted by name.
+pub fn plugins<P: Plugin + inventory::Collect>() -> Vec<&'static P> {
+    let mut v: Vec<&'static P> = inventory::iter::<P>.into_iter().collect();
+    v.sort_by_key(|p| p.name());
+    v
+}
+
+/// The plugin registered under `name`.
+pub fn find_plugin<P: Plugin + inventory::Collect>(
+    name: &str,
+) -> Result<&'static P, RegistryError> {
+    let all = plugins::<P>();
+    all.iter()
+        .copied()
+        .find(|p| p.name() == name)
+        .ok_or_else(|| RegistryError::Unknown {
+            category: P::CATEGORY,
+            name: name.to_string(),
+            known: all.iter().map(|p| p.name()).collect(),
+        })
+}
+
+/// Fails when two plugins of a category share a name.
+pub fn check_unique<P: Plugin + inventory::Collect>() -> Result<(), RegistryError> {
+    let all = plugins::<P>();
+    for w in all.windows(2) {
+        if w[0].name() == w[1].name() {
+            return Err(RegistryError::Duplicate {
+                category: P::CATEGORY,
+                name: w[0].name(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Why a plugin could not be built from its configuration.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BuildError {
+    #[error("{section}.{path}: {message}")]
+    Field {
+        section: &'static str,
+        path: String,
+        message: String,
+    },
+    #[error(transparent)]
+    Registry(#[from] RegistryError),
+}
+
+impl BuildError {
+    fn from_factor(e: FactorError) -> Self {
+        match e {
+            FactorError::Invalid { field, reason } => {
+                let (section, path) = match field.split_once('.') {
+                    Some(("config", p)) => ("config", p.to_string()),
+                    Some(("measurement", p)) => ("measurement", p.to_string()),
+                    _ => ("measurement", field),
+                };
+                BuildError::Field {
+                    section,
+                    path,
+                    message: reason,
+                }
+            }
+            FactorError::Noise(n) => BuildError::Field {
+                section: "config",
+                path: "noise".into(),
+                message: n.to_string(),
+            },
+            other => BuildError::Field {
+                section: "measurement",
+                path: String::new(),
+                message: other.to_string(),
+            },
+        }
+    }
+}
+
+/// Deserialises one section of a plugin's input, naming the offending path.
+pub fn deserialize_section<T: DeserializeOwned>(
+    section: &'static str,
+    v: &serde_json::Value,
+) -> Result<T, BuildError> {
+    serde_path_to_error::deserialize(v).map_err(|e| {
+        let path = e.path().to_string();
+        BuildError::Field {
+            section,
+            path: if path == "." { String::new() } else { path },
+            message: e.into_inner().to_string(),
+        }
+    })
+}
+
+/// Random variables and a measurement on them, for the Jacobian sweep.
+pub struct FactorSample {
+    /// The measurement in the plugin's measurement schema (including its keys).
+    pub measurement: serde_json::Value,
+    pub values: Values,
+}
+
+/// A registered factor kind.
+pub struct FactorPlugin {
+    pub name: &'static str,
+    pub description: &'static str,
+    pub config_fields: &'static [FieldDoc],
+    pub measurement_fields: &'static [FieldDoc],
+    pub default_config: fn() -> serde_json::Value,
+    /// Builds a validated factor from a (possibly partial) configuration and a measurement.
+    pub build: fn(&serde_json::Value, &serde_json::Value) -> Result<Box<dyn Factor>, BuildError>,
+    /// A random measurement and random values for its keys.
+    pub sample: fn(&mut dyn RngCore) -> FactorSample,
+}
+
+inventory::collect!(FactorPlugin);
+
+impl Plugin for FactorPlugin {
+    const CATEGORY: &'static str = "factor";
+    fn name(&self) -> &'static str {
+        self.name
+    }
+    fn description(&self) -> &'static str {
+        self.description
+    }
+    fn config_fields(&self) -> &'static [FieldDoc] {
+        self.config_fields
+    }
+    fn default_config(&self) -> serde_json::Value {
+        (self.default_config)()
+    }
+}
+
+/// A factor type that registers itself: implement this and call [`crate::register_factor!`].
+pub trait FactorKind: Factor + Sized + 'static {
+    const NAME: &'static str;
+    const DESCRIPTION: &'static str;
+    const CONFIG_FIELDS: &'static [FieldDoc];
+    const MEASUREMENT_FIELDS: &'static [FieldDoc];
+    /// Settings shared by many measurements (noise, chart, kernel), with documented defaults.
+    type Config: Serialize + DeserializeOwned + Default;
+    /// One measurement: its keys and measured value.
+    type Measurement: Serialize + DeserializeOwned;
+    fn from_parts(
+        config: Self::Config,
+        measurement: Self::Measurement,
+    ) -> Result<Self, FactorError>;
+    fn sample(rng: &mut dyn RngCore) -> (Self::Measurement, Values);
+}
+
+fn build_kind<K: FactorKind>(
+    config: &serde_json::Value,
+    measurement: &serde_json::Value,
+) -> Result<Box<dyn Factor>, BuildError> {
+    let c: K::Config = deserialize_section("config", config)?;
+    let m: K::Measurement = deserialize_section("measurement", measurement)?;
+    let f = K::from_parts(c, m).map_err(BuildError::from_factor)?;
+    validate_factor(&f).map_err(BuildError::from_factor)?;
+    Ok(Box::new(f))
+}
+
+fn default_config_kind<K: FactorKind>() -> serde_json::Value {
+    serde_json::to_value(K::Config::default()).unwrap_or(serde_json::Value::Null)
+}
+
+fn sample_kind<K: FactorKind>(rng: &mut dyn RngCore) -> FactorSample {
+    let (m, values) = K::sample(rng);
+    FactorSample {
+        measurement: serde_json::to_value(m).unwrap_or(serde_json::Value::Null),
+        values,
+    }
+}
+
+impl FactorPlugin {
+    /// The registry entry of a [`FactorKind`].
+    pub const fn of<K: FactorKind>() -> Self {
+        Self {
+            name: K::NAME,
+            description: K::DESCRIPTION,
+            config_fields: K::CONFIG_FIELDS,
+            measurement_fields: K::MEASUREMENT_FIELDS,
+            default_config: default_config_kind::<K>,
+            build: build_kind::<K>,
+            sample: sample_kind::<K>,
+        }
+    }
+
+    /// Builds from this kind's default configuration.
+    pub fn build_default(
+        &self,
+        measurement: &serde_json::Value,
+    ) -> Result<Box<dyn Factor>, BuildError> {
+        (self.build)(&serde_json::json!({}), measurement)
+    }
+}
+
+/// All registered factor kinds.
+pub fn factor_plugins() -> Vec<&'static FactorPlugin> {
+    plugins::<FactorPlugin>()
+}
+
+/// The factor kind registered under `name`.
+pub fn factor_plugin(name: &str) -> Result<&'static FactorPlugin, RegistryError> {
+    find_plugin::<FactorPlugin>(name)
+}
+
+/// Builds a factor of a registered kind.
+pub fn build_factor(
+    kind: &str,
+    config: &serde_json::Value,
+    measurement: &serde_json::Value,
+) -> Result<Box<dyn Factor>, BuildError> {
+    (factor_plugin(kind)?.build)(config, measurement)
+}
+
+/// Registers a [`FactorKind`]: `fg_core::register_factor!(MyFactor);`.
+#[macro_export]
+macro_rules! register_factor {
+    ($ty:ty) => {
+        $crate::inventory::submit! { $crate::registry::FactorPlugin::of::<$ty>() }
+    };
+}

@@ -1,0 +1,311 @@
+//! Values: the current estimate of every variable, under its [`Key`], with typed access.
+
+use std::collections::HashMap;
+
+use nalgebra::DVector;
+use serde::{Deserialize, Serialize};
+
+use crate::key::Key;
+use crate::manifold::{Point2, Point3, Pose2, Pose3, Rot3, Variable, VariableKind};
+
+/// One variable of any supported type.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    Rot3(Rot3),
+    Pose2(Pose2),
+    Pose3(Pose3),
+    Point2(Point2),
+    Point3(Point3),
+    Vector(DVector<f64>),
+}
+
+/// Errors of typed access to [`Values`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ValuesError {
+    #[error("no value for key {0}")]
+    Missing(Key),
+    #[error("key {key} holds a {found}, not a {expected}")]
+    WrongType {
+        key: Key,
+        expected: VariableKind,
+        found: VariableKind,
+    },
+    #[error("key {0} already has a value")]
+    Duplicate(Key),
+    #[error("tangent increment for key {key} has dimension {found}, expected {expected}")]
+    Dimension {
+        key: Key,
+        expected: usize,
+        found: usize,
+    },
+}
+
+impl Value {
+    pub fn kind(&self) -> VariableKind {
+        match self {
+            Self::Rot3(_) => VariableKind::Rot3,
+            Self::Pose2(_) => VariableKind::Pose2,
+            Self::Pose3(_) => VariableKind::Pose3,
+            Self::Point2(_) => VariableKind::Point2,
+            Self::Point3(_) => VariableKind::Point3,
+            Self::Vector(_) => VariableKind::Vector,
+        }
+    }
+
+    /// Tangent dimension.
+    pub fn dim(&self) -> usize {
+        match self {
+            Self::Rot3(x) => x.dim(),
+            Self::Pose2(x) => x.dim(),
+            Self::Pose3(x) => x.dim(),
+            Self::Point2(x) => x.dim(),
+            Self::Point3(x) => x.dim(),
+            Self::Vector(x) => x.dim(),
+        }
+    }
+
+    /// The canonical retraction of the held type (see [`crate::manifold`]).
+    pub fn retract(&self, d: &[f64]) -> Value {
+        match self {
+            Self::Rot3(x) => Self::Rot3(Variable::retract(x, d)),
+            Self::Pose2(x) => Self::Pose2(Variable::retract(x, d)),
+            Self::Pose3(x) => Self::Pose3(Variable::retract(x, d)),
+            Self::Point2(x) => Self::Point2(x.retract(d)),
+            Self::Point3(x) => Self::Point3(x.retract(d)),
+            Self::Vector(x) => Self::Vector(x.retract(d)),
+        }
+    }
+
+    /// `local(self, other)`, or `None` when the types (or vector lengths) differ.
+    pub fn local(&self, other: &Value) -> Option<DVector<f64>> {
+        let mut out = DVector::zeros(self.dim());
+        let o = out.as_mut_slice();
+        match (self, other) {
+            (Self::Rot3(a), Self::Rot3(b)) => Variable::local(a, b, o),
+            (Self::Pose2(a), Self::Pose2(b)) => Variable::local(a, b, o),
+            (Self::Pose3(a), Self::Pose3(b)) => Variable::local(a, b, o),
+            (Self::Point2(a), Self::Point2(b)) => a.local(b, o),
+            (Self::Point3(a), Self::Point3(b)) => a.local(b, o),
+            (Self::Vector(a), Self::Vector(b)) if a.len() == b.len() => a.local(b, o),
+            _ => return None,
+        }
+        Some(out)
+    }
+
+    /// Whether every component is finite.
+    pub fn is_finite(&self) -> bool {
+        match self {
+            Self::Rot3(r) => r.wxyz().iter().all(|c| c.is_finite()),
+            Self::Pose2(p) => p.t.iter().all(|c| c.is_finite()) && p.theta.is_finite(),
+            Self::Pose3(p) => {
+                p.rot.wxyz().iter().all(|c| c.is_finite()) && p.t.iter().all(|c| c.is_finite())
+            }
+            Self::Point2(p) => p.iter().all(|c| c.is_finite()),
+            Self::Point3(p) => p.iter().all(|c| c.is_finite()),
+            Self::Vector(v) => v.iter().all(|c| c.is_finite()),
+        }
+    }
+}
+
+/// Variables by key, in insertion order, with O(1) lookup.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Values {
+    entries: Vec<(Key, Value)>,
+    index: HashMap<Key, usize>,
+}
+
+impl Values {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    pub fn contains(&self, key: Key) -> bool {
+        self.index.contains_key(&key)
+    }
+
+    /// Adds a new variable; an existing key is an error.
+    pub fn insert<V: Variable>(&mut self, key: Key, v: V) -> Result<(), ValuesError> {
+        self.insert_value(key, v.into_value())
+    }
+
+    pub fn insert_value(&mut self, key: Key, v: Value) -> Result<(), ValuesError> {
+        if self.index.contains_key(&key) {
+            return Err(ValuesError::Duplicate(key));
+        }
+        self.index.insert(key, self.entries.len());
+        self.entries.push((key, v));
+        Ok(())
+    }
+
+    /// Inserts or replaces.
+    pub fn set<V: Variable>(&mut self, key: Key, v: V) {
+        self.set_value(key, v.into_value())
+    }
+
+    pub fn set_value(&mut self, key: Key, v: Value) {
+        match self.index.get(&key) {
+            Some(&i) => self.entries[i].1 = v,
+            None => {
+                self.index.insert(key, self.entries.len());
+                self.entries.push((key, v));
+            }
+        }
+    }
+
+    pub fn remove(&mut self, key: Key) -> Option<Value> {
+        let i = self.index.remove(&key)?;
+        let (_, v) = self.entries.swap_remove(i);
+        if i < self.entries.len() {
+            self.index.insert(self.entries[i].0, i);
+        }
+        Some(v)
+    }
+
+    pub fn value(&self, key: Key) -> Result<&Value, ValuesError> {
+        self.index
+            .get(&key)
+            .map(|&i| &self.entries[i].1)
+            .ok_or(ValuesError::Missing(key))
+    }
+
+    /// Typed access: asking for the wrong type is an error, not a panic.
+    pub fn get<V: Variable>(&self, key: Key) -> Result<&V, ValuesError> {
+        let v = self.value(key)?;
+        V::from_value(v).ok_or(ValuesError::WrongType {
+            key,
+            expected: V::KIND,
+            found: v.kind(),
+        })
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = (Key, &Value)> {
+        self.entries.iter().map(|(k, v)| (*k, v))
+    }
+
+    pub fn keys(&self) -> impl Iterator<Item = Key> + '_ {
+        self.entries.iter().map(|(k, _)| *k)
+    }
+
+    /// Retracts one variable in place.
+    pub fn retract_key(&mut self, key: Key, delta: &[f64]) -> Result<(), ValuesError> {
+        let i = *self.index.get(&key).ok_or(ValuesError::Missing(key))?;
+        let v = &mut self.entries[i].1;
+        if delta.len() != v.dim() {
+            return Err(ValuesError::Dimension {
+                key,
+                expected: v.dim(),
+                found: delta.len(),
+            });
+        }
+        *v = v.retract(delta);
+        Ok(())
+    }
+}
+
+// ---- serde: `{"key": "x0:3", "type": "pose3", "q": [w,x,y,z], "t": [x,y,z]}` per entry ----
+
+#[derive(Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+enum ValueRepr {
+    Rot3 {
+        q: Rot3,
+    },
+    Pose2 {
+        #[serde(flatten)]
+        pose: Pose2,
+    },
+    Pose3 {
+        #[serde(flatten)]
+        pose: Pose3,
+    },
+    Point2 {
+        p: [f64; 2],
+    },
+    Point3 {
+        p: [f64; 3],
+    },
+    Vector {
+        v: Vec<f64>,
+    },
+}
+
+impl Serialize for Value {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let repr = match self {
+            Value::Rot3(r) => ValueRepr::Rot3 { q: *r },
+            Value::Pose2(p) => ValueRepr::Pose2 { pose: *p },
+            Value::Pose3(p) => ValueRepr::Pose3 { pose: *p },
+            Value::Point2(p) => ValueRepr::Point2 { p: [p.x, p.y] },
+            Value::Point3(p) => ValueRepr::Point3 { p: [p.x, p.y, p.z] },
+            Value::Vector(v) => ValueRepr::Vector {
+                v: v.as_slice().to_vec(),
+            },
+        };
+        repr.serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for Value {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let v = match ValueRepr::deserialize(d)? {
+            ValueRepr::Rot3 { q } => Value::Rot3(q),
+            ValueRepr::Pose2 { pose } => Value::Pose2(pose),
+            ValueRepr::Pose3 { pose } => Value::Pose3(pose),
+            ValueRepr::Point2 { p } => Value::Point2(p.into()),
+            ValueRepr::Point3 { p } => Value::Point3(p.into()),
+            ValueRepr::Vector { v } => Value::Vector(DVector::from_vec(v)),
+        };
+        if !v.is_finite() {
+            return Err(D::Error::custom("value has a non-finite component"));
+        }
+        Ok(v)
+    }
+}
+
+#[derive(Serialize, Deserialize)]
+struct Entry {
+    key: Key,
+    #[serde(flatten)]
+    value: Value,
+}
+
+impl Serialize for Values {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeSeq;
+        let mut seq = s.serialize_seq(Some(self.entries.len()))?;
+        for (k, v) in &self.entries {
+            seq.serialize_element(&EntryRef { key: *k, value: v })?;
+        }
+        seq.end()
+    }
+}
+
+#[derive(Serialize)]
+struct EntryRef<'a> {
+    key: Key,
+    #[serde(flatten)]
+    value: &'a Value,
+}
+
+impl<'de> Deserialize<'de> for Values {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let entries = Vec::<Entry>::deserialize(d)?;
+        let mut values = Values::new();
+        for e in entries {
+            values
+                .insert_value(e.key, e.value)
+                .map_err(D::Error::custom)?;
+        }
+        Ok(values)
+    }
+}

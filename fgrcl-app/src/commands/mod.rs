@@ -1,0 +1,4 @@
+//! One module per subcommand.
+
+pub mod check_jacobians;
+pub mod plugins;

@@ -1,0 +1,47 @@
+//! `fgrcl plugins [--json]`.
+
+use std::process::ExitCode;
+
+use fg_core::registry::factor_plugins;
+use serde_json::{json, Value};
+
+/// The registry listing as JSON.
+pub fn listing() -> Value {
+    let factors: Vec<Value> = factor_plugins()
+        .iter()
+        .map(|p| {
+            json!({
+                "name": p.name,
+                "description": p.description,
+                "default_config": (p.default_config)(),
+                "config_fields": p.config_fields,
+                "measurement_fields": p.measurement_fields,
+            })
+        })
+        .collect();
+    json!({ "factors": factors, "associators": [], "solvers": [] })
+}
+
+pub fn run(as_json: bool) -> ExitCode {
+    let l = listing();
+    if as_json {
+        println!("{}", serde_json::to_string_pretty(&l).unwrap_or_default());
+        return ExitCode::SUCCESS;
+    }
+    for (section, title) in [
+        ("factors", "Factors"),
+        ("associators", "Associators"),
+        ("solvers", "Solvers"),
+    ] {
+        let items = l[section].as_array().cloned().unwrap_or_default();
+        println!("{title} ({}):", items.len());
+        for p in items {
+            println!(
+                "  {:<26} {}",
+                p["name"].as_str().unwrap_or(""),
+                p["description"].as_str().unwrap_or("")
+            );
+        }
+    }
+    ExitCode::SUCCESS
+}
