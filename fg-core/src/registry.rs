@@ -166,6 +166,12 @@ pub struct FactorPlugin {
 
 inventory::collect!(FactorPlugin);
 
+impl std::fmt::Debug for FactorPlugin {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FactorPlugin").field("name", &self.name).finish_non_exhaustive()
+    }
+}
+
 impl Plugin for FactorPlugin {
     const CATEGORY: &'static str = "factor";
     fn name(&self) -> &'static str {
