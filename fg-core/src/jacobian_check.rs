@@ -15,6 +15,11 @@ use crate::manifold::VariableKind;
 use crate::registry::{BuildError, FactorPlugin};
 use crate::values::Values;
 
+/// `a` is a worse error than `b`; NaN is worse than anything.
+fn is_worse(a: f64, b: f64) -> bool {
+    a.is_nan() || (!b.is_nan() && a > b)
+}
+
 /// Settings of [`check_jacobians`].
 #[derive(Clone, Debug)]
 pub struct CheckOptions {
@@ -138,7 +143,7 @@ pub fn check_jacobians(
                 let n = (rp[row] - rm[row]) / (2.0 * h);
                 let a = jac[(col0 + c) * m + row];
                 let err = (a - n).abs() / 1f64.max(a.abs()).max(n.abs());
-                if !(err <= block.max_rel_error) {
+                if is_worse(err, block.max_rel_error) {
                     block = BlockReport {
                         max_rel_error: err,
                         row,
@@ -154,7 +159,11 @@ pub fn check_jacobians(
         col0 += d;
         blocks.push(block);
     }
-    let max_rel_error = blocks.iter().map(|b| b.max_rel_error).fold(0.0, f64::max);
+    let max_rel_error =
+        blocks
+            .iter()
+            .map(|b| b.max_rel_error)
+            .fold(0.0, |a, b| if is_worse(b, a) { b } else { a });
     Ok(JacobianReport {
         kind: factor.kind(),
         residual_dim: m,
@@ -207,7 +216,7 @@ pub fn check_plugin(
     for i in 0..cases as u64 {
         let s = seed.wrapping_add(i);
         let rep = check_plugin_case(plugin, s, options)?;
-        if out.worst.is_none() || !(rep.max_rel_error <= out.max_rel_error) {
+        if out.worst.is_none() || is_worse(rep.max_rel_error, out.max_rel_error) {
             out.max_rel_error = rep.max_rel_error;
             out.worst = Some(rep);
             out.worst_seed = s;

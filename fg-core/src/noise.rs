@@ -96,9 +96,9 @@ fn square(what: &'static str, m: &[Vec<f64>]) -> Result<DMatrix<f64>, NoiseError
     if m.iter().flatten().any(|v| !v.is_finite()) {
         return Err(NoiseError::NonFinite { what });
     }
-    for i in 0..n {
-        for j in 0..i {
-            let (a, b) = (m[i][j], m[j][i]);
+    for (i, row) in m.iter().enumerate() {
+        for (j, &a) in row.iter().enumerate().take(i) {
+            let b = m[j][i];
             if (a - b).abs() > 1e-9 * (1.0 + a.abs().max(b.abs())) {
                 return Err(NoiseError::NotSymmetric {
                     what,

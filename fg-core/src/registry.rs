@@ -151,6 +151,10 @@ pub struct FactorSample {
     pub values: Values,
 }
 
+/// Builds a factor from a configuration and a measurement.
+pub type BuildFn =
+    fn(&serde_json::Value, &serde_json::Value) -> Result<Box<dyn Factor>, BuildError>;
+
 /// A registered factor kind.
 pub struct FactorPlugin {
     pub name: &'static str,
@@ -159,7 +163,7 @@ pub struct FactorPlugin {
     pub measurement_fields: &'static [FieldDoc],
     pub default_config: fn() -> serde_json::Value,
     /// Builds a validated factor from a (possibly partial) configuration and a measurement.
-    pub build: fn(&serde_json::Value, &serde_json::Value) -> Result<Box<dyn Factor>, BuildError>,
+    pub build: BuildFn,
     /// A random measurement and random values for its keys.
     pub sample: fn(&mut dyn RngCore) -> FactorSample,
 }
@@ -168,7 +172,9 @@ inventory::collect!(FactorPlugin);
 
 impl std::fmt::Debug for FactorPlugin {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("FactorPlugin").field("name", &self.name).finish_non_exhaustive()
+        f.debug_struct("FactorPlugin")
+            .field("name", &self.name)
+            .finish_non_exhaustive()
     }
 }
 

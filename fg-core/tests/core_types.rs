@@ -1,7 +1,10 @@
 //! Keys, values, noise models, robust kernels, the graph and the Jacobian checker.
 
 use fg_core::factor::{error, linearize, put_block, Factor, FactorError};
-use fg_core::{check_jacobians, CheckOptions, FactorGraph, Key, NoiseModel, NoiseSpec, Point3, Pose3, RobustKernel, Values, ValuesError, VariableKind};
+use fg_core::{
+    check_jacobians, CheckOptions, FactorGraph, Key, NoiseModel, NoiseSpec, Point3, Pose3,
+    RobustKernel, Values, ValuesError, VariableKind,
+};
 use nalgebra::{DMatrix, Matrix3};
 use serde::{Deserialize, Serialize};
 
@@ -17,7 +20,10 @@ fn keys_print_and_parse() {
     assert_eq!(k.robot(), Some(2));
     assert_eq!(k.index(), 15);
     assert_eq!(serde_json::to_string(&k).unwrap(), "\"x2:15\"");
-    assert_eq!(serde_json::from_str::<Key>("17").unwrap(), Key::plain(17).unwrap());
+    assert_eq!(
+        serde_json::from_str::<Key>("17").unwrap(),
+        Key::plain(17).unwrap()
+    );
     assert!("X2:1".parse::<Key>().is_err());
     assert!("x99999:1".parse::<Key>().is_err());
     assert!("x2:".parse::<Key>().is_err());
@@ -30,13 +36,26 @@ fn typed_access_is_an_error_not_a_panic() {
     let mut v = Values::new();
     v.insert(Key::pose(0, 0), Pose3::identity()).unwrap();
     let e = v.get::<Point3>(Key::pose(0, 0)).unwrap_err();
-    assert_eq!(e, ValuesError::WrongType { key: Key::pose(0, 0), expected: VariableKind::Point3, found: VariableKind::Pose3 });
+    assert_eq!(
+        e,
+        ValuesError::WrongType {
+            key: Key::pose(0, 0),
+            expected: VariableKind::Point3,
+            found: VariableKind::Pose3
+        }
+    );
     assert!(e.to_string().contains("x0:0 holds a pose3, not a point3"));
-    assert_eq!(v.get::<Pose3>(Key::pose(0, 1)).unwrap_err(), ValuesError::Missing(Key::pose(0, 1)));
+    assert_eq!(
+        v.get::<Pose3>(Key::pose(0, 1)).unwrap_err(),
+        ValuesError::Missing(Key::pose(0, 1))
+    );
     assert!(v.insert(Key::pose(0, 0), Pose3::identity()).is_err());
     v.set(Key::pose(0, 1), Point3::new(1.0, 2.0, 3.0));
     assert!(v.remove(Key::pose(0, 0)).is_some());
-    assert_eq!(v.get::<Point3>(Key::pose(0, 1)).unwrap(), &Point3::new(1.0, 2.0, 3.0));
+    assert_eq!(
+        v.get::<Point3>(Key::pose(0, 1)).unwrap(),
+        &Point3::new(1.0, 2.0, 3.0)
+    );
     let json = serde_json::to_string(&v).unwrap();
     assert_eq!(serde_json::from_str::<Values>(&json).unwrap(), v);
 }
@@ -55,7 +74,10 @@ fn noise_models_whiten_consistently() {
         let mut w = r;
         n.whiten(&mut w);
         let got: f64 = w.iter().map(|x| x * x).sum();
-        assert!((got - expected).abs() < 1e-12 * expected, "{got} vs {expected}");
+        assert!(
+            (got - expected).abs() < 1e-12 * expected,
+            "{got} vs {expected}"
+        );
     }
     let mut a = [1.0, 2.0];
     NoiseModel::diagonal(&[0.5, 4.0]).unwrap().whiten(&mut a);
@@ -70,15 +92,22 @@ fn bad_noise_is_a_clear_error() {
     let not_pd = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
     let e = NoiseModel::covariance(&not_pd).unwrap_err();
     assert!(e.to_string().contains("not positive definite"), "{e}");
-    let e = NoiseModel::new(NoiseSpec::Covariance { matrix: vec![vec![1.0, 0.5], vec![0.0, 1.0]] }).unwrap_err();
+    let e = NoiseModel::new(NoiseSpec::Covariance {
+        matrix: vec![vec![1.0, 0.5], vec![0.0, 1.0]],
+    })
+    .unwrap_err();
     assert!(e.to_string().contains("not symmetric"), "{e}");
-    let e = NoiseModel::new(NoiseSpec::Information { matrix: vec![vec![1.0, 0.0], vec![0.0]] }).unwrap_err();
+    let e = NoiseModel::new(NoiseSpec::Information {
+        matrix: vec![vec![1.0, 0.0], vec![0.0]],
+    })
+    .unwrap_err();
     assert!(e.to_string().contains("square"), "{e}");
     let e = NoiseModel::diagonal(&[0.1, f64::NAN]).unwrap_err();
     assert!(e.to_string().contains("finite and positive"), "{e}");
     assert!(NoiseModel::isotropic(3, -1.0).is_err());
     assert!(NoiseModel::isotropic(0, 1.0).is_err());
-    let e = serde_json::from_str::<NoiseModel>(r#"{"type": "diagonal", "sigmas": [0.0]}"#).unwrap_err();
+    let e =
+        serde_json::from_str::<NoiseModel>(r#"{"type": "diagonal", "sigmas": [0.0]}"#).unwrap_err();
     assert!(e.to_string().contains("finite and positive"), "{e}");
 }
 
@@ -92,11 +121,19 @@ fn robust_weights_are_the_derivative_of_the_loss() {
         RobustKernel::Dcs { phi: 2.0 },
     ];
     for k in kernels {
-        assert!((k.loss(1e-4) - 0.5e-8).abs() < 1e-12, "{k:?} is not ½e² near zero");
+        assert!(
+            (k.loss(1e-4) - 0.5e-8).abs() < 1e-12,
+            "{k:?} is not ½e² near zero"
+        );
         for &e in &[0.1, 0.7, 1.2, 2.5, 4.0, 9.0] {
             let h = 1e-6;
             let d = (k.loss(e + h) - k.loss(e - h)) / (2.0 * h);
-            assert!((k.weight(e) - d / e).abs() < 1e-6, "{k:?} at {e}: w {} vs ρ'/e {}", k.weight(e), d / e);
+            assert!(
+                (k.weight(e) - d / e).abs() < 1e-6,
+                "{k:?} at {e}: w {} vs ρ'/e {}",
+                k.weight(e),
+                d / e
+            );
         }
     }
     assert!(RobustKernel::Huber { k: -1.0 }.validate().is_err());
@@ -127,7 +164,12 @@ impl Factor for WrongJacobian {
     fn robust(&self) -> Option<&RobustKernel> {
         self.robust.as_ref()
     }
-    fn evaluate(&self, values: &Values, r: &mut [f64], j: Option<&mut [f64]>) -> Result<(), FactorError> {
+    fn evaluate(
+        &self,
+        values: &Values,
+        r: &mut [f64],
+        j: Option<&mut [f64]>,
+    ) -> Result<(), FactorError> {
         let p: &Point3 = values.get(self.keys[0])?;
         let q = p.map(|x| x * x);
         r.copy_from_slice(q.as_slice());
@@ -150,14 +192,22 @@ impl Factor for WrongJacobian {
 #[test]
 fn checker_reports_a_wrong_jacobian_with_key_and_entry() {
     let key = Key::landmark(3);
-    let f = WrongJacobian { keys: [key], noise: NoiseModel::isotropic(3, 1.0).unwrap(), robust: None };
+    let f = WrongJacobian {
+        keys: [key],
+        noise: NoiseModel::isotropic(3, 1.0).unwrap(),
+        robust: None,
+    };
     let mut v = Values::new();
     v.set(key, Point3::new(1.0, -2.0, 0.5));
     let rep = check_jacobians(&f, &v, &CheckOptions::default()).unwrap();
     assert!(!rep.passed());
     assert_eq!(rep.blocks[0].key, key);
     assert_eq!((rep.blocks[0].row, rep.blocks[0].col), (0, 1));
-    assert!((rep.max_rel_error - 0.25).abs() < 1e-6, "{}", rep.max_rel_error);
+    assert!(
+        (rep.max_rel_error - 0.25).abs() < 1e-6,
+        "{}",
+        rep.max_rel_error
+    );
     assert!(rep.to_string().contains("l3"));
 }
 
@@ -165,7 +215,13 @@ fn checker_reports_a_wrong_jacobian_with_key_and_entry() {
 fn graph_handles_cost_and_robust_reweighting() {
     let key = Key::landmark(0);
     let mut g = FactorGraph::new();
-    let mk = |robust| Box::new(WrongJacobian { keys: [key], noise: NoiseModel::isotropic(3, 0.5).unwrap(), robust }) as Box<dyn Factor>;
+    let mk = |robust| {
+        Box::new(WrongJacobian {
+            keys: [key],
+            noise: NoiseModel::isotropic(3, 0.5).unwrap(),
+            robust,
+        }) as Box<dyn Factor>
+    };
     let a = g.add(mk(None)).unwrap();
     let b = g.add(mk(Some(RobustKernel::Huber { k: 1.0 }))).unwrap();
     let mut v = Values::new();
@@ -187,16 +243,31 @@ fn graph_handles_cost_and_robust_reweighting() {
     assert_eq!(g.len(), 2);
     assert_eq!(g.factors_of(key), vec![b, c]);
     // Wrong buffer sizes and missing keys are errors.
-    assert!(matches!(linearize(g.get(b).unwrap(), &v, &mut [0.0; 2], &mut j), Err(FactorError::Buffer { .. })));
-    assert!(g.error(&Values::new()).unwrap_err().to_string().contains("no value for key l0"));
+    assert!(matches!(
+        linearize(g.get(b).unwrap(), &v, &mut [0.0; 2], &mut j),
+        Err(FactorError::Buffer { .. })
+    ));
+    assert!(g
+        .error(&Values::new())
+        .unwrap_err()
+        .to_string()
+        .contains("no value for key l0"));
 }
 
 #[test]
 fn non_finite_residuals_name_the_factor() {
     let key = Key::landmark(0);
-    let f = WrongJacobian { keys: [key], noise: NoiseModel::isotropic(3, 1.0).unwrap(), robust: None };
+    let f = WrongJacobian {
+        keys: [key],
+        noise: NoiseModel::isotropic(3, 1.0).unwrap(),
+        robust: None,
+    };
     let mut v = Values::new();
     v.set(key, Point3::new(f64::INFINITY, 0.0, 0.0));
     let e = error(&f, &v).unwrap_err();
-    assert!(e.to_string().contains("test_wrong_jacobian on [l0] produced a non-finite residual"), "{e}");
+    assert!(
+        e.to_string()
+            .contains("test_wrong_jacobian on [l0] produced a non-finite residual"),
+        "{e}"
+    );
 }

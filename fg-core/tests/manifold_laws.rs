@@ -110,7 +110,12 @@ proptest! {
 
 #[test]
 fn log_at_exactly_pi_and_identity() {
-    for axis in [Vector3::x(), Vector3::y(), Vector3::z(), Vector3::new(1.0, 2.0, -3.0).normalize()] {
+    for axis in [
+        Vector3::x(),
+        Vector3::y(),
+        Vector3::z(),
+        Vector3::new(1.0, 2.0, -3.0).normalize(),
+    ] {
         let r = Rot3::from_axis_angle(&axis, PI);
         assert!((r.angle() - PI).abs() < 1e-12);
         assert!(rot_close(&Rot3::exp(&r.log()), &r, 1e-12));

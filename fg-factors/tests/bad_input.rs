@@ -5,7 +5,10 @@ use serde_json::json;
 
 fn err(kind: &str, config: serde_json::Value, m: serde_json::Value) -> String {
     fg_factors::link();
-    build_factor(kind, &config, &m).map(|_| ()).unwrap_err().to_string()
+    build_factor(kind, &config, &m)
+        .map(|_| ())
+        .unwrap_err()
+        .to_string()
 }
 
 const K: [&str; 2] = ["x0:0", "x0:1"];
@@ -13,26 +16,58 @@ const K: [&str; 2] = ["x0:0", "x0:1"];
 #[test]
 fn unknown_kind_lists_the_known_ones() {
     let e = err("compas", json!({}), json!({}));
-    assert!(e.contains("unknown factor `compas`") && e.contains("range_pose3"), "{e}");
+    assert!(
+        e.contains("unknown factor `compas`") && e.contains("range_pose3"),
+        "{e}"
+    );
 }
 
 #[test]
 fn missing_and_unknown_fields() {
     let e = err("range_pose3", json!({}), json!({"keys": K}));
-    assert!(e.contains("measurement") && e.contains("missing field `range`"), "{e}");
-    let e = err("range_pose3", json!({"nosie": {}}), json!({"keys": K, "range": 1.0}));
-    assert!(e.starts_with("config") && e.contains("unknown field `nosie`"), "{e}");
-    let e = err("between_pose3", json!({"chart": "euler"}), json!({"keys": K, "z": {"q": [1, 0, 0, 0], "t": [0, 0, 0]}}));
+    assert!(
+        e.contains("measurement") && e.contains("missing field `range`"),
+        "{e}"
+    );
+    let e = err(
+        "range_pose3",
+        json!({"nosie": {}}),
+        json!({"keys": K, "range": 1.0}),
+    );
+    assert!(
+        e.starts_with("config") && e.contains("unknown field `nosie`"),
+        "{e}"
+    );
+    let e = err(
+        "between_pose3",
+        json!({"chart": "euler"}),
+        json!({"keys": K, "z": {"q": [1, 0, 0, 0], "t": [0, 0, 0]}}),
+    );
     assert!(e.contains("config.chart") && e.contains("euler"), "{e}");
 }
 
 #[test]
 fn wrong_dimensions() {
-    let e = err("direction_world", json!({}), json!({"keys": K, "z": [1.0, 0.0]}));
+    let e = err(
+        "direction_world",
+        json!({}),
+        json!({"keys": K, "z": [1.0, 0.0]}),
+    );
     assert!(e.contains("measurement.z") && e.contains("length"), "{e}");
-    let e = err("range_pose3", json!({"noise": {"type": "diagonal", "sigmas": [0.1, 0.1]}}), json!({"keys": K, "range": 1.0}));
-    assert!(e.contains("config.noise") && e.contains("dimension 2") && e.contains("has 1"), "{e}");
-    let e = err("between_pose3", json!({}), json!({"keys": ["x0:0"], "z": {"q": [1, 0, 0, 0], "t": [0, 0, 0]}}));
+    let e = err(
+        "range_pose3",
+        json!({"noise": {"type": "diagonal", "sigmas": [0.1, 0.1]}}),
+        json!({"keys": K, "range": 1.0}),
+    );
+    assert!(
+        e.contains("config.noise") && e.contains("dimension 2") && e.contains("has 1"),
+        "{e}"
+    );
+    let e = err(
+        "between_pose3",
+        json!({}),
+        json!({"keys": ["x0:0"], "z": {"q": [1, 0, 0, 0], "t": [0, 0, 0]}}),
+    );
     assert!(e.contains("measurement.keys"), "{e}");
 }
 
@@ -40,12 +75,30 @@ fn wrong_dimensions() {
 fn non_finite_and_out_of_range_values() {
     // JSON has no NaN; a NaN reaches a factor through TOML or code, and through a huge literal.
     let e = err("range_pose3", json!({}), json!({"keys": K, "range": -1.0}));
-    assert!(e.contains("measurement.range") && e.contains("non-negative"), "{e}");
-    let e = err("direction_body", json!({}), json!({"keys": K, "z": [0.5, 0.0, 0.0]}));
-    assert!(e.contains("measurement.z") && e.contains("unit vector"), "{e}");
-    let e = err("direction_body", json!({}), json!({"keys": K, "z": [1.0, 0.0, 0.0], "weight": 2.0}));
+    assert!(
+        e.contains("measurement.range") && e.contains("non-negative"),
+        "{e}"
+    );
+    let e = err(
+        "direction_body",
+        json!({}),
+        json!({"keys": K, "z": [0.5, 0.0, 0.0]}),
+    );
+    assert!(
+        e.contains("measurement.z") && e.contains("unit vector"),
+        "{e}"
+    );
+    let e = err(
+        "direction_body",
+        json!({}),
+        json!({"keys": K, "z": [1.0, 0.0, 0.0], "weight": 2.0}),
+    );
     assert!(e.contains("weight") && e.contains("[0, 1]"), "{e}");
-    let e = err("between_pose3", json!({}), json!({"keys": K, "z": {"q": [2, 0, 0, 0], "t": [0, 0, 0]}}));
+    let e = err(
+        "between_pose3",
+        json!({}),
+        json!({"keys": K, "z": {"q": [2, 0, 0, 0], "t": [0, 0, 0]}}),
+    );
     assert!(e.contains("measurement.z") && e.contains("not unit"), "{e}");
     // A NaN built in code (or read from TOML) is refused when the factor enters a graph.
     let f = fg_factors::range::RangePose3 {
@@ -54,16 +107,38 @@ fn non_finite_and_out_of_range_values() {
         noise: fg_core::NoiseModel::isotropic(1, 0.1).unwrap(),
         robust: None,
     };
-    let e = fg_core::FactorGraph::new().add(Box::new(f)).unwrap_err().to_string();
-    assert!(e.contains("range_pose3 on [x0:0, x1:0]") && e.contains("measurement.range") && e.contains("NaN"), "{e}");
+    let e = fg_core::FactorGraph::new()
+        .add(Box::new(f))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("range_pose3 on [x0:0, x1:0]")
+            && e.contains("measurement.range")
+            && e.contains("NaN"),
+        "{e}"
+    );
 }
 
 #[test]
 fn non_positive_definite_covariance() {
     let cov = json!({"type": "covariance", "matrix": [[1.0, 2.0], [2.0, 1.0]]});
-    let e = err("range_bearing_pose2", json!({"noise": cov}), json!({"keys": K, "range": 1.0, "bearing": 0.1}));
-    assert!(e.contains("config.noise") && e.contains("not positive definite"), "{e}");
+    let e = err(
+        "range_bearing_pose2",
+        json!({"noise": cov}),
+        json!({"keys": K, "range": 1.0, "bearing": 0.1}),
+    );
+    assert!(
+        e.contains("config.noise") && e.contains("not positive definite"),
+        "{e}"
+    );
     let cov = json!({"type": "covariance", "matrix": [[1.0, 0.0], [0.0, -1.0]]});
-    let e = err("range_bearing_pose2", json!({}), json!({"keys": K, "range": 1.0, "bearing": 0.1, "noise": cov}));
-    assert!(e.contains("measurement.noise") && e.contains("not positive definite"), "{e}");
+    let e = err(
+        "range_bearing_pose2",
+        json!({}),
+        json!({"keys": K, "range": 1.0, "bearing": 0.1, "noise": cov}),
+    );
+    assert!(
+        e.contains("measurement.noise") && e.contains("not positive definite"),
+        "{e}"
+    );
 }

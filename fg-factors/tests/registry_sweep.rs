@@ -12,18 +12,27 @@ use rand::SeedableRng;
 
 fn shipped() -> Vec<&'static FactorPlugin> {
     fg_factors::link();
-    factor_plugins().into_iter().filter(|p| SHIPPED_KINDS.contains(&p.name)).collect()
+    factor_plugins()
+        .into_iter()
+        .filter(|p| SHIPPED_KINDS.contains(&p.name))
+        .collect()
 }
 
 #[test]
 fn every_shipped_kind_is_registered_once() {
     fg_factors::link();
     for k in SHIPPED_KINDS {
-        assert!(factor_plugin(k).is_ok(), "shipped kind {k} is missing from the registry");
+        assert!(
+            factor_plugin(k).is_ok(),
+            "shipped kind {k} is missing from the registry"
+        );
     }
     check_unique::<FactorPlugin>().unwrap();
     let e = factor_plugin("no_such_factor").unwrap_err().to_string();
-    assert!(e.contains("unknown factor `no_such_factor`") && e.contains("between_pose3"), "{e}");
+    assert!(
+        e.contains("unknown factor `no_such_factor`") && e.contains("between_pose3"),
+        "{e}"
+    );
 }
 
 proptest! {
@@ -82,7 +91,12 @@ fn graph_json_round_trip_keeps_every_kind_and_the_cost() {
             let mut local = FactorGraph::new();
             local.add(f).unwrap();
             let (lg, lv) = FactorGraph::from_json(&local.to_json(&s.values).unwrap()).unwrap();
-            assert_eq!(lg.error(&lv).unwrap().to_bits(), local.error(&s.values).unwrap().to_bits(), "{}", p.name);
+            assert_eq!(
+                lg.error(&lv).unwrap().to_bits(),
+                local.error(&s.values).unwrap().to_bits(),
+                "{}",
+                p.name
+            );
         }
         // One of each kind in one graph, on distinct keys.
         let s = (p.sample)(&mut rng);
@@ -115,7 +129,10 @@ fn graph_json_round_trip_keeps_every_kind_and_the_cost() {
     let json = g.to_json(&values).unwrap();
     let (g2, v2) = FactorGraph::from_json(&json).unwrap();
     assert_eq!(g2.len(), SHIPPED_KINDS.len());
-    assert_eq!(g2.error(&v2).unwrap().to_bits(), g.error(&values).unwrap().to_bits());
+    assert_eq!(
+        g2.error(&v2).unwrap().to_bits(),
+        g.error(&values).unwrap().to_bits()
+    );
     let mut kinds: Vec<&str> = g2.iter().map(|(_, f)| f.kind()).collect();
     kinds.sort();
     let mut want = SHIPPED_KINDS.to_vec();
@@ -132,7 +149,10 @@ fn graph_json_round_trip_keeps_every_kind_and_the_cost() {
 
 #[test]
 fn wrong_version_is_refused() {
-    let e = FactorGraph::from_json(r#"{"format": "fg-graph", "version": 99, "factors": [], "values": []}"#).unwrap_err();
+    let e = FactorGraph::from_json(
+        r#"{"format": "fg-graph", "version": 99, "factors": [], "values": []}"#,
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("version 99"), "{e}");
 }
 
@@ -144,25 +164,46 @@ fn range_and_direction_are_finite_at_zero_distance() {
     v.set(Key::pose(1, 0), same);
     let keys = serde_json::json!(["x0:0", "x1:0"]);
     let cases = [
-        ("range_pose3", serde_json::json!({"keys": keys, "range": 2.0})),
-        ("direction_world", serde_json::json!({"keys": keys, "z": [1.0, 0.0, 0.0]})),
-        ("direction_body", serde_json::json!({"keys": keys, "z": [0.0, 1.0, 0.0]})),
+        (
+            "range_pose3",
+            serde_json::json!({"keys": keys, "range": 2.0}),
+        ),
+        (
+            "direction_world",
+            serde_json::json!({"keys": keys, "z": [1.0, 0.0, 0.0]}),
+        ),
+        (
+            "direction_body",
+            serde_json::json!({"keys": keys, "z": [0.0, 1.0, 0.0]}),
+        ),
     ];
     for (kind, m) in cases {
         let f = (factor_plugin(kind).unwrap().build)(&serde_json::json!({}), &m).unwrap();
         let (mut r, mut j) = (vec![0.0; f.dim()], vec![0.0; f.dim() * 12]);
         factor::linearize(f.as_ref(), &v, &mut r, &mut j).unwrap();
         assert!(r.iter().chain(&j).all(|x| x.is_finite()), "{kind}");
-        assert!(j.iter().all(|&x| x == 0.0), "{kind}: the guard gives a zero Jacobian");
+        assert!(
+            j.iter().all(|&x| x == 0.0),
+            "{kind}: the guard gives a zero Jacobian"
+        );
         assert!(r.iter().any(|&x| x != 0.0), "{kind}: the residual stays −z");
     }
     let mut v2 = Values::new();
     v2.set(Key::pose(0, 0), Pose2::identity());
     v2.set(Key::pose(1, 0), Pose2::new(1e-12, 0.0, 0.3));
     for (kind, m) in [
-        ("range_pose2", serde_json::json!({"keys": keys, "range": 1.0})),
-        ("range_bearing_pose2", serde_json::json!({"keys": keys, "range": 1.0, "bearing": 0.2})),
-        ("bearing_pose2", serde_json::json!({"keys": keys, "bearing": 0.2})),
+        (
+            "range_pose2",
+            serde_json::json!({"keys": keys, "range": 1.0}),
+        ),
+        (
+            "range_bearing_pose2",
+            serde_json::json!({"keys": keys, "range": 1.0, "bearing": 0.2}),
+        ),
+        (
+            "bearing_pose2",
+            serde_json::json!({"keys": keys, "bearing": 0.2}),
+        ),
     ] {
         let f = (factor_plugin(kind).unwrap().build)(&serde_json::json!({}), &m).unwrap();
         let (mut r, mut j) = (vec![0.0; f.dim()], vec![0.0; f.dim() * 6]);
@@ -180,8 +221,13 @@ fn association_weight_scales_the_cost() {
     f.set_weight(1.0).unwrap();
     let full = factor::error(f.as_ref(), &s.values).unwrap();
     f.set_weight(0.25).unwrap();
-    assert!((factor::error(f.as_ref(), &s.values).unwrap() - 0.25 * full).abs() < 1e-12 * full.max(1.0));
+    assert!(
+        (factor::error(f.as_ref(), &s.values).unwrap() - 0.25 * full).abs() < 1e-12 * full.max(1.0)
+    );
     assert!(f.set_weight(1.5).is_err());
-    let mut b = factor_plugin("between_pose3").unwrap().build_default(&(factor_plugin("between_pose3").unwrap().sample)(&mut rng).measurement).unwrap();
+    let mut b = factor_plugin("between_pose3")
+        .unwrap()
+        .build_default(&(factor_plugin("between_pose3").unwrap().sample)(&mut rng).measurement)
+        .unwrap();
     assert!(b.set_weight(0.5).is_err());
 }

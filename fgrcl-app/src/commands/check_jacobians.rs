@@ -32,7 +32,7 @@ pub fn run(as_json: bool, cases: usize, seed: u64, tolerance: f64, kind: Option<
     for p in plugins {
         match check_plugin(p, cases, seed, &options) {
             Ok(r) => {
-                if !(r.max_rel_error <= tolerance) {
+                if r.max_rel_error.is_nan() || r.max_rel_error > tolerance {
                     failed = true;
                     if let Some(w) = &r.worst {
                         eprintln!("FAILED {} (seed {}):\n{w}", r.kind, r.worst_seed);

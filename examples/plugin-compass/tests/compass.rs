@@ -1,0 +1,23 @@
+//! A plugin author's property test, in a few lines, with the framework's public checker and
+//! strategies.
+
+use fg_core::{check_jacobians, strategies, CheckOptions, Key, NoiseModel, Values};
+use plugin_compass::CompassPose3;
+use proptest::prelude::*;
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+    #[test]
+    fn compass_jacobian(x in strategies::pose3(), z in strategies::heading()) {
+        let key = Key::pose(0, 0);
+        let f = CompassPose3 { keys: [key], heading: z, noise: NoiseModel::isotropic(1, 0.05).unwrap(), robust: None };
+        let mut v = Values::new();
+        v.set(key, x);
+        let rep = check_jacobians(&f, &v, &CheckOptions::default()).unwrap();
+        // A residual at the ±π wrap is discontinuous: skip those rare inputs.
+        let mut r = [0.0];
+        fg_core::Factor::evaluate(&f, &v, &mut r, None).unwrap();
+        prop_assume!(r[0].abs() < 3.1);
+        prop_assert!(rep.passed(), "{rep}");
+    }
+}

@@ -1,0 +1,78 @@
+//! Across crates: every registered factor kind (the framework's and the example plugin's) is
+//! swept by the Jacobian check, and `fgrcl plugins` lists them all.
+
+use fg_core::jacobian_check::{check_plugin_case, CheckOptions};
+use fg_core::registry::{check_unique, factor_plugin, factor_plugins, FactorPlugin};
+use fg_core::strategies;
+use proptest::prelude::*;
+
+fn link() {
+    fg_factors::link();
+    plugin_compass::link();
+}
+
+#[test]
+fn third_party_plugin_is_registered_next_to_the_shipped_kinds() {
+    link();
+    assert!(factor_plugin("compass_pose3").is_ok());
+    for k in fg_factors::SHIPPED_KINDS {
+        assert!(factor_plugin(k).is_ok(), "{k} missing");
+    }
+    check_unique::<FactorPlugin>().unwrap();
+    assert_eq!(factor_plugins().len(), fg_factors::SHIPPED_KINDS.len() + 1);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    /// Whatever is registered, including plugins added later, is checked here.
+    #[test]
+    fn registry_sweep(seed in strategies::seed()) {
+        link();
+        for p in factor_plugins() {
+            let rep = check_plugin_case(p, seed, &CheckOptions::default()).unwrap();
+            prop_assert!(rep.passed(), "{} seed {seed}:\n{rep}", p.name);
+        }
+    }
+}
+
+#[test]
+fn plugins_listing_has_the_documented_shape() {
+    link();
+    let l = fgrcl_app::commands::plugins::listing();
+    let factors = l["factors"].as_array().unwrap();
+    let names: Vec<&str> = factors
+        .iter()
+        .map(|f| f["name"].as_str().unwrap())
+        .collect();
+    assert!(names.contains(&"compass_pose3"));
+    for k in fg_factors::SHIPPED_KINDS {
+        assert!(names.contains(k), "{k}");
+    }
+    for f in factors {
+        assert!(!f["description"].as_str().unwrap().is_empty());
+        assert!(f["default_config"].is_object());
+        assert!(f["config_fields"].as_array().is_some_and(|a| !a.is_empty()));
+    }
+    assert!(l["associators"].is_array() && l["solvers"].is_array());
+}
+
+#[test]
+fn every_registered_kind_round_trips_through_json_in_a_graph() {
+    use rand::SeedableRng;
+    link();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+    for p in factor_plugins() {
+        let s = (p.sample)(&mut rng);
+        let mut g = fg_core::FactorGraph::new();
+        g.add(p.build_default(&s.measurement).unwrap()).unwrap();
+        let json = g.to_json(&s.values).unwrap();
+        let (g2, v2) = fg_core::FactorGraph::from_json(&json).unwrap();
+        assert_eq!(
+            g2.error(&v2).unwrap().to_bits(),
+            g.error(&s.values).unwrap().to_bits(),
+            "{}",
+            p.name
+        );
+    }
+}
