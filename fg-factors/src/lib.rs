@@ -7,10 +7,12 @@
 //! | [`direction`] | `direction_world`, `direction_body` (visual detection) |
 //! | [`prior`] | `prior_pose3`, `prior_pose2`, `prior_point2`, `prior_point3` |
 //! | [`range_bearing`] | `range_bearing_pose2`, `bearing_pose2`, `range_bearing_landmark2` |
+//! | [`io`] | g2o and TORO pose-graph files |
 
 pub mod between;
 mod common;
 pub mod direction;
+pub mod io;
 pub mod prior;
 pub mod range;
 pub mod range_bearing;

@@ -1,2 +1,129 @@
-//! fg-solvers: Gauss-Newton, Levenberg-Marquardt and constrained optimisation on sparse
-//! factorisations, as registered plugins. It holds nothing yet.
+//! fg-solvers: nonlinear least squares on sparse faer factorisations, behind one
+//! [`Optimizer`] trait and registered as plugins (`gauss-newton`, `levenberg-marquardt`).
+//!
+//! - [`structure`]: variables, AMD order, sparsity and scatter positions (once per pattern);
+//! - [`linear`]: sparse Cholesky with symbolic reuse;
+//! - [`system`]: linearisation, normal equations, scaling, damping, step;
+//! - [`gauss_newton`], [`levenberg_marquardt`]: the methods; [`report`]: what they return;
+//! - [`marginals`]: marginal covariances from the factorisation.
+
+pub mod error;
+pub mod gauss_newton;
+pub mod levenberg_marquardt;
+pub mod linear;
+pub mod marginals;
+pub mod report;
+pub mod settings;
+pub mod structure;
+pub mod system;
+
+use fg_core::registry::{deserialize_section, find_plugin, plugins, BuildError, FieldDoc, Plugin, RegistryError};
+use fg_core::{FactorGraph, Values};
+
+pub use error::{SolveError, Unconstrained};
+pub use gauss_newton::{GaussNewton, GaussNewtonSettings};
+pub use levenberg_marquardt::{LevenbergMarquardt, LevenbergMarquardtSettings};
+pub use marginals::Marginals;
+pub use report::{Report, Termination};
+
+/// A nonlinear least-squares method. `optimize` updates `values` in place and keeps what it
+/// can reuse (the symbolic factorisation) for the next call on a graph of the same pattern.
+pub trait Optimizer: Send {
+    fn name(&self) -> &'static str;
+    fn optimize(&mut self, graph: &FactorGraph, values: &mut Values) -> Result<Report, SolveError>;
+}
+
+/// Builds a solver from its configuration.
+pub type SolverBuildFn = fn(&serde_json::Value) -> Result<Box<dyn Optimizer>, BuildError>;
+
+/// A registered solver.
+pub struct SolverPlugin {
+    pub name: &'static str,
+    pub description: &'static str,
+    pub config_fields: &'static [FieldDoc],
+    pub default_config: fn() -> serde_json::Value,
+    pub build: SolverBuildFn,
+}
+
+inventory::collect!(SolverPlugin);
+
+impl Plugin for SolverPlugin {
+    const CATEGORY: &'static str = "solver";
+    fn name(&self) -> &'static str {
+        self.name
+    }
+    fn description(&self) -> &'static str {
+        self.description
+    }
+    fn config_fields(&self) -> &'static [FieldDoc] {
+        self.config_fields
+    }
+    fn default_config(&self) -> serde_json::Value {
+        (self.default_config)()
+    }
+}
+
+/// All registered solvers.
+pub fn solver_plugins() -> Vec<&'static SolverPlugin> {
+    plugins::<SolverPlugin>()
+}
+
+/// Builds the solver registered under `name` from a (possibly partial) configuration.
+pub fn build_solver(name: &str, config: &serde_json::Value) -> Result<Box<dyn Optimizer>, BuildError> {
+    let p: &SolverPlugin = find_plugin(name)?;
+    (p.build)(config)
+}
+
+/// The solver registered under `name`.
+pub fn solver_plugin(name: &str) -> Result<&'static SolverPlugin, RegistryError> {
+    find_plugin(name)
+}
+
+fn invalid(message: String) -> BuildError {
+    match message.split_once(": ") {
+        Some((path, m)) => BuildError::Field { section: "config", path: path.into(), message: m.into() },
+        None => BuildError::Field { section: "config", path: String::new(), message },
+    }
+}
+
+fn build_gn(v: &serde_json::Value) -> Result<Box<dyn Optimizer>, BuildError> {
+    let s: GaussNewtonSettings = deserialize_section("config", v)?;
+    s.stopping.validate().map_err(invalid)?;
+    Ok(Box::new(GaussNewton::new(s)))
+}
+
+fn build_lm(v: &serde_json::Value) -> Result<Box<dyn Optimizer>, BuildError> {
+    let s: LevenbergMarquardtSettings = deserialize_section("config", v)?;
+    s.validate().map_err(invalid)?;
+    Ok(Box::new(LevenbergMarquardt::new(s)))
+}
+
+fn to_json<T: serde::Serialize + Default>() -> serde_json::Value {
+    serde_json::to_value(T::default()).unwrap_or(serde_json::Value::Null)
+}
+
+inventory::submit! {
+    SolverPlugin {
+        name: "gauss-newton",
+        description: "Gauss-Newton on sparse Cholesky (AMD order, symbolic reuse); stops when a step raises the cost",
+        config_fields: &gauss_newton::FIELDS,
+        default_config: to_json::<GaussNewtonSettings>,
+        build: build_gn,
+    }
+}
+
+inventory::submit! {
+    SolverPlugin {
+        name: "levenberg-marquardt",
+        description: "Levenberg-Marquardt trust region: gain-ratio lambda update, Marquardt diagonal scaling",
+        config_fields: &levenberg_marquardt::FIELDS,
+        default_config: to_json::<LevenbergMarquardtSettings>,
+        build: build_lm,
+    }
+}
+
+/// Call once from a binary so the linker keeps this crate's registrations.
+#[inline(never)]
+pub fn link() {
+    std::hint::black_box(solver_plugins as fn() -> _);
+}

@@ -49,11 +49,14 @@ pub enum Command {
         #[arg(long)]
         kind: Option<String>,
     },
+    /// Optimise a g2o or TORO pose graph and print the solver's report.
+    Solve(commands::solve::SolveArgs),
 }
 
 /// Runs the command line; call from `main`.
 pub fn main() -> ExitCode {
     fg_factors::link();
+    fg_solvers::link();
     let cli = Cli::parse();
     match cli.command {
         None => commands::plugins::run(false),
@@ -65,5 +68,6 @@ pub fn main() -> ExitCode {
             tolerance,
             kind,
         }) => commands::check_jacobians::run(json, cases, seed, tolerance, kind.as_deref()),
+        Some(Command::Solve(args)) => commands::solve::run(&args),
     }
 }

@@ -2,3 +2,4 @@
 
 pub mod check_jacobians;
 pub mod plugins;
+pub mod solve;

@@ -1,0 +1,424 @@
+//! Reader and writer (see the module doc of [`crate::io`]).
+
+use std::collections::{BTreeMap, HashMap, VecDeque};
+use std::fmt::Write as _;
+use std::path::Path;
+
+use fg_core::{Factor, FactorGraph, Key, NoiseModel, Pose2, Pose3, PoseChart, Rot3, Value, Values};
+use nalgebra::{DMatrix, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::between::{BetweenPose2, BetweenPose3};
+use crate::prior::{PriorPose2, PriorPose3};
+use crate::range::{RangePose2, RangePose3};
+
+/// A malformed file: where and what.
+#[derive(Debug, thiserror::Error)]
+pub enum IoError {
+    #[error("{file}:{line}: {message}")]
+    Line { file: String, line: usize, message: String },
+    #[error("{file}: {message}")]
+    File { file: String, message: String },
+}
+
+/// How `EDGE3` information is ordered.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Toro3Info {
+    /// TORO's published order, that of the pose: `x y z roll pitch yaw`.
+    #[default]
+    Pose,
+    /// Rotation first (`roll pitch yaw x y z`), as GTSAM reads `sphere2500.txt`.
+    Gtsam,
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct ReadOptions {
+    /// Residual chart of the between and prior factors.
+    pub chart: PoseChart,
+    pub toro3_info: Toro3Info,
+}
+
+/// What was read.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct LoadSummary {
+    /// Lines per tag.
+    pub lines: BTreeMap<String, usize>,
+    /// Lines read but not turned into factors, per tag (with the reason in `notes`).
+    pub ignored: BTreeMap<String, usize>,
+    pub vertices: usize,
+    pub between: usize,
+    pub priors: usize,
+    pub ranges: usize,
+    /// Poses initialised along the spanning tree (no vertex line).
+    pub initialized_from_edges: usize,
+    /// `EDGE2` lines read in TORO's layout and in the g2o layout.
+    pub edge2_toro_layout: usize,
+    pub edge2_g2o_layout: usize,
+    pub dimension: usize,
+    pub notes: Vec<String>,
+}
+
+/// A pose graph with its initial values.
+pub struct PoseGraph {
+    pub graph: FactorGraph,
+    pub values: Values,
+    pub summary: LoadSummary,
+}
+
+struct Line<'a> {
+    file: &'a str,
+    no: usize,
+    toks: Vec<&'a str>,
+}
+
+impl Line<'_> {
+    fn err(&self, message: impl Into<String>) -> IoError {
+        IoError::Line { file: self.file.into(), line: self.no, message: message.into() }
+    }
+
+    fn need(&self, n: usize) -> Result<(), IoError> {
+        if self.toks.len() == n {
+            Ok(())
+        } else {
+            Err(self.err(format!("{} expects {} fields, found {}", self.toks[0], n - 1, self.toks.len() - 1)))
+        }
+    }
+
+    fn f(&self, i: usize) -> Result<f64, IoError> {
+        let t = self.toks[i];
+        match t.parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            _ => Err(self.err(format!("field {i} of {}: expected a finite number, found `{t}`", self.toks[0]))),
+        }
+    }
+
+    fn id(&self, i: usize) -> Result<Key, IoError> {
+        let t = self.toks[i];
+        t.parse::<u64>().ok().and_then(|v| Key::plain(v).ok()).ok_or_else(|| self.err(format!("field {i} of {}: expected a vertex id, found `{t}`", self.toks[0])))
+    }
+
+    fn fs(&self, from: usize, n: usize) -> Result<Vec<f64>, IoError> {
+        (from..from + n).map(|i| self.f(i)).collect()
+    }
+
+    fn quat(&self, i: usize) -> Result<Rot3, IoError> {
+        let (x, y, z, w) = (self.f(i)?, self.f(i + 1)?, self.f(i + 2)?, self.f(i + 3)?);
+        Rot3::from_quaternion(w, x, y, z).ok_or_else(|| self.err(format!("fields {i}-{}: zero quaternion", i + 3)))
+    }
+
+    fn info(&self, m: DMatrix<f64>) -> Result<NoiseModel, IoError> {
+        NoiseModel::information(&m).map_err(|e| self.err(format!("information matrix: {e}")))
+    }
+}
+
+/// Symmetric matrix from an upper triangle listed row by row.
+fn upper(n: usize, v: &[f64]) -> DMatrix<f64> {
+    let mut m = DMatrix::zeros(n, n);
+    let mut k = 0;
+    for i in 0..n {
+        for j in i..n {
+            m[(i, j)] = v[k];
+            m[(j, i)] = v[k];
+            k += 1;
+        }
+    }
+    m
+}
+
+/// Reorders a 6×6 matrix from `(t, r)` to `(r, t)` (the same permutation both ways).
+fn swap_blocks(m: &DMatrix<f64>) -> DMatrix<f64> {
+    let p = [3, 4, 5, 0, 1, 2];
+    DMatrix::from_fn(6, 6, |i, j| m[(p[i], p[j])])
+}
+
+fn is_pd(m: &DMatrix<f64>) -> bool {
+    m.clone().cholesky().is_some()
+}
+
+enum Edge {
+    Se2(Key, Key, Pose2),
+    Se3(Key, Key, Pose3),
+}
+
+/// Reads a g2o or TORO file.
+pub fn read_pose_graph(path: &Path, options: &ReadOptions) -> Result<PoseGraph, IoError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| IoError::File { file: file.clone(), message: e.to_string() })?;
+    read_pose_graph_str(&text, &file, options)
+}
+
+/// Reads pose-graph text; `file` names it in errors.
+pub fn read_pose_graph_str(text: &str, file: &str, options: &ReadOptions) -> Result<PoseGraph, IoError> {
+    let mut s = LoadSummary::default();
+    let mut values = Values::new();
+    let mut factors: Vec<Box<dyn Factor>> = Vec::new();
+    let mut edges: Vec<Edge> = Vec::new();
+    let mut dims = (false, false);
+    let mut ranges: Vec<(Key, Key, f64, f64, usize)> = Vec::new();
+    let chart = options.chart;
+    for (i, raw) in text.lines().enumerate() {
+        let toks: Vec<&str> = raw.split_whitespace().collect();
+        if toks.is_empty() || toks[0].starts_with('#') {
+            continue;
+        }
+        let l = Line { file, no: i + 1, toks };
+        let tag = l.toks[0];
+        *s.lines.entry(tag.to_string()).or_default() += 1;
+        let dup = |l: &Line, k: Key| l.err(format!("vertex {k} is defined twice"));
+        match tag {
+            "VERTEX_SE2" | "VERTEX2" => {
+                l.need(5)?;
+                let k = l.id(1)?;
+                values.insert(k, Pose2::new(l.f(2)?, l.f(3)?, l.f(4)?)).map_err(|_| dup(&l, k))?;
+                s.vertices += 1;
+                dims.0 = true;
+            }
+            "VERTEX_SE3:QUAT" => {
+                l.need(9)?;
+                let k = l.id(1)?;
+                let p = Pose3::new(l.quat(5)?, Vector3::new(l.f(2)?, l.f(3)?, l.f(4)?));
+                values.insert(k, p).map_err(|_| dup(&l, k))?;
+                s.vertices += 1;
+                dims.1 = true;
+            }
+            "VERTEX3" => {
+                l.need(8)?;
+                let k = l.id(1)?;
+                let p = Pose3::new(Rot3::from_rpy(l.f(5)?, l.f(6)?, l.f(7)?), Vector3::new(l.f(2)?, l.f(3)?, l.f(4)?));
+                values.insert(k, p).map_err(|_| dup(&l, k))?;
+                s.vertices += 1;
+                dims.1 = true;
+            }
+            "EDGE_SE2" | "EDGE2" => {
+                l.need(12)?;
+                let (a, b) = (l.id(1)?, l.id(2)?);
+                let z = Pose2::new(l.f(3)?, l.f(4)?, l.f(5)?);
+                let v = l.fs(6, 6)?;
+                let info = if tag == "EDGE_SE2" {
+                    upper(3, &v)
+                } else {
+                    // TORO: I11 I12 I22 I33 I13 I23.
+                    let toro = upper(3, &[v[0], v[1], v[4], v[2], v[5], v[3]]);
+                    let g2o = upper(3, &v);
+                    if is_pd(&toro) || !is_pd(&g2o) {
+                        s.edge2_toro_layout += 1;
+                        toro
+                    } else {
+                        s.edge2_g2o_layout += 1;
+                        g2o
+                    }
+                };
+                let noise = l.info(info)?;
+                factors.push(Box::new(BetweenPose2 { keys: [a, b], z, noise, chart, robust: None }));
+                edges.push(Edge::Se2(a, b, z));
+                s.between += 1;
+                dims.0 = true;
+            }
+            "EDGE_SE3:QUAT" => {
+                l.need(31)?;
+                let (a, b) = (l.id(1)?, l.id(2)?);
+                let z = Pose3::new(l.quat(6)?, Vector3::new(l.f(3)?, l.f(4)?, l.f(5)?));
+                let noise = l.info(swap_blocks(&upper(6, &l.fs(10, 21)?)))?;
+                factors.push(Box::new(BetweenPose3 { keys: [a, b], z, noise, chart, robust: None }));
+                edges.push(Edge::Se3(a, b, z));
+                s.between += 1;
+                dims.1 = true;
+            }
+            "EDGE3" => {
+                l.need(30)?;
+                let (a, b) = (l.id(1)?, l.id(2)?);
+                let z = Pose3::new(Rot3::from_rpy(l.f(6)?, l.f(7)?, l.f(8)?), Vector3::new(l.f(3)?, l.f(4)?, l.f(5)?));
+                let m = upper(6, &l.fs(9, 21)?);
+                let m = match options.toro3_info {
+                    Toro3Info::Pose => swap_blocks(&m),
+                    Toro3Info::Gtsam => m,
+                };
+                let noise = l.info(m)?;
+                factors.push(Box::new(BetweenPose3 { keys: [a, b], z, noise, chart, robust: None }));
+                edges.push(Edge::Se3(a, b, z));
+                s.between += 1;
+                dims.1 = true;
+            }
+            "PRIOR_SE2" => {
+                l.need(11)?;
+                let k = l.id(1)?;
+                let z = Pose2::new(l.f(2)?, l.f(3)?, l.f(4)?);
+                let noise = l.info(upper(3, &l.fs(5, 6)?))?;
+                factors.push(Box::new(PriorPose2 { keys: [k], z, noise, chart, robust: None }));
+                s.priors += 1;
+                dims.0 = true;
+                if !values.contains(k) {
+                    seeds_push(&mut values, k, Value::Pose2(z), &mut s);
+                }
+            }
+            "PRIOR_SE3:QUAT" => {
+                l.need(30)?;
+                let k = l.id(1)?;
+                let z = Pose3::new(l.quat(5)?, Vector3::new(l.f(2)?, l.f(3)?, l.f(4)?));
+                let noise = l.info(swap_blocks(&upper(6, &l.fs(9, 21)?)))?;
+                factors.push(Box::new(PriorPose3 { keys: [k], z, noise, chart, robust: None }));
+                s.priors += 1;
+                dims.1 = true;
+                if !values.contains(k) {
+                    seeds_push(&mut values, k, Value::Pose3(z), &mut s);
+                }
+            }
+            "EDGE_RANGE" => {
+                l.need(5)?;
+                let (a, b) = (l.id(1)?, l.id(2)?);
+                let (r, sigma) = (l.f(3)?, l.f(4)?);
+                if r < 0.0 {
+                    return Err(l.err(format!("range must be non-negative, found {r}")));
+                }
+                if sigma <= 0.0 {
+                    return Err(l.err(format!("sigma must be positive, found {sigma}")));
+                }
+                ranges.push((a, b, r, sigma, l.no));
+                s.ranges += 1;
+            }
+            "EQUIV" => {
+                *s.ignored.entry(tag.into()).or_default() += 1;
+            }
+            other => return Err(l.err(format!("unsupported line type `{other}`"))),
+        }
+    }
+    if dims.0 && dims.1 {
+        return Err(IoError::File { file: file.into(), message: "mixes 2-D and 3-D poses".into() });
+    }
+    s.dimension = if dims.1 { 3 } else { 2 };
+    for (a, b, r, sigma, no) in ranges {
+        let noise = NoiseModel::isotropic(1, sigma).map_err(|e| IoError::Line { file: file.into(), line: no, message: e.to_string() })?;
+        let f: Box<dyn Factor> = if s.dimension == 3 {
+            Box::new(RangePose3 { keys: [a, b], range: r, noise, robust: None })
+        } else {
+            Box::new(RangePose2 { keys: [a, b], range: r, noise, robust: None })
+        };
+        factors.push(f);
+    }
+    initialize_along_edges(&mut values, &edges, &mut s);
+    if let Some(n) = s.ignored.get("EQUIV") {
+        s.notes.push(format!("{n} EQUIV lines (TORO vertex merges) ignored"));
+    }
+    let mut graph = FactorGraph::new();
+    for f in factors {
+        graph.add(f).map_err(|e| IoError::File { file: file.into(), message: e.to_string() })?;
+    }
+    Ok(PoseGraph { graph, values, summary: s })
+}
+
+fn seeds_push(values: &mut Values, k: Key, v: Value, s: &mut LoadSummary) {
+    values.set_value(k, v);
+    s.initialized_from_edges += 1;
+}
+
+/// Breadth-first over the between edges from every pose that has a value.
+fn initialize_along_edges(values: &mut Values, edges: &[Edge], s: &mut LoadSummary) {
+    let mut adj: HashMap<Key, Vec<(usize, bool)>> = HashMap::new();
+    for (i, e) in edges.iter().enumerate() {
+        let (a, b) = match e {
+            Edge::Se2(a, b, _) | Edge::Se3(a, b, _) => (*a, *b),
+        };
+        adj.entry(a).or_default().push((i, true));
+        adj.entry(b).or_default().push((i, false));
+    }
+    let mut missing: Vec<Key> = adj.keys().copied().filter(|k| !values.contains(*k)).collect();
+    if missing.is_empty() {
+        return;
+    }
+    missing.sort();
+    let mut queue: VecDeque<Key> = values.keys().filter(|k| adj.contains_key(k)).collect();
+    loop {
+        if queue.is_empty() {
+            // A component with no value at all: start it at the identity at its smallest id.
+            match missing.iter().find(|k| !values.contains(**k)) {
+                Some(&k) => {
+                    let v = match edges.first() {
+                        Some(Edge::Se3(..)) => Value::Pose3(Pose3::identity()),
+                        _ => Value::Pose2(Pose2::identity()),
+                    };
+                    values.set_value(k, v);
+                    s.initialized_from_edges += 1;
+                    queue.push_back(k);
+                }
+                None => break,
+            }
+        }
+        while let Some(k) = queue.pop_front() {
+            for &(i, forward) in adj.get(&k).map(Vec::as_slice).unwrap_or(&[]) {
+                let (other, v) = match (&edges[i], values.value(k)) {
+                    (Edge::Se2(a, b, z), Ok(Value::Pose2(x))) => {
+                        if forward { (*b, Value::Pose2(x.compose(z))) } else { (*a, Value::Pose2(x.compose(&z.inverse()))) }
+                    }
+                    (Edge::Se3(a, b, z), Ok(Value::Pose3(x))) => {
+                        if forward { (*b, Value::Pose3(x.compose(z))) } else { (*a, Value::Pose3(x.compose(&z.inverse()))) }
+                    }
+                    _ => continue,
+                };
+                if !values.contains(other) {
+                    values.set_value(other, v);
+                    s.initialized_from_edges += 1;
+                    queue.push_back(other);
+                }
+            }
+        }
+    }
+}
+
+fn upper_of(m: &DMatrix<f64>) -> String {
+    let mut out = String::new();
+    for i in 0..m.nrows() {
+        for j in i..m.ncols() {
+            let _ = write!(out, " {:?}", m[(i, j)]);
+        }
+    }
+    out
+}
+
+/// Writes values and the between, prior and range factors as g2o (with the extension lines).
+pub fn write_g2o(path: &Path, graph: &FactorGraph, values: &Values) -> Result<(), IoError> {
+    let file = path.display().to_string();
+    let err = |message: String| IoError::File { file: file.clone(), message };
+    let mut out = String::new();
+    let mut keys: Vec<(Key, &Value)> = values.iter().collect();
+    keys.sort_by_key(|(k, _)| *k);
+    for (k, v) in keys {
+        match v {
+            Value::Pose2(p) => writeln!(out, "VERTEX_SE2 {} {:?} {:?} {:?}", k, p.t.x, p.t.y, p.theta),
+            Value::Pose3(p) => {
+                let [w, x, y, z] = p.rot.wxyz();
+                writeln!(out, "VERTEX_SE3:QUAT {} {:?} {:?} {:?} {:?} {:?} {:?} {:?}", k, p.t.x, p.t.y, p.t.z, x, y, z, w)
+            }
+            other => return Err(err(format!("value {k} is a {}, which g2o cannot hold", other.kind()))),
+        }
+        .map_err(|e| err(e.to_string()))?;
+    }
+    for (id, f) in graph.iter() {
+        let j = serde_json::to_value(f).map_err(|e| err(e.to_string()))?;
+        let info = f.noise().information_matrix();
+        let ks = f.keys();
+        let line = match f.kind() {
+            "between_pose2" => {
+                let z: Pose2 = serde_json::from_value(j["z"].clone()).map_err(|e| err(e.to_string()))?;
+                format!("EDGE_SE2 {} {} {:?} {:?} {:?}{}", ks[0], ks[1], z.t.x, z.t.y, z.theta, upper_of(&info))
+            }
+            "prior_pose2" => {
+                let z: Pose2 = serde_json::from_value(j["z"].clone()).map_err(|e| err(e.to_string()))?;
+                format!("PRIOR_SE2 {} {:?} {:?} {:?}{}", ks[0], z.t.x, z.t.y, z.theta, upper_of(&info))
+            }
+            "between_pose3" | "prior_pose3" => {
+                let z: Pose3 = serde_json::from_value(j["z"].clone()).map_err(|e| err(e.to_string()))?;
+                let [w, x, y, qz] = z.rot.wxyz();
+                let head = if f.kind() == "between_pose3" { format!("EDGE_SE3:QUAT {} {}", ks[0], ks[1]) } else { format!("PRIOR_SE3:QUAT {}", ks[0]) };
+                format!("{head} {:?} {:?} {:?} {:?} {:?} {:?} {:?}{}", z.t.x, z.t.y, z.t.z, x, y, qz, w, upper_of(&swap_blocks(&info)))
+            }
+            "range_pose2" | "range_pose3" => {
+                format!("EDGE_RANGE {} {} {:?} {:?}", ks[0], ks[1], j["range"].as_f64().unwrap_or(f64::NAN), 1.0 / info[(0, 0)].sqrt())
+            }
+            other => return Err(err(format!("factor {id} of kind {other} has no g2o form"))),
+        };
+        out.push_str(&line);
+        out.push('\n');
+    }
+    std::fs::write(path, out).map_err(|e| err(e.to_string()))
+}

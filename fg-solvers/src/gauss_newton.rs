@@ -1,0 +1,150 @@
+//! Gauss-Newton: `x ← x ⊕ δ`, `(JᵀJ) δ = −Jᵀr`, until a stopping rule holds. A step that
+//! raises the cost is rejected and ends the run (`cost_increased`), keeping the better
+//! estimate.
+
+use std::time::Instant;
+
+use fg_core::{FactorGraph, FieldDoc, Values};
+use serde::{Deserialize, Serialize};
+
+use crate::error::SolveError;
+use crate::report::{Iteration, PhaseTimes, ProblemSize, Report, Termination};
+use crate::settings::{Stopping, STOPPING_FIELDS};
+use crate::system::{norm, Damping, LinearSystem};
+use crate::Optimizer;
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GaussNewtonSettings {
+    #[serde(flatten)]
+    pub stopping: Stopping,
+}
+
+pub struct GaussNewton {
+    pub settings: GaussNewtonSettings,
+    cache: Option<LinearSystem>,
+}
+
+impl GaussNewton {
+    pub fn new(settings: GaussNewtonSettings) -> Self {
+        Self { settings, cache: None }
+    }
+}
+
+pub(crate) fn size_of(sys: &LinearSystem) -> ProblemSize {
+    let s = &sys.structure;
+    ProblemSize {
+        variables: s.n_vars(),
+        factors: s.factors.len(),
+        tangent_dim: s.n_scalar(),
+        residual_dim: s.residual_dim,
+        jacobian_nnz: s.jacobian_nnz,
+        hessian_nnz_lower: sys.nnz_h(),
+        factor_nnz: sys.chol.nnz_l(),
+    }
+}
+
+/// Factorises the undamped system and fails on undetermined directions.
+pub(crate) fn factorize_checked(sys: &mut LinearSystem, graph: &FactorGraph, rank_tol: f64, times: &mut PhaseTimes) -> Result<(), SolveError> {
+    let t = Instant::now();
+    let res = sys.factorize(0.0, Damping::Isotropic, 0.0, 0.0);
+    times.factorize += t.elapsed().as_secs_f64();
+    match res {
+        Err(col) => {
+            let mut cols = vec![col];
+            cols.dedup();
+            Err(sys.unconstrained(graph, &cols))
+        }
+        Ok(()) => {
+            let cols = sys.deficient_columns(rank_tol);
+            if cols.is_empty() {
+                Ok(())
+            } else {
+                Err(sys.unconstrained(graph, &cols))
+            }
+        }
+    }
+}
+
+impl Optimizer for GaussNewton {
+    fn name(&self) -> &'static str {
+        "gauss-newton"
+    }
+
+    fn optimize(&mut self, graph: &FactorGraph, values: &mut Values) -> Result<Report, SolveError> {
+        let st = &self.settings.stopping;
+        let start = Instant::now();
+        let mut times = PhaseTimes::default();
+        let mut sys = LinearSystem::new(graph, values, self.cache.take(), st.factorization, &mut times)?;
+        let t = Instant::now();
+        let mut cost = sys.linearize(graph, values)?;
+        times.linearize += t.elapsed().as_secs_f64();
+        sys.check_structural(graph)?;
+        let initial_cost = cost;
+        let mut history = Vec::new();
+        let mut delta = vec![0.0; sys.structure.n_scalar()];
+        let mut termination = Termination::MaxIterations;
+        for it in 1..=st.max_iterations {
+            let it_start = Instant::now();
+            let gmax = sys.gradient_max();
+            if gmax <= st.gradient_tolerance {
+                termination = Termination::Gradient;
+                break;
+            }
+            factorize_checked(&mut sys, graph, st.rank_tolerance, &mut times)?;
+            let t = Instant::now();
+            sys.solve_step(&mut delta);
+            times.solve += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let candidate = sys.retract(values, &delta);
+            let new_cost = graph.error(&candidate);
+            times.evaluate += t.elapsed().as_secs_f64();
+            let new_cost = new_cost.map_err(SolveError::Graph)?;
+            if !new_cost.is_finite() {
+                return Err(SolveError::Diverged { iteration: it, cost: new_cost, initial: initial_cost });
+            }
+            let step = norm(&delta);
+            let accepted = new_cost <= cost;
+            history.push(Iteration {
+                iteration: it,
+                cost: if accepted { new_cost } else { cost },
+                gradient_max: gmax,
+                step_norm: step,
+                lambda: 0.0,
+                gain_ratio: f64::NAN,
+                accepted,
+                linear_solves: 1,
+                seconds: it_start.elapsed().as_secs_f64(),
+            });
+            if !accepted {
+                termination = Termination::CostIncreased;
+                break;
+            }
+            *values = candidate;
+            let prev = cost;
+            let t = Instant::now();
+            cost = sys.linearize(graph, values)?;
+            times.linearize += t.elapsed().as_secs_f64();
+            if let Some(term) = st.converged(prev, cost, step) {
+                termination = term;
+                break;
+            }
+        }
+        let report = Report {
+            solver: "gauss-newton",
+            size: size_of(&sys),
+            initial_cost,
+            final_cost: cost,
+            iterations: history.len(),
+            history,
+            times,
+            solve_seconds: start.elapsed().as_secs_f64(),
+            termination,
+            symbolic_reused: sys.symbolic_reused,
+        };
+        self.cache = Some(sys);
+        Ok(report)
+    }
+}
+
+pub(crate) const FIELDS: [FieldDoc; 7] = STOPPING_FIELDS;

@@ -1,0 +1,242 @@
+//! Levenberg-Marquardt as a trust-region method: each trial solves `(H + λD)δ = −g`
+//! (`D = diag(H)` clamped, Marquardt's scaling, or `I`), and the gain ratio
+//! `ρ = (F(x) − F(x ⊕ δ)) / (L(0) − L(δ))` accepts (`ρ > 0`) or rejects the step.
+//! λ follows Nielsen's rule: on acceptance `λ ← λ max(1/3, 1 − (2ρ − 1)³)`, `ν ← 2`; on
+//! rejection `λ ← λν`, `ν ← 2ν`. The `fixed` update multiplies or divides λ by
+//! `lambda_factor` on acceptance or rejection. The defaults are GTSAM's: isotropic damping
+//! and the fixed update, which reproduce its iterates on the benchmark pose graphs.
+
+use std::time::Instant;
+
+use fg_core::{FactorGraph, FieldDoc, Values};
+use serde::{Deserialize, Serialize};
+
+use crate::error::SolveError;
+use crate::gauss_newton::{factorize_checked, size_of};
+use crate::report::{Iteration, PhaseTimes, Report, Termination};
+use crate::settings::{Stopping, STOPPING_FIELDS};
+use crate::system::{norm, Damping, LinearSystem};
+use crate::Optimizer;
+
+/// How λ changes between trials.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LambdaUpdate {
+    Nielsen,
+    #[default]
+    Fixed,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LevenbergMarquardtSettings {
+    #[serde(flatten)]
+    pub stopping: Stopping,
+    pub lambda_initial: f64,
+    pub lambda_factor: f64,
+    pub lambda_min: f64,
+    pub lambda_max: f64,
+    pub lambda_update: LambdaUpdate,
+    pub damping: Damping,
+    pub min_diagonal: f64,
+    pub max_diagonal: f64,
+    /// Factorise the undamped system once at the start and fail on undetermined directions.
+    pub rank_check: bool,
+}
+
+impl Default for LevenbergMarquardtSettings {
+    fn default() -> Self {
+        Self {
+            stopping: Stopping::default(),
+            lambda_initial: 1e-5,
+            lambda_factor: 10.0,
+            lambda_min: 1e-12,
+            lambda_max: 1e10,
+            lambda_update: LambdaUpdate::Fixed,
+            damping: Damping::Isotropic,
+            min_diagonal: 1e-6,
+            max_diagonal: 1e32,
+            rank_check: true,
+        }
+    }
+}
+
+impl LevenbergMarquardtSettings {
+    pub fn validate(&self) -> Result<(), String> {
+        self.stopping.validate()?;
+        let pos = |name: &str, v: f64| if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("{name}: must be finite and positive, got {v}")) };
+        pos("lambda_initial", self.lambda_initial)?;
+        pos("lambda_max", self.lambda_max)?;
+        pos("min_diagonal", self.min_diagonal)?;
+        pos("max_diagonal", self.max_diagonal)?;
+        if !(self.lambda_factor.is_finite() && self.lambda_factor > 1.0) {
+            return Err(format!("lambda_factor: must be greater than 1, got {}", self.lambda_factor));
+        }
+        if !(self.lambda_min >= 0.0 && self.lambda_min <= self.lambda_initial) {
+            return Err(format!("lambda_min: must be in [0, lambda_initial], got {}", self.lambda_min));
+        }
+        Ok(())
+    }
+}
+
+pub struct LevenbergMarquardt {
+    pub settings: LevenbergMarquardtSettings,
+    cache: Option<LinearSystem>,
+}
+
+impl LevenbergMarquardt {
+    pub fn new(settings: LevenbergMarquardtSettings) -> Self {
+        Self { settings, cache: None }
+    }
+}
+
+impl Optimizer for LevenbergMarquardt {
+    fn name(&self) -> &'static str {
+        "levenberg-marquardt"
+    }
+
+    fn optimize(&mut self, graph: &FactorGraph, values: &mut Values) -> Result<Report, SolveError> {
+        let cfg = &self.settings;
+        let st = &cfg.stopping;
+        let start = Instant::now();
+        let mut times = PhaseTimes::default();
+        let mut sys = LinearSystem::new(graph, values, self.cache.take(), st.factorization, &mut times)?;
+        let t = Instant::now();
+        let mut cost = sys.linearize(graph, values)?;
+        times.linearize += t.elapsed().as_secs_f64();
+        sys.check_structural(graph)?;
+        if cfg.rank_check {
+            factorize_checked(&mut sys, graph, st.rank_tolerance, &mut times)?;
+        }
+        let initial_cost = cost;
+        let mut history = Vec::new();
+        let mut delta = vec![0.0; sys.structure.n_scalar()];
+        let mut lambda = cfg.lambda_initial;
+        let mut nu = 2.0;
+        let mut termination = Termination::MaxIterations;
+        'outer: for it in 1..=st.max_iterations {
+            let it_start = Instant::now();
+            let gmax = sys.gradient_max();
+            if gmax <= st.gradient_tolerance {
+                termination = Termination::Gradient;
+                break;
+            }
+            let mut solves = 0;
+            loop {
+                let t = Instant::now();
+                let fact = sys.factorize(lambda, cfg.damping, cfg.min_diagonal, cfg.max_diagonal);
+                times.factorize += t.elapsed().as_secs_f64();
+                let mut accepted = None;
+                if fact.is_ok() {
+                    let t = Instant::now();
+                    sys.solve_step(&mut delta);
+                    times.solve += t.elapsed().as_secs_f64();
+                    solves += 1;
+                    let predicted = sys.predicted_decrease(&delta, lambda);
+                    let t = Instant::now();
+                    let candidate = sys.retract(values, &delta);
+                    let new_cost = graph.error(&candidate).ok().filter(|c| c.is_finite());
+                    times.evaluate += t.elapsed().as_secs_f64();
+                    if let Some(new_cost) = new_cost {
+                        let rho = (cost - new_cost) / predicted;
+                        if rho > 0.0 && predicted > 0.0 {
+                            accepted = Some((candidate, new_cost, rho));
+                        }
+                    }
+                }
+                match accepted {
+                    Some((candidate, new_cost, rho)) => {
+                        let step = norm(&delta);
+                        history.push(Iteration {
+                            iteration: it,
+                            cost: new_cost,
+                            gradient_max: gmax,
+                            step_norm: step,
+                            lambda,
+                            gain_ratio: rho,
+                            accepted: true,
+                            linear_solves: solves,
+                            seconds: it_start.elapsed().as_secs_f64(),
+                        });
+                        lambda = match cfg.lambda_update {
+                            LambdaUpdate::Nielsen => lambda * (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3)),
+                            LambdaUpdate::Fixed => lambda / cfg.lambda_factor,
+                        }
+                        .max(cfg.lambda_min);
+                        nu = 2.0;
+                        *values = candidate;
+                        let prev = cost;
+                        let t = Instant::now();
+                        cost = sys.linearize(graph, values)?;
+                        times.linearize += t.elapsed().as_secs_f64();
+                        if let Some(term) = st.converged(prev, cost, step) {
+                            termination = term;
+                            break 'outer;
+                        }
+                        break;
+                    }
+                    None => {
+                        match cfg.lambda_update {
+                            LambdaUpdate::Nielsen => {
+                                lambda *= nu;
+                                nu *= 2.0;
+                            }
+                            LambdaUpdate::Fixed => lambda *= cfg.lambda_factor,
+                        }
+                        if lambda > cfg.lambda_max {
+                            history.push(Iteration {
+                                iteration: it,
+                                cost,
+                                gradient_max: gmax,
+                                step_norm: 0.0,
+                                lambda,
+                                gain_ratio: f64::NAN,
+                                accepted: false,
+                                linear_solves: solves,
+                                seconds: it_start.elapsed().as_secs_f64(),
+                            });
+                            termination = Termination::LambdaMax;
+                            break 'outer;
+                        }
+                    }
+                }
+            }
+        }
+        let report = Report {
+            solver: "levenberg-marquardt",
+            size: size_of(&sys),
+            initial_cost,
+            final_cost: cost,
+            iterations: history.len(),
+            history,
+            times,
+            solve_seconds: start.elapsed().as_secs_f64(),
+            termination,
+            symbolic_reused: sys.symbolic_reused,
+        };
+        self.cache = Some(sys);
+        Ok(report)
+    }
+}
+
+pub(crate) const FIELDS: [FieldDoc; 16] = {
+    let s = STOPPING_FIELDS;
+    [
+        s[0],
+        s[1],
+        s[2],
+        s[3],
+        s[4],
+        s[5],
+        s[6],
+        FieldDoc { name: "lambda_initial", ty: "f64", default: "1e-5", doc: "initial damping" },
+        FieldDoc { name: "lambda_factor", ty: "f64", default: "10", doc: "factor of the fixed lambda update" },
+        FieldDoc { name: "lambda_min", ty: "f64", default: "1e-12", doc: "smallest damping" },
+        FieldDoc { name: "lambda_max", ty: "f64", default: "1e10", doc: "stop when damping exceeds this" },
+        FieldDoc { name: "lambda_update", ty: "\"nielsen\" | \"fixed\"", default: "\"fixed\"", doc: "gain-ratio (Nielsen) or fixed-factor (GTSAM) lambda update" },
+        FieldDoc { name: "damping", ty: "\"marquardt\" | \"isotropic\"", default: "\"isotropic\"", doc: "H + lambda diag(H) (Marquardt) or H + lambda I (GTSAM's default)" },
+        FieldDoc { name: "min_diagonal", ty: "f64", default: "1e-6", doc: "clamp of diag(H) in Marquardt damping" },
+        FieldDoc { name: "max_diagonal", ty: "f64", default: "1e32", doc: "clamp of diag(H) in Marquardt damping" },
+        FieldDoc { name: "rank_check", ty: "bool", default: "true", doc: "fail on undetermined directions before iterating" },
+    ]
+};

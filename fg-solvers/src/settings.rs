@@ -1,0 +1,88 @@
+//! Stopping rules shared by the solvers.
+
+use serde::{Deserialize, Serialize};
+
+use crate::linear::Factorization;
+use crate::report::Termination;
+
+/// Termination settings (GTSAM's defaults where it has them).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Stopping {
+    pub max_iterations: usize,
+    /// Stop when `(F_prev − F)/F_prev` falls below this.
+    pub relative_tolerance: f64,
+    /// Stop when `F_prev − F` (or `F` itself) falls below this.
+    pub absolute_tolerance: f64,
+    /// Stop when `‖δ‖₂` falls below this (tangent units).
+    pub step_tolerance: f64,
+    /// Stop when `max |g_i|` falls below this.
+    pub gradient_tolerance: f64,
+    /// A Cholesky pivot of the unit-diagonal-scaled normal equations below this marks an
+    /// undetermined direction (rank deficiency).
+    pub rank_tolerance: f64,
+    /// Sparse Cholesky variant.
+    pub factorization: Factorization,
+}
+
+impl Default for Stopping {
+    fn default() -> Self {
+        Self {
+            max_iterations: 100,
+            relative_tolerance: 1e-5,
+            absolute_tolerance: 1e-5,
+            step_tolerance: 1e-12,
+            gradient_tolerance: 0.0,
+            rank_tolerance: 1e-12,
+            factorization: Factorization::Auto,
+        }
+    }
+}
+
+impl Stopping {
+    pub fn validate(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("relative_tolerance", self.relative_tolerance),
+            ("absolute_tolerance", self.absolute_tolerance),
+            ("step_tolerance", self.step_tolerance),
+            ("gradient_tolerance", self.gradient_tolerance),
+            ("rank_tolerance", self.rank_tolerance),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{name}: must be finite and non-negative, got {v}"));
+            }
+        }
+        if self.max_iterations == 0 {
+            return Err("max_iterations: must be at least 1".into());
+        }
+        Ok(())
+    }
+
+    /// The stopping rule met by an accepted step from `prev` to `cost` with step norm `step`.
+    pub fn converged(&self, prev: f64, cost: f64, step: f64) -> Option<Termination> {
+        if cost <= self.absolute_tolerance {
+            return Some(Termination::ZeroCost);
+        }
+        let dec = prev - cost;
+        if dec.abs() < self.absolute_tolerance {
+            return Some(Termination::AbsoluteDecrease);
+        }
+        if dec.abs() < self.relative_tolerance * prev {
+            return Some(Termination::RelativeDecrease);
+        }
+        if step < self.step_tolerance {
+            return Some(Termination::StepSize);
+        }
+        None
+    }
+}
+
+pub(crate) const STOPPING_FIELDS: [fg_core::FieldDoc; 7] = [
+    fg_core::FieldDoc { name: "max_iterations", ty: "usize", default: "100", doc: "iteration limit" },
+    fg_core::FieldDoc { name: "relative_tolerance", ty: "f64", default: "1e-5", doc: "stop when the relative cost decrease is below" },
+    fg_core::FieldDoc { name: "absolute_tolerance", ty: "f64", default: "1e-5", doc: "stop when the cost decrease (or the cost) is below" },
+    fg_core::FieldDoc { name: "step_tolerance", ty: "f64", default: "1e-12", doc: "stop when the step norm is below" },
+    fg_core::FieldDoc { name: "gradient_tolerance", ty: "f64", default: "0", doc: "stop when max |gradient| is below" },
+    fg_core::FieldDoc { name: "rank_tolerance", ty: "f64", default: "1e-12", doc: "scaled Cholesky pivot below which a direction is undetermined" },
+    fg_core::FieldDoc { name: "factorization", ty: "\"auto\" | \"supernodal\" | \"simplicial\"", default: "\"auto\"", doc: "sparse Cholesky (auto: supernodal from 300 unknowns)" },
+];

@@ -1,0 +1,251 @@
+//! The problem's structure: which variables are optimised, their fill-reducing order (AMD on
+//! the variable graph), where every factor's Jacobian lives, and the sparsity of the
+//! upper triangle of `H = JᵀJ` with the scatter positions of every block.
+//!
+//! Built once per sparsity structure; every iteration then linearises into preallocated
+//! buffers and scatters without searching.
+
+use std::collections::HashMap;
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::amd;
+use faer::sparse::SymbolicSparseColMatRef;
+use fg_core::factor::format_keys;
+use fg_core::{FactorGraph, FactorId, Key, Values};
+
+use crate::error::{SolveError, Unconstrained};
+
+/// Where one factor's linearisation lives and how it scatters into `H`.
+#[derive(Clone, Debug)]
+pub(crate) struct FactorSlot {
+    pub id: FactorId,
+    /// Permuted variable index of each key.
+    pub vars: Vec<usize>,
+    /// Column offset of each key's block inside the factor's Jacobian.
+    pub cols: Vec<usize>,
+    pub rows: usize,
+    pub width: usize,
+    pub res_off: usize,
+    pub jac_off: usize,
+    /// `(slot_row, slot_col, rel)`: block `H[var(slot_row), var(slot_col)]` of the upper
+    /// triangle (`var(slot_row) <= var(slot_col)`); `rel` is the block's first row inside the
+    /// columns of `var(slot_col)`.
+    pub pairs: Vec<(usize, usize, usize)>,
+}
+
+/// Variables, order and sparsity.
+#[derive(Clone, Debug)]
+pub struct Structure {
+    /// Optimised keys in elimination order.
+    pub keys: Vec<Key>,
+    pub dims: Vec<usize>,
+    /// Scalar offset of each variable (length `keys.len() + 1`).
+    pub offsets: Vec<usize>,
+    pub index: HashMap<Key, usize>,
+    pub(crate) factors: Vec<FactorSlot>,
+    /// Upper triangle of `H`, CSC, scalar indices in elimination order; the diagonal is the
+    /// last entry of each column.
+    pub col_ptr: Vec<usize>,
+    pub row_idx: Vec<usize>,
+    /// Block-level upper pattern (for reusing a symbolic factorisation).
+    pub block_pattern: (Vec<usize>, Vec<usize>),
+    pub residual_dim: usize,
+    pub jacobian_len: usize,
+    /// Nonzeros of `J` (sum over factors of rows × width).
+    pub jacobian_nnz: usize,
+}
+
+impl Structure {
+    pub fn n_scalar(&self) -> usize {
+        *self.offsets.last().unwrap_or(&0)
+    }
+
+    pub fn n_vars(&self) -> usize {
+        self.keys.len()
+    }
+
+    /// Scalar range of variable `k` (elimination order).
+    pub fn range(&self, k: usize) -> std::ops::Range<usize> {
+        self.offsets[k]..self.offsets[k + 1]
+    }
+
+    /// Handles of the factors touching variable `k`, formatted for messages.
+    pub(crate) fn factors_around(&self, graph: &FactorGraph, k: usize) -> Vec<String> {
+        self.factors
+            .iter()
+            .filter(|f| f.vars.contains(&k))
+            .take(8)
+            .filter_map(|f| graph.get(f.id).map(|g| format!("{} {} [{}]", f.id, g.kind(), format_keys(g.keys()))))
+            .collect()
+    }
+
+    /// Builds the structure of `graph` over `values`: every value must be touched by a factor,
+    /// every factor key must have a value.
+    pub fn new(graph: &FactorGraph, values: &Values) -> Result<Self, SolveError> {
+        // Variables in first-seen order.
+        let mut index: HashMap<Key, usize> = HashMap::new();
+        let mut keys = Vec::new();
+        let mut dims = Vec::new();
+        for (id, f) in graph.iter() {
+            for (i, &k) in f.keys().iter().enumerate() {
+                if f.keys()[..i].contains(&k) {
+                    return Err(SolveError::DuplicateKey { factor: format!("{id} {}", f.kind()), key: k });
+                }
+                if !index.contains_key(&k) {
+                    let v = values.value(k).map_err(|_| SolveError::MissingValue {
+                        key: k,
+                        factor: format!("{id} {} [{}]", f.kind(), format_keys(f.keys())),
+                    })?;
+                    index.insert(k, keys.len());
+                    keys.push(k);
+                    dims.push(v.dim());
+                }
+            }
+        }
+        let untouched: Vec<Unconstrained> = values
+            .keys()
+            .filter(|k| !index.contains_key(k))
+            .map(|k| Unconstrained { key: k, directions: (0..values.value(k).map(|v| v.dim()).unwrap_or(0)).collect(), factors: vec![] })
+            .collect();
+        if !untouched.is_empty() {
+            return Err(SolveError::Unconstrained { variables: untouched });
+        }
+        let n = keys.len();
+        // Block adjacency (both triangles and the diagonal) for AMD.
+        let mut adj: Vec<Vec<usize>> = (0..n).map(|i| vec![i]).collect();
+        let mut factor_vars: Vec<(FactorId, Vec<usize>)> = Vec::with_capacity(graph.len());
+        for (id, f) in graph.iter() {
+            let vs: Vec<usize> = f.keys().iter().map(|k| index[k]).collect();
+            for &a in &vs {
+                for &b in &vs {
+                    if a != b {
+                        adj[a].push(b);
+                    }
+                }
+            }
+            factor_vars.push((id, vs));
+        }
+        for a in adj.iter_mut() {
+            a.sort_unstable();
+            a.dedup();
+        }
+        let perm = amd_order(&adj)?;
+        let mut inv = vec![0; n];
+        for (new, &old) in perm.iter().enumerate() {
+            inv[old] = new;
+        }
+        let keys: Vec<Key> = perm.iter().map(|&o| keys[o]).collect();
+        let dims: Vec<usize> = perm.iter().map(|&o| dims[o]).collect();
+        let index: HashMap<Key, usize> = keys.iter().enumerate().map(|(i, &k)| (k, i)).collect();
+        let mut offsets = Vec::with_capacity(n + 1);
+        offsets.push(0);
+        for d in &dims {
+            offsets.push(offsets.last().unwrap() + d);
+        }
+        // Upper block pattern: for each block column b, the row blocks a < b, then b itself.
+        let mut upper: Vec<Vec<usize>> = vec![Vec::new(); n];
+        for old_a in 0..n {
+            for &old_b in &adj[old_a] {
+                let (a, b) = (inv[old_a], inv[old_b]);
+                if a < b {
+                    upper[b].push(a);
+                }
+            }
+        }
+        for (b, u) in upper.iter_mut().enumerate() {
+            u.sort_unstable();
+            u.dedup();
+            u.push(b);
+        }
+        // Scalar CSC of the upper triangle; the diagonal is the last entry of every column.
+        let ns = offsets[n];
+        let mut col_ptr = Vec::with_capacity(ns + 1);
+        let mut row_idx = Vec::new();
+        col_ptr.push(0);
+        for b in 0..n {
+            for cc in 0..dims[b] {
+                for &a in &upper[b][..upper[b].len() - 1] {
+                    row_idx.extend(offsets[a]..offsets[a + 1]);
+                }
+                row_idx.extend(offsets[b]..=offsets[b] + cc);
+                col_ptr.push(row_idx.len());
+            }
+        }
+        // Position of row block a (a <= b) inside the columns of block b.
+        let rel = |a: usize, b: usize| -> usize { upper[b].iter().take_while(|&&x| x != a).map(|&x| dims[x]).sum() };
+        let mut factors = Vec::with_capacity(factor_vars.len());
+        let (mut res_off, mut jac_off, mut nnz) = (0, 0, 0);
+        for (id, olds) in factor_vars {
+            let f = graph.get(id).expect("live factor");
+            let vars: Vec<usize> = olds.iter().map(|&o| inv[o]).collect();
+            let mut cols = Vec::with_capacity(vars.len());
+            let mut width = 0;
+            for &v in &vars {
+                cols.push(width);
+                width += dims[v];
+            }
+            let rows = f.dim();
+            let mut pairs = Vec::new();
+            for i in 0..vars.len() {
+                for j in 0..vars.len() {
+                    let (a, b) = (vars[i], vars[j]);
+                    if a <= b {
+                        pairs.push((i, j, rel(a, b)));
+                    }
+                }
+            }
+            factors.push(FactorSlot { id, vars, cols, rows, width, res_off, jac_off, pairs });
+            res_off += rows;
+            jac_off += rows * width;
+            nnz += rows * width;
+        }
+        let mut bcol = vec![0];
+        let mut brow = Vec::new();
+        for l in &upper {
+            brow.extend(l.iter().copied());
+            bcol.push(brow.len());
+        }
+        let block_pattern = (bcol, brow);
+        Ok(Self {
+            keys,
+            dims,
+            offsets,
+            index,
+            factors,
+            col_ptr,
+            row_idx,
+            block_pattern,
+            residual_dim: res_off,
+            jacobian_len: jac_off,
+            jacobian_nnz: nnz,
+        })
+    }
+
+    /// Whether another structure has the same ordered pattern and dimensions (so a symbolic
+    /// factorisation can be reused).
+    pub fn same_pattern(&self, other: &Structure) -> bool {
+        self.dims == other.dims && self.block_pattern == other.block_pattern
+    }
+}
+
+/// AMD on the variable graph; returns `perm[new] = old`.
+fn amd_order(adj: &[Vec<usize>]) -> Result<Vec<usize>, SolveError> {
+    let n = adj.len();
+    if n == 0 {
+        return Ok(vec![]);
+    }
+    let mut col_ptr = Vec::with_capacity(n + 1);
+    let mut row_idx = Vec::new();
+    col_ptr.push(0usize);
+    for a in adj {
+        row_idx.extend_from_slice(a);
+        col_ptr.push(row_idx.len());
+    }
+    let sym = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
+    let mut perm = vec![0usize; n];
+    let mut perm_inv = vec![0usize; n];
+    let mut mem = MemBuffer::new(amd::order_scratch::<usize>(n, row_idx.len()));
+    amd::order(&mut perm, &mut perm_inv, sym, amd::Control::default(), MemStack::new(&mut mem))
+        .map_err(|e| SolveError::Linear(format!("AMD ordering failed: {e:?}")))?;
+    Ok(perm)
+}

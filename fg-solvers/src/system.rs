@@ -1,0 +1,239 @@
+//! The linearised system: residuals and Jacobians of every factor in preallocated buffers,
+//! the normal equations `H = JᵀJ`, `g = Jᵀr` (whitened, weighted, robust-reweighted), their
+//! Jacobi scaling `H̃ = D^{-½} H D^{-½}` with `D = diag(H)`, damping, factorisation and step.
+
+use std::time::Instant;
+
+use fg_core::factor::linearize;
+use fg_core::{FactorGraph, GraphError, Values};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{SolveError, Unconstrained};
+use crate::linear::{Factorization, SparseCholesky};
+use crate::report::PhaseTimes;
+use crate::structure::Structure;
+
+/// How Levenberg-Marquardt damps: `H + λ D` (Marquardt, `D = diag(H)` clamped to
+/// `[min_diagonal, max_diagonal]`) or `H + λ I`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Damping {
+    Marquardt,
+    #[default]
+    Isotropic,
+}
+
+pub struct LinearSystem {
+    pub structure: Structure,
+    residuals: Vec<f64>,
+    jacobians: Vec<f64>,
+    h: Vec<f64>,
+    scaled: Vec<f64>,
+    pub gradient: Vec<f64>,
+    diag: Vec<f64>,
+    inv_sqrt: Vec<f64>,
+    damp: Vec<f64>,
+    pub chol: SparseCholesky,
+    pub symbolic_reused: bool,
+}
+
+impl LinearSystem {
+    /// Builds buffers for `graph` over `values`, reusing `cache`'s symbolic factorisation when
+    /// the sparsity pattern is unchanged.
+    pub fn new(
+        graph: &FactorGraph,
+        values: &Values,
+        cache: Option<LinearSystem>,
+        kind: Factorization,
+        times: &mut PhaseTimes,
+    ) -> Result<Self, SolveError> {
+        if graph.is_empty() {
+            return Err(SolveError::Empty);
+        }
+        let t = Instant::now();
+        let structure = Structure::new(graph, values)?;
+        times.structure += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let (chol, reused) = match cache {
+            Some(c) if c.structure.same_pattern(&structure) => (c.chol, true),
+            _ => (SparseCholesky::analyze(structure.n_scalar(), &structure.col_ptr, &structure.row_idx, kind).map_err(SolveError::Linear)?, false),
+        };
+        times.symbolic += t.elapsed().as_secs_f64();
+        let n = structure.n_scalar();
+        let nnz = structure.row_idx.len();
+        Ok(Self {
+            residuals: vec![0.0; structure.residual_dim],
+            jacobians: vec![0.0; structure.jacobian_len],
+            h: vec![0.0; nnz],
+            scaled: vec![0.0; nnz],
+            gradient: vec![0.0; n],
+            diag: vec![0.0; n],
+            inv_sqrt: vec![0.0; n],
+            damp: vec![0.0; n],
+            structure,
+            chol,
+            symbolic_reused: reused,
+        })
+    }
+
+    /// Linearises every factor at `values` and assembles `H` and `g`; returns the cost.
+    pub fn linearize(&mut self, graph: &FactorGraph, values: &Values) -> Result<f64, SolveError> {
+        let s = &self.structure;
+        let mut cost = 0.0;
+        for slot in &s.factors {
+            let f = graph.get(slot.id).expect("structure matches graph");
+            let r = &mut self.residuals[slot.res_off..slot.res_off + slot.rows];
+            let j = &mut self.jacobians[slot.jac_off..slot.jac_off + slot.rows * slot.width];
+            cost += linearize(f, values, r, j).map_err(|source| {
+                SolveError::Graph(GraphError::Factor { id: slot.id, kind: f.kind(), keys: fg_core::factor::format_keys(f.keys()), source })
+            })?;
+        }
+        self.h.fill(0.0);
+        self.gradient.fill(0.0);
+        for slot in &s.factors {
+            let m = slot.rows;
+            let r = &self.residuals[slot.res_off..slot.res_off + m];
+            let jac = &self.jacobians[slot.jac_off..slot.jac_off + m * slot.width];
+            let col = |c: usize| &jac[c * m..(c + 1) * m];
+            for (i, &a) in slot.vars.iter().enumerate() {
+                let off = s.offsets[a];
+                for rr in 0..s.dims[a] {
+                    self.gradient[off + rr] += dot(col(slot.cols[i] + rr), r);
+                }
+            }
+            for &(i, j, rel) in &slot.pairs {
+                let (a, b) = (slot.vars[i], slot.vars[j]);
+                let (da, db) = (s.dims[a], s.dims[b]);
+                for cc in 0..db {
+                    let jc = col(slot.cols[j] + cc);
+                    let start = s.col_ptr[s.offsets[b] + cc] + rel;
+                    let rows = if a == b { cc + 1 } else { da };
+                    for rr in 0..rows {
+                        self.h[start + rr] += dot(col(slot.cols[i] + rr), jc);
+                    }
+                }
+            }
+        }
+        for c in 0..s.n_scalar() {
+            let d = self.h[s.col_ptr[c + 1] - 1];
+            self.diag[c] = d;
+            self.inv_sqrt[c] = if d > 0.0 { 1.0 / d.sqrt() } else { 0.0 };
+        }
+        Ok(cost)
+    }
+
+    /// Largest absolute gradient component.
+    pub fn gradient_max(&self) -> f64 {
+        self.gradient.iter().fold(0.0, |m, g| m.max(g.abs()))
+    }
+
+    /// Tangent directions with no information at all (`diag(H) = 0`).
+    pub fn check_structural(&self, graph: &FactorGraph) -> Result<(), SolveError> {
+        let cols: Vec<usize> = (0..self.diag.len()).filter(|&c| !(self.diag[c] > 0.0)).collect();
+        if cols.is_empty() {
+            Ok(())
+        } else {
+            Err(self.unconstrained(graph, &cols))
+        }
+    }
+
+    pub(crate) fn unconstrained(&self, graph: &FactorGraph, cols: &[usize]) -> SolveError {
+        let s = &self.structure;
+        let mut vars: Vec<Unconstrained> = Vec::new();
+        for &c in cols {
+            let k = s.offsets.partition_point(|&o| o <= c) - 1;
+            let dir = c - s.offsets[k];
+            match vars.iter_mut().find(|u| u.key == s.keys[k]) {
+                Some(u) => u.directions.push(dir),
+                None => vars.push(Unconstrained { key: s.keys[k], directions: vec![dir], factors: s.factors_around(graph, k) }),
+            }
+        }
+        SolveError::Unconstrained { variables: vars }
+    }
+
+    /// Factorises `H̃ + λ D̃` (scaled space). `λ = 0` factorises the plain normal equations.
+    pub fn factorize(&mut self, lambda: f64, damping: Damping, min_diag: f64, max_diag: f64) -> Result<(), usize> {
+        let s = &self.structure;
+        for c in 0..s.n_scalar() {
+            let sc = self.inv_sqrt[c];
+            for p in s.col_ptr[c]..s.col_ptr[c + 1] {
+                self.scaled[p] = self.h[p] * sc * self.inv_sqrt[s.row_idx[p]];
+            }
+            let d = self.diag[c];
+            self.damp[c] = match damping {
+                Damping::Marquardt => d.clamp(min_diag, max_diag),
+                Damping::Isotropic => 1.0,
+            };
+            if lambda > 0.0 {
+                self.scaled[s.col_ptr[c + 1] - 1] += lambda * self.damp[c] / d;
+            }
+        }
+        self.chol.factorize(&s.col_ptr, &s.row_idx, &self.scaled).map_err(|e| e.column)
+    }
+
+    /// Scalar columns whose pivot is below `tol` (in the unit-diagonal scaling).
+    pub fn deficient_columns(&self, tol: f64) -> Vec<usize> {
+        self.chol.pivots().enumerate().filter(|(_, p)| !(*p > tol)).map(|(c, _)| c).collect()
+    }
+
+    /// The step `δ = −(H + λD)⁻¹ g` of the last factorisation, in tangent coordinates
+    /// (elimination order).
+    pub fn solve_step(&mut self, delta: &mut [f64]) {
+        for (c, d) in delta.iter_mut().enumerate() {
+            *d = -self.gradient[c] * self.inv_sqrt[c];
+        }
+        self.chol.solve_in_place(delta);
+        for (c, d) in delta.iter_mut().enumerate() {
+            *d *= self.inv_sqrt[c];
+        }
+    }
+
+    /// Predicted decrease of the quadratic model for a step solving `(H + λD)δ = −g`:
+    /// `−gᵀδ − ½δᵀHδ = ½(−gᵀδ + λ δᵀDδ)`.
+    pub fn predicted_decrease(&self, delta: &[f64], lambda: f64) -> f64 {
+        let mut gd = 0.0;
+        let mut dd = 0.0;
+        for c in 0..delta.len() {
+            gd += self.gradient[c] * delta[c];
+            dd += self.damp[c] * delta[c] * delta[c];
+        }
+        0.5 * (-gd + lambda * dd)
+    }
+
+    /// `values ⊕ δ` (every variable retracted by its slice of `δ`).
+    pub fn retract(&self, values: &Values, delta: &[f64]) -> Values {
+        let mut out = values.clone();
+        for (k, &key) in self.structure.keys.iter().enumerate() {
+            // The structure was built from these values: the key exists with this dimension.
+            let _ = out.retract_key(key, &delta[self.structure.range(k)]);
+        }
+        out
+    }
+
+    pub fn nnz_h(&self) -> usize {
+        self.h.len()
+    }
+}
+
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// `‖x‖₂`.
+pub fn norm(x: &[f64]) -> f64 {
+    x.iter().map(|v| v * v).sum::<f64>().sqrt()
+}
+
+impl LinearSystem {
+    /// `x = H⁻¹ b` in place with the last (undamped) factorisation.
+    pub fn solve_unit(&mut self, b: &mut [f64]) {
+        for (c, v) in b.iter_mut().enumerate() {
+            *v *= self.inv_sqrt[c];
+        }
+        self.chol.solve_in_place(b);
+        for (c, v) in b.iter_mut().enumerate() {
+            *v *= self.inv_sqrt[c];
+        }
+    }
+}
