@@ -168,6 +168,19 @@ pub fn linearize(
     finish(f, residual, Some(jacobian))
 }
 
+/// As [`linearize`], for callers that sized `jacobian` from the structure themselves
+/// (`dim() × Σ_k dim(key_k)`); only the residual length is checked.
+pub fn linearize_sized(
+    f: &dyn Factor,
+    values: &Values,
+    residual: &mut [f64],
+    jacobian: &mut [f64],
+) -> Result<f64, FactorError> {
+    check_len("residual", f.dim(), residual.len())?;
+    f.evaluate(values, residual, Some(jacobian))?;
+    finish(f, residual, Some(jacobian))
+}
+
 /// The factor's cost `w ρ(‖W r‖)` at `values`; `residual` is scratch of length `dim()`.
 pub fn error_with(
     f: &dyn Factor,

@@ -15,8 +15,14 @@ const INDEX_MASK: u64 = (1 << INDEX_BITS) - 1;
 pub const MAX_INDEX: u64 = INDEX_MASK;
 
 /// A variable's name.
-#[derive(Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub struct Key(u64);
+
+impl std::hash::Hash for Key {
+    fn hash<H: std::hash::Hasher>(&self, state: &mut H) {
+        state.write_u64(self.0);
+    }
+}
 
 /// Why a key could not be made or parsed.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

@@ -32,7 +32,7 @@ pub use manifold::{Point2, Point3, Pose2, Pose3, PoseChart, Rot3, Variable, Vari
 pub use noise::{NoiseError, NoiseModel, NoiseSpec};
 pub use registry::{BuildError, FactorKind, FactorPlugin, FieldDoc, Plugin, RegistryError};
 pub use robust::RobustKernel;
-pub use values::{Value, Values, ValuesError};
+pub use values::{KeyMap, Value, Values, ValuesError};
 
 #[doc(hidden)]
 pub use inventory;

@@ -58,8 +58,8 @@ pub enum NoiseSpec {
 enum Whitener {
     Scalar(f64),
     Diagonal(DVector<f64>),
-    /// Triangular `W` (lower for `covariance`, upper for `information`).
-    Triangular(DMatrix<f64>),
+    /// Triangular `W` (lower for `covariance`, upper for `information`), row-major `n × n`.
+    Triangular(Vec<f64>),
 }
 
 /// A validated noise model. Serialises as its [`NoiseSpec`].
@@ -151,7 +151,7 @@ impl NoiseModel {
                 let w = l
                     .solve_lower_triangular(&DMatrix::identity(n, n))
                     .ok_or(NoiseError::NotPositiveDefinite { what })?;
-                (n, Whitener::Triangular(w))
+                (n, Whitener::Triangular(row_major(&w)))
             }
             NoiseSpec::Information { matrix } => {
                 let what = "information matrix";
@@ -161,7 +161,7 @@ impl NoiseModel {
                     .cholesky()
                     .ok_or(NoiseError::NotPositiveDefinite { what })?
                     .l();
-                (n, Whitener::Triangular(c.transpose()))
+                (n, Whitener::Triangular(row_major(&c.transpose())))
             }
         };
         Ok(Self {
@@ -236,7 +236,7 @@ impl NoiseModel {
         match &self.whitener {
             Whitener::Scalar(s) => DMatrix::identity(self.dim, self.dim) * *s,
             Whitener::Diagonal(d) => DMatrix::from_diagonal(d),
-            Whitener::Triangular(w) => w.clone(),
+            Whitener::Triangular(w) => DMatrix::from_row_slice(self.dim, self.dim, w),
         }
     }
 
@@ -253,15 +253,20 @@ impl NoiseModel {
     }
 }
 
-fn apply(w: &DMatrix<f64>, x: &[f64], out: &mut [f64]) {
+/// `out = W x` for a row-major `W`.
+fn apply(w: &[f64], x: &[f64], out: &mut [f64]) {
     let n = x.len();
-    for (i, o) in out.iter_mut().enumerate() {
-        let mut s = 0.0;
-        for (k, xk) in x.iter().enumerate().take(n) {
-            s += w[(i, k)] * xk;
-        }
-        *o = s;
+    for (o, row) in out.iter_mut().zip(w.chunks_exact(n)) {
+        *o = row.iter().zip(x).map(|(a, b)| a * b).sum();
     }
+}
+
+fn row_major(m: &DMatrix<f64>) -> Vec<f64> {
+    let (r, c) = m.shape();
+    (0..r)
+        .flat_map(|i| (0..c).map(move |j| (i, j)))
+        .map(|(i, j)| m[(i, j)])
+        .collect()
 }
 
 fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {

@@ -1,6 +1,7 @@
 //! Values: the current estimate of every variable, under its [`Key`], with typed access.
 
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
 
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
@@ -92,6 +93,28 @@ impl Value {
         Some(out)
     }
 
+    /// `∂ local(self, y ⊕ d) / ∂d` at `d = 0`: `Jr⁻¹(local(self, y))` for rotations and poses
+    /// (right perturbations), the identity for points and vectors. `None` when the types differ.
+    pub fn local_jacobian(&self, y: &Value) -> Option<nalgebra::DMatrix<f64>> {
+        use crate::manifold::{right_jacobian_inv, se2_right_jacobian_inv, se3_right_jacobian_inv};
+        let d = self.local(y)?;
+        Some(match self {
+            Self::Rot3(_) => {
+                let m = right_jacobian_inv(&nalgebra::Vector3::from_column_slice(d.as_slice()));
+                nalgebra::DMatrix::from_column_slice(3, 3, m.as_slice())
+            }
+            Self::Pose2(_) => {
+                let m = se2_right_jacobian_inv(&nalgebra::Vector3::from_column_slice(d.as_slice()));
+                nalgebra::DMatrix::from_column_slice(3, 3, m.as_slice())
+            }
+            Self::Pose3(_) => {
+                let m = se3_right_jacobian_inv(&nalgebra::Vector6::from_column_slice(d.as_slice()));
+                nalgebra::DMatrix::from_column_slice(6, 6, m.as_slice())
+            }
+            _ => nalgebra::DMatrix::identity(d.len(), d.len()),
+        })
+    }
+
     /// Whether every component is finite.
     pub fn is_finite(&self) -> bool {
         match self {
@@ -107,11 +130,48 @@ impl Value {
     }
 }
 
+/// A fast hasher for keys (a `u64` each): one multiply-xorshift, no SipHash.
+#[derive(Default, Clone, Copy)]
+pub struct KeyHasher(u64);
+
+impl Hasher for KeyHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.0 = (self.0 ^ u64::from(*b)).wrapping_mul(0x100_0000_01b3);
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        let x = (self.0 ^ v).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+        self.0 = x ^ (x >> 29);
+    }
+}
+
+/// A `HashMap` keyed by [`Key`] with [`KeyHasher`].
+pub type KeyMap<V> = HashMap<Key, V, BuildHasherDefault<KeyHasher>>;
+
 /// Variables by key, in insertion order, with O(1) lookup.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Debug, Default, PartialEq)]
 pub struct Values {
     entries: Vec<(Key, Value)>,
-    index: HashMap<Key, usize>,
+    index: KeyMap<usize>,
+}
+
+impl Clone for Values {
+    fn clone(&self) -> Self {
+        Self {
+            entries: self.entries.clone(),
+            index: self.index.clone(),
+        }
+    }
+
+    /// Reuses the allocations of `self`.
+    fn clone_from(&mut self, source: &Self) {
+        self.entries.clone_from(&source.entries);
+        self.index.clone_from(&source.index);
+    }
 }
 
 impl Values {

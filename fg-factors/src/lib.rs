@@ -7,12 +7,14 @@
 //! | [`direction`] | `direction_world`, `direction_body` (visual detection) |
 //! | [`prior`] | `prior_pose3`, `prior_pose2`, `prior_point2`, `prior_point3` |
 //! | [`range_bearing`] | `range_bearing_pose2`, `bearing_pose2`, `range_bearing_landmark2` |
+//! | [`linearized_prior`] | `linearized_prior` (what marginalisation leaves) |
 //! | [`io`] | g2o and TORO pose-graph files |
 
 pub mod between;
 mod common;
 pub mod direction;
 pub mod io;
+pub mod linearized_prior;
 pub mod prior;
 pub mod range;
 pub mod range_bearing;
@@ -26,6 +28,7 @@ pub const SHIPPED_KINDS: &[&str] = &[
     "bearing_pose2",
     "direction_body",
     "direction_world",
+    "linearized_prior",
     "prior_point2",
     "prior_point3",
     "prior_pose2",

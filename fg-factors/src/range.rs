@@ -19,7 +19,7 @@ use crate::common::{docs, noise_config, pick_noise, MIN_DISTANCE};
 #[serde(deny_unknown_fields)]
 pub struct RangeMeasurement {
     pub keys: [Key; 2],
-    /// Measured distance (m), non-negative.
+    /// Measured distance (m); a noisy measurement of a short distance may be negative.
     pub range: f64,
     #[serde(default)]
     pub noise: Option<NoiseModel>,
@@ -53,14 +53,7 @@ const CONFIG_FIELDS: &[FieldDoc] = &[
 ];
 
 fn check_range(z: f64) -> Result<(), FactorError> {
-    if z.is_finite() && z >= 0.0 {
-        Ok(())
-    } else {
-        Err(FactorError::Invalid {
-            field: "measurement.range".into(),
-            reason: format!("must be finite and non-negative, got {z}"),
-        })
-    }
+    fg_core::factor::check_finite("measurement.range", &[z])
 }
 
 /// The unit direction and distance of `d`, with the zero direction below [`MIN_DISTANCE`].

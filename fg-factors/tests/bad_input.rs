@@ -73,8 +73,12 @@ fn wrong_dimensions() {
 
 #[test]
 fn non_finite_and_out_of_range_values() {
-    // JSON has no NaN; a NaN reaches a factor through TOML or code, and through a huge literal.
-    let e = err("range_pose3", json!({}), json!({"keys": K, "range": -1.0}));
+    // A camera range is a distance (UWB ranges may be negative: noise on a short distance).
+    let e = err(
+        "range_bearing_pose2",
+        json!({}),
+        json!({"keys": K, "range": -1.0, "bearing": 0.0}),
+    );
     assert!(
         e.contains("measurement.range") && e.contains("non-negative"),
         "{e}"

@@ -17,8 +17,15 @@ fn list(vars: &[Unconstrained]) -> String {
     vars.iter()
         .take(10)
         .map(|u| {
-            let around = if u.factors.is_empty() { "no factor touches it".to_string() } else { format!("factors: {}", u.factors.join("; ")) };
-            format!("{} (tangent directions {:?}; {around})", u.key, u.directions)
+            let around = if u.factors.is_empty() {
+                "no factor touches it".to_string()
+            } else {
+                format!("factors: {}", u.factors.join("; "))
+            };
+            format!(
+                "{} (tangent directions {:?}; {around})",
+                u.key, u.directions
+            )
         })
         .collect::<Vec<_>>()
         .join(", ")
@@ -35,8 +42,14 @@ pub enum SolveError {
     DuplicateKey { factor: String, key: Key },
     #[error("the system is under-constrained (rank deficient): {} variable(s) not determined by the factors: {}; add a prior or more measurements", variables.len(), list(variables))]
     Unconstrained { variables: Vec<Unconstrained> },
-    #[error("the optimisation diverged at iteration {iteration}: cost {cost:e} (initial {initial:e})")]
-    Diverged { iteration: usize, cost: f64, initial: f64 },
+    #[error(
+        "the optimisation diverged at iteration {iteration}: cost {cost:e} (initial {initial:e})"
+    )]
+    Diverged {
+        iteration: usize,
+        cost: f64,
+        initial: f64,
+    },
     #[error("linear algebra: {0}")]
     Linear(String),
     #[error(transparent)]

@@ -27,7 +27,10 @@ pub struct GaussNewton {
 
 impl GaussNewton {
     pub fn new(settings: GaussNewtonSettings) -> Self {
-        Self { settings, cache: None }
+        Self {
+            settings,
+            cache: None,
+        }
     }
 }
 
@@ -45,7 +48,12 @@ pub(crate) fn size_of(sys: &LinearSystem) -> ProblemSize {
 }
 
 /// Factorises the undamped system and fails on undetermined directions.
-pub(crate) fn factorize_checked(sys: &mut LinearSystem, graph: &FactorGraph, rank_tol: f64, times: &mut PhaseTimes) -> Result<(), SolveError> {
+pub(crate) fn factorize_checked(
+    sys: &mut LinearSystem,
+    graph: &FactorGraph,
+    rank_tol: f64,
+    times: &mut PhaseTimes,
+) -> Result<(), SolveError> {
     let t = Instant::now();
     let res = sys.factorize(0.0, Damping::Isotropic, 0.0, 0.0);
     times.factorize += t.elapsed().as_secs_f64();
@@ -75,7 +83,13 @@ impl Optimizer for GaussNewton {
         let st = &self.settings.stopping;
         let start = Instant::now();
         let mut times = PhaseTimes::default();
-        let mut sys = LinearSystem::new(graph, values, self.cache.take(), st.factorization, &mut times)?;
+        let mut sys = LinearSystem::new(
+            graph,
+            values,
+            self.cache.take(),
+            st.factorization,
+            &mut times,
+        )?;
         let t = Instant::now();
         let mut cost = sys.linearize(graph, values)?;
         times.linearize += t.elapsed().as_secs_f64();
@@ -83,6 +97,7 @@ impl Optimizer for GaussNewton {
         let initial_cost = cost;
         let mut history = Vec::new();
         let mut delta = vec![0.0; sys.structure.n_scalar()];
+        let mut candidate = values.clone();
         let mut termination = Termination::MaxIterations;
         for it in 1..=st.max_iterations {
             let it_start = Instant::now();
@@ -96,12 +111,16 @@ impl Optimizer for GaussNewton {
             sys.solve_step(&mut delta);
             times.solve += t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let candidate = sys.retract(values, &delta);
-            let new_cost = graph.error(&candidate);
+            sys.retract_into(values, &delta, &mut candidate);
+            let new_cost = sys.cost(graph, &candidate);
             times.evaluate += t.elapsed().as_secs_f64();
-            let new_cost = new_cost.map_err(SolveError::Graph)?;
+            let new_cost = new_cost?;
             if !new_cost.is_finite() {
-                return Err(SolveError::Diverged { iteration: it, cost: new_cost, initial: initial_cost });
+                return Err(SolveError::Diverged {
+                    iteration: it,
+                    cost: new_cost,
+                    initial: initial_cost,
+                });
             }
             let step = norm(&delta);
             let accepted = new_cost <= cost;
@@ -120,7 +139,7 @@ impl Optimizer for GaussNewton {
                 termination = Termination::CostIncreased;
                 break;
             }
-            *values = candidate;
+            std::mem::swap(values, &mut candidate);
             let prev = cost;
             let t = Instant::now();
             cost = sys.linearize(graph, values)?;

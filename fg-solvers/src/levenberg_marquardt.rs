@@ -1,6 +1,7 @@
 //! Levenberg-Marquardt as a trust-region method: each trial solves `(H + λD)δ = −g`
 //! (`D = diag(H)` clamped, Marquardt's scaling, or `I`), and the gain ratio
-//! `ρ = (F(x) − F(x ⊕ δ)) / (L(0) − L(δ))` accepts (`ρ > 0`) or rejects the step.
+//! `ρ = (F(x) − F(x ⊕ δ)) / (L(0) − L(δ))` accepts (`ρ > min_gain_ratio`) or rejects the step;
+//! a rejected trial whose cost change is below `relative_tolerance · F` ends the run.
 //! λ follows Nielsen's rule: on acceptance `λ ← λ max(1/3, 1 − (2ρ − 1)³)`, `ν ← 2`; on
 //! rejection `λ ← λν`, `ν ← 2ν`. The `fixed` update multiplies or divides λ by
 //! `lambda_factor` on acceptance or rejection. The defaults are GTSAM's: isotropic damping
@@ -40,6 +41,8 @@ pub struct LevenbergMarquardtSettings {
     pub damping: Damping,
     pub min_diagonal: f64,
     pub max_diagonal: f64,
+    /// A trial is accepted when its gain ratio exceeds this (GTSAM's `minModelFidelity`).
+    pub min_gain_ratio: f64,
     /// Factorise the undamped system once at the start and fail on undetermined directions.
     pub rank_check: bool,
 }
@@ -56,6 +59,7 @@ impl Default for LevenbergMarquardtSettings {
             damping: Damping::Isotropic,
             min_diagonal: 1e-6,
             max_diagonal: 1e32,
+            min_gain_ratio: 1e-3,
             rank_check: true,
         }
     }
@@ -64,16 +68,34 @@ impl Default for LevenbergMarquardtSettings {
 impl LevenbergMarquardtSettings {
     pub fn validate(&self) -> Result<(), String> {
         self.stopping.validate()?;
-        let pos = |name: &str, v: f64| if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("{name}: must be finite and positive, got {v}")) };
+        let pos = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("{name}: must be finite and positive, got {v}"))
+            }
+        };
         pos("lambda_initial", self.lambda_initial)?;
         pos("lambda_max", self.lambda_max)?;
         pos("min_diagonal", self.min_diagonal)?;
         pos("max_diagonal", self.max_diagonal)?;
         if !(self.lambda_factor.is_finite() && self.lambda_factor > 1.0) {
-            return Err(format!("lambda_factor: must be greater than 1, got {}", self.lambda_factor));
+            return Err(format!(
+                "lambda_factor: must be greater than 1, got {}",
+                self.lambda_factor
+            ));
+        }
+        if !(self.min_gain_ratio.is_finite() && (0.0..1.0).contains(&self.min_gain_ratio)) {
+            return Err(format!(
+                "min_gain_ratio: must be in [0, 1), got {}",
+                self.min_gain_ratio
+            ));
         }
         if !(self.lambda_min >= 0.0 && self.lambda_min <= self.lambda_initial) {
-            return Err(format!("lambda_min: must be in [0, lambda_initial], got {}", self.lambda_min));
+            return Err(format!(
+                "lambda_min: must be in [0, lambda_initial], got {}",
+                self.lambda_min
+            ));
         }
         Ok(())
     }
@@ -86,7 +108,10 @@ pub struct LevenbergMarquardt {
 
 impl LevenbergMarquardt {
     pub fn new(settings: LevenbergMarquardtSettings) -> Self {
-        Self { settings, cache: None }
+        Self {
+            settings,
+            cache: None,
+        }
     }
 }
 
@@ -100,7 +125,13 @@ impl Optimizer for LevenbergMarquardt {
         let st = &cfg.stopping;
         let start = Instant::now();
         let mut times = PhaseTimes::default();
-        let mut sys = LinearSystem::new(graph, values, self.cache.take(), st.factorization, &mut times)?;
+        let mut sys = LinearSystem::new(
+            graph,
+            values,
+            self.cache.take(),
+            st.factorization,
+            &mut times,
+        )?;
         let t = Instant::now();
         let mut cost = sys.linearize(graph, values)?;
         times.linearize += t.elapsed().as_secs_f64();
@@ -111,6 +142,7 @@ impl Optimizer for LevenbergMarquardt {
         let initial_cost = cost;
         let mut history = Vec::new();
         let mut delta = vec![0.0; sys.structure.n_scalar()];
+        let mut candidate = values.clone();
         let mut lambda = cfg.lambda_initial;
         let mut nu = 2.0;
         let mut termination = Termination::MaxIterations;
@@ -127,6 +159,7 @@ impl Optimizer for LevenbergMarquardt {
                 let fact = sys.factorize(lambda, cfg.damping, cfg.min_diagonal, cfg.max_diagonal);
                 times.factorize += t.elapsed().as_secs_f64();
                 let mut accepted = None;
+                let mut negligible = false;
                 if fact.is_ok() {
                     let t = Instant::now();
                     sys.solve_step(&mut delta);
@@ -134,18 +167,21 @@ impl Optimizer for LevenbergMarquardt {
                     solves += 1;
                     let predicted = sys.predicted_decrease(&delta, lambda);
                     let t = Instant::now();
-                    let candidate = sys.retract(values, &delta);
-                    let new_cost = graph.error(&candidate).ok().filter(|c| c.is_finite());
+                    sys.retract_into(values, &delta, &mut candidate);
+                    let new_cost = sys.cost(graph, &candidate).ok().filter(|c| c.is_finite());
                     times.evaluate += t.elapsed().as_secs_f64();
                     if let Some(new_cost) = new_cost {
                         let rho = (cost - new_cost) / predicted;
-                        if rho > 0.0 && predicted > 0.0 {
-                            accepted = Some((candidate, new_cost, rho));
+                        if rho > cfg.min_gain_ratio && predicted > 0.0 {
+                            accepted = Some((new_cost, rho));
                         }
+                        // GTSAM's rule: a rejected trial whose cost change is within the
+                        // relative tolerance means the model has nothing left to gain.
+                        negligible = (cost - new_cost).abs() < st.relative_tolerance * cost;
                     }
                 }
                 match accepted {
-                    Some((candidate, new_cost, rho)) => {
+                    Some((new_cost, rho)) => {
                         let step = norm(&delta);
                         history.push(Iteration {
                             iteration: it,
@@ -159,12 +195,14 @@ impl Optimizer for LevenbergMarquardt {
                             seconds: it_start.elapsed().as_secs_f64(),
                         });
                         lambda = match cfg.lambda_update {
-                            LambdaUpdate::Nielsen => lambda * (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3)),
+                            LambdaUpdate::Nielsen => {
+                                lambda * (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3))
+                            }
                             LambdaUpdate::Fixed => lambda / cfg.lambda_factor,
                         }
                         .max(cfg.lambda_min);
                         nu = 2.0;
-                        *values = candidate;
+                        std::mem::swap(values, &mut candidate);
                         let prev = cost;
                         let t = Instant::now();
                         cost = sys.linearize(graph, values)?;
@@ -174,6 +212,21 @@ impl Optimizer for LevenbergMarquardt {
                             break 'outer;
                         }
                         break;
+                    }
+                    None if negligible => {
+                        history.push(Iteration {
+                            iteration: it,
+                            cost,
+                            gradient_max: gmax,
+                            step_norm: norm(&delta),
+                            lambda,
+                            gain_ratio: f64::NAN,
+                            accepted: false,
+                            linear_solves: solves,
+                            seconds: it_start.elapsed().as_secs_f64(),
+                        });
+                        termination = Termination::RelativeDecrease;
+                        break 'outer;
                     }
                     None => {
                         match cfg.lambda_update {
@@ -219,7 +272,7 @@ impl Optimizer for LevenbergMarquardt {
     }
 }
 
-pub(crate) const FIELDS: [FieldDoc; 16] = {
+pub(crate) const FIELDS: [FieldDoc; 17] = {
     let s = STOPPING_FIELDS;
     [
         s[0],
@@ -229,14 +282,65 @@ pub(crate) const FIELDS: [FieldDoc; 16] = {
         s[4],
         s[5],
         s[6],
-        FieldDoc { name: "lambda_initial", ty: "f64", default: "1e-5", doc: "initial damping" },
-        FieldDoc { name: "lambda_factor", ty: "f64", default: "10", doc: "factor of the fixed lambda update" },
-        FieldDoc { name: "lambda_min", ty: "f64", default: "1e-12", doc: "smallest damping" },
-        FieldDoc { name: "lambda_max", ty: "f64", default: "1e10", doc: "stop when damping exceeds this" },
-        FieldDoc { name: "lambda_update", ty: "\"nielsen\" | \"fixed\"", default: "\"fixed\"", doc: "gain-ratio (Nielsen) or fixed-factor (GTSAM) lambda update" },
-        FieldDoc { name: "damping", ty: "\"marquardt\" | \"isotropic\"", default: "\"isotropic\"", doc: "H + lambda diag(H) (Marquardt) or H + lambda I (GTSAM's default)" },
-        FieldDoc { name: "min_diagonal", ty: "f64", default: "1e-6", doc: "clamp of diag(H) in Marquardt damping" },
-        FieldDoc { name: "max_diagonal", ty: "f64", default: "1e32", doc: "clamp of diag(H) in Marquardt damping" },
-        FieldDoc { name: "rank_check", ty: "bool", default: "true", doc: "fail on undetermined directions before iterating" },
+        FieldDoc {
+            name: "lambda_initial",
+            ty: "f64",
+            default: "1e-5",
+            doc: "initial damping",
+        },
+        FieldDoc {
+            name: "lambda_factor",
+            ty: "f64",
+            default: "10",
+            doc: "factor of the fixed lambda update",
+        },
+        FieldDoc {
+            name: "lambda_min",
+            ty: "f64",
+            default: "1e-12",
+            doc: "smallest damping",
+        },
+        FieldDoc {
+            name: "lambda_max",
+            ty: "f64",
+            default: "1e10",
+            doc: "stop when damping exceeds this",
+        },
+        FieldDoc {
+            name: "lambda_update",
+            ty: "\"nielsen\" | \"fixed\"",
+            default: "\"fixed\"",
+            doc: "gain-ratio (Nielsen) or fixed-factor (GTSAM) lambda update",
+        },
+        FieldDoc {
+            name: "damping",
+            ty: "\"marquardt\" | \"isotropic\"",
+            default: "\"isotropic\"",
+            doc: "H + lambda diag(H) (Marquardt) or H + lambda I (GTSAM's default)",
+        },
+        FieldDoc {
+            name: "min_diagonal",
+            ty: "f64",
+            default: "1e-6",
+            doc: "clamp of diag(H) in Marquardt damping",
+        },
+        FieldDoc {
+            name: "max_diagonal",
+            ty: "f64",
+            default: "1e32",
+            doc: "clamp of diag(H) in Marquardt damping",
+        },
+        FieldDoc {
+            name: "min_gain_ratio",
+            ty: "f64",
+            default: "1e-3",
+            doc: "accept a trial when its gain ratio exceeds this",
+        },
+        FieldDoc {
+            name: "rank_check",
+            ty: "bool",
+            default: "true",
+            doc: "fail on undetermined directions before iterating",
+        },
     ]
 };

@@ -1,28 +1,37 @@
 //! fg-solvers: nonlinear least squares on sparse faer factorisations, behind one
-//! [`Optimizer`] trait and registered as plugins (`gauss-newton`, `levenberg-marquardt`).
+//! [`Optimizer`] trait and registered as plugins (`gauss-newton`, `levenberg-marquardt`,
+//! `constrained`), with constraint plugins (`planar`, `box`, `max_range`).
 //!
 //! - [`structure`]: variables, AMD order, sparsity and scatter positions (once per pattern);
 //! - [`linear`]: sparse Cholesky with symbolic reuse;
 //! - [`system`]: linearisation, normal equations, scaling, damping, step;
 //! - [`gauss_newton`], [`levenberg_marquardt`]: the methods; [`report`]: what they return;
-//! - [`marginals`]: marginal covariances from the factorisation.
+//! - [`marginals`]: marginal covariances from the factorisation;
+//! - [`marginalization`]: Schur-complement marginalisation for sliding windows;
+//! - [`constrained`]: SQP on Clarabel with constraint plugins.
 
+pub mod constrained;
 pub mod error;
 pub mod gauss_newton;
 pub mod levenberg_marquardt;
 pub mod linear;
+pub mod marginalization;
 pub mod marginals;
 pub mod report;
 pub mod settings;
 pub mod structure;
 pub mod system;
 
-use fg_core::registry::{deserialize_section, find_plugin, plugins, BuildError, FieldDoc, Plugin, RegistryError};
+use fg_core::registry::{
+    deserialize_section, find_plugin, plugins, BuildError, FieldDoc, Plugin, RegistryError,
+};
 use fg_core::{FactorGraph, Values};
 
+pub use constrained::{Constrained, ConstrainedSettings, Constraint, ConstraintPlugin};
 pub use error::{SolveError, Unconstrained};
 pub use gauss_newton::{GaussNewton, GaussNewtonSettings};
 pub use levenberg_marquardt::{LevenbergMarquardt, LevenbergMarquardtSettings};
+pub use marginalization::{marginalize, Marginalized};
 pub use marginals::Marginals;
 pub use report::{Report, Termination};
 
@@ -69,7 +78,10 @@ pub fn solver_plugins() -> Vec<&'static SolverPlugin> {
 }
 
 /// Builds the solver registered under `name` from a (possibly partial) configuration.
-pub fn build_solver(name: &str, config: &serde_json::Value) -> Result<Box<dyn Optimizer>, BuildError> {
+pub fn build_solver(
+    name: &str,
+    config: &serde_json::Value,
+) -> Result<Box<dyn Optimizer>, BuildError> {
     let p: &SolverPlugin = find_plugin(name)?;
     (p.build)(config)
 }
@@ -81,8 +93,16 @@ pub fn solver_plugin(name: &str) -> Result<&'static SolverPlugin, RegistryError>
 
 fn invalid(message: String) -> BuildError {
     match message.split_once(": ") {
-        Some((path, m)) => BuildError::Field { section: "config", path: path.into(), message: m.into() },
-        None => BuildError::Field { section: "config", path: String::new(), message },
+        Some((path, m)) => BuildError::Field {
+            section: "config",
+            path: path.into(),
+            message: m.into(),
+        },
+        None => BuildError::Field {
+            section: "config",
+            path: String::new(),
+            message,
+        },
     }
 }
 
@@ -96,6 +116,12 @@ fn build_lm(v: &serde_json::Value) -> Result<Box<dyn Optimizer>, BuildError> {
     let s: LevenbergMarquardtSettings = deserialize_section("config", v)?;
     s.validate().map_err(invalid)?;
     Ok(Box::new(LevenbergMarquardt::new(s)))
+}
+
+fn build_constrained(v: &serde_json::Value) -> Result<Box<dyn Optimizer>, BuildError> {
+    let s: ConstrainedSettings = deserialize_section("config", v)?;
+    s.validate().map_err(invalid)?;
+    Ok(Box::new(Constrained::new(s)))
 }
 
 fn to_json<T: serde::Serialize + Default>() -> serde_json::Value {
@@ -120,6 +146,21 @@ inventory::submit! {
         default_config: to_json::<LevenbergMarquardtSettings>,
         build: build_lm,
     }
+}
+
+inventory::submit! {
+    SolverPlugin {
+        name: "constrained",
+        description: "SQP on Clarabel: Gauss-Newton QP with linearised constraint plugins and a second-order-cone trust region",
+        config_fields: &constrained::FIELDS,
+        default_config: to_json::<ConstrainedSettings>,
+        build: build_constrained,
+    }
+}
+
+/// All registered constraint kinds.
+pub fn constraint_plugins() -> Vec<&'static ConstraintPlugin> {
+    plugins::<ConstraintPlugin>()
 }
 
 /// Call once from a binary so the linker keeps this crate's registrations.

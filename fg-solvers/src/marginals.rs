@@ -19,7 +19,13 @@ impl Marginals {
     /// Linearises and factorises at `values`; an undetermined direction is an error naming it.
     pub fn new(graph: &FactorGraph, values: &Values) -> Result<Self, SolveError> {
         let mut times = PhaseTimes::default();
-        let mut sys = LinearSystem::new(graph, values, None, crate::linear::Factorization::Auto, &mut times)?;
+        let mut sys = LinearSystem::new(
+            graph,
+            values,
+            None,
+            crate::linear::Factorization::Auto,
+            &mut times,
+        )?;
         sys.linearize(graph, values)?;
         sys.check_structural(graph)?;
         factorize_checked(&mut sys, graph, 1e-12, &mut times)?;
@@ -36,7 +42,9 @@ impl Marginals {
         let s = &self.sys.structure;
         let mut cols = Vec::new();
         for &k in keys {
-            let i = *s.index.get(&k).ok_or(SolveError::Linear(format!("key {k} is not a variable of this graph")))?;
+            let i = *s.index.get(&k).ok_or(SolveError::Linear(format!(
+                "key {k} is not a variable of this graph"
+            )))?;
             cols.extend(s.range(i));
         }
         let n = s.n_scalar();

@@ -26,7 +26,10 @@ pub enum Termination {
 
 impl std::fmt::Display for Termination {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let s = serde_json::to_value(self).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default();
+        let s = serde_json::to_value(self)
+            .ok()
+            .and_then(|v| v.as_str().map(String::from))
+            .unwrap_or_default();
         f.write_str(&s)
     }
 }
@@ -96,12 +99,23 @@ impl std::fmt::Display for Report {
             "  problem: {} variables (tangent dim {}), {} factors (residual dim {}), J nnz {}, H nnz (lower) {}, L nnz {}",
             s.variables, s.tangent_dim, s.factors, s.residual_dim, s.jacobian_nnz, s.hessian_nnz_lower, s.factor_nnz
         )?;
-        writeln!(f, "  {:>4} {:>16} {:>11} {:>11} {:>10} {:>8} {:>5} {:>9}", "iter", "cost", "|grad|max", "|step|", "lambda", "rho", "acc", "time(s)")?;
+        writeln!(
+            f,
+            "  {:>4} {:>16} {:>11} {:>11} {:>10} {:>8} {:>5} {:>9}",
+            "iter", "cost", "|grad|max", "|step|", "lambda", "rho", "acc", "time(s)"
+        )?;
         for it in &self.history {
             writeln!(
                 f,
                 "  {:>4} {:>16.9e} {:>11.3e} {:>11.3e} {:>10.2e} {:>8.3} {:>5} {:>9.4}",
-                it.iteration, it.cost, it.gradient_max, it.step_norm, it.lambda, it.gain_ratio, if it.accepted { "yes" } else { "no" }, it.seconds
+                it.iteration,
+                it.cost,
+                it.gradient_max,
+                it.step_norm,
+                it.lambda,
+                it.gain_ratio,
+                if it.accepted { "yes" } else { "no" },
+                it.seconds
             )?;
         }
         let t = &self.times;

@@ -75,7 +75,11 @@ impl Structure {
             .iter()
             .filter(|f| f.vars.contains(&k))
             .take(8)
-            .filter_map(|f| graph.get(f.id).map(|g| format!("{} {} [{}]", f.id, g.kind(), format_keys(g.keys()))))
+            .filter_map(|f| {
+                graph
+                    .get(f.id)
+                    .map(|g| format!("{} {} [{}]", f.id, g.kind(), format_keys(g.keys())))
+            })
             .collect()
     }
 
@@ -89,14 +93,17 @@ impl Structure {
         for (id, f) in graph.iter() {
             for (i, &k) in f.keys().iter().enumerate() {
                 if f.keys()[..i].contains(&k) {
-                    return Err(SolveError::DuplicateKey { factor: format!("{id} {}", f.kind()), key: k });
+                    return Err(SolveError::DuplicateKey {
+                        factor: format!("{id} {}", f.kind()),
+                        key: k,
+                    });
                 }
-                if !index.contains_key(&k) {
+                if let std::collections::hash_map::Entry::Vacant(e) = index.entry(k) {
                     let v = values.value(k).map_err(|_| SolveError::MissingValue {
                         key: k,
                         factor: format!("{id} {} [{}]", f.kind(), format_keys(f.keys())),
                     })?;
-                    index.insert(k, keys.len());
+                    e.insert(keys.len());
                     keys.push(k);
                     dims.push(v.dim());
                 }
@@ -105,10 +112,16 @@ impl Structure {
         let untouched: Vec<Unconstrained> = values
             .keys()
             .filter(|k| !index.contains_key(k))
-            .map(|k| Unconstrained { key: k, directions: (0..values.value(k).map(|v| v.dim()).unwrap_or(0)).collect(), factors: vec![] })
+            .map(|k| Unconstrained {
+                key: k,
+                directions: (0..values.value(k).map(|v| v.dim()).unwrap_or(0)).collect(),
+                factors: vec![],
+            })
             .collect();
         if !untouched.is_empty() {
-            return Err(SolveError::Unconstrained { variables: untouched });
+            return Err(SolveError::Unconstrained {
+                variables: untouched,
+            });
         }
         let n = keys.len();
         // Block adjacency (both triangles and the diagonal) for AMD.
@@ -172,7 +185,13 @@ impl Structure {
             }
         }
         // Position of row block a (a <= b) inside the columns of block b.
-        let rel = |a: usize, b: usize| -> usize { upper[b].iter().take_while(|&&x| x != a).map(|&x| dims[x]).sum() };
+        let rel = |a: usize, b: usize| -> usize {
+            upper[b]
+                .iter()
+                .take_while(|&&x| x != a)
+                .map(|&x| dims[x])
+                .sum()
+        };
         let mut factors = Vec::with_capacity(factor_vars.len());
         let (mut res_off, mut jac_off, mut nnz) = (0, 0, 0);
         for (id, olds) in factor_vars {
@@ -194,7 +213,16 @@ impl Structure {
                     }
                 }
             }
-            factors.push(FactorSlot { id, vars, cols, rows, width, res_off, jac_off, pairs });
+            factors.push(FactorSlot {
+                id,
+                vars,
+                cols,
+                rows,
+                width,
+                res_off,
+                jac_off,
+                pairs,
+            });
             res_off += rows;
             jac_off += rows * width;
             nnz += rows * width;
@@ -245,7 +273,13 @@ fn amd_order(adj: &[Vec<usize>]) -> Result<Vec<usize>, SolveError> {
     let mut perm = vec![0usize; n];
     let mut perm_inv = vec![0usize; n];
     let mut mem = MemBuffer::new(amd::order_scratch::<usize>(n, row_idx.len()));
-    amd::order(&mut perm, &mut perm_inv, sym, amd::Control::default(), MemStack::new(&mut mem))
-        .map_err(|e| SolveError::Linear(format!("AMD ordering failed: {e:?}")))?;
+    amd::order(
+        &mut perm,
+        &mut perm_inv,
+        sym,
+        amd::Control::default(),
+        MemStack::new(&mut mem),
+    )
+    .map_err(|e| SolveError::Linear(format!("AMD ordering failed: {e:?}")))?;
     Ok(perm)
 }

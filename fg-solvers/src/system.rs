@@ -4,14 +4,14 @@
 
 use std::time::Instant;
 
-use fg_core::factor::linearize;
+use fg_core::factor::{error_with, linearize_sized};
 use fg_core::{FactorGraph, GraphError, Values};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{SolveError, Unconstrained};
 use crate::linear::{Factorization, SparseCholesky};
 use crate::report::PhaseTimes;
-use crate::structure::Structure;
+use crate::structure::{FactorSlot, Structure};
 
 /// How Levenberg-Marquardt damps: `H + λ D` (Marquardt, `D = diag(H)` clamped to
 /// `[min_diagonal, max_diagonal]`) or `H + λ I`.
@@ -56,7 +56,16 @@ impl LinearSystem {
         let t = Instant::now();
         let (chol, reused) = match cache {
             Some(c) if c.structure.same_pattern(&structure) => (c.chol, true),
-            _ => (SparseCholesky::analyze(structure.n_scalar(), &structure.col_ptr, &structure.row_idx, kind).map_err(SolveError::Linear)?, false),
+            _ => (
+                SparseCholesky::analyze(
+                    structure.n_scalar(),
+                    &structure.col_ptr,
+                    &structure.row_idx,
+                    kind,
+                )
+                .map_err(SolveError::Linear)?,
+                false,
+            ),
         };
         times.symbolic += t.elapsed().as_secs_f64();
         let n = structure.n_scalar();
@@ -79,15 +88,32 @@ impl LinearSystem {
     /// Linearises every factor at `values` and assembles `H` and `g`; returns the cost.
     pub fn linearize(&mut self, graph: &FactorGraph, values: &Values) -> Result<f64, SolveError> {
         let s = &self.structure;
-        let mut cost = 0.0;
-        for slot in &s.factors {
-            let f = graph.get(slot.id).expect("structure matches graph");
-            let r = &mut self.residuals[slot.res_off..slot.res_off + slot.rows];
-            let j = &mut self.jacobians[slot.jac_off..slot.jac_off + slot.rows * slot.width];
-            cost += linearize(f, values, r, j).map_err(|source| {
-                SolveError::Graph(GraphError::Factor { id: slot.id, kind: f.kind(), keys: fg_core::factor::format_keys(f.keys()), source })
-            })?;
-        }
+        let slots = &s.factors;
+        let cost = if slots.len() < PARALLEL_MIN_FACTORS {
+            linearize_chunk(
+                slots,
+                graph,
+                values,
+                &mut self.residuals,
+                &mut self.jacobians,
+                0,
+                0,
+            )?
+        } else {
+            let mid = slots.len() / 2;
+            let (r0, j0) = (slots[mid].res_off, slots[mid].jac_off);
+            let (r1, r2) = self.residuals.split_at_mut(r0);
+            let (j1, j2) = self.jacobians.split_at_mut(j0);
+            std::thread::scope(|sc| {
+                let other =
+                    sc.spawn(|| linearize_chunk(&slots[mid..], graph, values, r2, j2, r0, j0));
+                let a = linearize_chunk(&slots[..mid], graph, values, r1, j1, 0, 0);
+                let b = other
+                    .join()
+                    .unwrap_or_else(|p| std::panic::resume_unwind(p));
+                Ok::<f64, SolveError>(a? + b?)
+            })?
+        };
         self.h.fill(0.0);
         self.gradient.fill(0.0);
         for slot in &s.factors {
@@ -129,7 +155,9 @@ impl LinearSystem {
 
     /// Tangent directions with no information at all (`diag(H) = 0`).
     pub fn check_structural(&self, graph: &FactorGraph) -> Result<(), SolveError> {
-        let cols: Vec<usize> = (0..self.diag.len()).filter(|&c| !(self.diag[c] > 0.0)).collect();
+        let cols: Vec<usize> = (0..self.diag.len())
+            .filter(|&c| self.diag[c].is_nan() || self.diag[c] <= 0.0)
+            .collect();
         if cols.is_empty() {
             Ok(())
         } else {
@@ -145,14 +173,24 @@ impl LinearSystem {
             let dir = c - s.offsets[k];
             match vars.iter_mut().find(|u| u.key == s.keys[k]) {
                 Some(u) => u.directions.push(dir),
-                None => vars.push(Unconstrained { key: s.keys[k], directions: vec![dir], factors: s.factors_around(graph, k) }),
+                None => vars.push(Unconstrained {
+                    key: s.keys[k],
+                    directions: vec![dir],
+                    factors: s.factors_around(graph, k),
+                }),
             }
         }
         SolveError::Unconstrained { variables: vars }
     }
 
     /// Factorises `H̃ + λ D̃` (scaled space). `λ = 0` factorises the plain normal equations.
-    pub fn factorize(&mut self, lambda: f64, damping: Damping, min_diag: f64, max_diag: f64) -> Result<(), usize> {
+    pub fn factorize(
+        &mut self,
+        lambda: f64,
+        damping: Damping,
+        min_diag: f64,
+        max_diag: f64,
+    ) -> Result<(), usize> {
         let s = &self.structure;
         for c in 0..s.n_scalar() {
             let sc = self.inv_sqrt[c];
@@ -168,12 +206,19 @@ impl LinearSystem {
                 self.scaled[s.col_ptr[c + 1] - 1] += lambda * self.damp[c] / d;
             }
         }
-        self.chol.factorize(&s.col_ptr, &s.row_idx, &self.scaled).map_err(|e| e.column)
+        self.chol
+            .factorize(&s.col_ptr, &s.row_idx, &self.scaled)
+            .map_err(|e| e.column)
     }
 
     /// Scalar columns whose pivot is below `tol` (in the unit-diagonal scaling).
     pub fn deficient_columns(&self, tol: f64) -> Vec<usize> {
-        self.chol.pivots().enumerate().filter(|(_, p)| !(*p > tol)).map(|(c, _)| c).collect()
+        self.chol
+            .pivots()
+            .enumerate()
+            .filter(|(_, p)| p.is_nan() || *p <= tol)
+            .map(|(c, _)| c)
+            .collect()
     }
 
     /// The step `δ = −(H + λD)⁻¹ g` of the last factorisation, in tangent coordinates
@@ -193,26 +238,110 @@ impl LinearSystem {
     pub fn predicted_decrease(&self, delta: &[f64], lambda: f64) -> f64 {
         let mut gd = 0.0;
         let mut dd = 0.0;
-        for c in 0..delta.len() {
-            gd += self.gradient[c] * delta[c];
-            dd += self.damp[c] * delta[c] * delta[c];
+        for ((d, g), w) in delta.iter().zip(&self.gradient).zip(&self.damp) {
+            gd += g * d;
+            dd += w * d * d;
         }
         0.5 * (-gd + lambda * dd)
     }
 
-    /// `values ⊕ δ` (every variable retracted by its slice of `δ`).
-    pub fn retract(&self, values: &Values, delta: &[f64]) -> Values {
-        let mut out = values.clone();
+    /// `out = values ⊕ δ` (every variable retracted by its slice of `δ`), reusing `out`'s
+    /// allocations.
+    pub fn retract_into(&self, values: &Values, delta: &[f64], out: &mut Values) {
+        out.clone_from(values);
         for (k, &key) in self.structure.keys.iter().enumerate() {
             // The structure was built from these values: the key exists with this dimension.
             let _ = out.retract_key(key, &delta[self.structure.range(k)]);
         }
-        out
+    }
+
+    /// The graph's cost at `values` (two threads on large graphs).
+    pub fn cost(&self, graph: &FactorGraph, values: &Values) -> Result<f64, SolveError> {
+        let slots = &self.structure.factors;
+        if slots.len() < PARALLEL_MIN_FACTORS {
+            return cost_chunk(slots, graph, values);
+        }
+        let mid = slots.len() / 2;
+        std::thread::scope(|sc| {
+            let other = sc.spawn(|| cost_chunk(&slots[mid..], graph, values));
+            let a = cost_chunk(&slots[..mid], graph, values);
+            let b = other
+                .join()
+                .unwrap_or_else(|p| std::panic::resume_unwind(p));
+            Ok(a? + b?)
+        })
+    }
+
+    /// The upper triangle of `H` (CSC) as assembled by the last linearisation.
+    pub fn hessian_upper(&self) -> (&[usize], &[usize], &[f64]) {
+        (&self.structure.col_ptr, &self.structure.row_idx, &self.h)
+    }
+
+    /// `1/√diag(H)` of the last linearisation.
+    pub fn inv_sqrt_diag(&self) -> &[f64] {
+        &self.inv_sqrt
     }
 
     pub fn nnz_h(&self) -> usize {
         self.h.len()
     }
+}
+
+/// Graphs with fewer factors are linearised on one thread.
+pub const PARALLEL_MIN_FACTORS: usize = 2000;
+
+fn factor_error(
+    slot: &FactorSlot,
+    f: &dyn fg_core::Factor,
+    source: fg_core::FactorError,
+) -> SolveError {
+    SolveError::Graph(GraphError::Factor {
+        id: slot.id,
+        kind: f.kind(),
+        keys: fg_core::factor::format_keys(f.keys()),
+        source,
+    })
+}
+
+/// Linearises `slots` into buffers that start at residual offset `r0` and Jacobian offset `j0`.
+fn linearize_chunk(
+    slots: &[FactorSlot],
+    graph: &FactorGraph,
+    values: &Values,
+    residuals: &mut [f64],
+    jacobians: &mut [f64],
+    r0: usize,
+    j0: usize,
+) -> Result<f64, SolveError> {
+    let mut cost = 0.0;
+    for slot in slots {
+        let f = graph.get(slot.id).expect("structure matches graph");
+        let r = &mut residuals[slot.res_off - r0..slot.res_off - r0 + slot.rows];
+        let j = &mut jacobians[slot.jac_off - j0..slot.jac_off - j0 + slot.rows * slot.width];
+        cost += linearize_sized(f, values, r, j).map_err(|e| factor_error(slot, f, e))?;
+    }
+    Ok(cost)
+}
+
+fn cost_chunk(
+    slots: &[FactorSlot],
+    graph: &FactorGraph,
+    values: &Values,
+) -> Result<f64, SolveError> {
+    let mut buf = [0.0; 64];
+    let mut big = Vec::new();
+    let mut cost = 0.0;
+    for slot in slots {
+        let f = graph.get(slot.id).expect("structure matches graph");
+        let r = if slot.rows <= buf.len() {
+            &mut buf[..slot.rows]
+        } else {
+            big.resize(slot.rows, 0.0);
+            &mut big[..]
+        };
+        cost += error_with(f, values, r).map_err(|e| factor_error(slot, f, e))?;
+    }
+    Ok(cost)
 }
 
 #[inline]

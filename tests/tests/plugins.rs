@@ -52,7 +52,12 @@ fn plugins_listing_has_the_documented_shape() {
     for f in factors {
         assert!(!f["description"].as_str().unwrap().is_empty());
         assert!(f["default_config"].is_object());
-        assert!(f["config_fields"].as_array().is_some_and(|a| !a.is_empty()));
+        assert!(
+            f["config_fields"].is_array()
+                && f["measurement_fields"]
+                    .as_array()
+                    .is_some_and(|a| !a.is_empty())
+        );
     }
     assert!(l["associators"].is_array() && l["solvers"].is_array());
 }

@@ -16,7 +16,11 @@ use crate::range::{RangePose2, RangePose3};
 #[derive(Debug, thiserror::Error)]
 pub enum IoError {
     #[error("{file}:{line}: {message}")]
-    Line { file: String, line: usize, message: String },
+    Line {
+        file: String,
+        line: usize,
+        message: String,
+    },
     #[error("{file}: {message}")]
     File { file: String, message: String },
 }
@@ -74,14 +78,23 @@ struct Line<'a> {
 
 impl Line<'_> {
     fn err(&self, message: impl Into<String>) -> IoError {
-        IoError::Line { file: self.file.into(), line: self.no, message: message.into() }
+        IoError::Line {
+            file: self.file.into(),
+            line: self.no,
+            message: message.into(),
+        }
     }
 
     fn need(&self, n: usize) -> Result<(), IoError> {
         if self.toks.len() == n {
             Ok(())
         } else {
-            Err(self.err(format!("{} expects {} fields, found {}", self.toks[0], n - 1, self.toks.len() - 1)))
+            Err(self.err(format!(
+                "{} expects {} fields, found {}",
+                self.toks[0],
+                n - 1,
+                self.toks.len() - 1
+            )))
         }
     }
 
@@ -89,13 +102,24 @@ impl Line<'_> {
         let t = self.toks[i];
         match t.parse::<f64>() {
             Ok(v) if v.is_finite() => Ok(v),
-            _ => Err(self.err(format!("field {i} of {}: expected a finite number, found `{t}`", self.toks[0]))),
+            _ => Err(self.err(format!(
+                "field {i} of {}: expected a finite number, found `{t}`",
+                self.toks[0]
+            ))),
         }
     }
 
     fn id(&self, i: usize) -> Result<Key, IoError> {
         let t = self.toks[i];
-        t.parse::<u64>().ok().and_then(|v| Key::plain(v).ok()).ok_or_else(|| self.err(format!("field {i} of {}: expected a vertex id, found `{t}`", self.toks[0])))
+        t.parse::<u64>()
+            .ok()
+            .and_then(|v| Key::plain(v).ok())
+            .ok_or_else(|| {
+                self.err(format!(
+                    "field {i} of {}: expected a vertex id, found `{t}`",
+                    self.toks[0]
+                ))
+            })
     }
 
     fn fs(&self, from: usize, n: usize) -> Result<Vec<f64>, IoError> {
@@ -104,7 +128,8 @@ impl Line<'_> {
 
     fn quat(&self, i: usize) -> Result<Rot3, IoError> {
         let (x, y, z, w) = (self.f(i)?, self.f(i + 1)?, self.f(i + 2)?, self.f(i + 3)?);
-        Rot3::from_quaternion(w, x, y, z).ok_or_else(|| self.err(format!("fields {i}-{}: zero quaternion", i + 3)))
+        Rot3::from_quaternion(w, x, y, z)
+            .ok_or_else(|| self.err(format!("fields {i}-{}: zero quaternion", i + 3)))
     }
 
     fn info(&self, m: DMatrix<f64>) -> Result<NoiseModel, IoError> {
@@ -144,12 +169,19 @@ enum Edge {
 /// Reads a g2o or TORO file.
 pub fn read_pose_graph(path: &Path, options: &ReadOptions) -> Result<PoseGraph, IoError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| IoError::File { file: file.clone(), message: e.to_string() })?;
+    let text = std::fs::read_to_string(path).map_err(|e| IoError::File {
+        file: file.clone(),
+        message: e.to_string(),
+    })?;
     read_pose_graph_str(&text, &file, options)
 }
 
 /// Reads pose-graph text; `file` names it in errors.
-pub fn read_pose_graph_str(text: &str, file: &str, options: &ReadOptions) -> Result<PoseGraph, IoError> {
+pub fn read_pose_graph_str(
+    text: &str,
+    file: &str,
+    options: &ReadOptions,
+) -> Result<PoseGraph, IoError> {
     let mut s = LoadSummary::default();
     let mut values = Values::new();
     let mut factors: Vec<Box<dyn Factor>> = Vec::new();
@@ -162,7 +194,11 @@ pub fn read_pose_graph_str(text: &str, file: &str, options: &ReadOptions) -> Res
         if toks.is_empty() || toks[0].starts_with('#') {
             continue;
         }
-        let l = Line { file, no: i + 1, toks };
+        let l = Line {
+            file,
+            no: i + 1,
+            toks,
+        };
         let tag = l.toks[0];
         *s.lines.entry(tag.to_string()).or_default() += 1;
         let dup = |l: &Line, k: Key| l.err(format!("vertex {k} is defined twice"));
@@ -170,7 +206,9 @@ pub fn read_pose_graph_str(text: &str, file: &str, options: &ReadOptions) -> Res
             "VERTEX_SE2" | "VERTEX2" => {
                 l.need(5)?;
                 let k = l.id(1)?;
-                values.insert(k, Pose2::new(l.f(2)?, l.f(3)?, l.f(4)?)).map_err(|_| dup(&l, k))?;
+                values
+                    .insert(k, Pose2::new(l.f(2)?, l.f(3)?, l.f(4)?))
+                    .map_err(|_| dup(&l, k))?;
                 s.vertices += 1;
                 dims.0 = true;
             }
@@ -185,7 +223,10 @@ pub fn read_pose_graph_str(text: &str, file: &str, options: &ReadOptions) -> Res
             "VERTEX3" => {
                 l.need(8)?;
                 let k = l.id(1)?;
-                let p = Pose3::new(Rot3::from_rpy(l.f(5)?, l.f(6)?, l.f(7)?), Vector3::new(l.f(2)?, l.f(3)?, l.f(4)?));
+                let p = Pose3::new(
+                    Rot3::from_rpy(l.f(5)?, l.f(6)?, l.f(7)?),
+                    Vector3::new(l.f(2)?, l.f(3)?, l.f(4)?),
+                );
                 values.insert(k, p).map_err(|_| dup(&l, k))?;
                 s.vertices += 1;
                 dims.1 = true;
@@ -210,7 +251,13 @@ pub fn read_pose_graph_str(text: &str, file: &str, options: &ReadOptions) -> Res
                     }
                 };
                 let noise = l.info(info)?;
-                factors.push(Box::new(BetweenPose2 { keys: [a, b], z, noise, chart, robust: None }));
+                factors.push(Box::new(BetweenPose2 {
+                    keys: [a, b],
+                    z,
+                    noise,
+                    chart,
+                    robust: None,
+                }));
                 edges.push(Edge::Se2(a, b, z));
                 s.between += 1;
                 dims.0 = true;
@@ -220,7 +267,13 @@ pub fn read_pose_graph_str(text: &str, file: &str, options: &ReadOptions) -> Res
                 let (a, b) = (l.id(1)?, l.id(2)?);
                 let z = Pose3::new(l.quat(6)?, Vector3::new(l.f(3)?, l.f(4)?, l.f(5)?));
                 let noise = l.info(swap_blocks(&upper(6, &l.fs(10, 21)?)))?;
-                factors.push(Box::new(BetweenPose3 { keys: [a, b], z, noise, chart, robust: None }));
+                factors.push(Box::new(BetweenPose3 {
+                    keys: [a, b],
+                    z,
+                    noise,
+                    chart,
+                    robust: None,
+                }));
                 edges.push(Edge::Se3(a, b, z));
                 s.between += 1;
                 dims.1 = true;
@@ -228,14 +281,23 @@ pub fn read_pose_graph_str(text: &str, file: &str, options: &ReadOptions) -> Res
             "EDGE3" => {
                 l.need(30)?;
                 let (a, b) = (l.id(1)?, l.id(2)?);
-                let z = Pose3::new(Rot3::from_rpy(l.f(6)?, l.f(7)?, l.f(8)?), Vector3::new(l.f(3)?, l.f(4)?, l.f(5)?));
+                let z = Pose3::new(
+                    Rot3::from_rpy(l.f(6)?, l.f(7)?, l.f(8)?),
+                    Vector3::new(l.f(3)?, l.f(4)?, l.f(5)?),
+                );
                 let m = upper(6, &l.fs(9, 21)?);
                 let m = match options.toro3_info {
                     Toro3Info::Pose => swap_blocks(&m),
                     Toro3Info::Gtsam => m,
                 };
                 let noise = l.info(m)?;
-                factors.push(Box::new(BetweenPose3 { keys: [a, b], z, noise, chart, robust: None }));
+                factors.push(Box::new(BetweenPose3 {
+                    keys: [a, b],
+                    z,
+                    noise,
+                    chart,
+                    robust: None,
+                }));
                 edges.push(Edge::Se3(a, b, z));
                 s.between += 1;
                 dims.1 = true;
@@ -245,7 +307,13 @@ pub fn read_pose_graph_str(text: &str, file: &str, options: &ReadOptions) -> Res
                 let k = l.id(1)?;
                 let z = Pose2::new(l.f(2)?, l.f(3)?, l.f(4)?);
                 let noise = l.info(upper(3, &l.fs(5, 6)?))?;
-                factors.push(Box::new(PriorPose2 { keys: [k], z, noise, chart, robust: None }));
+                factors.push(Box::new(PriorPose2 {
+                    keys: [k],
+                    z,
+                    noise,
+                    chart,
+                    robust: None,
+                }));
                 s.priors += 1;
                 dims.0 = true;
                 if !values.contains(k) {
@@ -257,7 +325,13 @@ pub fn read_pose_graph_str(text: &str, file: &str, options: &ReadOptions) -> Res
                 let k = l.id(1)?;
                 let z = Pose3::new(l.quat(5)?, Vector3::new(l.f(2)?, l.f(3)?, l.f(4)?));
                 let noise = l.info(swap_blocks(&upper(6, &l.fs(9, 21)?)))?;
-                factors.push(Box::new(PriorPose3 { keys: [k], z, noise, chart, robust: None }));
+                factors.push(Box::new(PriorPose3 {
+                    keys: [k],
+                    z,
+                    noise,
+                    chart,
+                    robust: None,
+                }));
                 s.priors += 1;
                 dims.1 = true;
                 if !values.contains(k) {
@@ -268,9 +342,6 @@ pub fn read_pose_graph_str(text: &str, file: &str, options: &ReadOptions) -> Res
                 l.need(5)?;
                 let (a, b) = (l.id(1)?, l.id(2)?);
                 let (r, sigma) = (l.f(3)?, l.f(4)?);
-                if r < 0.0 {
-                    return Err(l.err(format!("range must be non-negative, found {r}")));
-                }
                 if sigma <= 0.0 {
                     return Err(l.err(format!("sigma must be positive, found {sigma}")));
                 }
@@ -284,27 +355,52 @@ pub fn read_pose_graph_str(text: &str, file: &str, options: &ReadOptions) -> Res
         }
     }
     if dims.0 && dims.1 {
-        return Err(IoError::File { file: file.into(), message: "mixes 2-D and 3-D poses".into() });
+        return Err(IoError::File {
+            file: file.into(),
+            message: "mixes 2-D and 3-D poses".into(),
+        });
     }
     s.dimension = if dims.1 { 3 } else { 2 };
     for (a, b, r, sigma, no) in ranges {
-        let noise = NoiseModel::isotropic(1, sigma).map_err(|e| IoError::Line { file: file.into(), line: no, message: e.to_string() })?;
+        let noise = NoiseModel::isotropic(1, sigma).map_err(|e| IoError::Line {
+            file: file.into(),
+            line: no,
+            message: e.to_string(),
+        })?;
         let f: Box<dyn Factor> = if s.dimension == 3 {
-            Box::new(RangePose3 { keys: [a, b], range: r, noise, robust: None })
+            Box::new(RangePose3 {
+                keys: [a, b],
+                range: r,
+                noise,
+                robust: None,
+            })
         } else {
-            Box::new(RangePose2 { keys: [a, b], range: r, noise, robust: None })
+            Box::new(RangePose2 {
+                keys: [a, b],
+                range: r,
+                noise,
+                robust: None,
+            })
         };
         factors.push(f);
     }
     initialize_along_edges(&mut values, &edges, &mut s);
     if let Some(n) = s.ignored.get("EQUIV") {
-        s.notes.push(format!("{n} EQUIV lines (TORO vertex merges) ignored"));
+        s.notes
+            .push(format!("{n} EQUIV lines (TORO vertex merges) ignored"));
     }
     let mut graph = FactorGraph::new();
     for f in factors {
-        graph.add(f).map_err(|e| IoError::File { file: file.into(), message: e.to_string() })?;
+        graph.add(f).map_err(|e| IoError::File {
+            file: file.into(),
+            message: e.to_string(),
+        })?;
     }
-    Ok(PoseGraph { graph, values, summary: s })
+    Ok(PoseGraph {
+        graph,
+        values,
+        summary: s,
+    })
 }
 
 fn seeds_push(values: &mut Values, k: Key, v: Value, s: &mut LoadSummary) {
@@ -322,7 +418,11 @@ fn initialize_along_edges(values: &mut Values, edges: &[Edge], s: &mut LoadSumma
         adj.entry(a).or_default().push((i, true));
         adj.entry(b).or_default().push((i, false));
     }
-    let mut missing: Vec<Key> = adj.keys().copied().filter(|k| !values.contains(*k)).collect();
+    let mut missing: Vec<Key> = adj
+        .keys()
+        .copied()
+        .filter(|k| !values.contains(*k))
+        .collect();
     if missing.is_empty() {
         return;
     }
@@ -348,10 +448,18 @@ fn initialize_along_edges(values: &mut Values, edges: &[Edge], s: &mut LoadSumma
             for &(i, forward) in adj.get(&k).map(Vec::as_slice).unwrap_or(&[]) {
                 let (other, v) = match (&edges[i], values.value(k)) {
                     (Edge::Se2(a, b, z), Ok(Value::Pose2(x))) => {
-                        if forward { (*b, Value::Pose2(x.compose(z))) } else { (*a, Value::Pose2(x.compose(&z.inverse()))) }
+                        if forward {
+                            (*b, Value::Pose2(x.compose(z)))
+                        } else {
+                            (*a, Value::Pose2(x.compose(&z.inverse())))
+                        }
                     }
                     (Edge::Se3(a, b, z), Ok(Value::Pose3(x))) => {
-                        if forward { (*b, Value::Pose3(x.compose(z))) } else { (*a, Value::Pose3(x.compose(&z.inverse()))) }
+                        if forward {
+                            (*b, Value::Pose3(x.compose(z)))
+                        } else {
+                            (*a, Value::Pose3(x.compose(&z.inverse())))
+                        }
                     }
                     _ => continue,
                 };
@@ -378,18 +486,34 @@ fn upper_of(m: &DMatrix<f64>) -> String {
 /// Writes values and the between, prior and range factors as g2o (with the extension lines).
 pub fn write_g2o(path: &Path, graph: &FactorGraph, values: &Values) -> Result<(), IoError> {
     let file = path.display().to_string();
-    let err = |message: String| IoError::File { file: file.clone(), message };
+    let err = |message: String| IoError::File {
+        file: file.clone(),
+        message,
+    };
     let mut out = String::new();
     let mut keys: Vec<(Key, &Value)> = values.iter().collect();
     keys.sort_by_key(|(k, _)| *k);
     for (k, v) in keys {
         match v {
-            Value::Pose2(p) => writeln!(out, "VERTEX_SE2 {} {:?} {:?} {:?}", k, p.t.x, p.t.y, p.theta),
+            Value::Pose2(p) => writeln!(
+                out,
+                "VERTEX_SE2 {} {:?} {:?} {:?}",
+                k, p.t.x, p.t.y, p.theta
+            ),
             Value::Pose3(p) => {
                 let [w, x, y, z] = p.rot.wxyz();
-                writeln!(out, "VERTEX_SE3:QUAT {} {:?} {:?} {:?} {:?} {:?} {:?} {:?}", k, p.t.x, p.t.y, p.t.z, x, y, z, w)
+                writeln!(
+                    out,
+                    "VERTEX_SE3:QUAT {} {:?} {:?} {:?} {:?} {:?} {:?} {:?}",
+                    k, p.t.x, p.t.y, p.t.z, x, y, z, w
+                )
             }
-            other => return Err(err(format!("value {k} is a {}, which g2o cannot hold", other.kind()))),
+            other => {
+                return Err(err(format!(
+                    "value {k} is a {}, which g2o cannot hold",
+                    other.kind()
+                )))
+            }
         }
         .map_err(|e| err(e.to_string()))?;
     }
@@ -399,21 +523,59 @@ pub fn write_g2o(path: &Path, graph: &FactorGraph, values: &Values) -> Result<()
         let ks = f.keys();
         let line = match f.kind() {
             "between_pose2" => {
-                let z: Pose2 = serde_json::from_value(j["z"].clone()).map_err(|e| err(e.to_string()))?;
-                format!("EDGE_SE2 {} {} {:?} {:?} {:?}{}", ks[0], ks[1], z.t.x, z.t.y, z.theta, upper_of(&info))
+                let z: Pose2 =
+                    serde_json::from_value(j["z"].clone()).map_err(|e| err(e.to_string()))?;
+                format!(
+                    "EDGE_SE2 {} {} {:?} {:?} {:?}{}",
+                    ks[0],
+                    ks[1],
+                    z.t.x,
+                    z.t.y,
+                    z.theta,
+                    upper_of(&info)
+                )
             }
             "prior_pose2" => {
-                let z: Pose2 = serde_json::from_value(j["z"].clone()).map_err(|e| err(e.to_string()))?;
-                format!("PRIOR_SE2 {} {:?} {:?} {:?}{}", ks[0], z.t.x, z.t.y, z.theta, upper_of(&info))
+                let z: Pose2 =
+                    serde_json::from_value(j["z"].clone()).map_err(|e| err(e.to_string()))?;
+                format!(
+                    "PRIOR_SE2 {} {:?} {:?} {:?}{}",
+                    ks[0],
+                    z.t.x,
+                    z.t.y,
+                    z.theta,
+                    upper_of(&info)
+                )
             }
             "between_pose3" | "prior_pose3" => {
-                let z: Pose3 = serde_json::from_value(j["z"].clone()).map_err(|e| err(e.to_string()))?;
+                let z: Pose3 =
+                    serde_json::from_value(j["z"].clone()).map_err(|e| err(e.to_string()))?;
                 let [w, x, y, qz] = z.rot.wxyz();
-                let head = if f.kind() == "between_pose3" { format!("EDGE_SE3:QUAT {} {}", ks[0], ks[1]) } else { format!("PRIOR_SE3:QUAT {}", ks[0]) };
-                format!("{head} {:?} {:?} {:?} {:?} {:?} {:?} {:?}{}", z.t.x, z.t.y, z.t.z, x, y, qz, w, upper_of(&swap_blocks(&info)))
+                let head = if f.kind() == "between_pose3" {
+                    format!("EDGE_SE3:QUAT {} {}", ks[0], ks[1])
+                } else {
+                    format!("PRIOR_SE3:QUAT {}", ks[0])
+                };
+                format!(
+                    "{head} {:?} {:?} {:?} {:?} {:?} {:?} {:?}{}",
+                    z.t.x,
+                    z.t.y,
+                    z.t.z,
+                    x,
+                    y,
+                    qz,
+                    w,
+                    upper_of(&swap_blocks(&info))
+                )
             }
             "range_pose2" | "range_pose3" => {
-                format!("EDGE_RANGE {} {} {:?} {:?}", ks[0], ks[1], j["range"].as_f64().unwrap_or(f64::NAN), 1.0 / info[(0, 0)].sqrt())
+                format!(
+                    "EDGE_RANGE {} {} {:?} {:?}",
+                    ks[0],
+                    ks[1],
+                    j["range"].as_f64().unwrap_or(f64::NAN),
+                    1.0 / info[(0, 0)].sqrt()
+                )
             }
             other => return Err(err(format!("factor {id} of kind {other} has no g2o form"))),
         };

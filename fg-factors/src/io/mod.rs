@@ -23,4 +23,7 @@
 
 mod g2o;
 
-pub use g2o::{read_pose_graph, read_pose_graph_str, write_g2o, IoError, LoadSummary, PoseGraph, ReadOptions, Toro3Info};
+pub use g2o::{
+    read_pose_graph, read_pose_graph_str, write_g2o, IoError, LoadSummary, PoseGraph, ReadOptions,
+    Toro3Info,
+};

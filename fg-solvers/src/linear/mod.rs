@@ -8,8 +8,8 @@
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky, SymbolicCholeskyRaw,
-    SymmetricOrdering,
+    factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky,
+    SymbolicCholeskyRaw, SymmetricOrdering,
 };
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
@@ -19,16 +19,17 @@ use faer::{Conj, MatMut, Par, Side};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Factorization {
-    /// Supernodal from [`AUTO_SUPERNODAL_MIN_DIM`] unknowns up, simplicial below.
+    /// faer's flop-ratio rule with the threshold [`AUTO_SUPERNODAL_RATIO`].
     #[default]
     Auto,
     Supernodal,
     Simplicial,
 }
 
-/// Measured on the benchmark problems: supernodal wins from a few hundred unknowns up
-/// (multirobot_N10_K200: 0.27 s against 0.60 s simplicial).
-pub const AUTO_SUPERNODAL_MIN_DIM: usize = 300;
+/// Supernodal when `flops / nnz(L)` exceeds this times faer's factor (40); faer's own default
+/// is 1.0, which picks simplicial for the team problems, where supernodal is 2.4× faster
+/// (multirobot_N10_K200: 0.17 s against 0.41 s of factorisation); on w20000 both are equal.
+pub const AUTO_SUPERNODAL_RATIO: f64 = 0.25;
 
 /// Numeric failure: a pivot was not positive.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -51,32 +52,49 @@ pub struct SparseCholesky {
 
 impl std::fmt::Debug for SparseCholesky {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("SparseCholesky").field("n", &self.n).field("nnz_l", &self.l_values.len()).finish()
+        f.debug_struct("SparseCholesky")
+            .field("n", &self.n)
+            .field("nnz_l", &self.l_values.len())
+            .finish()
     }
 }
 
 impl SparseCholesky {
     /// Symbolic analysis of the upper-triangular pattern (`col_ptr`, `row_idx`), factorised in
     /// the given order.
-    pub fn analyze(n: usize, col_ptr: &[usize], row_idx: &[usize], kind: Factorization) -> Result<Self, String> {
+    pub fn analyze(
+        n: usize,
+        col_ptr: &[usize],
+        row_idx: &[usize],
+        kind: Factorization,
+    ) -> Result<Self, String> {
         let sym = SymbolicSparseColMatRef::new_checked(n, n, col_ptr, None, row_idx);
-        let mut params = CholeskySymbolicParams::default();
-        let supernodal = match kind {
-            Factorization::Supernodal => true,
-            Factorization::Simplicial => false,
-            Factorization::Auto => n >= AUTO_SUPERNODAL_MIN_DIM,
+        let params = CholeskySymbolicParams {
+            supernodal_flop_ratio_threshold: match kind {
+                Factorization::Supernodal => SupernodalThreshold::FORCE_SUPERNODAL,
+                Factorization::Simplicial => SupernodalThreshold::FORCE_SIMPLICIAL,
+                Factorization::Auto => SupernodalThreshold(AUTO_SUPERNODAL_RATIO),
+            },
+            ..Default::default()
         };
-        params.supernodal_flop_ratio_threshold =
-            if supernodal { SupernodalThreshold::FORCE_SUPERNODAL } else { SupernodalThreshold::FORCE_SIMPLICIAL };
-        let symbolic = factorize_symbolic_cholesky(sym, Side::Upper, SymmetricOrdering::Identity, params)
-            .map_err(|e| format!("symbolic Cholesky failed: {e:?}"))?;
+        let symbolic =
+            factorize_symbolic_cholesky(sym, Side::Upper, SymmetricOrdering::Identity, params)
+                .map_err(|e| format!("symbolic Cholesky failed: {e:?}"))?;
         let diag = diagonal_positions(&symbolic);
         let req = StackReq::any_of(&[
             symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
             symbolic.solve_in_place_scratch::<f64>(1, Par::Seq),
         ]);
         let l_values = vec![0.0; symbolic.len_val()];
-        Ok(Self { symbolic, l_values, diag, mem: MemBuffer::new(req), n, nnz_a: row_idx.len(), factorized: false })
+        Ok(Self {
+            symbolic,
+            l_values,
+            diag,
+            mem: MemBuffer::new(req),
+            n,
+            nnz_a: row_idx.len(),
+            factorized: false,
+        })
     }
 
     pub fn dim(&self) -> usize {
@@ -93,26 +111,49 @@ impl SparseCholesky {
     }
 
     /// Numeric factorisation of the matrix with this pattern and `values`.
-    pub fn factorize(&mut self, col_ptr: &[usize], row_idx: &[usize], values: &[f64]) -> Result<(), NotPositiveDefinite> {
+    pub fn factorize(
+        &mut self,
+        col_ptr: &[usize],
+        row_idx: &[usize],
+        values: &[f64],
+    ) -> Result<(), NotPositiveDefinite> {
         debug_assert_eq!(values.len(), self.nnz_a);
         self.factorized = false;
-        let a = SparseColMatRef::new(SymbolicSparseColMatRef::new_checked(self.n, self.n, col_ptr, None, row_idx), values);
-        let reg = LltRegularization { dynamic_regularization_delta: 0.0, dynamic_regularization_epsilon: 0.0 };
+        let a = SparseColMatRef::new(
+            SymbolicSparseColMatRef::new_checked(self.n, self.n, col_ptr, None, row_idx),
+            values,
+        );
+        let reg = LltRegularization {
+            dynamic_regularization_delta: 0.0,
+            dynamic_regularization_epsilon: 0.0,
+        };
         let stack = MemStack::new(&mut self.mem);
-        match self.symbolic.factorize_numeric_llt(&mut self.l_values, a, Side::Upper, reg, Par::Seq, stack, Default::default()) {
+        match self.symbolic.factorize_numeric_llt(
+            &mut self.l_values,
+            a,
+            Side::Upper,
+            reg,
+            Par::Seq,
+            stack,
+            Default::default(),
+        ) {
             Ok(_) => {
                 self.factorized = true;
                 Ok(())
             }
             Err(faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index }) => {
-                Err(NotPositiveDefinite { column: index.saturating_sub(1) })
+                Err(NotPositiveDefinite {
+                    column: index.saturating_sub(1),
+                })
             }
         }
     }
 
     /// `L_kk²` for every column: the pivots.
     pub fn pivots(&self) -> impl Iterator<Item = f64> + '_ {
-        self.diag.iter().map(|&i| self.l_values[i] * self.l_values[i])
+        self.diag
+            .iter()
+            .map(|&i| self.l_values[i] * self.l_values[i])
     }
 
     /// Solves `A x = b` in place with the last factorisation.
@@ -121,7 +162,12 @@ impl SparseCholesky {
         let llt = LltRef::<usize, f64>::new(&self.symbolic, &self.l_values);
         let stack = MemStack::new(&mut self.mem);
         let n = rhs.len();
-        llt.solve_in_place_with_conj(Conj::No, MatMut::from_column_major_slice_mut(rhs, n, 1), Par::Seq, stack);
+        llt.solve_in_place_with_conj(
+            Conj::No,
+            MatMut::from_column_major_slice_mut(rhs, n, 1),
+            Par::Seq,
+            stack,
+        );
     }
 }
 

@@ -55,7 +55,13 @@ pub fn add_gauge_prior(graph: &mut FactorGraph, values: &Values, chart: PoseChar
             chart,
             robust: None,
         }),
-        Value::Pose2(p) => Box::new(PriorPose2 { keys: [k], z: *p, noise: NoiseModel::diagonal(&[1e-3, 1e-3, 1e-4]).ok()?, chart, robust: None }),
+        Value::Pose2(p) => Box::new(PriorPose2 {
+            keys: [k],
+            z: *p,
+            noise: NoiseModel::diagonal(&[1e-3, 1e-3, 1e-4]).ok()?,
+            chart,
+            robust: None,
+        }),
         _ => return None,
     };
     graph.add(f).ok()?;
@@ -70,7 +76,11 @@ pub fn run(a: &SolveArgs) -> ExitCode {
     let toro3_info = match a.toro3_info.as_str() {
         "pose" => Toro3Info::Pose,
         "gtsam" => Toro3Info::Gtsam,
-        other => return bad(format!("--toro3-info: unknown `{other}`, expected pose or gtsam")),
+        other => {
+            return bad(format!(
+                "--toro3-info: unknown `{other}`, expected pose or gtsam"
+            ))
+        }
     };
     let settings: serde_json::Value = match serde_json::from_str(&a.settings) {
         Ok(v) => v,
@@ -87,7 +97,11 @@ pub fn run(a: &SolveArgs) -> ExitCode {
     };
     let load_seconds = t.elapsed().as_secs_f64();
     let (mut graph, mut values, summary) = (pg.graph, pg.values, pg.summary);
-    let gauge = if summary.priors == 0 { add_gauge_prior(&mut graph, &values, chart) } else { None };
+    let gauge = if summary.priors == 0 {
+        add_gauge_prior(&mut graph, &values, chart)
+    } else {
+        None
+    };
     let report = match solver.optimize(&graph, &mut values) {
         Ok(r) => r,
         Err(e) => {
@@ -117,7 +131,9 @@ pub fn run(a: &SolveArgs) -> ExitCode {
             summary.priors,
             summary.ranges,
             load_seconds,
-            gauge.map(|k| format!("; gauge prior added on {k}")).unwrap_or_default()
+            gauge
+                .map(|k| format!("; gauge prior added on {k}"))
+                .unwrap_or_default()
         );
         for n in &summary.notes {
             println!("note: {n}");

@@ -1,0 +1,275 @@
+//! A linearised Gaussian prior on several variables, the factor that marginalisation leaves
+//! on the Markov blanket of the variables it removes (GTSAM's `LinearContainerFactor`, in
+//! square-root form):
+//!
+//! `r = R δ + e`, `δ = [local(x̄_1, x_1); …; local(x̄_n, x_n)]`,
+//!
+//! so `½‖r‖² = ½ δᵀ(RᵀR)δ + (Rᵀe)ᵀδ + ½‖e‖²` reproduces the marginal's information `RᵀR` and
+//! gradient `Rᵀe` at the linearisation point `x̄`. Block `k` of the Jacobian is
+//! `R_{:,k} · ∂local(x̄_k, x_k ⊕ d)/∂d` (`Jr⁻¹` of the offset for poses and rotations, `I` for
+//! points). `R` and `e` are already whitened: the noise model is the identity.
+
+use fg_core::factor::{check_finite, Factor, FactorError};
+use fg_core::registry::FieldDoc;
+use fg_core::{random, FactorKind, Key, NoiseModel, RobustKernel, Value, Values};
+use nalgebra::{DMatrix, DVector};
+use rand::RngCore;
+use serde::{Deserialize, Serialize};
+
+/// The prior as it is written: keys, linearisation point, `R` (rows) and `e`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinearizedPriorMeasurement {
+    pub keys: Vec<Key>,
+    /// `x̄_k`, one per key, each a typed value (`{"type": "pose3", ...}`).
+    pub linearization: Vec<Value>,
+    /// `R`, `m` rows of `Σ_k dim(x_k)` entries.
+    pub r: Vec<Vec<f64>>,
+    /// `e`, `m` entries.
+    pub e: Vec<f64>,
+}
+
+/// No settings: `R` and `e` are whitened already.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinearizedPriorConfig {}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(
+    try_from = "LinearizedPriorMeasurement",
+    into = "LinearizedPriorMeasurement"
+)]
+pub struct LinearizedPrior {
+    pub keys: Vec<Key>,
+    pub linearization: Vec<Value>,
+    pub r: DMatrix<f64>,
+    pub e: DVector<f64>,
+    offsets: Vec<usize>,
+    noise: NoiseModel,
+    robust: Option<RobustKernel>,
+}
+
+impl From<LinearizedPrior> for LinearizedPriorMeasurement {
+    fn from(p: LinearizedPrior) -> Self {
+        let rows = (0..p.r.nrows())
+            .map(|i| p.r.row(i).iter().copied().collect())
+            .collect();
+        Self {
+            keys: p.keys,
+            linearization: p.linearization,
+            r: rows,
+            e: p.e.as_slice().to_vec(),
+        }
+    }
+}
+
+impl TryFrom<LinearizedPriorMeasurement> for LinearizedPrior {
+    type Error = FactorError;
+    fn try_from(m: LinearizedPriorMeasurement) -> Result<Self, FactorError> {
+        let invalid = |field: &str, reason: String| FactorError::Invalid {
+            field: format!("measurement.{field}"),
+            reason,
+        };
+        if m.keys.is_empty() {
+            return Err(invalid("keys", "at least one key is needed".into()));
+        }
+        if m.linearization.len() != m.keys.len() {
+            return Err(invalid(
+                "linearization",
+                format!("{} values for {} keys", m.linearization.len(), m.keys.len()),
+            ));
+        }
+        let mut offsets = vec![0];
+        for v in &m.linearization {
+            offsets.push(offsets.last().unwrap() + v.dim());
+        }
+        let n = *offsets.last().unwrap();
+        let rows = m.e.len();
+        if rows == 0 {
+            return Err(invalid("e", "at least one row is needed".into()));
+        }
+        if m.r.len() != rows {
+            return Err(invalid(
+                "r",
+                format!("{} rows, e has {rows} entries", m.r.len()),
+            ));
+        }
+        for (i, row) in m.r.iter().enumerate() {
+            if row.len() != n {
+                return Err(invalid(
+                    &format!("r[{i}]"),
+                    format!("{} entries, the keys' tangent dimension is {n}", row.len()),
+                ));
+            }
+            check_finite(&format!("measurement.r[{i}]"), row)?;
+        }
+        check_finite("measurement.e", &m.e)?;
+        let r = DMatrix::from_fn(rows, n, |i, j| m.r[i][j]);
+        let noise = NoiseModel::isotropic(rows, 1.0)?;
+        Ok(Self {
+            keys: m.keys,
+            linearization: m.linearization,
+            r,
+            e: DVector::from_vec(m.e),
+            offsets,
+            noise,
+            robust: None,
+        })
+    }
+}
+
+impl LinearizedPrior {
+    /// From its parts (checked as when deserialised).
+    pub fn new(
+        keys: Vec<Key>,
+        linearization: Vec<Value>,
+        r: DMatrix<f64>,
+        e: DVector<f64>,
+    ) -> Result<Self, FactorError> {
+        let rows = (0..r.nrows())
+            .map(|i| r.row(i).iter().copied().collect())
+            .collect();
+        Self::try_from(LinearizedPriorMeasurement {
+            keys,
+            linearization,
+            r: rows,
+            e: e.as_slice().to_vec(),
+        })
+    }
+}
+
+#[typetag::serde(name = "linearized_prior")]
+impl Factor for LinearizedPrior {
+    fn kind(&self) -> &'static str {
+        Self::NAME
+    }
+    fn keys(&self) -> &[Key] {
+        &self.keys
+    }
+    fn dim(&self) -> usize {
+        self.e.len()
+    }
+    fn noise(&self) -> &NoiseModel {
+        &self.noise
+    }
+    fn robust(&self) -> Option<&RobustKernel> {
+        self.robust.as_ref()
+    }
+    fn clone_box(&self) -> Box<dyn Factor> {
+        Box::new(self.clone())
+    }
+
+    fn evaluate(
+        &self,
+        values: &Values,
+        res: &mut [f64],
+        jac: Option<&mut [f64]>,
+    ) -> Result<(), FactorError> {
+        let n = *self.offsets.last().unwrap_or(&0);
+        let mut delta = DVector::zeros(n);
+        for (k, (&key, xbar)) in self.keys.iter().zip(&self.linearization).enumerate() {
+            let x = values.value(key)?;
+            let d = xbar.local(x).ok_or(fg_core::ValuesError::WrongType {
+                key,
+                expected: xbar.kind(),
+                found: x.kind(),
+            })?;
+            delta.rows_mut(self.offsets[k], d.len()).copy_from(&d);
+        }
+        let r = &self.r * &delta + &self.e;
+        res.copy_from_slice(r.as_slice());
+        if let Some(jac) = jac {
+            let m = self.e.len();
+            for (k, (&key, xbar)) in self.keys.iter().zip(&self.linearization).enumerate() {
+                let x = values.value(key)?;
+                let dl = xbar
+                    .local_jacobian(x)
+                    .ok_or(fg_core::ValuesError::WrongType {
+                        key,
+                        expected: xbar.kind(),
+                        found: x.kind(),
+                    })?;
+                let (o, d) = (self.offsets[k], dl.nrows());
+                let block = self.r.columns(o, d) * dl;
+                jac[o * m..(o + d) * m].copy_from_slice(block.as_slice());
+            }
+        }
+        Ok(())
+    }
+
+    fn validate(&self) -> Result<(), FactorError> {
+        Ok(())
+    }
+}
+
+impl FactorKind for LinearizedPrior {
+    const NAME: &'static str = "linearized_prior";
+    const DESCRIPTION: &'static str =
+        "Linearised Gaussian prior left by marginalisation: R [local(xbar_k, x_k)] + e";
+    const CONFIG_FIELDS: &'static [FieldDoc] = &[];
+    const MEASUREMENT_FIELDS: &'static [FieldDoc] = &[
+        FieldDoc {
+            name: "keys",
+            ty: "[key, ...]",
+            default: "required",
+            doc: "the Markov blanket",
+        },
+        FieldDoc {
+            name: "linearization",
+            ty: "[typed value, ...]",
+            default: "required",
+            doc: "linearisation point, one per key",
+        },
+        FieldDoc {
+            name: "r",
+            ty: "[[f64]]",
+            default: "required",
+            doc: "square-root information R (rows), whitened",
+        },
+        FieldDoc {
+            name: "e",
+            ty: "[f64]",
+            default: "required",
+            doc: "whitened residual at the linearisation point",
+        },
+    ];
+    type Config = LinearizedPriorConfig;
+    type Measurement = LinearizedPriorMeasurement;
+
+    fn from_parts(
+        _: LinearizedPriorConfig,
+        m: LinearizedPriorMeasurement,
+    ) -> Result<Self, FactorError> {
+        Self::try_from(m)
+    }
+
+    fn sample(rng: &mut dyn RngCore) -> (LinearizedPriorMeasurement, Values) {
+        let keys = vec![Key::pose(0, 4), Key::pose(1, 4), Key::landmark(2)];
+        let xbar = vec![
+            Value::Pose3(random::pose3(rng)),
+            Value::Pose2(random::pose2(rng)),
+            Value::Point2(random::point2(rng)),
+        ];
+        let mut values = Values::new();
+        for (&k, x) in keys.iter().zip(&xbar) {
+            let d: Vec<f64> = (0..x.dim()).map(|_| 0.3 * random::normal(rng)).collect();
+            values.set_value(k, x.retract(&d));
+        }
+        let (m, n) = (7, 11);
+        let r = (0..m)
+            .map(|_| (0..n).map(|_| random::normal(rng)).collect())
+            .collect();
+        let e = (0..m).map(|_| random::normal(rng)).collect();
+        (
+            LinearizedPriorMeasurement {
+                keys,
+                linearization: xbar,
+                r,
+                e,
+            },
+            values,
+        )
+    }
+}
+
+fg_core::register_factor!(LinearizedPrior);

@@ -1,0 +1,145 @@
+//! Helpers shared by the solver tests: a linear factor, a random linear-Gaussian problem and
+//! the dense whitened system of a graph.
+#![allow(dead_code)]
+
+use fg_core::factor::{linearize, put_block, Factor, FactorError};
+use fg_core::{random, FactorGraph, Key, NoiseModel, Point2, RobustKernel, Values};
+use fg_factors::prior::PriorPoint2;
+use nalgebra::{DMatrix, Matrix2};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use serde::{Deserialize, Serialize};
+
+/// A linear factor `r = p_j − p_i − z` on Point2 (for linear-Gaussian tests).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct PointDifference {
+    pub keys: [Key; 2],
+    pub z: Point2,
+    pub noise: NoiseModel,
+    pub robust: Option<RobustKernel>,
+}
+
+#[typetag::serde(name = "test_point_difference")]
+impl Factor for PointDifference {
+    fn kind(&self) -> &'static str {
+        "test_point_difference"
+    }
+    fn keys(&self) -> &[Key] {
+        &self.keys
+    }
+    fn dim(&self) -> usize {
+        2
+    }
+    fn noise(&self) -> &NoiseModel {
+        &self.noise
+    }
+    fn robust(&self) -> Option<&RobustKernel> {
+        self.robust.as_ref()
+    }
+    fn evaluate(
+        &self,
+        v: &Values,
+        r: &mut [f64],
+        j: Option<&mut [f64]>,
+    ) -> Result<(), FactorError> {
+        let (a, b): (&Point2, &Point2) = (v.get(self.keys[0])?, v.get(self.keys[1])?);
+        r.copy_from_slice((b - a - self.z).as_slice());
+        if let Some(j) = j {
+            put_block(j, 0, &(-Matrix2::identity()));
+            put_block(j, 2, &Matrix2::identity());
+        }
+        Ok(())
+    }
+    fn validate(&self) -> Result<(), FactorError> {
+        Ok(())
+    }
+    fn clone_box(&self) -> Box<dyn Factor> {
+        Box::new(self.clone())
+    }
+}
+
+/// A random linear-Gaussian chain-and-loops problem on Point2 with correlated noise.
+pub fn linear_problem(n: usize, seed: u64) -> (FactorGraph, Values) {
+    let (g, v, _) = linear_stream(n, seed);
+    let mut graph = FactorGraph::new();
+    for f in g {
+        graph.add(f).unwrap();
+    }
+    (graph, v)
+}
+
+/// The factors of [`linear_problem`] in the order they arrive, each with the newest key it needs.
+pub fn linear_stream(n: usize, seed: u64) -> (Vec<Box<dyn Factor>>, Values, Vec<usize>) {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut fs: Vec<Box<dyn Factor>> = Vec::new();
+    let mut newest = Vec::new();
+    let mut v = Values::new();
+    let k = |i: usize| Key::pose(0, i as u64);
+    let cov = DMatrix::from_row_slice(2, 2, &[0.04, 0.01, 0.01, 0.09]);
+    fs.push(Box::new(PriorPoint2 {
+        keys: [k(0)],
+        z: random::point2(&mut rng),
+        noise: NoiseModel::covariance(&cov).unwrap(),
+        robust: None,
+    }));
+    newest.push(0);
+    for i in 0..n {
+        v.set(k(i), random::point2(&mut rng));
+        if i > 0 {
+            fs.push(Box::new(PointDifference {
+                keys: [k(i - 1), k(i)],
+                z: random::point2(&mut rng) * 0.1,
+                noise: NoiseModel::covariance(&cov).unwrap(),
+                robust: None,
+            }));
+            newest.push(i);
+        }
+        if i >= 5 && i % 3 == 0 {
+            fs.push(Box::new(PointDifference {
+                keys: [k(i - 5), k(i)],
+                z: random::point2(&mut rng) * 0.3,
+                noise: NoiseModel::diagonal(&[0.3, 0.2]).unwrap(),
+                robust: None,
+            }));
+            newest.push(i);
+        }
+    }
+    (fs, v, newest)
+}
+
+/// Dense whitened Jacobian and residual of the graph, columns in `keys` order.
+pub fn dense_system(g: &FactorGraph, v: &Values, keys: &[Key]) -> (DMatrix<f64>, DMatrix<f64>) {
+    let dims: Vec<usize> = keys.iter().map(|&k| v.value(k).unwrap().dim()).collect();
+    let offs: Vec<usize> = dims
+        .iter()
+        .scan(0, |s, d| {
+            let o = *s;
+            *s += d;
+            Some(o)
+        })
+        .collect();
+    let n: usize = dims.iter().sum();
+    let m: usize = g.iter().map(|(_, f)| f.dim()).sum();
+    let (mut jd, mut rd) = (DMatrix::zeros(m, n), DMatrix::zeros(m, 1));
+    let mut row = 0;
+    for (_, f) in g.iter() {
+        let width: usize = f.keys().iter().map(|&k| v.value(k).unwrap().dim()).sum();
+        let (mut r, mut j) = (vec![0.0; f.dim()], vec![0.0; f.dim() * width]);
+        linearize(f, v, &mut r, &mut j).unwrap();
+        let mut col = 0;
+        for &key in f.keys() {
+            let i = keys.iter().position(|&k| k == key).unwrap();
+            for c in 0..dims[i] {
+                for rr in 0..f.dim() {
+                    jd[(row + rr, offs[i] + c)] = j[(col + c) * f.dim() + rr];
+                }
+            }
+            col += dims[i];
+        }
+        for rr in 0..f.dim() {
+            rd[(row + rr, 0)] = r[rr];
+        }
+        row += f.dim();
+    }
+    (jd, rd)
+}

@@ -1,0 +1,156 @@
+//! Pose-graph files: layouts, initialisation, errors with file:line, and write/read round trips.
+
+use fg_core::{Key, Pose2, Pose3, Value};
+use fg_factors::io::{read_pose_graph_str, write_g2o, ReadOptions, Toro3Info};
+
+fn read(text: &str) -> Result<fg_factors::io::PoseGraph, String> {
+    read_pose_graph_str(text, "test.g2o", &ReadOptions::default()).map_err(|e| e.to_string())
+}
+
+#[test]
+fn malformed_lines_give_file_line_and_token() {
+    let e = read("VERTEX_SE2 0 0 0 0\nEDGE_SE2 0 1 1.0 zero 0 1 0 0 1 0 1\n")
+        .err()
+        .unwrap();
+    assert!(e.starts_with("test.g2o:2:") && e.contains("`zero`"), "{e}");
+    let e = read("VERTEX_SE2 0 0 0\n").err().unwrap();
+    assert!(
+        e.starts_with("test.g2o:1:") && e.contains("expects 4 fields, found 3"),
+        "{e}"
+    );
+    let e = read("\n\nVERTEX_XY 3 1 2\n").err().unwrap();
+    assert!(
+        e.starts_with("test.g2o:3:") && e.contains("unsupported line type `VERTEX_XY`"),
+        "{e}"
+    );
+    let e = read("EDGE_SE2 0 1 1 0 0 1 0 0 -1 0 1\n").err().unwrap();
+    assert!(
+        e.contains("test.g2o:1:") && e.contains("not positive definite"),
+        "{e}"
+    );
+    let e = read("VERTEX_SE2 x 0 0 0\n").err().unwrap();
+    assert!(e.contains("expected a vertex id, found `x`"), "{e}");
+    let e = read("VERTEX_SE2 0 0 0 nan\n").err().unwrap();
+    assert!(e.contains("expected a finite number, found `nan`"), "{e}");
+    let e = read("VERTEX_SE2 0 0 0 0\nVERTEX_SE2 0 1 0 0\n")
+        .err()
+        .unwrap();
+    assert!(
+        e.contains("test.g2o:2:") && e.contains("defined twice"),
+        "{e}"
+    );
+}
+
+#[test]
+fn toro_and_g2o_layouts_of_edge2() {
+    // TORO order I11 I12 I22 I33 I13 I23 = diag(1, 2, 3) ...
+    let a = read("EDGE2 0 1 1 0 0 1 0 2 3 0 0\n").unwrap();
+    // ... and the g2o order I11 I12 I13 I22 I23 I33 = diag(1, 2, 3).
+    let b = read("EDGE2 0 1 1 0 0 1 0 0 2 0 3\n").unwrap();
+    assert_eq!(
+        (a.summary.edge2_toro_layout, b.summary.edge2_g2o_layout),
+        (1, 1)
+    );
+    for pg in [a, b] {
+        let (_, f) = pg.graph.iter().next().unwrap();
+        let info = f.noise().information_matrix();
+        for (i, want) in [1.0, 2.0, 3.0].iter().enumerate() {
+            assert!((info[(i, i)] - want).abs() < 1e-12, "{info}");
+        }
+    }
+}
+
+#[test]
+fn missing_vertices_are_composed_along_a_spanning_tree() {
+    let pg = read(
+        "VERTEX_SE2 0 1 2 0.5\nEDGE_SE2 0 1 1 0 0.1 1 0 0 1 0 1\nEDGE_SE2 2 1 1 0 0 1 0 0 1 0 1\n",
+    )
+    .unwrap();
+    let x0 = Pose2::new(1.0, 2.0, 0.5);
+    let x1 = x0.compose(&Pose2::new(1.0, 0.0, 0.1));
+    let x2 = x1.compose(&Pose2::new(1.0, 0.0, 0.0).inverse());
+    let get = |k| {
+        pg.values
+            .get::<Pose2>(Key::plain(k).unwrap())
+            .copied()
+            .unwrap()
+    };
+    assert!(get(1).local(&x1).norm() < 1e-12 && get(2).local(&x2).norm() < 1e-12);
+    assert_eq!(pg.summary.initialized_from_edges, 2);
+    assert!(pg.graph.error(&pg.values).unwrap() < 1e-20);
+}
+
+#[test]
+fn information_is_reordered_to_rotation_first() {
+    // g2o info diag (tx ty tz rx ry rz) = (1, 2, 3, 4, 5, 6).
+    let mut line = String::from("EDGE_SE3:QUAT 0 1 0 0 0 0 0 0 1");
+    let diag = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];
+    for (i, d) in diag.iter().enumerate() {
+        for j in i..6 {
+            line.push_str(&format!(" {}", if i == j { *d } else { 0.0 }));
+        }
+    }
+    let pg = read(&format!("VERTEX_SE3:QUAT 0 0 0 0 0 0 0 1\n{line}\n")).unwrap();
+    let (_, f) = pg.graph.iter().next().unwrap();
+    let info = f.noise().information_matrix();
+    let close = |m: &nalgebra::DMatrix<f64>, want: &[f64]| {
+        want.iter()
+            .enumerate()
+            .all(|(i, w)| (m[(i, i)] - w).abs() < 1e-12)
+    };
+    assert!(close(&info, &[4.0, 5.0, 6.0, 1.0, 2.0, 3.0]), "{info}");
+    // EDGE3 in TORO's order (x y z roll pitch yaw) and in GTSAM's (rotation first).
+    let mut e3 = String::from("EDGE3 0 1 1 0 0 0 0 0.3");
+    for (i, d) in diag.iter().enumerate() {
+        for j in i..6 {
+            e3.push_str(&format!(" {}", if i == j { *d } else { 0.0 }));
+        }
+    }
+    for (layout, want) in [
+        (Toro3Info::Pose, vec![4.0, 5.0, 6.0, 1.0, 2.0, 3.0]),
+        (Toro3Info::Gtsam, diag.to_vec()),
+    ] {
+        let pg = read_pose_graph_str(
+            &e3,
+            "t",
+            &ReadOptions {
+                toro3_info: layout,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let (_, f) = pg.graph.iter().next().unwrap();
+        let info = f.noise().information_matrix();
+        assert!(close(&info, &want), "{info}");
+        let p: &Pose3 = pg.values.get(Key::plain(1).unwrap()).unwrap();
+        assert!((p.rot.yaw() - 0.3).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn write_then_read_keeps_the_cost() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/pose3example_prior.g2o"
+    ))
+    .unwrap();
+    let mut text = text;
+    text.push_str("EDGE_RANGE 0 3 2.5 0.1\n");
+    let pg = read(&text).unwrap();
+    let dir = std::env::temp_dir().join(format!("fg-io-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("out.g2o");
+    write_g2o(&out, &pg.graph, &pg.values).unwrap();
+    let back = fg_factors::io::read_pose_graph(&out, &ReadOptions::default()).unwrap();
+    let (a, b) = (
+        pg.graph.error(&pg.values).unwrap(),
+        back.graph.error(&back.values).unwrap(),
+    );
+    assert!((a - b).abs() <= 1e-12 * a, "{a} vs {b}");
+    assert_eq!(back.summary.ranges, 1);
+    assert_eq!(back.summary.priors, 1);
+    assert!(matches!(
+        back.values.value(Key::plain(0).unwrap()).unwrap(),
+        Value::Pose3(_)
+    ));
+}
