@@ -8,7 +8,8 @@
 //! - [`gauss_newton`], [`levenberg_marquardt`]: the methods; [`report`]: what they return;
 //! - [`marginals`]: marginal covariances from the factorisation;
 //! - [`marginalization`]: Schur-complement marginalisation for sliding windows;
-//! - [`constrained`]: SQP on Clarabel with constraint plugins.
+//! - [`constrained`]: SQP on Clarabel with constraint plugins;
+//! - [`window`]: a fixed-lag smoother (sliding window) with marginalisation.
 
 pub mod constrained;
 pub mod error;
@@ -21,6 +22,7 @@ pub mod report;
 pub mod settings;
 pub mod structure;
 pub mod system;
+pub mod window;
 
 use fg_core::registry::{
     deserialize_section, find_plugin, plugins, BuildError, FieldDoc, Plugin, RegistryError,
@@ -34,6 +36,7 @@ pub use levenberg_marquardt::{LevenbergMarquardt, LevenbergMarquardtSettings};
 pub use marginalization::{marginalize, Marginalized};
 pub use marginals::Marginals;
 pub use report::{Report, Termination};
+pub use window::{FixedLagSmoother, StepReport};
 
 /// A nonlinear least-squares method. `optimize` updates `values` in place and keeps what it
 /// can reuse (the symbolic factorisation) for the next call on a graph of the same pattern.

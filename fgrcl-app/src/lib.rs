@@ -51,6 +51,8 @@ pub enum Command {
     },
     /// Optimise a g2o or TORO pose graph and print the solver's report.
     Solve(commands::solve::SolveArgs),
+    /// Time sliding-window steps on a synthetic team problem (median and p99 per step).
+    BenchWindow(commands::bench::BenchWindowArgs),
 }
 
 /// Runs the command line; call from `main`.
@@ -69,5 +71,6 @@ pub fn main() -> ExitCode {
             kind,
         }) => commands::check_jacobians::run(json, cases, seed, tolerance, kind.as_deref()),
         Some(Command::Solve(args)) => commands::solve::run(&args),
+        Some(Command::BenchWindow(args)) => commands::bench::run(&args),
     }
 }

@@ -1,0 +1,139 @@
+//! criterion benchmarks on the exact inputs of ../shared/benchmarks/problems (ANCHORS.md):
+//! one Gauss-Newton iteration (linearise, factorise, solve) on sphere2500 and w20000, full
+//! Levenberg-Marquardt solves of the team problems, and one sliding-window step (window of 10
+//! keyframes, 3 and 10 robots: add a keyframe, marginalise the oldest, re-solve).
+//!
+//! `cargo bench -p fg-solvers`; set `FG_BENCH_LARGE=1` to add the slow full solves
+//! (sphere2500, w20000, N3_K2000, N50_K200). Problems that are not present are skipped.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use fg_core::{FactorGraph, Values};
+use fg_factors::io::{read_pose_graph, ReadOptions};
+use fg_solvers::linear::Factorization;
+use fg_solvers::report::PhaseTimes;
+use fg_solvers::system::{Damping, LinearSystem};
+use fg_solvers::window::split_by_step;
+use fg_solvers::{build_solver, FixedLagSmoother};
+
+fn problems() -> PathBuf {
+    std::env::var_os("FG_PROBLEMS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/benchmarks/problems")
+        })
+}
+
+fn load(name: &str) -> Option<(FactorGraph, Values)> {
+    let p = problems().join(format!("{name}.g2o"));
+    let pg = read_pose_graph(&p, &ReadOptions::default()).ok()?;
+    Some((pg.graph, pg.values))
+}
+
+fn gn_iteration(c: &mut Criterion) {
+    let mut group = c.benchmark_group("gn_iteration");
+    group.sample_size(20);
+    for name in ["sphere2500_odom_init", "w20000_init", "multirobot_N10_K200"] {
+        let Some((g, v)) = load(name) else { continue };
+        let mut sys = LinearSystem::new(
+            &g,
+            &v,
+            None,
+            Factorization::Auto,
+            &mut PhaseTimes::default(),
+        )
+        .unwrap();
+        let mut delta = vec![0.0; sys.structure.n_scalar()];
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                sys.linearize(&g, &v).unwrap();
+                sys.factorize(0.0, Damping::Isotropic, 0.0, 0.0).unwrap();
+                sys.solve_step(&mut delta);
+            })
+        });
+    }
+    group.finish();
+}
+
+fn lm_solve(c: &mut Criterion) {
+    let mut group = c.benchmark_group("lm_solve");
+    group.sample_size(10);
+    let mut names = vec![
+        "pose3example_prior",
+        "multirobot_N3_K200",
+        "multirobot_N10_K200",
+    ];
+    if std::env::var_os("FG_BENCH_LARGE").is_some() {
+        names.extend([
+            "sphere2500_odom_init",
+            "sphere2500_chordal_init",
+            "w20000_init",
+            "multirobot_N3_K2000",
+            "multirobot_N50_K200",
+        ]);
+    }
+    for name in names {
+        let Some((g, v)) = load(name) else { continue };
+        group.bench_function(name, |b| {
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                for _ in 0..iters {
+                    let mut lm =
+                        build_solver("levenberg-marquardt", &serde_json::json!({})).unwrap();
+                    let mut x = v.clone();
+                    let t = Instant::now();
+                    lm.optimize(&g, &mut x).unwrap();
+                    total += t.elapsed();
+                }
+                total
+            })
+        });
+    }
+    group.finish();
+}
+
+fn window_step(c: &mut Criterion) {
+    let mut group = c.benchmark_group("window_step");
+    for (name, k) in [("multirobot_N3_K200", 200), ("multirobot_N10_K200", 200)] {
+        let Some((g, v)) = load(name) else { continue };
+        let steps = split_by_step(&g, &v, k);
+        let fresh = || {
+            FixedLagSmoother::new(
+                build_solver("gauss-newton", &serde_json::json!({})).unwrap(),
+                10,
+                true,
+            )
+        };
+        group.bench_function(name, |b| {
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                let mut sm = fresh();
+                let mut s = 0;
+                for _ in 0..iters {
+                    if s == steps.len() {
+                        sm = fresh();
+                        s = 0;
+                    }
+                    // Fill the window first so that every timed step marginalises.
+                    while s < 10 {
+                        sm.update(steps[s].predicted_values(&sm.values), steps[s].factors())
+                            .unwrap();
+                        s += 1;
+                    }
+                    let (vals, fs) = (steps[s].predicted_values(&sm.values), steps[s].factors());
+                    let t = Instant::now();
+                    sm.update(vals, fs).unwrap();
+                    total += t.elapsed();
+                    s += 1;
+                }
+                total
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, gn_iteration, lm_solve, window_step);
+criterion_main!(benches);

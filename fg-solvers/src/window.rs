@@ -1,0 +1,162 @@
+//! A fixed-lag smoother (sliding window): each update adds a step's variables and factors,
+//! marginalises the variables of the steps that fall out of the window into a
+//! [`fg_factors::linearized_prior::LinearizedPrior`] on their Markov blanket (or drops them
+//! with their factors when marginalisation is off), and re-solves. The symbolic
+//! factorisation is reused while the window's pattern repeats.
+
+use std::collections::VecDeque;
+use std::time::Instant;
+
+use fg_core::{Factor, FactorGraph, Key, Value, Values};
+
+use crate::error::SolveError;
+use crate::marginalization::{marginalize, Marginalized};
+use crate::report::Report;
+use crate::Optimizer;
+
+/// What one update did.
+#[derive(Debug)]
+pub struct StepReport {
+    pub solve: Report,
+    pub marginalized: Vec<Marginalized>,
+    /// Wall time of the whole update (insert, marginalise, solve).
+    pub seconds: f64,
+}
+
+pub struct FixedLagSmoother {
+    pub graph: FactorGraph,
+    pub values: Values,
+    optimizer: Box<dyn Optimizer>,
+    steps: VecDeque<Vec<Key>>,
+    /// Window length in steps.
+    pub lag: usize,
+    /// Marginalise leaving variables (true) or drop them with their factors (false).
+    pub marginalize: bool,
+    pub rank_tolerance: f64,
+}
+
+impl FixedLagSmoother {
+    pub fn new(optimizer: Box<dyn Optimizer>, lag: usize, marginalize: bool) -> Self {
+        Self {
+            graph: FactorGraph::new(),
+            values: Values::new(),
+            optimizer,
+            steps: VecDeque::new(),
+            lag: lag.max(1),
+            marginalize,
+            rank_tolerance: 1e-12,
+        }
+    }
+
+    /// Adds one step (its new variables with initial values, and the new factors), moves the
+    /// window and solves.
+    pub fn update(
+        &mut self,
+        new_values: Vec<(Key, Value)>,
+        new_factors: Vec<Box<dyn Factor>>,
+    ) -> Result<StepReport, SolveError> {
+        let start = Instant::now();
+        let keys: Vec<Key> = new_values.iter().map(|(k, _)| *k).collect();
+        for (k, v) in new_values {
+            self.values.set_value(k, v);
+        }
+        for f in new_factors {
+            self.graph.add(f)?;
+        }
+        self.steps.push_back(keys);
+        let mut marginalized = Vec::new();
+        while self.steps.len() > self.lag {
+            let old = self.steps.pop_front().unwrap_or_default();
+            if self.marginalize {
+                marginalized.push(marginalize(
+                    &mut self.graph,
+                    &mut self.values,
+                    &old,
+                    self.rank_tolerance,
+                )?);
+            } else {
+                let ids: Vec<_> = self
+                    .graph
+                    .iter()
+                    .filter(|(_, f)| f.keys().iter().any(|k| old.contains(k)))
+                    .map(|(id, _)| id)
+                    .collect();
+                for id in ids {
+                    self.graph.remove(id);
+                }
+                for k in &old {
+                    self.values.remove(*k);
+                }
+            }
+        }
+        let solve = self.optimizer.optimize(&self.graph, &mut self.values)?;
+        Ok(StepReport {
+            solve,
+            marginalized,
+            seconds: start.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// Keys of the steps in the window, oldest first.
+    pub fn window(&self) -> impl Iterator<Item = &Vec<Key>> {
+        self.steps.iter()
+    }
+}
+
+/// One step of a recorded problem: its new variables (with initial values), its new factors
+/// and the odometry that predicts each new pose from the previous one.
+pub struct RecordedStep {
+    pub values: Vec<(Key, Value)>,
+    pub factors: Vec<Box<dyn Factor>>,
+    pub odometry: Vec<(Key, Key, fg_core::Pose3)>,
+}
+
+impl RecordedStep {
+    /// The step's variables, new poses predicted from `estimate` through the odometry where
+    /// the previous pose is known (else the recorded initial value).
+    pub fn predicted_values(&self, estimate: &Values) -> Vec<(Key, Value)> {
+        let mut vals = self.values.clone();
+        for (prev, new, z) in &self.odometry {
+            if let (Ok(p), Some(slot)) = (
+                estimate.get::<fg_core::Pose3>(*prev),
+                vals.iter_mut().find(|(k, _)| k == new),
+            ) {
+                slot.1 = Value::Pose3(p.compose(z));
+            }
+        }
+        vals
+    }
+
+    pub fn factors(&self) -> Vec<Box<dyn Factor>> {
+        self.factors.iter().map(|f| f.clone_box()).collect()
+    }
+}
+
+/// Splits a synthetic team problem (pose id = robot · K + step) into its `K` steps; a factor
+/// belongs to the newest step it touches.
+pub fn split_by_step(graph: &FactorGraph, values: &Values, k_steps: u64) -> Vec<RecordedStep> {
+    let step_of = |k: Key| (k.index() % k_steps) as usize;
+    let mut steps: Vec<RecordedStep> = (0..k_steps)
+        .map(|_| RecordedStep {
+            values: Vec::new(),
+            factors: Vec::new(),
+            odometry: Vec::new(),
+        })
+        .collect();
+    for (k, v) in values.iter() {
+        steps[step_of(k)].values.push((k, v.clone()));
+    }
+    for (_, f) in graph.iter() {
+        let s = f.keys().iter().map(|&k| step_of(k)).max().unwrap_or(0);
+        if f.kind() == "between_pose3" {
+            if let Some(z) = serde_json::to_value(f)
+                .ok()
+                .and_then(|j| serde_json::from_value::<fg_core::Pose3>(j["z"].clone()).ok())
+            {
+                steps[s].odometry.push((f.keys()[0], f.keys()[1], z));
+            }
+        }
+        steps[s].factors.push(f.clone_box());
+    }
+    steps
+}
