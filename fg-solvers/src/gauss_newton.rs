@@ -101,12 +101,13 @@ impl Optimizer for GaussNewton {
         let mut termination = Termination::MaxIterations;
         for it in 1..=st.max_iterations {
             let it_start = Instant::now();
+            // Rank first: an exact fit with a free direction is still under-constrained.
+            factorize_checked(&mut sys, graph, st.rank_tolerance, &mut times)?;
             let gmax = sys.gradient_max();
             if gmax <= st.gradient_tolerance {
                 termination = Termination::Gradient;
                 break;
             }
-            factorize_checked(&mut sys, graph, st.rank_tolerance, &mut times)?;
             let t = Instant::now();
             sys.solve_step(&mut delta);
             times.solve += t.elapsed().as_secs_f64();

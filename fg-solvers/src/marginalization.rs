@@ -5,9 +5,10 @@
 //! with `H = JᵀJ`, `g = Jᵀr` of those factors at the current values, ordered `[M; B]`
 //! (leaving, blanket):
 //! `Λ = H_BB − H_BM H_MM⁻¹ H_MB`, `γ = g_B − H_BM H_MM⁻¹ g_M`.
-//! The prior is `r = R δ_B + e` with `RᵀR = Λ` and `Rᵀe = γ`, from the eigendecomposition
-//! `Λ = V S Vᵀ` restricted to eigenvalues above `rank_tolerance · max(S)`:
-//! `R = S^{½} Vᵀ`, `e = S^{-½} Vᵀ γ`. The cost's constant term is not kept.
+//! The prior is `r = R δ_B + e` with `RᵀR = Λ` and `Rᵀe = γ`: from the Cholesky factor
+//! `Λ = L Lᵀ` (`R = Lᵀ`, `e = L⁻¹γ`) when `Λ` is well conditioned, else from the
+//! eigendecomposition `Λ = V S Vᵀ` restricted to eigenvalues above `rank_tolerance · max(S)`
+//! (`R = S^{½} Vᵀ`, `e = S^{-½} Vᵀ γ`). The cost's constant term is not kept.
 //! On a linear-Gaussian problem this is exact: a window's estimate equals the batch solution.
 
 use fg_core::factor::{format_keys, linearize};
@@ -138,26 +139,47 @@ pub fn marginalize(
         return Ok(out);
     }
     let sym = (&lambda + lambda.transpose()) * 0.5;
-    let eig = sym.symmetric_eigen();
-    let smax = eig.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b));
-    let keep: Vec<usize> = (0..eig.eigenvalues.len())
-        .filter(|&i| eig.eigenvalues[i] > rank_tolerance * smax && eig.eigenvalues[i] > 0.0)
-        .collect();
-    if keep.is_empty() {
-        return Ok(out);
-    }
     let nb = n - nm;
-    let mut rm = DMatrix::zeros(keep.len(), nb);
-    let mut e = DVector::zeros(keep.len());
-    for (row, &i) in keep.iter().enumerate() {
-        let s = eig.eigenvalues[i];
-        let v = eig.eigenvectors.column(i);
-        rm.row_mut(row).copy_from(&(v.transpose() * s.sqrt()));
-        e[row] = v.dot(&gamma) / s.sqrt();
-    }
+    // Positive definite (the usual case): R = Lᵀ, e = L⁻¹γ from Λ = L Lᵀ. Otherwise keep the
+    // eigen-directions above the rank tolerance.
+    let (rm, e) = match sym.clone().cholesky().filter(|c| {
+        let d = c.l_dirty().diagonal();
+        let (lo, hi) = d.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &x| {
+            (a.min(x * x), b.max(x * x))
+        });
+        lo > rank_tolerance * hi
+    }) {
+        Some(c) => {
+            let l = c.l();
+            let e = l
+                .solve_lower_triangular(&gamma)
+                .unwrap_or_else(|| DVector::zeros(nb));
+            (l.transpose(), e)
+        }
+        None => {
+            let eig = sym.symmetric_eigen();
+            let smax = eig.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b));
+            let keep: Vec<usize> = (0..eig.eigenvalues.len())
+                .filter(|&i| eig.eigenvalues[i] > rank_tolerance * smax && eig.eigenvalues[i] > 0.0)
+                .collect();
+            if keep.is_empty() {
+                return Ok(out);
+            }
+            let mut rm = DMatrix::zeros(keep.len(), nb);
+            let mut e = DVector::zeros(keep.len());
+            for (row, &i) in keep.iter().enumerate() {
+                let s = eig.eigenvalues[i];
+                let v = eig.eigenvectors.column(i);
+                rm.row_mut(row).copy_from(&(v.transpose() * s.sqrt()));
+                e[row] = v.dot(&gamma) / s.sqrt();
+            }
+            (rm, e)
+        }
+    };
+    let rank = e.len();
     let prior = LinearizedPrior::new(blanket, blanket_values, rm, e)
         .map_err(|e| SolveError::Linear(e.to_string()))?;
-    out.rank = keep.len();
+    out.rank = rank;
     out.prior = Some(graph.add(Box::new(prior))?);
     Ok(out)
 }

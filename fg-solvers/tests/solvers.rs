@@ -311,3 +311,47 @@ fn solver_registry_and_settings_errors() {
     .to_string();
     assert!(e.contains("relative_tolerance"), "{e}");
 }
+
+#[test]
+fn dense_and_sparse_paths_agree_and_both_detect_rank_deficiency() {
+    let (g, v0) = linear_problem(12, 8);
+    let mut results = Vec::new();
+    for kind in ["dense", "simplicial", "supernodal", "auto"] {
+        let mut v = v0.clone();
+        let rep = build_solver("gauss-newton", &serde_json::json!({"factorization": kind}))
+            .unwrap()
+            .optimize(&g, &mut v)
+            .unwrap();
+        results.push((kind, v, rep.final_cost));
+    }
+    for (kind, v, c) in &results[1..] {
+        assert!((c - results[0].2).abs() < 1e-12 * c.max(1.0), "{kind}");
+        for k in v.keys() {
+            let (a, b): (&Point2, &Point2) = (v.get(k).unwrap(), results[0].1.get(k).unwrap());
+            assert!((a - b).norm() < 1e-10, "{kind} {k}");
+        }
+    }
+    // A Pose2 chain without a prior: a gauge freedom, found by every path.
+    let mut g = FactorGraph::new();
+    let mut v = Values::new();
+    for i in 0..5u64 {
+        v.set(Key::pose(0, i), Pose2::new(i as f64, 0.1, 0.0));
+        if i > 0 {
+            g.add(Box::new(BetweenPose2 {
+                keys: [Key::pose(0, i - 1), Key::pose(0, i)],
+                z: Pose2::new(1.0, 0.0, 0.0),
+                noise: NoiseModel::diagonal(&[0.1, 0.1, 0.05]).unwrap(),
+                chart: PoseChart::Lie,
+                robust: None,
+            }))
+            .unwrap();
+        }
+    }
+    for kind in ["dense", "simplicial", "supernodal"] {
+        let e = build_solver("gauss-newton", &serde_json::json!({"factorization": kind}))
+            .unwrap()
+            .optimize(&g, &mut v.clone())
+            .unwrap_err();
+        assert!(matches!(e, SolveError::Unconstrained { .. }), "{kind}: {e}");
+    }
+}

@@ -24,7 +24,13 @@ pub enum Factorization {
     Auto,
     Supernodal,
     Simplicial,
+    /// Dense `L Lᵀ` (small problems).
+    Dense,
 }
+
+/// `Auto` factorises densely up to this many unknowns (measured: pose3example, 30 unknowns,
+/// LM 0.12 ms dense against 0.16 ms sparse).
+pub const AUTO_DENSE_MAX_DIM: usize = 48;
 
 /// Supernodal when `flops / nnz(L)` exceeds this times faer's factor (40); faer's own default
 /// is 1.0, which picks simplicial for the team problems, where supernodal is 2.4× faster
@@ -38,23 +44,35 @@ pub struct NotPositiveDefinite {
     pub column: usize,
 }
 
-/// A reusable sparse `L Lᵀ` factorisation.
+/// A reusable `L Lᵀ` factorisation: sparse (faer) or dense (small problems).
 pub struct SparseCholesky {
+    inner: Inner,
+    n: usize,
+    factorized: bool,
+}
+
+enum Inner {
+    Sparse(Box<SparseFactor>),
+    /// Column-major `n × n`; the lower triangle holds `L` after factorisation.
+    Dense {
+        l: Vec<f64>,
+    },
+}
+
+struct SparseFactor {
     symbolic: SymbolicCholesky<usize>,
     l_values: Vec<f64>,
     /// Index of each `L_kk` in `l_values`.
     diag: Vec<usize>,
     mem: MemBuffer,
-    n: usize,
     nnz_a: usize,
-    factorized: bool,
 }
 
 impl std::fmt::Debug for SparseCholesky {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SparseCholesky")
             .field("n", &self.n)
-            .field("nnz_l", &self.l_values.len())
+            .field("nnz_l", &self.nnz_l())
             .finish()
     }
 }
@@ -68,12 +86,22 @@ impl SparseCholesky {
         row_idx: &[usize],
         kind: Factorization,
     ) -> Result<Self, String> {
+        if kind == Factorization::Dense || (kind == Factorization::Auto && n <= AUTO_DENSE_MAX_DIM)
+        {
+            return Ok(Self {
+                inner: Inner::Dense {
+                    l: vec![0.0; n * n],
+                },
+                n,
+                factorized: false,
+            });
+        }
         let sym = SymbolicSparseColMatRef::new_checked(n, n, col_ptr, None, row_idx);
         let params = CholeskySymbolicParams {
             supernodal_flop_ratio_threshold: match kind {
                 Factorization::Supernodal => SupernodalThreshold::FORCE_SUPERNODAL,
                 Factorization::Simplicial => SupernodalThreshold::FORCE_SIMPLICIAL,
-                Factorization::Auto => SupernodalThreshold(AUTO_SUPERNODAL_RATIO),
+                _ => SupernodalThreshold(AUTO_SUPERNODAL_RATIO),
             },
             ..Default::default()
         };
@@ -86,13 +114,16 @@ impl SparseCholesky {
             symbolic.solve_in_place_scratch::<f64>(1, Par::Seq),
         ]);
         let l_values = vec![0.0; symbolic.len_val()];
-        Ok(Self {
+        let inner = Inner::Sparse(Box::new(SparseFactor {
             symbolic,
             l_values,
             diag,
             mem: MemBuffer::new(req),
-            n,
             nnz_a: row_idx.len(),
+        }));
+        Ok(Self {
+            inner,
+            n,
             factorized: false,
         })
     }
@@ -101,13 +132,20 @@ impl SparseCholesky {
         self.n
     }
 
-    /// Nonzeros of `L`.
     pub fn is_supernodal(&self) -> bool {
-        matches!(self.symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_))
+        matches!(&self.inner, Inner::Sparse(f) if matches!(f.symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_)))
     }
 
+    pub fn is_dense(&self) -> bool {
+        matches!(self.inner, Inner::Dense { .. })
+    }
+
+    /// Stored entries of `L`.
     pub fn nnz_l(&self) -> usize {
-        self.l_values.len()
+        match &self.inner {
+            Inner::Sparse(f) => f.l_values.len(),
+            Inner::Dense { .. } => self.n * (self.n + 1) / 2,
+        }
     }
 
     /// Numeric factorisation of the matrix with this pattern and `values`.
@@ -117,58 +155,137 @@ impl SparseCholesky {
         row_idx: &[usize],
         values: &[f64],
     ) -> Result<(), NotPositiveDefinite> {
-        debug_assert_eq!(values.len(), self.nnz_a);
         self.factorized = false;
-        let a = SparseColMatRef::new(
-            SymbolicSparseColMatRef::new_checked(self.n, self.n, col_ptr, None, row_idx),
-            values,
-        );
-        let reg = LltRegularization {
-            dynamic_regularization_delta: 0.0,
-            dynamic_regularization_epsilon: 0.0,
-        };
-        let stack = MemStack::new(&mut self.mem);
-        match self.symbolic.factorize_numeric_llt(
-            &mut self.l_values,
-            a,
-            Side::Upper,
-            reg,
-            Par::Seq,
-            stack,
-            Default::default(),
-        ) {
-            Ok(_) => {
-                self.factorized = true;
-                Ok(())
+        let n = self.n;
+        match &mut self.inner {
+            Inner::Sparse(f) => {
+                let SparseFactor {
+                    symbolic,
+                    l_values,
+                    mem,
+                    nnz_a,
+                    ..
+                } = f.as_mut();
+                debug_assert_eq!(values.len(), *nnz_a);
+                let a = SparseColMatRef::new(
+                    SymbolicSparseColMatRef::new_checked(n, n, col_ptr, None, row_idx),
+                    values,
+                );
+                let reg = LltRegularization {
+                    dynamic_regularization_delta: 0.0,
+                    dynamic_regularization_epsilon: 0.0,
+                };
+                let stack = MemStack::new(mem);
+                match symbolic.factorize_numeric_llt(
+                    l_values,
+                    a,
+                    Side::Upper,
+                    reg,
+                    Par::Seq,
+                    stack,
+                    Default::default(),
+                ) {
+                    Ok(_) => {}
+                    Err(faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot {
+                        index,
+                    }) => {
+                        return Err(NotPositiveDefinite {
+                            column: index.saturating_sub(1),
+                        })
+                    }
+                }
             }
-            Err(faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index }) => {
-                Err(NotPositiveDefinite {
-                    column: index.saturating_sub(1),
-                })
+            Inner::Dense { l } => {
+                l.fill(0.0);
+                for c in 0..n {
+                    for p in col_ptr[c]..col_ptr[c + 1] {
+                        // Upper entry (r, c) stored as the lower entry (c, r).
+                        l[row_idx[p] * n + c] = values[p];
+                    }
+                }
+                dense_llt(l, n).map_err(|column| NotPositiveDefinite { column })?;
             }
         }
+        self.factorized = true;
+        Ok(())
     }
 
     /// `L_kk²` for every column: the pivots.
-    pub fn pivots(&self) -> impl Iterator<Item = f64> + '_ {
-        self.diag
-            .iter()
-            .map(|&i| self.l_values[i] * self.l_values[i])
+    pub fn pivots(&self) -> Box<dyn Iterator<Item = f64> + '_> {
+        match &self.inner {
+            Inner::Sparse(f) => {
+                Box::new(f.diag.iter().map(move |&i| f.l_values[i] * f.l_values[i]))
+            }
+            Inner::Dense { l } => {
+                Box::new((0..self.n).map(move |k| l[k * self.n + k] * l[k * self.n + k]))
+            }
+        }
     }
 
     /// Solves `A x = b` in place with the last factorisation.
     pub fn solve_in_place(&mut self, rhs: &mut [f64]) {
         assert!(self.factorized, "solve before a successful factorisation");
-        let llt = LltRef::<usize, f64>::new(&self.symbolic, &self.l_values);
-        let stack = MemStack::new(&mut self.mem);
-        let n = rhs.len();
-        llt.solve_in_place_with_conj(
-            Conj::No,
-            MatMut::from_column_major_slice_mut(rhs, n, 1),
-            Par::Seq,
-            stack,
-        );
+        let n = self.n;
+        match &mut self.inner {
+            Inner::Sparse(f) => {
+                let SparseFactor {
+                    symbolic,
+                    l_values,
+                    mem,
+                    ..
+                } = f.as_mut();
+                let llt = LltRef::<usize, f64>::new(symbolic, l_values);
+                let stack = MemStack::new(mem);
+                llt.solve_in_place_with_conj(
+                    Conj::No,
+                    MatMut::from_column_major_slice_mut(rhs, n, 1),
+                    Par::Seq,
+                    stack,
+                );
+            }
+            Inner::Dense { l } => {
+                // L y = b, then Lᵀ x = y (column-major L).
+                for j in 0..n {
+                    let y = rhs[j] / l[j * n + j];
+                    rhs[j] = y;
+                    for i in j + 1..n {
+                        rhs[i] -= l[j * n + i] * y;
+                    }
+                }
+                for j in (0..n).rev() {
+                    let mut s = rhs[j];
+                    for i in j + 1..n {
+                        s -= l[j * n + i] * rhs[i];
+                    }
+                    rhs[j] = s / l[j * n + j];
+                }
+            }
+        }
     }
+}
+
+/// In-place lower Cholesky of a column-major `n × n` matrix (lower triangle read); returns the
+/// first column whose pivot is not positive.
+fn dense_llt(a: &mut [f64], n: usize) -> Result<(), usize> {
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for k in 0..j {
+            d -= a[k * n + j] * a[k * n + j];
+        }
+        if d.is_nan() || d <= 0.0 {
+            return Err(j);
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = a[j * n + i];
+            for k in 0..j {
+                s -= a[k * n + i] * a[k * n + j];
+            }
+            a[j * n + i] = s / d;
+        }
+    }
+    Ok(())
 }
 
 fn diagonal_positions(symbolic: &SymbolicCholesky<usize>) -> Vec<usize> {
