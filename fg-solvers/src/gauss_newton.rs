@@ -47,6 +47,32 @@ pub(crate) fn size_of(sys: &LinearSystem) -> ProblemSize {
     }
 }
 
+/// The report of a finished run.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn finish_report(
+    solver: &'static str,
+    sys: &LinearSystem,
+    initial_cost: f64,
+    final_cost: f64,
+    history: Vec<Iteration>,
+    times: PhaseTimes,
+    start: Instant,
+    termination: Termination,
+) -> Report {
+    Report {
+        solver,
+        size: size_of(sys),
+        initial_cost,
+        final_cost,
+        iterations: history.len(),
+        history,
+        times,
+        solve_seconds: start.elapsed().as_secs_f64(),
+        termination,
+        symbolic_reused: sys.symbolic_reused,
+    }
+}
+
 /// Factorises the undamped system and fails on undetermined directions.
 pub(crate) fn factorize_checked(
     sys: &mut LinearSystem,
@@ -150,18 +176,16 @@ impl Optimizer for GaussNewton {
                 break;
             }
         }
-        let report = Report {
-            solver: "gauss-newton",
-            size: size_of(&sys),
+        let report = finish_report(
+            "gauss-newton",
+            &sys,
             initial_cost,
-            final_cost: cost,
-            iterations: history.len(),
+            cost,
             history,
             times,
-            solve_seconds: start.elapsed().as_secs_f64(),
+            start,
             termination,
-            symbolic_reused: sys.symbolic_reused,
-        };
+        );
         self.cache = Some(sys);
         Ok(report)
     }

@@ -13,7 +13,7 @@ use fg_core::{FactorGraph, FieldDoc, Values};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SolveError;
-use crate::gauss_newton::{factorize_checked, size_of};
+use crate::gauss_newton::{factorize_checked, finish_report};
 use crate::report::{Iteration, PhaseTimes, Report, Termination};
 use crate::settings::{Stopping, STOPPING_FIELDS};
 use crate::system::{norm, Damping, LinearSystem};
@@ -255,18 +255,16 @@ impl Optimizer for LevenbergMarquardt {
                 }
             }
         }
-        let report = Report {
-            solver: "levenberg-marquardt",
-            size: size_of(&sys),
+        let report = finish_report(
+            "levenberg-marquardt",
+            &sys,
             initial_cost,
-            final_cost: cost,
-            iterations: history.len(),
+            cost,
             history,
             times,
-            solve_seconds: start.elapsed().as_secs_f64(),
+            start,
             termination,
-            symbolic_reused: sys.symbolic_reused,
-        };
+        );
         self.cache = Some(sys);
         Ok(report)
     }

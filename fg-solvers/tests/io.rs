@@ -154,3 +154,17 @@ fn write_then_read_keeps_the_cost() {
         Value::Pose3(_)
     ));
 }
+
+#[test]
+fn a_prior_before_its_vertex_and_a_prior_alone_both_work() {
+    let pg = read("PRIOR_SE2 0 1 2 0.5 100 0 0 100 0 100\nVERTEX_SE2 0 1 2 0.4\nPRIOR_SE2 7 0 0 0 1 0 0 1 0 1\n").unwrap();
+    assert_eq!(
+        pg.values
+            .get::<Pose2>(Key::plain(0).unwrap())
+            .unwrap()
+            .theta,
+        0.4
+    );
+    assert_eq!(pg.summary.initialized_from_priors, 1);
+    assert!(pg.values.contains(Key::plain(7).unwrap()));
+}

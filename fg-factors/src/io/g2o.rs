@@ -56,6 +56,8 @@ pub struct LoadSummary {
     pub ranges: usize,
     /// Poses initialised along the spanning tree (no vertex line).
     pub initialized_from_edges: usize,
+    /// Poses initialised from their prior (no vertex line).
+    pub initialized_from_priors: usize,
     /// `EDGE2` lines read in TORO's layout and in the g2o layout.
     pub edge2_toro_layout: usize,
     pub edge2_g2o_layout: usize,
@@ -188,6 +190,8 @@ pub fn read_pose_graph_str(
     let mut edges: Vec<Edge> = Vec::new();
     let mut dims = (false, false);
     let mut ranges: Vec<(Key, Key, f64, f64, usize)> = Vec::new();
+    // Priors seed their poses when no vertex line gives one (applied after reading).
+    let mut seeds: Vec<(Key, Value)> = Vec::new();
     let chart = options.chart;
     for (i, raw) in text.lines().enumerate() {
         let toks: Vec<&str> = raw.split_whitespace().collect();
@@ -316,9 +320,7 @@ pub fn read_pose_graph_str(
                 }));
                 s.priors += 1;
                 dims.0 = true;
-                if !values.contains(k) {
-                    seeds_push(&mut values, k, Value::Pose2(z), &mut s);
-                }
+                seeds.push((k, Value::Pose2(z)));
             }
             "PRIOR_SE3:QUAT" => {
                 l.need(30)?;
@@ -334,9 +336,7 @@ pub fn read_pose_graph_str(
                 }));
                 s.priors += 1;
                 dims.1 = true;
-                if !values.contains(k) {
-                    seeds_push(&mut values, k, Value::Pose3(z), &mut s);
-                }
+                seeds.push((k, Value::Pose3(z)));
             }
             "EDGE_RANGE" => {
                 l.need(5)?;
@@ -384,6 +384,12 @@ pub fn read_pose_graph_str(
         };
         factors.push(f);
     }
+    for (k, v) in seeds {
+        if !values.contains(k) {
+            values.set_value(k, v);
+            s.initialized_from_priors += 1;
+        }
+    }
     initialize_along_edges(&mut values, &edges, &mut s);
     if let Some(n) = s.ignored.get("EQUIV") {
         s.notes
@@ -401,11 +407,6 @@ pub fn read_pose_graph_str(
         values,
         summary: s,
     })
-}
-
-fn seeds_push(values: &mut Values, k: Key, v: Value, s: &mut LoadSummary) {
-    values.set_value(k, v);
-    s.initialized_from_edges += 1;
 }
 
 /// Breadth-first over the between edges from every pose that has a value.

@@ -21,7 +21,7 @@ use fg_core::{FactorGraph, FieldDoc, Values};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SolveError;
-use crate::gauss_newton::size_of;
+use crate::gauss_newton::finish_report;
 use crate::linear::Factorization;
 use crate::report::{Iteration, PhaseTimes, Report, Termination};
 use crate::settings::{Stopping, STOPPING_FIELDS};
@@ -408,18 +408,16 @@ impl Optimizer for Constrained {
                 }
             }
         }
-        let report = Report {
-            solver: "constrained",
-            size: size_of(&sys),
+        let report = finish_report(
+            "constrained",
+            &sys,
             initial_cost,
-            final_cost: cost,
-            iterations: history.len(),
+            cost,
             history,
             times,
-            solve_seconds: start.elapsed().as_secs_f64(),
+            start,
             termination,
-            symbolic_reused: sys.symbolic_reused,
-        };
+        );
         self.cache = Some(sys);
         Ok(report)
     }
