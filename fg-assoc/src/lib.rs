@@ -1,4 +1,236 @@
-//! fg-assoc: data association of anonymous detections to targets.
+//! fg-assoc: data association of anonymous detections to targets, behind one
+//! [`Associator`] trait, registered by name (`jpda`, `gnn`, `pda`, `none`, `oracle`).
 //!
-//! This crate will hold the shared gating and likelihood front half and the JPDA, GNN, PDA,
-//! `none` and `oracle` associators as registered plugins. It holds nothing yet.
+//! - [`problem`]: one scan (targets, detections, `P_D`, `P_G`, gate, clutter density);
+//! - [`gating`]: the shared front half: innovations on the measurement manifold, gates, log
+//!   scores, clusters;
+//! - [`jpda`], [`gnn`], [`pda`], [`none`], [`oracle`]: the methods; [`assignment`]: Hungarian
+//!   and Murty;
+//! - [`weights`]: from probabilities to factor weights; [`metrics`]: identity metrics.
+
+pub mod assignment;
+pub mod gating;
+pub mod gnn;
+pub mod jpda;
+pub mod metrics;
+pub mod none;
+pub mod oracle;
+pub mod pda;
+pub mod problem;
+pub mod weights;
+
+use fg_core::registry::{deserialize_section, find_plugin, plugins, BuildError, FieldDoc, Plugin};
+use serde::Serialize;
+
+pub use gating::Hypotheses;
+pub use jpda::JpdaSettings;
+pub use problem::{Scan, Space};
+
+/// Errors of association, naming the field or targets.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AssocError {
+    #[error("{path}: {message}")]
+    Field { path: String, message: String },
+    #[error(
+        "no feasible joint event for targets {targets:?} (P_D·P_G = 1 and too few detections)"
+    )]
+    Infeasible { targets: Vec<usize> },
+}
+
+/// The result for one scan.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Association {
+    /// `beta[j][t]`: probability that detection `j` comes from target `t`.
+    pub beta: Vec<Vec<f64>>,
+    /// `beta0[t]`: probability that target `t` was not detected.
+    pub beta0: Vec<f64>,
+    /// GNN: per target the detection index, or `None` for missed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub assignment: Option<Vec<Option<usize>>>,
+    /// GNN: the assignment's total cost.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cost: Option<f64>,
+    /// Approximate JPDA: a lower bound on the probability mass the kept events cover.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub covered_mass: Option<f64>,
+    #[serde(skip)]
+    pub clusters: usize,
+}
+
+impl Association {
+    pub fn empty(n_detections: usize, n_targets: usize) -> Self {
+        Self {
+            beta: vec![vec![0.0; n_targets]; n_detections],
+            beta0: vec![0.0; n_targets],
+            assignment: None,
+            cost: None,
+            covered_mass: None,
+            clusters: 0,
+        }
+    }
+}
+
+/// An association method.
+pub trait Associator: Send + Sync {
+    fn name(&self) -> &'static str;
+    fn associate(&self, scan: &Scan) -> Result<Association, AssocError>;
+}
+
+struct Jpda(JpdaSettings);
+struct Gnn;
+struct Pda;
+struct NoAssociation;
+struct Oracle;
+
+impl Associator for Jpda {
+    fn name(&self) -> &'static str {
+        "jpda"
+    }
+    fn associate(&self, scan: &Scan) -> Result<Association, AssocError> {
+        jpda::jpda(&Hypotheses::new(scan), &self.0)
+    }
+}
+impl Associator for Gnn {
+    fn name(&self) -> &'static str {
+        "gnn"
+    }
+    fn associate(&self, scan: &Scan) -> Result<Association, AssocError> {
+        gnn::gnn(&Hypotheses::new(scan))
+    }
+}
+impl Associator for Pda {
+    fn name(&self) -> &'static str {
+        "pda"
+    }
+    fn associate(&self, scan: &Scan) -> Result<Association, AssocError> {
+        Ok(pda::pda(&Hypotheses::new(scan)))
+    }
+}
+impl Associator for NoAssociation {
+    fn name(&self) -> &'static str {
+        "none"
+    }
+    fn associate(&self, scan: &Scan) -> Result<Association, AssocError> {
+        Ok(none::none(&Hypotheses::new(scan)))
+    }
+}
+impl Associator for Oracle {
+    fn name(&self) -> &'static str {
+        "oracle"
+    }
+    fn associate(&self, scan: &Scan) -> Result<Association, AssocError> {
+        oracle::oracle(scan)
+    }
+}
+
+/// Builds an associator from its configuration.
+pub type AssociatorBuildFn = fn(&serde_json::Value) -> Result<Box<dyn Associator>, BuildError>;
+
+/// A registered association method.
+pub struct AssociatorPlugin {
+    pub name: &'static str,
+    pub description: &'static str,
+    pub config_fields: &'static [FieldDoc],
+    pub default_config: fn() -> serde_json::Value,
+    pub build: AssociatorBuildFn,
+}
+
+inventory::collect!(AssociatorPlugin);
+
+impl Plugin for AssociatorPlugin {
+    const CATEGORY: &'static str = "associator";
+    fn name(&self) -> &'static str {
+        self.name
+    }
+    fn description(&self) -> &'static str {
+        self.description
+    }
+    fn config_fields(&self) -> &'static [FieldDoc] {
+        self.config_fields
+    }
+    fn default_config(&self) -> serde_json::Value {
+        (self.default_config)()
+    }
+}
+
+/// All registered associators.
+pub fn associator_plugins() -> Vec<&'static AssociatorPlugin> {
+    plugins::<AssociatorPlugin>()
+}
+
+/// Builds the associator registered under `name`.
+pub fn build_associator(
+    name: &str,
+    config: &serde_json::Value,
+) -> Result<Box<dyn Associator>, BuildError> {
+    let p: &AssociatorPlugin = find_plugin(name)?;
+    (p.build)(config)
+}
+
+#[derive(Serialize, serde::Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct NoSettings {}
+
+fn empty() -> serde_json::Value {
+    serde_json::json!({})
+}
+
+macro_rules! simple {
+    ($f:ident, $ty:expr) => {
+        fn $f(v: &serde_json::Value) -> Result<Box<dyn Associator>, BuildError> {
+            let _: NoSettings = deserialize_section("config", v)?;
+            Ok(Box::new($ty))
+        }
+    };
+}
+simple!(build_gnn, Gnn);
+simple!(build_pda, Pda);
+simple!(build_none, NoAssociation);
+simple!(build_oracle, Oracle);
+
+fn build_jpda(v: &serde_json::Value) -> Result<Box<dyn Associator>, BuildError> {
+    let s: JpdaSettings = deserialize_section("config", v)?;
+    if s.k_best == 0 {
+        return Err(BuildError::Field {
+            section: "config",
+            path: "k_best".into(),
+            message: "must be at least 1".into(),
+        });
+    }
+    Ok(Box::new(Jpda(s)))
+}
+
+fn jpda_default() -> serde_json::Value {
+    serde_json::to_value(JpdaSettings::default()).unwrap_or_default()
+}
+
+inventory::submit! {
+    AssociatorPlugin {
+        name: "jpda",
+        description: "Joint probabilistic data association, exact per cluster (Murty k-best above max_exact_targets)",
+        config_fields: &[
+            FieldDoc { name: "max_exact_targets", ty: "usize", default: "12", doc: "larger clusters use the k-best approximation" },
+            FieldDoc { name: "k_best", ty: "usize", default: "200", doc: "joint events kept by the approximation" },
+        ],
+        default_config: jpda_default,
+        build: build_jpda,
+    }
+}
+inventory::submit! {
+    AssociatorPlugin { name: "gnn", description: "Global nearest neighbour: optimal joint assignment (Hungarian) on the augmented cost matrix", config_fields: &[], default_config: empty, build: build_gnn }
+}
+inventory::submit! {
+    AssociatorPlugin { name: "pda", description: "Probabilistic data association, each target on its own", config_fields: &[], default_config: empty, build: build_pda }
+}
+inventory::submit! {
+    AssociatorPlugin { name: "none", description: "No association: every gated detection to every target with weight 1 (the paper's case 3)", config_fields: &[], default_config: empty, build: build_none }
+}
+inventory::submit! {
+    AssociatorPlugin { name: "oracle", description: "True identities (the paper's case 2); needs the scan's truth", config_fields: &[], default_config: empty, build: build_oracle }
+}
+
+/// Call once from a binary so the linker keeps this crate's registrations.
+#[inline(never)]
+pub fn link() {
+    std::hint::black_box(associator_plugins as fn() -> _);
+}

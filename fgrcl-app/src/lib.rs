@@ -51,6 +51,8 @@ pub enum Command {
     },
     /// Optimise a g2o or TORO pose graph and print the solver's report.
     Solve(commands::solve::SolveArgs),
+    /// Associate detections to targets for one scan or an array of scans (JSON).
+    Assoc(commands::assoc::AssocArgs),
     /// Time sliding-window steps on a synthetic team problem (median and p99 per step).
     BenchWindow(commands::bench::BenchWindowArgs),
 }
@@ -59,6 +61,7 @@ pub enum Command {
 pub fn main() -> ExitCode {
     fg_factors::link();
     fg_solvers::link();
+    fg_assoc::link();
     let cli = Cli::parse();
     match cli.command {
         None => commands::plugins::run(false),
@@ -72,5 +75,6 @@ pub fn main() -> ExitCode {
         }) => commands::check_jacobians::run(json, cases, seed, tolerance, kind.as_deref()),
         Some(Command::Solve(args)) => commands::solve::run(&args),
         Some(Command::BenchWindow(args)) => commands::bench::run(&args),
+        Some(Command::Assoc(args)) => commands::assoc::run(&args),
     }
 }

@@ -1,5 +1,6 @@
 //! One module per subcommand.
 
+pub mod assoc;
 pub mod bench;
 pub mod check_jacobians;
 pub mod plugins;

@@ -30,7 +30,18 @@ pub fn listing() -> Value {
             })
         })
         .collect();
-    json!({ "factors": factors, "associators": [], "solvers": solvers })
+    let associators: Vec<Value> = fg_assoc::associator_plugins()
+        .iter()
+        .map(|p| {
+            json!({
+                "name": p.name,
+                "description": p.description,
+                "default_config": (p.default_config)(),
+                "config_fields": p.config_fields,
+            })
+        })
+        .collect();
+    json!({ "factors": factors, "associators": associators, "solvers": solvers })
 }
 
 pub fn run(as_json: bool) -> ExitCode {

@@ -1,0 +1,242 @@
+//! One scan of one observer: targets with predicted measurements and innovation covariances,
+//! detections, and the detection, gate and clutter parameters.
+//!
+//! JSON form (numbers f64, indices 0-based, `id` a label):
+//! `{"d": 2, "targets": [{"id": 2, "zhat": [..], "S": [[..], ..]}], "detections": [[..], ..],
+//!   "p_d": 0.9, "p_g": 0.99, "gate": 9.21, "clutter_density": 0.01}`
+//! with optional `"space"` (`euclidean`, `bearing`, `direction`) and `"truth"` (per detection
+//! the true target `id`, or `null` for clutter; the oracle and the metrics use it).
+
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+use crate::AssocError;
+
+/// The manifold of the measurements, which decides how innovations are taken.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Space {
+    /// `ν = z − ẑ`.
+    #[default]
+    Euclidean,
+    /// Angles (rad), `ν = wrap(z − ẑ)` per component.
+    Bearing,
+    /// Unit 3-vectors: `ν = z − ẑ` projected on the tangent plane at `ẑ` (`(I − ẑẑᵀ)(z − ẑ)`),
+    /// with `S` taken on the same plane (`d = 3`, rank 2: the normal direction is ignored).
+    Direction,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TargetInput {
+    #[serde(default)]
+    pub id: Option<serde_json::Value>,
+    pub zhat: Vec<f64>,
+    #[serde(rename = "S")]
+    pub s: Vec<Vec<f64>>,
+}
+
+/// The input of one scan, as read.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScanInput {
+    pub d: usize,
+    pub targets: Vec<TargetInput>,
+    pub detections: Vec<Vec<f64>>,
+    pub p_d: f64,
+    pub p_g: f64,
+    /// Chi-square gate on the squared Mahalanobis distance; derived from `p_g` when absent.
+    #[serde(default)]
+    pub gate: Option<f64>,
+    pub clutter_density: f64,
+    #[serde(default)]
+    pub space: Space,
+    #[serde(default)]
+    pub truth: Option<Vec<Option<serde_json::Value>>>,
+}
+
+/// A validated target.
+#[derive(Clone, Debug)]
+pub struct Target {
+    pub id: Option<serde_json::Value>,
+    pub zhat: DVector<f64>,
+    pub s: DMatrix<f64>,
+}
+
+/// A validated scan.
+#[derive(Clone, Debug)]
+pub struct Scan {
+    pub d: usize,
+    pub targets: Vec<Target>,
+    pub detections: Vec<DVector<f64>>,
+    pub p_d: f64,
+    pub p_g: f64,
+    pub gate: f64,
+    pub clutter_density: f64,
+    pub space: Space,
+    /// Per detection, the index of its true target (None: clutter), when known.
+    pub truth: Option<Vec<Option<usize>>>,
+}
+
+fn field(path: impl Into<String>, message: impl Into<String>) -> AssocError {
+    AssocError::Field {
+        path: path.into(),
+        message: message.into(),
+    }
+}
+
+fn finite(path: &str, xs: &[f64]) -> Result<(), AssocError> {
+    match xs.iter().position(|x| !x.is_finite()) {
+        Some(i) => Err(field(
+            format!("{path}[{i}]"),
+            format!("must be finite, got {}", xs[i]),
+        )),
+        None => Ok(()),
+    }
+}
+
+impl TryFrom<ScanInput> for Scan {
+    type Error = AssocError;
+    fn try_from(i: ScanInput) -> Result<Self, AssocError> {
+        if !(1..=3).contains(&i.d) {
+            return Err(field("d", format!("must be 1, 2 or 3, got {}", i.d)));
+        }
+        if i.space == Space::Direction && i.d != 3 {
+            return Err(field("space", "direction measurements need d = 3"));
+        }
+        for (name, p) in [("p_d", i.p_d), ("p_g", i.p_g)] {
+            if !(p.is_finite() && p > 0.0 && p <= 1.0) {
+                return Err(field(name, format!("must be in (0, 1], got {p}")));
+            }
+        }
+        if !(i.clutter_density.is_finite() && i.clutter_density > 0.0) {
+            return Err(field(
+                "clutter_density",
+                format!("must be finite and positive, got {}", i.clutter_density),
+            ));
+        }
+        let gate = match i.gate {
+            Some(g) if g.is_finite() && g > 0.0 => g,
+            Some(g) => {
+                return Err(field(
+                    "gate",
+                    format!("must be finite and positive, got {g}"),
+                ))
+            }
+            None if i.p_g < 1.0 => crate::gating::chi2_quantile(
+                i.p_g,
+                i.d as f64
+                    - if i.space == Space::Direction {
+                        1.0
+                    } else {
+                        0.0
+                    },
+            ),
+            None => f64::INFINITY,
+        };
+        let mut targets = Vec::with_capacity(i.targets.len());
+        for (t, ti) in i.targets.into_iter().enumerate() {
+            let p = format!("targets[{t}]");
+            if ti.zhat.len() != i.d {
+                return Err(field(
+                    format!("{p}.zhat"),
+                    format!("has {} entries, d is {}", ti.zhat.len(), i.d),
+                ));
+            }
+            finite(&format!("{p}.zhat"), &ti.zhat)?;
+            if ti.s.len() != i.d || ti.s.iter().any(|r| r.len() != i.d) {
+                return Err(field(format!("{p}.S"), format!("must be {0} x {0}", i.d)));
+            }
+            for (r, row) in ti.s.iter().enumerate() {
+                finite(&format!("{p}.S[{r}]"), row)?;
+            }
+            let s = DMatrix::from_fn(i.d, i.d, |a, b| ti.s[a][b]);
+            for a in 0..i.d {
+                for b in 0..a {
+                    if (s[(a, b)] - s[(b, a)]).abs()
+                        > 1e-9 * (1.0 + s[(a, b)].abs().max(s[(b, a)].abs()))
+                    {
+                        return Err(field(
+                            format!("{p}.S"),
+                            format!(
+                                "is not symmetric: ({a}, {b}) = {} but ({b}, {a}) = {}",
+                                s[(a, b)],
+                                s[(b, a)]
+                            ),
+                        ));
+                    }
+                }
+            }
+            let s = (&s + s.transpose()) * 0.5;
+            if i.space != Space::Direction && s.clone().cholesky().is_none() {
+                return Err(field(format!("{p}.S"), "is not positive definite"));
+            }
+            targets.push(Target {
+                id: ti.id,
+                zhat: DVector::from_vec(ti.zhat),
+                s,
+            });
+        }
+        let mut detections = Vec::with_capacity(i.detections.len());
+        for (j, z) in i.detections.into_iter().enumerate() {
+            if z.len() != i.d {
+                return Err(field(
+                    format!("detections[{j}]"),
+                    format!("has {} entries, d is {}", z.len(), i.d),
+                ));
+            }
+            finite(&format!("detections[{j}]"), &z)?;
+            detections.push(DVector::from_vec(z));
+        }
+        let truth = match i.truth {
+            None => None,
+            Some(t) => {
+                if t.len() != detections.len() {
+                    return Err(field(
+                        "truth",
+                        format!(
+                            "has {} entries for {} detections",
+                            t.len(),
+                            detections.len()
+                        ),
+                    ));
+                }
+                let mut out = Vec::with_capacity(t.len());
+                for (j, id) in t.into_iter().enumerate() {
+                    out.push(match id {
+                        None => None,
+                        Some(id) => Some(
+                            targets
+                                .iter()
+                                .position(|tg| tg.id.as_ref() == Some(&id))
+                                .ok_or_else(|| {
+                                    field(format!("truth[{j}]"), format!("no target has id {id}"))
+                                })?,
+                        ),
+                    });
+                }
+                Some(out)
+            }
+        };
+        Ok(Scan {
+            d: i.d,
+            targets,
+            detections,
+            p_d: i.p_d,
+            p_g: i.p_g,
+            gate,
+            clutter_density: i.clutter_density,
+            space: i.space,
+            truth,
+        })
+    }
+}
+
+impl Scan {
+    /// Parses and validates one scan from JSON; errors name the field.
+    pub fn from_json(v: &serde_json::Value) -> Result<Self, AssocError> {
+        let input: ScanInput = serde_path_to_error::deserialize(v)
+            .map_err(|e| field(e.path().to_string(), e.into_inner().to_string()))?;
+        Scan::try_from(input)
+    }
+}
