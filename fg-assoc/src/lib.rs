@@ -209,8 +209,8 @@ inventory::submit! {
         name: "jpda",
         description: "Joint probabilistic data association, exact per cluster (Murty k-best above max_exact_targets)",
         config_fields: &[
-            FieldDoc { name: "max_exact_targets", ty: "usize", default: "12", doc: "larger clusters use the k-best approximation" },
-            FieldDoc { name: "k_best", ty: "usize", default: "200", doc: "joint events kept by the approximation" },
+            FieldDoc { name: "max_exact_targets", ty: "usize", default: "8", doc: "larger clusters use the k-best approximation" },
+            FieldDoc { name: "k_best", ty: "usize", default: "50", doc: "joint events kept by the approximation" },
         ],
         default_config: jpda_default,
         build: build_jpda,
