@@ -364,3 +364,91 @@ fn chi_square_gates() {
     }
     assert!((fg_assoc::gating::chi2_quantile(0.99, 2.0) - (-2.0 * 0.01f64.ln())).abs() < 1e-9);
 }
+
+#[test]
+fn bearings_wrap_and_directions_use_the_tangent_plane() {
+    // A target at +179° and a detection at −179°: 2° apart, not 358°.
+    let d = |a: f64| a.to_radians();
+    let v = json!({"d": 1, "space": "bearing", "targets": [{"id": 0, "zhat": [d(179.0)], "S": [[d(3.0).powi(2)]]}],
+        "detections": [[d(-179.0)]], "p_d": 0.9, "p_g": 0.99, "clutter_density": 0.1});
+    let h = Hypotheses::new(&Scan::from_json(&v).unwrap());
+    assert!(
+        (h.mahalanobis2[0][0] - (2.0f64 / 3.0).powi(2)).abs() < 1e-9,
+        "{}",
+        h.mahalanobis2[0][0]
+    );
+    // Unit directions: S is rank 2 on the tangent plane (a 3x3 S with no normal component).
+    let u = [0.0, 0.0, 1.0];
+    let z = [0.02f64.sin(), 0.0, 0.02f64.cos()];
+    let v = json!({"d": 3, "space": "direction", "targets": [{"id": 0, "zhat": u, "S": [[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 0.0]]}],
+        "detections": [z], "p_d": 0.9, "p_g": 0.99, "clutter_density": 0.1});
+    let scan = Scan::from_json(&v).unwrap();
+    let h = Hypotheses::new(&scan);
+    assert!(
+        (h.mahalanobis2[0][0] - (0.02f64.sin()).powi(2) / 1e-4).abs() < 1e-6,
+        "{}",
+        h.mahalanobis2[0][0]
+    );
+    // Two degrees of freedom for the gate.
+    assert!((scan.gate - fg_assoc::gating::chi2_quantile(0.99, 2.0)).abs() < 1e-9);
+}
+
+#[test]
+fn weight_rules() {
+    use fg_assoc::weights::{factor_weights, WeightRule};
+    let v = json!({"d": 1, "space": "bearing", "targets": [{"id": 0, "zhat": [3.1], "S": [[0.01]]}],
+        "detections": [[3.12], [-3.12], [1.0]], "p_d": 0.9, "p_g": 0.99, "clutter_density": 0.05});
+    let scan = Scan::from_json(&v).unwrap();
+    let a = build_associator("jpda", &json!({}))
+        .unwrap()
+        .associate(&scan)
+        .unwrap();
+    let per = factor_weights(&scan, &a, WeightRule::PerDetection, 1e-9);
+    assert_eq!(
+        per.len(),
+        2,
+        "two validated detections, the third is outside the gate"
+    );
+    for w in &per {
+        assert!((w.weight - a.beta[w.detections[0].0][0]).abs() < 1e-15);
+    }
+    let comb = factor_weights(&scan, &a, WeightRule::Combined, 1e-9);
+    assert_eq!(comb.len(), 1);
+    assert!((comb[0].weight - (1.0 - a.beta0[0])).abs() < 1e-12);
+    // The circular mean of 3.12 and −3.12 (equal weights) is π, not 0.
+    assert!(
+        (comb[0].z[0].abs() - std::f64::consts::PI).abs() < 0.05,
+        "{}",
+        comb[0].z[0]
+    );
+    // Directions: the combined measurement is a unit vector.
+    let v = json!({"d": 3, "space": "direction", "targets": [{"id": 0, "zhat": [1.0, 0.0, 0.0], "S": [[0.0, 0.0, 0.0], [0.0, 0.01, 0.0], [0.0, 0.0, 0.01]]}],
+        "detections": [[0.995, 0.0998, 0.0], [0.995, -0.0998, 0.0]], "p_d": 0.9, "p_g": 0.99, "clutter_density": 0.05});
+    let scan = Scan::from_json(&v).unwrap();
+    let a = build_associator("jpda", &json!({}))
+        .unwrap()
+        .associate(&scan)
+        .unwrap();
+    let comb = factor_weights(&scan, &a, WeightRule::Combined, 1e-9);
+    assert!((comb[0].z.norm() - 1.0).abs() < 1e-12);
+}
+
+#[test]
+fn clustering_splits_independent_targets_without_changing_beta() {
+    // Two far-apart groups: two clusters; the answer equals each group's own JPDA.
+    let v = json!({"d": 1, "targets": [{"id": 0, "zhat": [0.0], "S": [[1.0]]}, {"id": 1, "zhat": [0.5], "S": [[1.0]]}, {"id": 2, "zhat": [100.0], "S": [[1.0]]}],
+        "detections": [[0.2], [0.4], [100.3]], "p_d": 0.9, "p_g": 0.99, "clutter_density": 0.05});
+    let scan = Scan::from_json(&v).unwrap();
+    let a = build_associator("jpda", &json!({}))
+        .unwrap()
+        .associate(&scan)
+        .unwrap();
+    assert_eq!(a.clusters, 2);
+    let (b, b0) = brute_force(&Hypotheses::new(&scan));
+    for t in 0..3 {
+        assert!((a.beta0[t] - b0[t]).abs() < 1e-12);
+        for j in 0..3 {
+            assert!((a.beta[j][t] - b[j][t]).abs() < 1e-12);
+        }
+    }
+}
