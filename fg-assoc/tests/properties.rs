@@ -447,8 +447,8 @@ fn clustering_splits_independent_targets_without_changing_beta() {
     let (b, b0) = brute_force(&Hypotheses::new(&scan));
     for t in 0..3 {
         assert!((a.beta0[t] - b0[t]).abs() < 1e-12);
-        for j in 0..3 {
-            assert!((a.beta[j][t] - b[j][t]).abs() < 1e-12);
+        for (j, row) in b.iter().enumerate() {
+            assert!((a.beta[j][t] - row[t]).abs() < 1e-12);
         }
     }
 }
