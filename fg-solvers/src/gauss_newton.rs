@@ -125,8 +125,16 @@ impl Optimizer for GaussNewton {
         let mut delta = vec![0.0; sys.structure.n_scalar()];
         let mut candidate = values.clone();
         let mut termination = Termination::MaxIterations;
+        let mut stale = false;
         for it in 1..=st.max_iterations {
             let it_start = Instant::now();
+            if stale {
+                // Linearise at the estimate the last iteration accepted (its cost is known).
+                let t = Instant::now();
+                sys.linearize(graph, values)?;
+                times.linearize += t.elapsed().as_secs_f64();
+                stale = false;
+            }
             // Rank first: an exact fit with a free direction is still under-constrained.
             factorize_checked(&mut sys, graph, st.rank_tolerance, &mut times)?;
             let gmax = sys.gradient_max();
@@ -168,9 +176,8 @@ impl Optimizer for GaussNewton {
             }
             std::mem::swap(values, &mut candidate);
             let prev = cost;
-            let t = Instant::now();
-            cost = sys.linearize(graph, values)?;
-            times.linearize += t.elapsed().as_secs_f64();
+            cost = new_cost;
+            stale = true;
             if let Some(term) = st.converged(prev, cost, step) {
                 termination = term;
                 break;

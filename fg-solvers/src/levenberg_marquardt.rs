@@ -146,8 +146,15 @@ impl Optimizer for LevenbergMarquardt {
         let mut lambda = cfg.lambda_initial;
         let mut nu = 2.0;
         let mut termination = Termination::MaxIterations;
+        let mut stale = false;
         'outer: for it in 1..=st.max_iterations {
             let it_start = Instant::now();
+            if stale {
+                let t = Instant::now();
+                sys.linearize(graph, values)?;
+                times.linearize += t.elapsed().as_secs_f64();
+                stale = false;
+            }
             let gmax = sys.gradient_max();
             if gmax <= st.gradient_tolerance {
                 termination = Termination::Gradient;
@@ -204,9 +211,8 @@ impl Optimizer for LevenbergMarquardt {
                         nu = 2.0;
                         std::mem::swap(values, &mut candidate);
                         let prev = cost;
-                        let t = Instant::now();
-                        cost = sys.linearize(graph, values)?;
-                        times.linearize += t.elapsed().as_secs_f64();
+                        cost = new_cost;
+                        stale = true;
                         if let Some(term) = st.converged(prev, cost, step) {
                             termination = term;
                             break 'outer;

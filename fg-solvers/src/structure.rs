@@ -53,6 +53,12 @@ pub struct Structure {
     pub jacobian_len: usize,
     /// Nonzeros of `J` (sum over factors of rows × width).
     pub jacobian_nnz: usize,
+    /// Per factor in graph order: its arity, then the first-seen index of each key.
+    pattern: Vec<u32>,
+    /// `first_seen[p]`: first-seen index of the variable at elimination position `p`.
+    first_seen: Vec<usize>,
+    /// Tangent dimensions in first-seen order.
+    dims_first_seen: Vec<usize>,
 }
 
 impl Structure {
@@ -90,7 +96,9 @@ impl Structure {
         let mut index: HashMap<Key, usize> = HashMap::new();
         let mut keys = Vec::new();
         let mut dims = Vec::new();
+        let mut pattern = Vec::new();
         for (id, f) in graph.iter() {
+            pattern.push(f.keys().len() as u32);
             for (i, &k) in f.keys().iter().enumerate() {
                 if f.keys()[..i].contains(&k) {
                     return Err(SolveError::DuplicateKey {
@@ -107,6 +115,7 @@ impl Structure {
                     keys.push(k);
                     dims.push(v.dim());
                 }
+                pattern.push(index[&k] as u32);
             }
         }
         let untouched: Vec<Unconstrained> = values
@@ -147,6 +156,7 @@ impl Structure {
         for (new, &old) in perm.iter().enumerate() {
             inv[old] = new;
         }
+        let dims_first_seen = dims.clone();
         let keys: Vec<Key> = perm.iter().map(|&o| keys[o]).collect();
         let dims: Vec<usize> = perm.iter().map(|&o| dims[o]).collect();
         let index: HashMap<Key, usize> = keys.iter().enumerate().map(|(i, &k)| (k, i)).collect();
@@ -246,7 +256,63 @@ impl Structure {
             residual_dim: res_off,
             jacobian_len: jac_off,
             jacobian_nnz: nnz,
+            pattern,
+            first_seen: perm,
+            dims_first_seen,
         })
+    }
+
+    /// Rebinds this structure to `graph` and `values` when they have the same pattern (the
+    /// same factors in the same order over variables first seen in the same order, with the
+    /// same dimensions) under other keys, as consecutive sliding-window steps do. Returns false,
+    /// changing nothing, otherwise.
+    pub fn try_rebind(&mut self, graph: &FactorGraph, values: &Values) -> bool {
+        let n = self.keys.len();
+        if graph.len() != self.factors.len() || values.len() != n {
+            return false;
+        }
+        let mut seen: fg_core::KeyMap<u32> = fg_core::KeyMap::default();
+        seen.reserve(n);
+        let mut keys_fs: Vec<Key> = Vec::with_capacity(n);
+        let mut pos = 0;
+        for ((_, f), slot) in graph.iter().zip(&self.factors) {
+            let ks = f.keys();
+            if self.pattern.get(pos) != Some(&(ks.len() as u32)) || f.dim() != slot.rows {
+                return false;
+            }
+            pos += 1;
+            for &k in ks {
+                let next = keys_fs.len() as u32;
+                let i = *seen.entry(k).or_insert(next);
+                if i == next {
+                    keys_fs.push(k);
+                }
+                if self.pattern.get(pos) != Some(&i) {
+                    return false;
+                }
+                pos += 1;
+            }
+        }
+        if pos != self.pattern.len() || keys_fs.len() != n {
+            return false;
+        }
+        for (k, &d) in keys_fs.iter().zip(&self.dims_first_seen) {
+            match values.value(*k) {
+                Ok(v) if v.dim() == d => {}
+                _ => return false,
+            }
+        }
+        for (p, &fs) in self.first_seen.iter().enumerate() {
+            self.keys[p] = keys_fs[fs];
+        }
+        self.index.clear();
+        for (p, &k) in self.keys.iter().enumerate() {
+            self.index.insert(k, p);
+        }
+        for ((id, _), slot) in graph.iter().zip(self.factors.iter_mut()) {
+            slot.id = id;
+        }
+        true
     }
 
     /// Whether another structure has the same ordered pattern and dimensions (so a symbolic

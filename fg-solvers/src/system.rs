@@ -51,6 +51,18 @@ impl LinearSystem {
             return Err(SolveError::Empty);
         }
         let t = Instant::now();
+        // Same pattern under other keys (a sliding window's next step): keep everything.
+        let cache = match cache {
+            Some(mut c) => {
+                if c.structure.try_rebind(graph, values) {
+                    c.symbolic_reused = true;
+                    times.structure += t.elapsed().as_secs_f64();
+                    return Ok(c);
+                }
+                Some(c)
+            }
+            None => None,
+        };
         let structure = Structure::new(graph, values)?;
         times.structure += t.elapsed().as_secs_f64();
         let t = Instant::now();

@@ -80,6 +80,7 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
     let steps = split_by_step(&pg.graph, &pg.values, k_steps);
     let mut times = Vec::new();
     let mut iterations = 0;
+    let mut phases = fg_solvers::report::PhaseTimes::default();
     for _ in 0..a.repeats.max(1) {
         let solver = match fg_solvers::build_solver(&a.solver, &settings) {
             Ok(s) => s,
@@ -92,6 +93,13 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
                 Ok(r) => {
                     times.push(r.seconds);
                     iterations += r.solve.iterations;
+                    let t = &r.solve.times;
+                    phases.structure += t.structure;
+                    phases.symbolic += t.symbolic;
+                    phases.linearize += t.linearize;
+                    phases.factorize += t.factorize;
+                    phases.solve += t.solve;
+                    phases.evaluate += t.evaluate;
                 }
                 Err(e) => {
                     eprintln!("error: step {}: {e}", times.len());
@@ -116,6 +124,14 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
         "max_ms": ms(*sorted.last().unwrap_or(&f64::NAN)),
         "mean_ms": ms(total / n as f64),
         "iterations_per_step": iterations as f64 / n as f64,
+        "mean_phase_ms": {
+            "structure": ms(phases.structure / n as f64),
+            "symbolic": ms(phases.symbolic / n as f64),
+            "linearize": ms(phases.linearize / n as f64),
+            "factorize": ms(phases.factorize / n as f64),
+            "solve": ms(phases.solve / n as f64),
+            "evaluate": ms(phases.evaluate / n as f64),
+        },
     });
     if a.json {
         println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
