@@ -133,7 +133,6 @@ impl Optimizer for GaussNewton {
                 let t = Instant::now();
                 sys.linearize(graph, values)?;
                 times.linearize += t.elapsed().as_secs_f64();
-                stale = false;
             }
             // Rank first: an exact fit with a free direction is still under-constrained.
             factorize_checked(&mut sys, graph, st.rank_tolerance, &mut times)?;

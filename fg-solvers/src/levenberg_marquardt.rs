@@ -153,7 +153,6 @@ impl Optimizer for LevenbergMarquardt {
                 let t = Instant::now();
                 sys.linearize(graph, values)?;
                 times.linearize += t.elapsed().as_secs_f64();
-                stale = false;
             }
             let gmax = sys.gradient_max();
             if gmax <= st.gradient_tolerance {
