@@ -2,6 +2,7 @@
 //! with its factors linked in (see `examples/plugin-compass`).
 
 pub mod commands;
+pub mod scenario;
 
 use std::process::ExitCode;
 

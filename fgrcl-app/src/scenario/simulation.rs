@@ -1,0 +1,457 @@
+//! The paper's simulation (Section 3.1): robots on one ground plane with visual odometry at the
+//! keyframe rate, UWB ranges between every pair at a higher rate, and camera detections
+//! (bearings in the observer's frame) at the keyframe rate: the true ones for robots inside the
+//! field of view and range, and clutter up to a random count per robot and keyframe (the
+//! paper: "1-4 visual detection measurements for each robot"). Every detection keeps its true
+//! identity (for the oracle and the metrics). Fixed seeds make runs repeatable.
+//!
+//! Motion: the team moves as a staggered column (robot `i` starts `spacing · i` behind the
+//! leader, alternately left and right by `spacing / 2`, all heading along x), at `speed`, turning
+//! at `ω_i(t) = A sin(2π t / T + φ) + ε_i sin(2π t / T_i + φ_i)`: a turn shared by the team plus a
+//! small individual wander, integrated at the UWB rate, with `A`, `T`, `φ`, `ε_i`, `T_i`, `φ_i`
+//! drawn from the seed. Followers see the robots ahead when they are in the field of view. The paper gives the sensors'
+//! covariances (VO diag[0.01, 0.01], UWB and detections diag[0.1, 0.1]); the defaults take
+//! σ = √0.01 m on the VO translation, σ = √0.1 m on UWB, and σ = √0.1 rad on bearings only where
+//! it says so; the VO heading noise and the camera's field of view are not in the paper and are
+//! settings.
+
+use fg_core::manifold::wrap_angle;
+use fg_core::{random, Pose2};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+/// Settings of the simulation, with the paper's values where it gives them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimulationConfig {
+    pub robots: usize,
+    /// Keyframes (VO steps).
+    pub steps: usize,
+    pub vo_rate_hz: f64,
+    pub uwb_rate_hz: f64,
+    /// VO noise per keyframe: σ of (x, y) in m and of the heading in rad.
+    pub vo_sigma_xy: f64,
+    pub vo_sigma_theta: f64,
+    pub uwb_sigma: f64,
+    pub bearing_sigma: f64,
+    /// Detections per robot and keyframe, drawn uniformly in `[min, max]` (true ones first,
+    /// clutter for the rest; all true ones are kept if there are more).
+    pub detections_min: usize,
+    pub detections_max: usize,
+    /// Full field of view of the camera (deg), centred on the robot's heading.
+    pub field_of_view_deg: f64,
+    /// Farthest robot the camera detects (m).
+    pub detection_range: f64,
+    pub speed: f64,
+    /// Distance between consecutive robots of the column (m).
+    pub spacing: f64,
+    pub seed: u64,
+}
+
+impl Default for SimulationConfig {
+    fn default() -> Self {
+        Self {
+            robots: 3,
+            steps: 200,
+            vo_rate_hz: 20.0,
+            uwb_rate_hz: 80.0,
+            vo_sigma_xy: 0.1,
+            vo_sigma_theta: 0.01,
+            uwb_sigma: 0.1f64.sqrt(),
+            bearing_sigma: 0.1f64.sqrt(),
+            detections_min: 1,
+            detections_max: 4,
+            field_of_view_deg: 90.0,
+            detection_range: 20.0,
+            speed: 1.0,
+            spacing: 3.0,
+            seed: 1,
+        }
+    }
+}
+
+impl SimulationConfig {
+    /// Checks every setting, naming the first bad one.
+    pub fn validate(&self) -> Result<(), String> {
+        let pos = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("{name}: must be finite and positive, got {v}"))
+            }
+        };
+        if self.robots < 2 {
+            return Err(format!(
+                "robots: at least 2 are needed, got {}",
+                self.robots
+            ));
+        }
+        if self.steps < 2 {
+            return Err(format!("steps: at least 2 are needed, got {}", self.steps));
+        }
+        pos("vo_rate_hz", self.vo_rate_hz)?;
+        pos("uwb_rate_hz", self.uwb_rate_hz)?;
+        if self.uwb_rate_hz < self.vo_rate_hz {
+            return Err(format!(
+                "uwb_rate_hz: must be at least vo_rate_hz ({}), got {}",
+                self.vo_rate_hz, self.uwb_rate_hz
+            ));
+        }
+        pos("vo_sigma_xy", self.vo_sigma_xy)?;
+        pos("vo_sigma_theta", self.vo_sigma_theta)?;
+        pos("uwb_sigma", self.uwb_sigma)?;
+        pos("bearing_sigma", self.bearing_sigma)?;
+        pos("detection_range", self.detection_range)?;
+        pos("speed", self.speed)?;
+        pos("spacing", self.spacing)?;
+        if !(self.field_of_view_deg > 0.0 && self.field_of_view_deg <= 360.0) {
+            return Err(format!(
+                "field_of_view_deg: must be in (0, 360], got {}",
+                self.field_of_view_deg
+            ));
+        }
+        if self.detections_min > self.detections_max {
+            return Err(format!(
+                "detections_min: must not exceed detections_max ({}), got {}",
+                self.detections_max, self.detections_min
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One UWB range, at a time between keyframes.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct UwbRange {
+    pub time: f64,
+    /// The keyframe whose time is nearest.
+    pub nearest_step: usize,
+    pub a: usize,
+    pub b: usize,
+    pub range: f64,
+    pub true_range: f64,
+}
+
+/// One camera detection: a bearing in the observer's frame.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Detection {
+    pub bearing: f64,
+    /// The robot it really is, `None` for clutter.
+    pub truth: Option<usize>,
+}
+
+/// A generated run.
+#[derive(Clone, Debug, Serialize)]
+pub struct Simulation {
+    pub config: SimulationConfig,
+    /// Keyframe times (s).
+    pub times: Vec<f64>,
+    /// `truth[robot][step]`.
+    pub truth: Vec<Vec<Pose2>>,
+    /// `odometry[robot][step - 1]`: the measured `T_{k−1}⁻¹ T_k`.
+    pub odometry: Vec<Vec<Pose2>>,
+    pub ranges: Vec<UwbRange>,
+    /// `detections[robot][step]`.
+    pub detections: Vec<Vec<Vec<Detection>>>,
+}
+
+fn gauss(rng: &mut StdRng, sigma: f64) -> f64 {
+    random::normal(rng) * sigma
+}
+
+impl Simulation {
+    pub fn generate(config: &SimulationConfig) -> Result<Self, String> {
+        config.validate()?;
+        let c = config;
+        let mut rng = StdRng::seed_from_u64(c.seed);
+        let n = c.robots;
+        let dt_key = 1.0 / c.vo_rate_hz;
+        let sub = (c.uwb_rate_hz / c.vo_rate_hz).round().max(1.0) as usize;
+        let dt = dt_key / sub as f64;
+        // Motion parameters and start poses.
+        let (shared_a, shared_t, shared_phi) = (
+            rng.random_range(0.1..0.3),
+            rng.random_range(10.0..20.0),
+            rng.random_range(0.0..std::f64::consts::TAU),
+        );
+        let params: Vec<(f64, f64, f64)> = (0..n)
+            .map(|_| {
+                (
+                    rng.random_range(0.0..0.05),
+                    rng.random_range(5.0..15.0),
+                    rng.random_range(0.0..std::f64::consts::TAU),
+                )
+            })
+            .collect();
+        let mut state: Vec<Pose2> = (0..n)
+            .map(|i| {
+                let side = if i == 0 {
+                    0.0
+                } else if i % 2 == 1 {
+                    0.5
+                } else {
+                    -0.5
+                };
+                Pose2::new(-c.spacing * i as f64, c.spacing * side, 0.0)
+            })
+            .collect();
+        let mut truth = vec![Vec::with_capacity(c.steps); n];
+        let mut ranges = Vec::new();
+        let mut times = Vec::with_capacity(c.steps);
+        for (i, s) in state.iter().enumerate() {
+            truth[i].push(*s);
+        }
+        times.push(0.0);
+        let mut t = 0.0;
+        for k in 1..c.steps {
+            for s in 0..sub {
+                // UWB at every sub-step: ranges between every pair at this time.
+                let nearest = if s * 2 < sub { k - 1 } else { k };
+                push_ranges(&state, t, nearest, c.uwb_sigma, &mut rng, &mut ranges);
+                for (i, x) in state.iter_mut().enumerate() {
+                    let (a, period, phase) = params[i];
+                    let w = shared_a * (std::f64::consts::TAU * t / shared_t + shared_phi).sin()
+                        + a * (std::f64::consts::TAU * t / period + phase).sin();
+                    *x = x.compose(&Pose2::exp(&nalgebra::Vector3::new(
+                        c.speed * dt,
+                        0.0,
+                        w * dt,
+                    )));
+                }
+                t += dt;
+            }
+            times.push(t);
+            for (i, x) in state.iter().enumerate() {
+                truth[i].push(*x);
+            }
+        }
+        // The last keyframe's ranges.
+        push_ranges(&state, t, c.steps - 1, c.uwb_sigma, &mut rng, &mut ranges);
+        let odometry = truth
+            .iter()
+            .map(|tr| {
+                tr.windows(2)
+                    .map(|w| {
+                        let z = w[0].between(&w[1]);
+                        Pose2::new(
+                            z.t.x + gauss(&mut rng, c.vo_sigma_xy),
+                            z.t.y + gauss(&mut rng, c.vo_sigma_xy),
+                            z.theta + gauss(&mut rng, c.vo_sigma_theta),
+                        )
+                    })
+                    .collect()
+            })
+            .collect();
+        let half_fov = 0.5 * c.field_of_view_deg.to_radians();
+        let mut detections = vec![Vec::with_capacity(c.steps); n];
+        for k in 0..c.steps {
+            for i in 0..n {
+                let me = truth[i][k];
+                let mut dets: Vec<Detection> = (0..n)
+                    .filter(|&j| j != i)
+                    .filter_map(|j| {
+                        let q = me.transform_to(&truth[j][k].t);
+                        let b = q.y.atan2(q.x);
+                        (b.abs() <= half_fov && q.norm() <= c.detection_range).then(|| Detection {
+                            bearing: wrap_angle(b + gauss(&mut rng, c.bearing_sigma)),
+                            truth: Some(j),
+                        })
+                    })
+                    .collect();
+                let count = rng.random_range(c.detections_min..=c.detections_max);
+                while dets.len() < count {
+                    dets.push(Detection {
+                        bearing: rng.random_range(-half_fov..=half_fov),
+                        truth: None,
+                    });
+                }
+                // Anonymous order: the camera does not sort its boxes by identity.
+                for a in (1..dets.len()).rev() {
+                    let b = rng.random_range(0..=a);
+                    dets.swap(a, b);
+                }
+                detections[i].push(dets);
+            }
+        }
+        Ok(Simulation {
+            config: c.clone(),
+            times,
+            truth,
+            odometry,
+            ranges,
+            detections,
+        })
+    }
+}
+
+fn push_ranges(
+    state: &[Pose2],
+    t: f64,
+    nearest: usize,
+    sigma: f64,
+    rng: &mut StdRng,
+    out: &mut Vec<UwbRange>,
+) {
+    for a in 0..state.len() {
+        for b in a + 1..state.len() {
+            let d = (state[a].t - state[b].t).norm();
+            out.push(UwbRange {
+                time: t,
+                nearest_step: nearest,
+                a,
+                b,
+                range: d + gauss(rng, sigma),
+                true_range: d,
+            });
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn repeatable_and_shaped_as_configured() {
+        let c = SimulationConfig::default();
+        let (a, b) = (
+            Simulation::generate(&c).unwrap(),
+            Simulation::generate(&c).unwrap(),
+        );
+        assert_eq!(a.truth, b.truth);
+        assert_eq!(a.odometry, b.odometry);
+        assert_eq!(a.detections, b.detections);
+        let other = Simulation::generate(&SimulationConfig {
+            seed: 2,
+            ..c.clone()
+        })
+        .unwrap();
+        assert_ne!(a.odometry, other.odometry);
+        assert_eq!(a.truth.len(), 3);
+        assert!(a.truth.iter().all(|t| t.len() == 200));
+        assert!(a.odometry.iter().all(|o| o.len() == 199));
+        // 80 Hz against 20 Hz: four ranges per pair per keyframe interval, plus both ends.
+        assert_eq!(a.ranges.len(), 3 * (199 * 4 + 1));
+        assert!((a.times[199] - 199.0 / 20.0).abs() < 1e-9);
+        for r in &a.ranges {
+            assert!(
+                (r.time - a.times[r.nearest_step]).abs() <= 0.5 / 20.0 + 1e-9,
+                "{r:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn detections_respect_field_of_view_and_counts() {
+        let c = SimulationConfig {
+            field_of_view_deg: 60.0,
+            ..SimulationConfig::default()
+        };
+        let s = Simulation::generate(&c).unwrap();
+        let half = 30f64.to_radians();
+        let (mut true_seen, mut clutter) = (0, 0);
+        for i in 0..3 {
+            for k in 0..200 {
+                let dets = &s.detections[i][k];
+                let n_true = dets.iter().filter(|d| d.truth.is_some()).count();
+                assert!(dets.len() >= 1 && (dets.len() <= 4 || dets.len() == n_true));
+                for d in dets {
+                    match d.truth {
+                        Some(j) => {
+                            let q = s.truth[i][k].transform_to(&s.truth[j][k].t);
+                            assert!(
+                                q.y.atan2(q.x).abs() <= half,
+                                "true detection outside the field of view"
+                            );
+                            true_seen += 1;
+                        }
+                        None => {
+                            assert!(d.bearing.abs() <= half);
+                            clutter += 1;
+                        }
+                    }
+                }
+                // Every robot inside the field of view and range is detected.
+                for j in (0..3).filter(|&j| j != i) {
+                    let q = s.truth[i][k].transform_to(&s.truth[j][k].t);
+                    if q.y.atan2(q.x).abs() <= half && q.norm() <= c.detection_range {
+                        assert!(dets.iter().any(|d| d.truth == Some(j)));
+                    }
+                }
+            }
+        }
+        eprintln!("{true_seen} true detections, {clutter} clutter");
+        assert!(
+            true_seen > 0 && clutter > 0,
+            "{true_seen} true, {clutter} clutter"
+        );
+    }
+
+    #[test]
+    fn noise_has_the_configured_spread() {
+        let s = Simulation::generate(&SimulationConfig {
+            steps: 2000,
+            ..SimulationConfig::default()
+        })
+        .unwrap();
+        let errs: Vec<f64> = s.ranges.iter().map(|r| r.range - r.true_range).collect();
+        let sd = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt();
+        assert!((sd - 0.1f64.sqrt()).abs() < 0.02, "UWB σ {sd}");
+        let mut vo = Vec::new();
+        for i in 0..3 {
+            for k in 1..2000 {
+                let z = s.truth[i][k - 1].between(&s.truth[i][k]);
+                vo.push(s.odometry[i][k - 1].t.x - z.t.x);
+            }
+        }
+        let sd = (vo.iter().map(|e| e * e).sum::<f64>() / vo.len() as f64).sqrt();
+        assert!((sd - 0.1).abs() < 0.01, "VO σ {sd}");
+    }
+
+    #[test]
+    fn bad_settings_are_named() {
+        for (c, want) in [
+            (
+                SimulationConfig {
+                    robots: 1,
+                    ..Default::default()
+                },
+                "robots",
+            ),
+            (
+                SimulationConfig {
+                    uwb_sigma: -1.0,
+                    ..Default::default()
+                },
+                "uwb_sigma",
+            ),
+            (
+                SimulationConfig {
+                    field_of_view_deg: 0.0,
+                    ..Default::default()
+                },
+                "field_of_view_deg",
+            ),
+            (
+                SimulationConfig {
+                    detections_min: 5,
+                    ..Default::default()
+                },
+                "detections_min",
+            ),
+            (
+                SimulationConfig {
+                    uwb_rate_hz: 10.0,
+                    ..Default::default()
+                },
+                "uwb_rate_hz",
+            ),
+        ] {
+            assert!(
+                Simulation::generate(&c).unwrap_err().starts_with(want),
+                "{want}"
+            );
+        }
+    }
+}
