@@ -246,8 +246,8 @@ impl Simulation {
         let half_fov = 0.5 * c.field_of_view_deg.to_radians();
         let mut detections = vec![Vec::with_capacity(c.steps); n];
         for k in 0..c.steps {
-            for i in 0..n {
-                let me = truth[i][k];
+            for (i, track) in truth.iter().enumerate() {
+                let me = track[k];
                 let mut dets: Vec<Detection> = (0..n)
                     .filter(|&j| j != i)
                     .filter_map(|j| {
@@ -355,7 +355,7 @@ mod tests {
             for k in 0..200 {
                 let dets = &s.detections[i][k];
                 let n_true = dets.iter().filter(|d| d.truth.is_some()).count();
-                assert!(dets.len() >= 1 && (dets.len() <= 4 || dets.len() == n_true));
+                assert!(!dets.is_empty() && (dets.len() <= 4 || dets.len() == n_true));
                 for d in dets {
                     match d.truth {
                         Some(j) => {
