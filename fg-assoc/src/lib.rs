@@ -19,7 +19,7 @@ pub mod pda;
 pub mod problem;
 pub mod weights;
 
-use fg_core::registry::{deserialize_section, find_plugin, plugins, BuildError, FieldDoc, Plugin};
+use fg_core::registry::{deserialize_section, BuildError, FieldDoc};
 use serde::Serialize;
 
 pub use gating::Hypotheses;
@@ -126,36 +126,16 @@ impl Associator for Oracle {
 /// Builds an associator from its configuration.
 pub type AssociatorBuildFn = fn(&serde_json::Value) -> Result<Box<dyn Associator>, BuildError>;
 
-/// A registered association method.
-pub struct AssociatorPlugin {
-    pub name: &'static str,
-    pub description: &'static str,
-    pub config_fields: &'static [FieldDoc],
-    pub default_config: fn() -> serde_json::Value,
-    pub build: AssociatorBuildFn,
-}
-
-inventory::collect!(AssociatorPlugin);
-
-impl Plugin for AssociatorPlugin {
-    const CATEGORY: &'static str = "associator";
-    fn name(&self) -> &'static str {
-        self.name
-    }
-    fn description(&self) -> &'static str {
-        self.description
-    }
-    fn config_fields(&self) -> &'static [FieldDoc] {
-        self.config_fields
-    }
-    fn default_config(&self) -> serde_json::Value {
-        (self.default_config)()
-    }
-}
+fg_core::plugin_category!(
+    /// A registered association method.
+    AssociatorPlugin,
+    "associator",
+    AssociatorBuildFn
+);
 
 /// All registered associators.
 pub fn associator_plugins() -> Vec<&'static AssociatorPlugin> {
-    plugins::<AssociatorPlugin>()
+    AssociatorPlugin::all()
 }
 
 /// Builds the associator registered under `name`.
@@ -163,8 +143,7 @@ pub fn build_associator(
     name: &str,
     config: &serde_json::Value,
 ) -> Result<Box<dyn Associator>, BuildError> {
-    let p: &AssociatorPlugin = find_plugin(name)?;
-    (p.build)(config)
+    (AssociatorPlugin::find(name)?.build)(config)
 }
 
 #[derive(Serialize, serde::Deserialize, Default)]

@@ -36,3 +36,5 @@ pub use values::{KeyMap, Value, Values, ValuesError};
 
 #[doc(hidden)]
 pub use inventory;
+#[doc(hidden)]
+pub use serde_json;

@@ -283,3 +283,55 @@ macro_rules! register_factor {
         $crate::inventory::submit! { $crate::registry::FactorPlugin::of::<$ty>() }
     };
 }
+
+/// Declares a plugin category: a registry entry struct `$name` (`name`, `description`,
+/// `config_fields`, `default_config`, and `build` of type `$build`), collected by `inventory`,
+/// implementing [`Plugin`], with `$name::all()` listing the registered entries by name and
+/// `$name::find(name)` looking one up (an unknown name lists the known ones).
+///
+/// `fg_core::plugin_category!(/// doc
+///     SolverPlugin, "solver", fn(&serde_json::Value) -> Result<Box<dyn Optimizer>, BuildError>);`
+#[macro_export]
+macro_rules! plugin_category {
+    ($(#[$m:meta])* $name:ident, $category:literal, $build:ty) => {
+        $(#[$m])*
+        pub struct $name {
+            pub name: &'static str,
+            pub description: &'static str,
+            pub config_fields: &'static [$crate::FieldDoc],
+            /// The default configuration as JSON.
+            pub default_config: fn() -> $crate::serde_json::Value,
+            pub build: $build,
+        }
+
+        $crate::inventory::collect!($name);
+
+        impl $crate::Plugin for $name {
+            const CATEGORY: &'static str = $category;
+            fn name(&self) -> &'static str {
+                self.name
+            }
+            fn description(&self) -> &'static str {
+                self.description
+            }
+            fn config_fields(&self) -> &'static [$crate::FieldDoc] {
+                self.config_fields
+            }
+            fn default_config(&self) -> $crate::serde_json::Value {
+                (self.default_config)()
+            }
+        }
+
+        impl $name {
+            /// Every registered entry of this category, sorted by name.
+            pub fn all() -> Vec<&'static $name> {
+                $crate::registry::plugins::<$name>()
+            }
+
+            /// The entry registered under `name`.
+            pub fn find(name: &str) -> Result<&'static $name, $crate::RegistryError> {
+                $crate::registry::find_plugin::<$name>(name)
+            }
+        }
+    };
+}

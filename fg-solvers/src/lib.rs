@@ -24,9 +24,7 @@ pub mod structure;
 pub mod system;
 pub mod window;
 
-use fg_core::registry::{
-    deserialize_section, find_plugin, plugins, BuildError, FieldDoc, Plugin, RegistryError,
-};
+use fg_core::registry::{deserialize_section, BuildError, RegistryError};
 use fg_core::{FactorGraph, Values};
 
 pub use constrained::{Constrained, ConstrainedSettings, Constraint, ConstraintPlugin};
@@ -48,36 +46,16 @@ pub trait Optimizer: Send {
 /// Builds a solver from its configuration.
 pub type SolverBuildFn = fn(&serde_json::Value) -> Result<Box<dyn Optimizer>, BuildError>;
 
-/// A registered solver.
-pub struct SolverPlugin {
-    pub name: &'static str,
-    pub description: &'static str,
-    pub config_fields: &'static [FieldDoc],
-    pub default_config: fn() -> serde_json::Value,
-    pub build: SolverBuildFn,
-}
-
-inventory::collect!(SolverPlugin);
-
-impl Plugin for SolverPlugin {
-    const CATEGORY: &'static str = "solver";
-    fn name(&self) -> &'static str {
-        self.name
-    }
-    fn description(&self) -> &'static str {
-        self.description
-    }
-    fn config_fields(&self) -> &'static [FieldDoc] {
-        self.config_fields
-    }
-    fn default_config(&self) -> serde_json::Value {
-        (self.default_config)()
-    }
-}
+fg_core::plugin_category!(
+    /// A registered solver.
+    SolverPlugin,
+    "solver",
+    SolverBuildFn
+);
 
 /// All registered solvers.
 pub fn solver_plugins() -> Vec<&'static SolverPlugin> {
-    plugins::<SolverPlugin>()
+    SolverPlugin::all()
 }
 
 /// Builds the solver registered under `name` from a (possibly partial) configuration.
@@ -85,13 +63,12 @@ pub fn build_solver(
     name: &str,
     config: &serde_json::Value,
 ) -> Result<Box<dyn Optimizer>, BuildError> {
-    let p: &SolverPlugin = find_plugin(name)?;
-    (p.build)(config)
+    (SolverPlugin::find(name)?.build)(config)
 }
 
 /// The solver registered under `name`.
 pub fn solver_plugin(name: &str) -> Result<&'static SolverPlugin, RegistryError> {
-    find_plugin(name)
+    SolverPlugin::find(name)
 }
 
 fn invalid(message: String) -> BuildError {
@@ -163,7 +140,7 @@ inventory::submit! {
 
 /// All registered constraint kinds.
 pub fn constraint_plugins() -> Vec<&'static ConstraintPlugin> {
-    plugins::<ConstraintPlugin>()
+    ConstraintPlugin::all()
 }
 
 /// Call once from a binary so the linker keeps this crate's registrations.

@@ -10,7 +10,7 @@
 
 use fg_core::factor::FactorError;
 use fg_core::manifold::skew;
-use fg_core::registry::{deserialize_section, BuildError, FieldDoc, Plugin};
+use fg_core::registry::{deserialize_section, BuildError, FieldDoc};
 use fg_core::{Key, Value, Values, VariableKind};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -34,30 +34,15 @@ pub trait Constraint: Send + Sync + std::fmt::Debug {
 pub type ConstraintBuildFn =
     fn(&serde_json::Value, &Values) -> Result<Vec<Box<dyn Constraint>>, BuildError>;
 
-/// A registered constraint kind.
-pub struct ConstraintPlugin {
-    pub name: &'static str,
-    pub description: &'static str,
-    pub config_fields: &'static [FieldDoc],
-    pub build: ConstraintBuildFn,
-}
+fg_core::plugin_category!(
+    /// A registered constraint kind.
+    ConstraintPlugin,
+    "constraint",
+    ConstraintBuildFn
+);
 
-inventory::collect!(ConstraintPlugin);
-
-impl Plugin for ConstraintPlugin {
-    const CATEGORY: &'static str = "constraint";
-    fn name(&self) -> &'static str {
-        self.name
-    }
-    fn description(&self) -> &'static str {
-        self.description
-    }
-    fn config_fields(&self) -> &'static [FieldDoc] {
-        self.config_fields
-    }
-    fn default_config(&self) -> serde_json::Value {
-        serde_json::json!({})
-    }
+fn no_settings() -> serde_json::Value {
+    serde_json::json!({})
 }
 
 /// Builds every constraint of a list `[{"kind": ..., ...}, ...]`.
@@ -75,7 +60,7 @@ pub fn build_constraints(
                 path: format!("constraints[{i}].kind"),
                 message: "missing constraint kind".into(),
             })?;
-        let p: &ConstraintPlugin = fg_core::registry::find_plugin(kind)?;
+        let p = ConstraintPlugin::find(kind)?;
         let mut cfg = spec.clone();
         if let Some(o) = cfg.as_object_mut() {
             o.remove("kind");
@@ -442,6 +427,7 @@ inventory::submit! {
     ConstraintPlugin {
         name: "planar",
         description: "Pose3 on the plane z = height with roll = pitch = 0 (ground robots); equality",
+        default_config: no_settings,
         config_fields: &[
             FieldDoc { name: "keys", ty: "[key] or null", default: "null (every Pose3)", doc: "constrained poses" },
             FieldDoc { name: "height", ty: "f64", default: "0.0", doc: "plane height (m)" },
@@ -454,6 +440,7 @@ inventory::submit! {
     ConstraintPlugin {
         name: "box",
         description: "Axis-aligned bounds min <= p <= max on positions (an arena); inequality",
+        default_config: no_settings,
         config_fields: &[
             FieldDoc { name: "keys", ty: "[key] or null", default: "null (every pose or point of the dimension)", doc: "constrained variables" },
             FieldDoc { name: "min", ty: "[f64; 2 or 3]", default: "required", doc: "lower corner (m)" },
@@ -467,6 +454,7 @@ inventory::submit! {
     ConstraintPlugin {
         name: "max_range",
         description: "Largest distance between two positions, |p_j - p_i| <= max; inequality",
+        default_config: no_settings,
         config_fields: &[
             FieldDoc { name: "pairs", ty: "[[key, key]]", default: "required", doc: "constrained pairs" },
             FieldDoc { name: "max", ty: "f64", default: "required", doc: "largest distance (m)" },
