@@ -121,7 +121,7 @@ inventory::submit! {
 inventory::submit! {
     SolverPlugin {
         name: "levenberg-marquardt",
-        description: "Levenberg-Marquardt trust region: gain-ratio lambda update, Marquardt diagonal scaling",
+        description: "Levenberg-Marquardt trust region: GTSAM's scheme by default (lambda I, times or divided by 10); Nielsen update and Marquardt scaling as options",
         config_fields: &levenberg_marquardt::FIELDS,
         default_config: to_json::<LevenbergMarquardtSettings>,
         build: build_lm,

@@ -41,7 +41,11 @@ pub fn listing() -> Value {
             })
         })
         .collect();
-    json!({ "factors": factors, "associators": associators, "solvers": solvers })
+    let constraints: Vec<Value> = fg_solvers::constraint_plugins()
+        .iter()
+        .map(|p| json!({ "name": p.name, "description": p.description, "config_fields": p.config_fields }))
+        .collect();
+    json!({ "factors": factors, "associators": associators, "solvers": solvers, "constraints": constraints })
 }
 
 pub fn run(as_json: bool) -> ExitCode {
@@ -54,6 +58,7 @@ pub fn run(as_json: bool) -> ExitCode {
         ("factors", "Factors"),
         ("associators", "Associators"),
         ("solvers", "Solvers"),
+        ("constraints", "Constraints (for the constrained solver)"),
     ] {
         let items = l[section].as_array().cloned().unwrap_or_default();
         println!("{title} ({}):", items.len());
