@@ -2,48 +2,40 @@
 
 use std::process::ExitCode;
 
-use fg_core::registry::factor_plugins;
+use fg_core::registry::{factor_plugins, Plugin};
 use serde_json::{json, Value};
+
+/// One registry entry as JSON: name, description, default configuration, documented fields.
+fn entry<P: Plugin>(p: &P) -> Value {
+    json!({
+        "name": p.name(),
+        "description": p.description(),
+        "default_config": p.default_config(),
+        "config_fields": p.config_fields(),
+    })
+}
 
 /// The registry listing as JSON.
 pub fn listing() -> Value {
     let factors: Vec<Value> = factor_plugins()
         .iter()
         .map(|p| {
-            json!({
-                "name": p.name,
-                "description": p.description,
-                "default_config": (p.default_config)(),
-                "config_fields": p.config_fields,
-                "measurement_fields": p.measurement_fields,
-            })
+            let mut e = entry(*p);
+            e["measurement_fields"] = json!(p.measurement_fields);
+            e
         })
         .collect();
     let solvers: Vec<Value> = fg_solvers::solver_plugins()
-        .iter()
-        .map(|p| {
-            json!({
-                "name": p.name,
-                "description": p.description,
-                "default_config": (p.default_config)(),
-                "config_fields": p.config_fields,
-            })
-        })
+        .into_iter()
+        .map(entry)
         .collect();
     let associators: Vec<Value> = fg_assoc::associator_plugins()
-        .iter()
-        .map(|p| {
-            json!({
-                "name": p.name,
-                "description": p.description,
-                "default_config": (p.default_config)(),
-                "config_fields": p.config_fields,
-            })
-        })
+        .into_iter()
+        .map(entry)
         .collect();
     let constraints: Vec<Value> = fg_solvers::constraint_plugins()
-        .iter()
-        .map(|p| json!({ "name": p.name, "description": p.description, "config_fields": p.config_fields }))
+        .into_iter()
+        .map(entry)
         .collect();
     json!({ "factors": factors, "associators": associators, "solvers": solvers, "constraints": constraints })
 }
