@@ -4,7 +4,7 @@
 //! with their factors when marginalisation is off), and re-solves. The symbolic
 //! factorisation is reused while the window's pattern repeats.
 
-use std::collections::VecDeque;
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 use fg_core::{Factor, FactorGraph, Key, Value, Values};
@@ -27,7 +27,8 @@ pub struct FixedLagSmoother {
     pub graph: FactorGraph,
     pub values: Values,
     optimizer: Box<dyn Optimizer>,
-    steps: VecDeque<Vec<Key>>,
+    /// The window's variables by step.
+    steps: BTreeMap<usize, Vec<Key>>,
     /// Window length in steps.
     pub lag: usize,
     /// Marginalise leaving variables (true) or drop them with their factors (false).
@@ -41,32 +42,76 @@ impl FixedLagSmoother {
             graph: FactorGraph::new(),
             values: Values::new(),
             optimizer,
-            steps: VecDeque::new(),
+            steps: BTreeMap::new(),
             lag: lag.max(1),
             marginalize,
             rank_tolerance: 1e-12,
         }
     }
 
-    /// Adds one step (its new variables with initial values, and the new factors), moves the
-    /// window and solves.
+    /// Adds one step (its new variables with initial values, and the new factors) after the
+    /// newest, moves the window and solves.
     pub fn update(
         &mut self,
         new_values: Vec<(Key, Value)>,
         new_factors: Vec<Box<dyn Factor>>,
     ) -> Result<StepReport, SolveError> {
         let start = Instant::now();
-        let keys: Vec<Key> = new_values.iter().map(|(k, _)| *k).collect();
+        let step = self.newest().map_or(0, |s| s + 1);
+        self.insert(step, new_values, new_factors)?;
+        let marginalized = self.advance(step)?;
+        let solve = self.solve()?;
+        Ok(StepReport {
+            solve,
+            marginalized,
+            seconds: start.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// Adds variables that belong to `step` (which may be older than the newest, for data
+    /// that arrive late) and factors on any variables of the window.
+    pub fn insert(
+        &mut self,
+        step: usize,
+        new_values: Vec<(Key, Value)>,
+        new_factors: Vec<Box<dyn Factor>>,
+    ) -> Result<(), SolveError> {
+        let group = self.steps.entry(step).or_default();
         for (k, v) in new_values {
+            if !self.values.contains(k) {
+                group.push(k);
+            }
             self.values.set_value(k, v);
         }
         for f in new_factors {
             self.graph.add(f)?;
         }
-        self.steps.push_back(keys);
+        Ok(())
+    }
+
+    /// The newest step holding variables.
+    pub fn newest(&self) -> Option<usize> {
+        self.steps.keys().next_back().copied()
+    }
+
+    /// The oldest step the window keeps when `newest` is the newest: `newest + 1 − lag`.
+    pub fn first_kept(&self, newest: usize) -> usize {
+        (newest + 1).saturating_sub(self.lag)
+    }
+
+    /// Marginalises (or drops) the variables of every step older than
+    /// [`first_kept`](Self::first_kept)`(newest)`, oldest first.
+    pub fn advance(&mut self, newest: usize) -> Result<Vec<Marginalized>, SolveError> {
+        let first = self.first_kept(newest);
         let mut marginalized = Vec::new();
-        while self.steps.len() > self.lag {
-            let old = self.steps.pop_front().unwrap_or_default();
+        while let Some(entry) = self.steps.first_entry() {
+            if *entry.key() >= first {
+                break;
+            }
+            let old = entry.remove();
+            if old.is_empty() {
+                continue;
+            }
             if self.marginalize {
                 marginalized.push(marginalize(
                     &mut self.graph,
@@ -89,17 +134,17 @@ impl FixedLagSmoother {
                 }
             }
         }
-        let solve = self.optimizer.optimize(&self.graph, &mut self.values)?;
-        Ok(StepReport {
-            solve,
-            marginalized,
-            seconds: start.elapsed().as_secs_f64(),
-        })
+        Ok(marginalized)
+    }
+
+    /// Solves the window in place.
+    pub fn solve(&mut self) -> Result<Report, SolveError> {
+        self.optimizer.optimize(&self.graph, &mut self.values)
     }
 
     /// Keys of the steps in the window, oldest first.
     pub fn window(&self) -> impl Iterator<Item = &Vec<Key>> {
-        self.steps.iter()
+        self.steps.values()
     }
 }
 

@@ -1,7 +1,12 @@
 //! The `fgrcl` command line, as a library so that a plugin crate can build its own `fgrcl`
 //! with its factors linked in (see `examples/plugin-compass`).
 
+pub mod ablation;
 pub mod commands;
+pub mod config;
+pub mod estimator;
+pub mod outputs;
+pub mod pipeline;
 pub mod scenario;
 
 use std::process::ExitCode;
@@ -17,15 +22,31 @@ pub const EXIT_CHECK_FAILED: u8 = 1;
 #[command(
     name = "fgrcl",
     version,
-    about = "FG-RCL: resilient cooperative localization on factor graphs"
+    about = "FG-RCL: resilient cooperative localization on factor graphs",
+    args_conflicts_with_subcommands = true
 )]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
+    /// Without a command: the paper's ablation on the built-in simulation (these options as
+    /// for `ablate`).
+    #[command(flatten)]
+    pub main: commands::run::AblateArgs,
 }
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// Print the complete default configuration, commented (`--default`).
+    Config {
+        /// Print the built-in default (the only form for now).
+        #[arg(long)]
+        default: bool,
+    },
+    /// Run one configuration (one seed) and write its outputs.
+    Run(commands::run::ConfigArgs),
+    /// Run cases (a --vary product and/or named --case's) over seeds and write the summary,
+    /// trajectories, plots and report.
+    Ablate(commands::run::AblateArgs),
     /// List the registered plugins (factors, associators, solvers).
     Plugins {
         /// Print JSON: {"factors": [...], "associators": [...], "solvers": [...]}.
@@ -65,7 +86,10 @@ pub fn main() -> ExitCode {
     fg_assoc::link();
     let cli = Cli::parse();
     match cli.command {
-        None => commands::plugins::run(false),
+        None => commands::run::ablate_cmd(&cli.main),
+        Some(Command::Config { .. }) => commands::run::print_default(),
+        Some(Command::Run(args)) => commands::run::run(&args),
+        Some(Command::Ablate(args)) => commands::run::ablate_cmd(&args),
         Some(Command::Plugins { json }) => commands::plugins::run(json),
         Some(Command::CheckJacobians {
             json,

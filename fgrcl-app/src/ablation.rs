@@ -1,0 +1,347 @@
+//! Ablations: cases (sets of `path=value` overrides, from `--vary` products or named
+//! `--case`s) crossed with seeds, run on both cores, summarised per case and robot.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+use fg_assoc::metrics::IdentityMetrics;
+use serde::Serialize;
+
+use crate::config::{field, Config, ConfigError};
+use crate::estimator::Counts;
+use crate::pipeline::{run, RunResult};
+
+/// One case of an ablation.
+#[derive(Clone, Debug, Serialize)]
+pub struct Case {
+    pub label: String,
+    pub sets: Vec<String>,
+}
+
+impl Case {
+    /// `label:path=value;path=value`, or `path=value;...` labelled by its values.
+    pub fn parse(s: &str) -> Result<Self, ConfigError> {
+        let (label, rest) = match s.split_once(':') {
+            Some((l, r)) if !l.contains('=') => (Some(l.trim().to_string()), r),
+            _ => (None, s),
+        };
+        let sets: Vec<String> = rest
+            .split(';')
+            .map(|x| x.trim().to_string())
+            .filter(|x| !x.is_empty())
+            .collect();
+        if sets.iter().any(|x| !x.contains('=')) {
+            return Err(field(s, "a case is [label:]path=value[;path=value...]"));
+        }
+        Ok(Self {
+            label: label.unwrap_or_else(|| label_of(&sets)),
+            sets,
+        })
+    }
+}
+
+fn label_of(sets: &[String]) -> String {
+    if sets.is_empty() {
+        return "base".into();
+    }
+    sets.iter()
+        .map(|s| {
+            s.split_once('=')
+                .map_or(s.as_str(), |x| x.1)
+                .trim_matches('"')
+        })
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// The product of `--vary path=v1,v2,...` dimensions (values split on commas outside
+/// brackets).
+pub fn product(varies: &[String]) -> Result<Vec<Case>, ConfigError> {
+    let mut cases = vec![Vec::<String>::new()];
+    for v in varies {
+        let (path, values) = v
+            .split_once('=')
+            .ok_or_else(|| field(v.as_str(), "expected --vary path=v1,v2,..."))?;
+        let mut parts = Vec::new();
+        let (mut depth, mut cur) = (0i32, String::new());
+        for ch in values.chars() {
+            match ch {
+                '[' | '{' => depth += 1,
+                ']' | '}' => depth -= 1,
+                _ => {}
+            }
+            if ch == ',' && depth == 0 {
+                parts.push(std::mem::take(&mut cur));
+            } else {
+                cur.push(ch);
+            }
+        }
+        parts.push(cur);
+        cases = cases
+            .into_iter()
+            .flat_map(|c| {
+                parts.iter().map(move |p| {
+                    let mut c = c.clone();
+                    c.push(format!("{}={}", path.trim(), p.trim()));
+                    c
+                })
+            })
+            .collect();
+    }
+    Ok(cases
+        .into_iter()
+        .map(|sets| Case {
+            label: label_of(&sets),
+            sets,
+        })
+        .collect())
+}
+
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct Stats {
+    pub mean: f64,
+    pub std: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+impl Stats {
+    pub fn of(xs: &[f64]) -> Self {
+        if xs.is_empty() {
+            return Self {
+                mean: f64::NAN,
+                std: f64::NAN,
+                min: f64::NAN,
+                max: f64::NAN,
+            };
+        }
+        let n = xs.len() as f64;
+        let mean = xs.iter().sum::<f64>() / n;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+        Self {
+            mean,
+            std: var.sqrt(),
+            min: xs.iter().copied().fold(f64::INFINITY, f64::min),
+            max: xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        }
+    }
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted[i]
+}
+
+/// One row of the summary: a case and a robot over all seeds.
+#[derive(Clone, Debug, Serialize)]
+pub struct Row {
+    pub case: String,
+    pub robot: usize,
+    pub seeds: usize,
+    pub position_rmse: Stats,
+    pub heading_rmse_deg: Stats,
+    pub max_position_error: f64,
+    pub step_ms_median: f64,
+    pub step_ms_p99: f64,
+    /// Summed over seeds.
+    pub detections_total: usize,
+    pub detections_validated: usize,
+    pub identity: IdentityMetrics,
+    pub solve_failures: usize,
+    pub all_finite: bool,
+    pub counts: Counts,
+}
+
+pub struct Ablation {
+    pub base: Config,
+    pub cases: Vec<Case>,
+    pub seeds: Vec<u64>,
+    /// `runs[case][seed]`.
+    pub runs: Vec<Vec<RunResult>>,
+    pub rows: Vec<Row>,
+    pub wall_seconds: f64,
+}
+
+/// Runs every case over every seed on up to `threads` threads.
+pub fn ablate(
+    base: &Config,
+    cases: Vec<Case>,
+    n_seeds: usize,
+    threads: usize,
+    progress: bool,
+) -> Result<Ablation, ConfigError> {
+    let start = std::time::Instant::now();
+    let seed0 = base.source.simulation.seed;
+    let seeds: Vec<u64> = (0..n_seeds as u64).map(|s| seed0 + s).collect();
+    let mut configs = Vec::new();
+    for c in &cases {
+        let mut cfg = base.clone();
+        for s in &c.sets {
+            cfg = cfg.with_set(s)?;
+        }
+        configs.push(cfg);
+    }
+    let jobs: Vec<(usize, usize)> = (0..cases.len())
+        .flat_map(|c| (0..seeds.len()).map(move |s| (c, s)))
+        .collect();
+    let bar = if progress {
+        indicatif::ProgressBar::new(jobs.len() as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs {elapsed} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<Result<RunResult, ConfigError>>>> =
+        Mutex::new((0..jobs.len()).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1) {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(&(c, s)) = jobs.get(i) else { break };
+                let mut cfg = configs[c].clone();
+                cfg.source.simulation.seed = seeds[s];
+                let r = run(&cfg);
+                if let Ok(mut v) = results.lock() {
+                    v[i] = Some(r);
+                }
+                bar.inc(1);
+            });
+        }
+    });
+    bar.finish_and_clear();
+    let mut flat = results
+        .into_inner()
+        .map_err(|_| field("", "a run thread panicked"))?
+        .into_iter();
+    let mut runs = Vec::new();
+    for _ in &cases {
+        let mut per = Vec::new();
+        for _ in &seeds {
+            match flat.next().flatten() {
+                Some(r) => per.push(r?),
+                None => return Err(field("", "a run did not finish")),
+            }
+        }
+        runs.push(per);
+    }
+    let rows = summarise(&cases, &runs);
+    Ok(Ablation {
+        base: base.clone(),
+        cases,
+        seeds,
+        runs,
+        rows,
+        wall_seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+fn summarise(cases: &[Case], runs: &[Vec<RunResult>]) -> Vec<Row> {
+    let mut rows = Vec::new();
+    for (case, per) in cases.iter().zip(runs) {
+        let n_robots = per.first().map_or(0, |r| r.robots.len());
+        for robot in 0..n_robots {
+            let pos: Vec<f64> = per.iter().map(|r| r.errors[robot].position_rmse).collect();
+            let head: Vec<f64> = per
+                .iter()
+                .map(|r| r.errors[robot].heading_rmse_deg)
+                .collect();
+            let mut times: Vec<f64> = per
+                .iter()
+                .flat_map(|r| r.robots[robot].step_seconds.iter().map(|s| s * 1e3))
+                .collect();
+            times.sort_by(f64::total_cmp);
+            let mut identity = IdentityMetrics::default();
+            let mut counts = Counts::default();
+            for r in per {
+                identity.add(&r.robots[robot].identity);
+                counts.merge(&r.robots[robot].counts);
+            }
+            rows.push(Row {
+                case: case.label.clone(),
+                robot,
+                seeds: per.len(),
+                position_rmse: Stats::of(&pos),
+                heading_rmse_deg: Stats::of(&head),
+                max_position_error: per
+                    .iter()
+                    .map(|r| r.errors[robot].max_position_error)
+                    .fold(0.0, f64::max),
+                step_ms_median: quantile(&times, 0.5),
+                step_ms_p99: quantile(&times, 0.99),
+                detections_total: per
+                    .iter()
+                    .map(|r| r.robots[robot].detections_total.iter().sum::<usize>())
+                    .sum(),
+                detections_validated: per
+                    .iter()
+                    .map(|r| r.robots[robot].detections_validated.iter().sum::<usize>())
+                    .sum(),
+                identity,
+                solve_failures: per.iter().map(|r| r.robots[robot].solve_failures).sum(),
+                all_finite: per.iter().all(|r| r.errors[robot].finite),
+                counts,
+            });
+        }
+    }
+    rows
+}
+
+/// The paper's Section 3.1 cases (case 1, ground truth, is drawn in the plots): case 2
+/// `oracle` (true detections only), case 3 `none` without a gate (no association at all),
+/// case 4 `jpda`, with `none` gated, `gnn` and `pda` as extra rows.
+pub fn paper_cases() -> Vec<Case> {
+    [
+        "oracle:association.method=oracle",
+        "none-ungated:association.method=none;association.p_g=1.0",
+        "none:association.method=none",
+        "gnn:association.method=gnn",
+        "pda:association.method=pda",
+        "jpda:association.method=jpda",
+    ]
+    .iter()
+    .filter_map(|s| Case::parse(s).ok())
+    .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cases_from_vary_and_case_strings() {
+        let c = product(&[
+            "association.method=gnn,jpda".into(),
+            "back_end.window=5,10".into(),
+        ])
+        .unwrap();
+        assert_eq!(c.len(), 4);
+        assert_eq!(c[0].label, "gnn,5");
+        assert_eq!(
+            c[3].sets,
+            vec!["association.method=jpda", "back_end.window=10"]
+        );
+        let c = product(&["front_end.start_prior_sigmas=[0.1,0.1,0.01],[1,1,1]".into()]).unwrap();
+        assert_eq!(c.len(), 2);
+        let c = Case::parse("no-uwb:front_end.uwb.enabled=false;association.method=jpda").unwrap();
+        assert_eq!(c.label, "no-uwb");
+        assert_eq!(c.sets.len(), 2);
+        assert!(Case::parse("x:bad").is_err());
+        assert_eq!(paper_cases().len(), 6);
+    }
+
+    #[test]
+    fn stats_and_quantiles() {
+        let s = Stats::of(&[1.0, 2.0, 3.0]);
+        assert!((s.mean - 2.0).abs() < 1e-12 && s.min == 1.0 && s.max == 3.0);
+        assert!((s.std - (2.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        let v: Vec<f64> = (0..101).map(f64::from).collect();
+        assert_eq!(quantile(&v, 0.99), 99.0);
+        assert_eq!(quantile(&v, 0.5), 50.0);
+    }
+}

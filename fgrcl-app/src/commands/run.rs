@@ -1,0 +1,143 @@
+//! `fgrcl config`, `fgrcl run`, `fgrcl ablate`, and the main command (no arguments: the
+//! paper's ablation on the built-in simulation).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+
+use crate::ablation::{ablate, paper_cases, product, Case};
+use crate::config::{Config, ConfigError, DEFAULT_TOML};
+use crate::outputs::{table, write_all};
+use crate::EXIT_BAD_INPUT;
+
+/// Seeds of the main command.
+pub const DEFAULT_SEEDS: usize = 20;
+
+#[derive(Args, Debug, Clone, Default)]
+pub struct ConfigArgs {
+    /// TOML configuration (default: the built-in paper simulation).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override a field: `--set association.method=gnn` (repeatable).
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    pub sets: Vec<String>,
+    /// Output folder (default: the config's output.dir).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Threads running cases in parallel.
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Print the summary as JSON instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug, Clone, Default)]
+pub struct AblateArgs {
+    #[command(flatten)]
+    pub common: ConfigArgs,
+    /// A dimension of the product: `--vary association.method=oracle,none,jpda` (repeatable).
+    #[arg(long)]
+    pub vary: Vec<String>,
+    /// A named case: `--case 'no-uwb:front_end.uwb.enabled=false'` (repeatable; `;` between
+    /// several settings). Cases come after the `--vary` product.
+    #[arg(long = "case")]
+    pub cases: Vec<String>,
+    /// The paper's cases (oracle, none without gate, none, gnn, pda, jpda); the default when
+    /// neither --vary nor --case is given.
+    #[arg(long)]
+    pub paper_cases: bool,
+    /// Seeds per case: the config's seed and the next ones.
+    #[arg(long, default_value_t = DEFAULT_SEEDS)]
+    pub seeds: usize,
+}
+
+fn fail(e: ConfigError) -> ExitCode {
+    eprintln!("error: {e}");
+    ExitCode::from(EXIT_BAD_INPUT)
+}
+
+pub fn print_default() -> ExitCode {
+    print!("{DEFAULT_TOML}");
+    ExitCode::SUCCESS
+}
+
+/// `fgrcl run`: one configuration, one seed, the same outputs as an ablation.
+pub fn run(args: &ConfigArgs) -> ExitCode {
+    let a = AblateArgs {
+        common: args.clone(),
+        cases: vec!["run:".into()],
+        seeds: 1,
+        ..Default::default()
+    };
+    ablate_cmd(&a)
+}
+
+pub fn ablate_cmd(args: &AblateArgs) -> ExitCode {
+    match ablate_inner(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => fail(e),
+    }
+}
+
+fn ablate_inner(args: &AblateArgs) -> Result<(), ConfigError> {
+    let c = &args.common;
+    let base = Config::load(c.config.as_deref(), &c.sets)?;
+    if args.seeds == 0 {
+        return Err(crate::config::field("--seeds", "must be at least 1"));
+    }
+    let mut cases: Vec<Case> = if args.vary.is_empty() {
+        Vec::new()
+    } else {
+        product(&args.vary)?
+    };
+    for s in &args.cases {
+        if s.ends_with(':') {
+            cases.push(Case {
+                label: s.trim_end_matches(':').into(),
+                sets: Vec::new(),
+            });
+        } else {
+            cases.push(Case::parse(s)?);
+        }
+    }
+    if cases.is_empty() || args.paper_cases {
+        cases.extend(paper_cases());
+    }
+    // Check every case's config before running any.
+    for case in &cases {
+        let mut cfg = base.clone();
+        for s in &case.sets {
+            cfg = cfg.with_set(s)?;
+        }
+    }
+    let out = c.out.clone().unwrap_or_else(|| base.output.dir.clone());
+    let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let a = ablate(&base, cases, args.seeds, c.threads, progress)?;
+    write_all(&a, &out)?;
+    if c.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&a.rows).unwrap_or_default()
+        );
+    } else {
+        print!("{}", table(&a));
+        println!(
+            "\n{} runs in {:.1} s; summary.json, summary.csv, report.md, plots/ and runs/ in {}",
+            a.cases.len() * a.seeds.len(),
+            a.wall_seconds,
+            out.display()
+        );
+    }
+    let bad: Vec<String> = a
+        .rows
+        .iter()
+        .filter(|r| !r.all_finite)
+        .map(|r| format!("{} robot {}", r.case, r.robot))
+        .collect();
+    if !bad.is_empty() {
+        eprintln!("warning: non-finite estimates in {}", bad.join(", "));
+    }
+    Ok(())
+}

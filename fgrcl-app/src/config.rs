@@ -1,0 +1,587 @@
+//! The FG-RCL configuration: one TOML file names the source, the front end's factor kinds,
+//! the association method, the solver, the communication model, the faults and the outputs.
+//! Every field has a default ([`DEFAULT_TOML`] prints them with their documentation); any
+//! field can be overridden with `--set path=value`. Errors name the config path.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::scenario::simulation::SimulationConfig;
+
+/// A bad configuration: the path of the offending field and what was expected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{file}: {message}")]
+    Syntax { file: String, message: String },
+    #[error("{path}: {message}")]
+    Field { path: String, message: String },
+    #[error("{file}: {message}")]
+    Io { file: String, message: String },
+}
+
+pub(crate) fn field(path: impl Into<String>, message: impl Into<String>) -> ConfigError {
+    ConfigError::Field {
+        path: path.into(),
+        message: message.into(),
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    pub source: SourceConfig,
+    pub front_end: FrontEndConfig,
+    pub association: AssociationConfig,
+    pub back_end: BackEndConfig,
+    pub communication: CommunicationConfig,
+    pub faults: Vec<Fault>,
+    pub output: OutputConfig,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            source: SourceConfig::default(),
+            front_end: FrontEndConfig::default(),
+            association: AssociationConfig::default(),
+            back_end: BackEndConfig::default(),
+            communication: CommunicationConfig::default(),
+            faults: Vec::new(),
+            output: OutputConfig::default(),
+        }
+    }
+}
+
+/// Where the measurements come from.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SourceConfig {
+    /// `simulation` (the paper's Section 3.1).
+    pub kind: String,
+    pub simulation: SimulationConfig,
+}
+
+pub const SOURCES: &[&str] = &["simulation"];
+
+/// A factor kind chosen for one sensor role, with its plugin settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FactorRole {
+    pub enabled: bool,
+    /// A registered factor kind (`fgrcl plugins`); empty: the role's default.
+    pub kind: String,
+    /// The kind's settings; fields left out take the source's sensor noise and the kind's
+    /// defaults.
+    pub config: serde_json::Value,
+}
+
+impl Default for FactorRole {
+    fn default() -> Self {
+        Self::new("")
+    }
+}
+
+impl FactorRole {
+    fn new(kind: &str) -> Self {
+        Self {
+            enabled: true,
+            kind: kind.into(),
+            config: serde_json::Value::Object(Default::default()),
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum UwbAttach {
+    /// Every range attaches to the keyframe nearest in time (positions taken as simultaneous).
+    #[default]
+    Nearest,
+    /// Only ranges taken at a keyframe's time are used; the others are counted and rejected.
+    Synchronous,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FrontEndConfig {
+    /// A keyframe every this many odometry steps; odometry between keyframes is composed
+    /// with its covariance propagated.
+    pub keyframe_every: usize,
+    pub uwb_attach: UwbAttach,
+    pub odometry: FactorRole,
+    pub uwb: FactorRole,
+    pub detection: FactorRole,
+    /// σ (m, m, rad) of the prior on every robot's known start pose (the gauge).
+    pub start_prior_sigmas: [f64; 3],
+}
+
+impl Default for FrontEndConfig {
+    fn default() -> Self {
+        Self {
+            keyframe_every: 1,
+            uwb_attach: UwbAttach::Nearest,
+            odometry: FactorRole::new("between_pose2"),
+            uwb: FactorRole::new("range_pose2"),
+            detection: FactorRole::new("bearing_pose2"),
+            start_prior_sigmas: [0.01, 0.01, 0.001],
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AssociationConfig {
+    /// A registered associator (`jpda`, `gnn`, `pda`, `none`, `oracle`).
+    pub method: String,
+    /// The method's settings.
+    pub settings: serde_json::Value,
+    /// Probability that a robot inside the field of view is detected.
+    pub p_d: f64,
+    /// Gate probability; 1 disables the gate.
+    pub p_g: f64,
+    /// Clutter detections per radian of bearing.
+    pub clutter_density: f64,
+    pub weight_rule: fg_assoc::weights::WeightRule,
+    /// Detection factors with a weight at or below this are not added.
+    pub min_weight: f64,
+    /// A robot is a target of a scan when its predicted bearing lies inside the field of view
+    /// widened by this many predicted standard deviations (and within range).
+    pub fov_margin_sigmas: f64,
+}
+
+impl Default for AssociationConfig {
+    fn default() -> Self {
+        Self {
+            method: "jpda".into(),
+            settings: serde_json::Value::Object(Default::default()),
+            p_d: 0.9,
+            p_g: 0.99,
+            clutter_density: 1.0,
+            weight_rule: fg_assoc::weights::WeightRule::Combined,
+            min_weight: 0.01,
+            fov_margin_sigmas: 2.0,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Initialization {
+    /// New poses start at the origin (the paper's setting).
+    #[default]
+    Zero,
+    /// New poses start at the previous estimate composed with the odometry.
+    DeadReckoning,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BackEndConfig {
+    /// A registered solver (`gauss-newton`, `levenberg-marquardt`, `constrained`).
+    pub solver: String,
+    pub settings: serde_json::Value,
+    /// Keyframes in the sliding window (m).
+    pub window: usize,
+    pub initialization: Initialization,
+    /// Marginalise the keyframes leaving the window (true) or drop them (false).
+    pub marginalize: bool,
+}
+
+impl Default for BackEndConfig {
+    fn default() -> Self {
+        Self {
+            solver: "gauss-newton".into(),
+            settings: serde_json::Value::Object(Default::default()),
+            window: 10,
+            initialization: Initialization::Zero,
+            marginalize: true,
+        }
+    }
+}
+
+/// A robot's broadcast lost over `[start, end)` seconds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Outage {
+    pub robot: usize,
+    pub start: f64,
+    pub end: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CommunicationConfig {
+    /// Probability that one message from one robot to another is lost.
+    pub loss_probability: f64,
+    /// Keyframes between sending and receiving.
+    pub delay_steps: usize,
+    /// A robot whose newest data received is older than this many keyframes leaves the
+    /// available set; it returns when its messages resume.
+    pub timeout_steps: usize,
+    pub outages: Vec<Outage>,
+    /// Added to the source's seed for the loss draws.
+    pub seed_offset: u64,
+}
+
+impl Default for CommunicationConfig {
+    fn default() -> Self {
+        Self {
+            loss_probability: 0.0,
+            delay_steps: 0,
+            timeout_steps: 5,
+            outages: Vec::new(),
+            seed_offset: 1000,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Sensor {
+    Uwb,
+    Camera,
+}
+
+/// An injected fault over `[start, end)` seconds; `robots` empty means every robot.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Fault {
+    /// A sensor off.
+    SensorOff {
+        sensor: Sensor,
+        #[serde(default)]
+        robots: Vec<usize>,
+        start: f64,
+        end: f64,
+    },
+    /// A robot leaves the available set: its broadcast stops and the others reject their
+    /// measurements of it.
+    Leave { robot: usize, start: f64, end: f64 },
+    /// Extra clutter detections per keyframe, uniform over the field of view.
+    ClutterBurst {
+        #[serde(default)]
+        robots: Vec<usize>,
+        start: f64,
+        end: f64,
+        extra: usize,
+    },
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OutputConfig {
+    pub dir: PathBuf,
+    /// TUM trajectory files per run and robot.
+    pub tum: bool,
+    /// SVG and PNG plots.
+    pub plots: bool,
+}
+
+impl Default for OutputConfig {
+    fn default() -> Self {
+        Self {
+            dir: PathBuf::from("fgrcl-out"),
+            tum: true,
+            plots: true,
+        }
+    }
+}
+
+/// The complete default configuration, with the documentation of every field.
+pub const DEFAULT_TOML: &str = include_str!("default_config.toml");
+
+fn path_error<E: std::fmt::Display>(e: serde_path_to_error::Error<E>) -> ConfigError {
+    let path = e.path().to_string();
+    field(
+        if path == "." { String::new() } else { path },
+        e.into_inner().to_string(),
+    )
+}
+
+impl Config {
+    /// Reads a TOML file (or the default when `file` is `None`), applies `--set` overrides
+    /// and validates.
+    pub fn load(file: Option<&Path>, sets: &[String]) -> Result<Self, ConfigError> {
+        let (name, text) = match file {
+            Some(p) => (
+                p.display().to_string(),
+                std::fs::read_to_string(p).map_err(|e| ConfigError::Io {
+                    file: p.display().to_string(),
+                    message: e.to_string(),
+                })?,
+            ),
+            None => ("<default>".into(), DEFAULT_TOML.to_string()),
+        };
+        Self::from_toml(&name, &text, sets)
+    }
+
+    pub fn from_toml(name: &str, text: &str, sets: &[String]) -> Result<Self, ConfigError> {
+        let mut table: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Syntax {
+            file: name.into(),
+            message: e.to_string(),
+        })?;
+        for s in sets {
+            apply_set(&mut table, s)?;
+        }
+        let c: Config =
+            serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(path_error)?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// The configuration with `path=value` applied.
+    pub fn with_set(&self, set: &str) -> Result<Self, ConfigError> {
+        let text = toml::to_string(self).map_err(|e| field("", e.to_string()))?;
+        Self::from_toml("<config>", &text, &[set.to_string()])
+    }
+
+    /// Checks values the types do not, naming the first bad one.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !SOURCES.contains(&self.source.kind.as_str()) {
+            return Err(field(
+                "source.kind",
+                format!(
+                    "unknown source `{}`; known: {}",
+                    self.source.kind,
+                    SOURCES.join(", ")
+                ),
+            ));
+        }
+        self.source.simulation.validate().map_err(|m| {
+            let (p, msg) = m.split_once(": ").unwrap_or(("", &m));
+            field(format!("source.simulation.{p}"), msg)
+        })?;
+        let fe = &self.front_end;
+        if fe.keyframe_every == 0 {
+            return Err(field("front_end.keyframe_every", "must be at least 1"));
+        }
+        for (i, s) in fe.start_prior_sigmas.iter().enumerate() {
+            if !(s.is_finite() && *s > 0.0) {
+                return Err(field(
+                    format!("front_end.start_prior_sigmas[{i}]"),
+                    format!("must be finite and positive, got {s}"),
+                ));
+            }
+        }
+        let a = &self.association;
+        for (name, p, lo_open) in [("p_d", a.p_d, true), ("p_g", a.p_g, true)] {
+            if !(p.is_finite() && (p > 0.0 || !lo_open) && p <= 1.0) {
+                return Err(field(
+                    format!("association.{name}"),
+                    format!("must be in (0, 1], got {p}"),
+                ));
+            }
+        }
+        for (name, v) in [
+            ("clutter_density", a.clutter_density),
+            ("fov_margin_sigmas", a.fov_margin_sigmas + 1.0),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(field(
+                    format!("association.{name}"),
+                    "must be finite and positive",
+                ));
+            }
+        }
+        if !(0.0..1.0).contains(&a.min_weight) {
+            return Err(field(
+                "association.min_weight",
+                format!("must be in [0, 1), got {}", a.min_weight),
+            ));
+        }
+        if self.back_end.window == 0 {
+            return Err(field("back_end.window", "must be at least 1 keyframe"));
+        }
+        let c = &self.communication;
+        if !(0.0..1.0).contains(&c.loss_probability) {
+            return Err(field(
+                "communication.loss_probability",
+                format!("must be in [0, 1), got {}", c.loss_probability),
+            ));
+        }
+        let robots = self.source.simulation.robots;
+        let check_interval = |path: String, start: f64, end: f64| {
+            if !(start.is_finite() && end.is_finite() && start <= end) {
+                Err(field(
+                    path,
+                    format!("needs finite start <= end, got [{start}, {end})"),
+                ))
+            } else {
+                Ok(())
+            }
+        };
+        let check_robot = |path: String, r: usize| {
+            if r >= robots {
+                Err(field(
+                    path,
+                    format!("robot {r} does not exist (robots are 0..{})", robots - 1),
+                ))
+            } else {
+                Ok(())
+            }
+        };
+        for (i, o) in c.outages.iter().enumerate() {
+            check_robot(format!("communication.outages[{i}].robot"), o.robot)?;
+            check_interval(format!("communication.outages[{i}]"), o.start, o.end)?;
+        }
+        for (i, f) in self.faults.iter().enumerate() {
+            let p = format!("faults[{i}]");
+            match f {
+                Fault::SensorOff {
+                    robots: rs,
+                    start,
+                    end,
+                    ..
+                }
+                | Fault::ClutterBurst {
+                    robots: rs,
+                    start,
+                    end,
+                    ..
+                } => {
+                    for (j, &r) in rs.iter().enumerate() {
+                        check_robot(format!("{p}.robots[{j}]"), r)?;
+                    }
+                    check_interval(p.clone(), *start, *end)?;
+                }
+                Fault::Leave { robot, start, end } => {
+                    check_robot(format!("{p}.robot"), *robot)?;
+                    check_interval(p.clone(), *start, *end)?;
+                }
+            }
+        }
+        // The plugins: names and settings, built once here so that a run cannot fail later.
+        crate::estimator::frontend::FrontEnd::new(self).map(|_| ())?;
+        fg_assoc::build_associator(&a.method, &a.settings)
+            .map_err(|e| plugin_error("association", "settings", e))?;
+        fg_solvers::build_solver(&self.back_end.solver, &self.back_end.settings)
+            .map_err(|e| plugin_error("back_end", "settings", e))?;
+        Ok(())
+    }
+}
+
+/// A plugin build error under the config section that named it.
+pub(crate) fn plugin_error(
+    section: &str,
+    settings: &str,
+    e: fg_core::registry::BuildError,
+) -> ConfigError {
+    use fg_core::registry::BuildError;
+    match e {
+        BuildError::Field { path, message, .. } => {
+            field(format!("{section}.{settings}.{path}"), message)
+        }
+        BuildError::Registry(r) => {
+            let name = match section {
+                "association" => "association.method",
+                "back_end" => "back_end.solver",
+                s => return field(format!("{s}.kind"), r.to_string()),
+            };
+            field(name, r.to_string())
+        }
+    }
+}
+
+/// Applies one `path=value` override; the value is read as TOML (`0.3`, `true`, `"x"`,
+/// `[1, 2]`), or as a bare string when it is not TOML.
+pub fn apply_set(table: &mut toml::Table, set: &str) -> Result<(), ConfigError> {
+    let (path, raw) = set
+        .split_once('=')
+        .ok_or_else(|| field(set, "expected path=value"))?;
+    let path = path.trim();
+    let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
+        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.into())),
+        Err(_) => toml::Value::String(raw.trim().into()),
+    };
+    let parts: Vec<&str> = path.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(field(path, "empty path component"));
+    }
+    let mut t = table;
+    for (i, p) in parts.iter().enumerate() {
+        if i + 1 == parts.len() {
+            t.insert((*p).to_string(), value);
+            return Ok(());
+        }
+        let entry = t
+            .entry((*p).to_string())
+            .or_insert_with(|| toml::Value::Table(Default::default()));
+        t = match entry {
+            toml::Value::Table(t) => t,
+            _ => {
+                return Err(field(
+                    parts[..=i].join("."),
+                    "is not a table, cannot set a field inside it",
+                ))
+            }
+        };
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_toml_is_the_default() {
+        fg_factors::link();
+        fg_solvers::link();
+        fg_assoc::link();
+        let c = Config::load(None, &[]).unwrap();
+        assert_eq!(c, Config::default());
+        // Every field of the default is written out in the documented file.
+        let round: toml::Table = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
+        let documented: toml::Table = toml::from_str(DEFAULT_TOML).unwrap();
+        fn keys(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+            for (k, v) in t {
+                let p = format!("{prefix}{k}");
+                if let toml::Value::Table(s) = v {
+                    keys(s, &format!("{p}."), out);
+                }
+                out.push(p);
+            }
+        }
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        keys(&round, "", &mut a);
+        keys(&documented, "", &mut b);
+        a.sort();
+        b.sort();
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn set_overrides_and_errors_name_the_path() {
+        let c = Config::load(None, &["association.method=gnn".into()]).unwrap();
+        assert_eq!(c.association.method, "gnn");
+        let c = Config::load(None, &["back_end.window=4".into()]).unwrap();
+        assert_eq!(c.back_end.window, 4);
+        for (set, want) in [
+            ("association.p_d=1.5", "association.p_d"),
+            ("association.pd=0.5", "association"),
+            ("back_end.window=0", "back_end.window"),
+            ("back_end.window=\"ten\"", "back_end.window"),
+            ("association.method=magic", "association.method"),
+            ("back_end.solver=magic", "back_end.solver"),
+            ("front_end.uwb.kind=nope", "front_end.uwb.kind"),
+            (
+                "front_end.uwb.config.noise={type=\"diagonal\", sigmas=[-1.0]}",
+                "front_end.uwb.config.noise",
+            ),
+            (
+                "source.simulation.uwb_sigma=-1",
+                "source.simulation.uwb_sigma",
+            ),
+            (
+                "communication.loss_probability=1",
+                "communication.loss_probability",
+            ),
+        ] {
+            let e = Config::load(None, &[set.into()]).unwrap_err();
+            assert!(e.to_string().starts_with(want), "{set}: {e}");
+        }
+        let e = Config::load(None, &["association.method=magic".into()]).unwrap_err();
+        assert!(e.to_string().contains("jpda"), "known names listed: {e}");
+    }
+}

@@ -1,0 +1,158 @@
+//! The front end: turns measurements into factors of the kinds the config names, through the
+//! factor registry, so a kind from another crate works as long as it reads the role's
+//! measurement fields:
+//!
+//! | role | measurement fields |
+//! |---|---|
+//! | odometry | `keys = [x_{k−1}, x_k]`, `z` (Pose2 `T_{k−1}⁻¹ T_k`), optional `noise` |
+//! | uwb | `keys = [x_i, x_j]`, `range` |
+//! | detection | `keys = [observer, target]`, `bearing` (observer's frame), `weight` |
+//!
+//! A role's noise left out of its config is the source's sensor noise.
+
+use fg_core::factor::Factor;
+use fg_core::registry::{factor_plugin, BuildError};
+use fg_core::{Key, Pose2};
+use nalgebra::Matrix3;
+use serde_json::{json, Value as Json};
+
+use crate::config::{field, plugin_error, Config, ConfigError, FactorRole};
+
+/// One sensor role's factor kind and its merged settings.
+#[derive(Clone, Debug)]
+pub struct Role {
+    pub enabled: bool,
+    pub kind: String,
+    pub config: Json,
+    path: &'static str,
+}
+
+/// The factor makers of a configuration.
+#[derive(Clone, Debug)]
+pub struct FrontEnd {
+    pub odometry: Role,
+    pub uwb: Role,
+    pub detection: Role,
+    prior: Json,
+}
+
+fn merged(
+    role: &FactorRole,
+    default_kind: &str,
+    noise_sigmas: &[f64],
+    path: &'static str,
+) -> Result<Role, ConfigError> {
+    let kind = if role.kind.is_empty() {
+        default_kind
+    } else {
+        &role.kind
+    };
+    let mut config = match &role.config {
+        Json::Object(m) => Json::Object(m.clone()),
+        Json::Null => json!({}),
+        _ => return Err(field(format!("{path}.config"), "must be a table")),
+    };
+    if config.get("noise").is_none() {
+        config["noise"] = json!({"type": "diagonal", "sigmas": noise_sigmas});
+    }
+    factor_plugin(kind).map_err(|e| field(format!("{path}.kind"), e.to_string()))?;
+    Ok(Role {
+        enabled: role.enabled,
+        kind: kind.to_string(),
+        config,
+        path,
+    })
+}
+
+impl FrontEnd {
+    pub fn new(c: &Config) -> Result<Self, ConfigError> {
+        let s = &c.source.simulation;
+        let fe = &c.front_end;
+        let this = Self {
+            odometry: merged(
+                &fe.odometry,
+                "between_pose2",
+                &[s.vo_sigma_xy, s.vo_sigma_xy, s.vo_sigma_theta],
+                "front_end.odometry",
+            )?,
+            uwb: merged(&fe.uwb, "range_pose2", &[s.uwb_sigma], "front_end.uwb")?,
+            detection: merged(
+                &fe.detection,
+                "bearing_pose2",
+                &[s.bearing_sigma],
+                "front_end.detection",
+            )?,
+            prior: json!({"noise": {"type": "diagonal", "sigmas": fe.start_prior_sigmas}}),
+        };
+        // Build one factor of each role so that bad settings fail here, naming the field.
+        let (a, b) = (Key::pose(0, 0), Key::pose(1, 0));
+        this.odometry(a, b, &Pose2::new(1.0, 0.0, 0.0), None)?;
+        this.uwb(a, b, 1.0)?;
+        this.detection(a, b, 0.0, 1.0)?;
+        Ok(this)
+    }
+
+    fn build(role: &Role, m: Json) -> Result<Box<dyn Factor>, ConfigError> {
+        fg_core::registry::build_factor(&role.kind, &role.config, &m).map_err(|e| match e {
+            BuildError::Field {
+                section: "config",
+                path,
+                message,
+            } => field(format!("{}.config.{path}", role.path), message),
+            e => plugin_error(role.path, "measurement", e),
+        })
+    }
+
+    /// Odometry `z` from `a` to `b`, with its covariance when it differs from the config's.
+    pub fn odometry(
+        &self,
+        a: Key,
+        b: Key,
+        z: &Pose2,
+        cov: Option<&Matrix3<f64>>,
+    ) -> Result<Box<dyn Factor>, ConfigError> {
+        let mut m = json!({"keys": [a, b], "z": z});
+        if let Some(c) = cov {
+            let rows: Vec<Vec<f64>> = (0..3)
+                .map(|i| (0..3).map(|j| c[(i, j)]).collect())
+                .collect();
+            m["noise"] = json!({"type": "covariance", "matrix": rows});
+        }
+        Self::build(&self.odometry, m)
+    }
+
+    pub fn uwb(&self, a: Key, b: Key, range: f64) -> Result<Box<dyn Factor>, ConfigError> {
+        Self::build(&self.uwb, json!({"keys": [a, b], "range": range}))
+    }
+
+    pub fn detection(
+        &self,
+        observer: Key,
+        target: Key,
+        bearing: f64,
+        weight: f64,
+    ) -> Result<Box<dyn Factor>, ConfigError> {
+        Self::build(
+            &self.detection,
+            json!({"keys": [observer, target], "bearing": bearing, "weight": weight}),
+        )
+    }
+
+    /// A prior on a pose: the start prior, or a received estimate with its covariance.
+    pub fn prior(
+        &self,
+        key: Key,
+        z: &Pose2,
+        cov: Option<&Matrix3<f64>>,
+    ) -> Result<Box<dyn Factor>, ConfigError> {
+        let mut m = json!({"key": key, "z": z});
+        if let Some(c) = cov {
+            let rows: Vec<Vec<f64>> = (0..3)
+                .map(|i| (0..3).map(|j| c[(i, j)]).collect())
+                .collect();
+            m["noise"] = json!({"type": "covariance", "matrix": rows});
+        }
+        fg_core::registry::build_factor("prior_pose2", &self.prior, &m)
+            .map_err(|e| field("front_end.start_prior_sigmas", e.to_string()))
+    }
+}

@@ -1,0 +1,228 @@
+//! Keyframe inputs: a recording cut to keyframes, with the faults applied and every
+//! measurement that does not reach an estimator counted with its reason.
+
+use fg_core::manifold::se2::adjoint2;
+use fg_core::Pose2;
+use nalgebra::Matrix3;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+use crate::config::{Config, Fault, Sensor, UwbAttach};
+use crate::estimator::Counts;
+use crate::scenario::simulation::{Detection, Simulation};
+
+/// One robot's odometry into a keyframe: `T_{k−1}⁻¹ T_k` and its covariance (right
+/// perturbation, `[x, y, θ]`), composed over the VO steps in between.
+#[derive(Clone, Debug)]
+pub struct Odometry {
+    pub z: Pose2,
+    pub cov: Matrix3<f64>,
+    /// VO steps composed.
+    pub steps: usize,
+}
+
+/// A range between two robots attached to a keyframe.
+#[derive(Clone, Copy, Debug)]
+pub struct Range {
+    pub a: usize,
+    pub b: usize,
+    pub range: f64,
+}
+
+pub struct KeyframeInputs {
+    pub robots: usize,
+    pub times: Vec<f64>,
+    /// `truth[robot][keyframe]`.
+    pub truth: Vec<Vec<Pose2>>,
+    /// `odometry[robot][keyframe]` into that keyframe (`None` at 0).
+    pub odometry: Vec<Vec<Option<Odometry>>>,
+    /// `ranges[keyframe]`.
+    pub ranges: Vec<Vec<Range>>,
+    /// `detections[robot][keyframe]`.
+    pub detections: Vec<Vec<Vec<Detection>>>,
+    /// Per robot, the measurements removed before estimation, by reason.
+    pub counts: Vec<Counts>,
+    pub half_fov: f64,
+    pub detection_range: f64,
+    /// Broadcast outages per robot, `[start, end)` seconds (outages and `leave` faults).
+    pub outages: Vec<Vec<(f64, f64)>>,
+}
+
+fn active(t: f64, start: f64, end: f64) -> bool {
+    t >= start && t < end
+}
+
+fn applies(robots: &[usize], r: usize) -> bool {
+    robots.is_empty() || robots.contains(&r)
+}
+
+impl KeyframeInputs {
+    pub fn new(sim: &Simulation, c: &Config) -> Self {
+        let n = sim.truth.len();
+        let every = c.front_end.keyframe_every;
+        let steps = sim.times.len();
+        let kf: Vec<usize> = (0..steps).step_by(every).collect();
+        let mut counts = vec![Counts::default(); n];
+        let sensor_off = |sensor: Sensor, r: usize, t: f64| {
+            c.faults.iter().any(|f| match f {
+                Fault::SensorOff {
+                    sensor: s,
+                    robots,
+                    start,
+                    end,
+                } => *s == sensor && applies(robots, r) && active(t, *start, *end),
+                _ => false,
+            })
+        };
+        let s = &sim.config;
+        let step_cov = Matrix3::from_diagonal(&nalgebra::Vector3::new(
+            s.vo_sigma_xy.powi(2),
+            s.vo_sigma_xy.powi(2),
+            s.vo_sigma_theta.powi(2),
+        ));
+        // Odometry composed between keyframes: z = z1 z2, Σ = Ad(z2⁻¹) Σ1 Ad(z2⁻¹)ᵀ + Σ2.
+        let odometry = (0..n)
+            .map(|r| {
+                let mut out = vec![None];
+                for w in kf.windows(2) {
+                    let mut z = Pose2::identity();
+                    let mut cov = Matrix3::zeros();
+                    for step in w[0] + 1..=w[1] {
+                        let zi = sim.odometry[r][step - 1];
+                        let ad = adjoint2(&zi.inverse());
+                        cov = ad * cov * ad.transpose() + step_cov;
+                        z = z.compose(&zi);
+                    }
+                    counts[r].add("odometry.input", w[1] - w[0]);
+                    out.push(Some(Odometry {
+                        z,
+                        cov,
+                        steps: w[1] - w[0],
+                    }));
+                }
+                counts[r].add("odometry.input", steps - 1 - kf[kf.len() - 1]);
+                counts[r].add(
+                    "odometry.rejected.after_last_keyframe",
+                    steps - 1 - kf[kf.len() - 1],
+                );
+                out
+            })
+            .collect();
+        // Ranges to the nearest keyframe.
+        let times: Vec<f64> = kf.iter().map(|&k| sim.times[k]).collect();
+        let mut ranges = vec![Vec::new(); kf.len()];
+        for r in &sim.ranges {
+            for who in [r.a, r.b] {
+                counts[who].add("uwb.input", 1);
+            }
+            let k = ((r.nearest_step as f64) / every as f64).round() as usize;
+            let k = k.min(kf.len() - 1);
+            let off = sensor_off(Sensor::Uwb, r.a, r.time) || sensor_off(Sensor::Uwb, r.b, r.time);
+            let sync = (r.time - times[k]).abs() < 1e-9;
+            let reason = if off {
+                Some("uwb.rejected.sensor_off")
+            } else if c.front_end.uwb_attach == UwbAttach::Synchronous && !sync {
+                Some("uwb.rejected.not_synchronous")
+            } else if !c.front_end.uwb.enabled {
+                Some("uwb.rejected.disabled")
+            } else if (r.time - times[k]).abs() > 0.5 * every as f64 / s.vo_rate_hz + 1e-9 {
+                Some("uwb.rejected.after_last_keyframe")
+            } else {
+                None
+            };
+            match reason {
+                Some(why) => {
+                    counts[r.a].add(why, 1);
+                    counts[r.b].add(why, 1);
+                }
+                None => ranges[k].push(Range {
+                    a: r.a,
+                    b: r.b,
+                    range: r.range,
+                }),
+            }
+        }
+        // Detections at keyframes, clutter bursts added.
+        let half_fov = 0.5 * s.field_of_view_deg.to_radians();
+        let mut rng = StdRng::seed_from_u64(s.seed ^ 0x5eed_c1u64);
+        let mut detections = vec![Vec::with_capacity(kf.len()); n];
+        for (r, dets) in detections.iter_mut().enumerate() {
+            for step in 0..steps {
+                let t = sim.times[step];
+                let mut d = sim.detections[r][step].clone();
+                for f in &c.faults {
+                    if let Fault::ClutterBurst {
+                        robots,
+                        start,
+                        end,
+                        extra,
+                    } = f
+                    {
+                        if applies(robots, r) && active(t, *start, *end) {
+                            for _ in 0..*extra {
+                                d.push(Detection {
+                                    bearing: rng.random_range(-half_fov..=half_fov),
+                                    truth: None,
+                                });
+                            }
+                        }
+                    }
+                }
+                counts[r].add("detection.input", d.len());
+                let why = if step % every != 0 {
+                    Some("detection.rejected.between_keyframes")
+                } else if sensor_off(Sensor::Camera, r, t) {
+                    Some("detection.rejected.sensor_off")
+                } else if !c.front_end.detection.enabled {
+                    Some("detection.rejected.disabled")
+                } else {
+                    None
+                };
+                match why {
+                    Some(w) => {
+                        counts[r].add(w, d.len());
+                        if step % every == 0 {
+                            dets.push(Vec::new());
+                        }
+                    }
+                    None => dets.push(d),
+                }
+            }
+        }
+        let mut outages = vec![Vec::new(); n];
+        for o in &c.communication.outages {
+            outages[o.robot].push((o.start, o.end));
+        }
+        for f in &c.faults {
+            if let Fault::Leave { robot, start, end } = f {
+                outages[*robot].push((*start, *end));
+            }
+        }
+        Self {
+            robots: n,
+            times,
+            truth: sim
+                .truth
+                .iter()
+                .map(|tr| kf.iter().map(|&k| tr[k]).collect())
+                .collect(),
+            odometry,
+            ranges,
+            detections,
+            counts,
+            half_fov,
+            detection_range: s.detection_range,
+            outages,
+        }
+    }
+
+    pub fn keyframes(&self) -> usize {
+        self.times.len()
+    }
+
+    /// Whether robot `r`'s broadcast at keyframe `k` is out.
+    pub fn in_outage(&self, r: usize, k: usize) -> bool {
+        let t = self.times[k];
+        self.outages[r].iter().any(|&(a, b)| active(t, a, b))
+    }
+}

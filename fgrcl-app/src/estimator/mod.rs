@@ -1,0 +1,626 @@
+//! The decentralised estimator (paper Section 2.2, eq. 6): every robot runs its own
+//! sliding-window estimate of the whole team's poses from its own measurements and what it
+//! receives over the broadcast.
+//!
+//! One keyframe `k` of robot `i`:
+//! 1. messages delivered now (`M_j(s)`, `s = k − delay`) extend robot `j`'s chain with its
+//!    odometry up to `s`, add its ranges to the others up to `s` and its weighted detections
+//!    associated before `s`; a robot whose chain left the window rejoins with a prior from its
+//!    own broadcast estimate (mean and covariance);
+//! 2. own odometry, own UWB ranges to the robots of the available set (a robot is available
+//!    while its newest data is at most `timeout_steps` old);
+//! 3. the window moves (oldest keyframes marginalised) and is solved;
+//! 4. own detection scans whose targets all have poses are associated: the predicted bearing
+//!    and its innovation covariance `S = H P Hᵀ + R` come from the estimate and its joint
+//!    marginal covariance; the method's probabilities weight the detection factors;
+//! 5. the window is solved again; the own pose estimate and the step's wall time are recorded.
+//!
+//! Factors that wait for a pose not yet received are kept pending, and counted as late when
+//! their keyframe leaves the window. Every measurement ends in [`Counts`].
+
+pub mod frontend;
+pub mod inputs;
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use fg_assoc::gating::chi2_quantile;
+use fg_assoc::metrics::{decisions, identity_metrics, IdentityMetrics};
+use fg_assoc::problem::{Scan, Space, Target};
+use fg_assoc::weights::factor_weights;
+use fg_assoc::{Associator, Hypotheses};
+use fg_core::factor::Factor;
+use fg_core::manifold::se2::adjoint2;
+use fg_core::{Key, Pose2, Value};
+use fg_solvers::{FixedLagSmoother, Marginals};
+use nalgebra::{DMatrix, DVector, Matrix3};
+use serde::Serialize;
+
+use crate::config::{AssociationConfig, Config, ConfigError, Initialization};
+use frontend::FrontEnd;
+use inputs::KeyframeInputs;
+
+/// Measurements by outcome (`uwb.used`, `detection.rejected.late`, ...).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Counts(pub BTreeMap<String, usize>);
+
+impl Counts {
+    pub fn add(&mut self, what: &str, n: usize) {
+        if n > 0 {
+            *self.0.entry(what.to_string()).or_default() += n;
+        }
+    }
+
+    pub fn get(&self, what: &str) -> usize {
+        self.0.get(what).copied().unwrap_or(0)
+    }
+
+    pub fn merge(&mut self, o: &Counts) {
+        for (k, v) in &o.0 {
+            self.add(k, *v);
+        }
+    }
+
+    /// Sum over the outcomes under `prefix.` (not `prefix.input`).
+    pub fn outcomes(&self, prefix: &str) -> usize {
+        self.0
+            .iter()
+            .filter(|(k, _)| {
+                k.strip_prefix(prefix)
+                    .is_some_and(|r| r.starts_with('.') && r != ".input")
+            })
+            .map(|(_, v)| v)
+            .sum()
+    }
+}
+
+/// A detection factor a robot associated, as broadcast.
+#[derive(Clone, Debug)]
+pub struct LoggedDetection {
+    pub step: usize,
+    /// The sender's keyframe at which it was associated.
+    pub produced_at: usize,
+    pub observer: usize,
+    pub target: usize,
+    pub bearing: f64,
+    pub weight: f64,
+}
+
+/// What a robot has broadcast so far; a message `M_j(s)` is the part of this log known at
+/// keyframe `s`.
+#[derive(Clone, Debug, Default)]
+pub struct Log {
+    pub detections: Vec<LoggedDetection>,
+    /// Own pose estimate at each keyframe, with its marginal covariance.
+    pub estimates: Vec<(Pose2, Matrix3<f64>)>,
+}
+
+/// What one robot recorded over a run.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct RobotTrack {
+    /// Own pose as estimated at each keyframe (online).
+    pub estimate: Vec<Pose2>,
+    /// Wall time of each keyframe's update (s).
+    pub step_seconds: Vec<f64>,
+    pub detections_total: Vec<usize>,
+    pub detections_validated: Vec<usize>,
+    pub identity: IdentityMetrics,
+    pub counts: Counts,
+    pub solve_failures: usize,
+}
+
+struct Pending {
+    step: usize,
+    keys: Vec<Key>,
+    factor: Box<dyn Factor>,
+    sensor: &'static str,
+}
+
+pub struct RobotEstimator {
+    pub id: usize,
+    n: usize,
+    smoother: FixedLagSmoother,
+    front: FrontEnd,
+    associator: Box<dyn Associator>,
+    assoc: AssociationConfig,
+    init: Initialization,
+    timeout: usize,
+    /// Newest keyframe of each robot's chain in this window.
+    chain: Vec<Option<usize>>,
+    /// Newest message step received from each robot.
+    received: Vec<Option<usize>>,
+    /// Per sender: detections produced before this step were taken.
+    det_watermark: Vec<usize>,
+    /// Per sender: ranges up to this step were taken.
+    range_watermark: Vec<Option<usize>>,
+    pending: Vec<Pending>,
+    scans: Vec<usize>,
+    own_cov: Matrix3<f64>,
+    logged: Vec<LoggedDetection>,
+    pub track: RobotTrack,
+}
+
+pub(crate) fn pose(r: usize, k: usize) -> Key {
+    Key::pose(r as u16, k as u64)
+}
+
+fn to_matrix3(m: &DMatrix<f64>) -> Matrix3<f64> {
+    Matrix3::from_fn(|i, j| m[(i, j)])
+}
+
+impl RobotEstimator {
+    pub fn new(id: usize, c: &Config, inputs: &KeyframeInputs) -> Result<Self, ConfigError> {
+        let solver = fg_solvers::build_solver(&c.back_end.solver, &c.back_end.settings)
+            .map_err(|e| crate::config::plugin_error("back_end", "settings", e))?;
+        let associator = fg_assoc::build_associator(&c.association.method, &c.association.settings)
+            .map_err(|e| crate::config::plugin_error("association", "settings", e))?;
+        let n = inputs.robots;
+        let mut track = RobotTrack {
+            counts: inputs.counts[id].clone(),
+            ..Default::default()
+        };
+        track.counts.0.retain(|_, v| *v > 0);
+        Ok(Self {
+            id,
+            n,
+            smoother: FixedLagSmoother::new(solver, c.back_end.window, c.back_end.marginalize),
+            front: FrontEnd::new(c)?,
+            associator,
+            assoc: c.association.clone(),
+            init: c.back_end.initialization,
+            timeout: c.communication.timeout_steps,
+            chain: vec![None; n],
+            received: vec![None; n],
+            det_watermark: vec![0; n],
+            range_watermark: vec![None; n],
+            pending: Vec::new(),
+            scans: Vec::new(),
+            own_cov: Matrix3::from_diagonal(&nalgebra::Vector3::from_iterator(
+                c.front_end.start_prior_sigmas.iter().map(|s| s * s),
+            )),
+            logged: Vec::new(),
+            track,
+        })
+    }
+
+    fn first_kept(&self, k: usize) -> usize {
+        self.smoother.first_kept(k)
+    }
+
+    fn has(&self, key: Key) -> bool {
+        self.smoother.values.contains(key)
+    }
+
+    fn estimate(&self, r: usize, k: usize) -> Option<Pose2> {
+        self.smoother.values.get::<Pose2>(pose(r, k)).ok().copied()
+    }
+
+    fn initial(&self, prev: Option<Pose2>, z: &Pose2) -> Pose2 {
+        match (self.init, prev) {
+            (Initialization::DeadReckoning, Some(p)) => p.compose(z),
+            _ => Pose2::identity(),
+        }
+    }
+
+    fn available(&self, j: usize, k: usize) -> bool {
+        j == self.id || self.received[j].is_some_and(|s| s + self.timeout >= k)
+    }
+
+    /// Adds a factor now, or keeps it until its poses exist.
+    fn add_or_wait(
+        &mut self,
+        step: usize,
+        keys: Vec<Key>,
+        factor: Box<dyn Factor>,
+        sensor: &'static str,
+    ) -> Result<(), ConfigError> {
+        if keys.iter().all(|&k| self.has(k)) {
+            self.smoother
+                .insert(step, Vec::new(), vec![factor])
+                .map_err(|e| crate::config::field("estimator", e.to_string()))?;
+            self.track.counts.add(&format!("{sensor}.used"), 1);
+        } else {
+            self.pending.push(Pending {
+                step,
+                keys,
+                factor,
+                sensor,
+            });
+        }
+        Ok(())
+    }
+
+    fn insert_pose(&mut self, step: usize, key: Key, x: Pose2, factors: Vec<Box<dyn Factor>>) {
+        // Inserting values and factors whose keys are present cannot fail.
+        let _ = self
+            .smoother
+            .insert(step, vec![(key, Value::Pose2(x))], factors);
+    }
+
+    /// Extends robot `j`'s chain with the data of its message `M_j(s)`.
+    fn receive(
+        &mut self,
+        j: usize,
+        s: usize,
+        k: usize,
+        inputs: &KeyframeInputs,
+        logs: &[Log],
+    ) -> Result<(), ConfigError> {
+        self.received[j] = Some(self.received[j].map_or(s, |r| r.max(s)));
+        let first = self.first_kept(k);
+        if s < first {
+            return Ok(());
+        }
+        match self.chain[j] {
+            Some(h) if h >= first && self.has(pose(j, h)) => {
+                for u in h + 1..=s {
+                    let Some(odo) = &inputs.odometry[j][u] else {
+                        continue;
+                    };
+                    let prev = self.estimate(j, u - 1);
+                    let x = self.initial(prev, &odo.z);
+                    let f = self.front.odometry(
+                        pose(j, u - 1),
+                        pose(j, u),
+                        &odo.z,
+                        (odo.steps > 1).then_some(&odo.cov),
+                    )?;
+                    self.insert_pose(u, pose(j, u), x, vec![f]);
+                    self.track.counts.add("received.odometry.used", 1);
+                }
+                if s > h {
+                    self.chain[j] = Some(s);
+                }
+            }
+            _ => {
+                // Rejoin: a prior from the sender's own estimate at s − 1, predicted by its
+                // odometry to s (or its estimate at s for the first keyframe).
+                let Some(&(x_prev, p_prev)) = logs[j].estimates.get(s.saturating_sub(1)) else {
+                    return Ok(());
+                };
+                let (x, p) = match (s, &inputs.odometry[j][s]) {
+                    (0, _) | (_, None) => (x_prev, p_prev),
+                    (_, Some(odo)) => {
+                        let ad = adjoint2(&odo.z.inverse());
+                        (
+                            x_prev.compose(&odo.z),
+                            ad * p_prev * ad.transpose() + odo.cov,
+                        )
+                    }
+                };
+                let f = self.front.prior(pose(j, s), &x, Some(&p))?;
+                self.insert_pose(s, pose(j, s), x, vec![f]);
+                self.chain[j] = Some(s);
+                self.track.counts.add("received.rejoin", 1);
+            }
+        }
+        // Ranges j measured to robots other than us (the pair's lower index sends them).
+        let from = self.range_watermark[j].map_or(0, |w| w + 1);
+        for u in from..=s {
+            for r in &inputs.ranges[u] {
+                let (a, b) = (r.a, r.b);
+                if a != j || b == self.id {
+                    continue;
+                }
+                if u < first {
+                    self.track.counts.add("received.uwb.rejected.late", 1);
+                    continue;
+                }
+                let f = self.front.uwb(pose(a, u), pose(b, u), r.range)?;
+                self.add_or_wait(u, vec![pose(a, u), pose(b, u)], f, "received.uwb")?;
+            }
+        }
+        self.range_watermark[j] = Some(s);
+        // Detections j associated before s.
+        let from = self.det_watermark[j];
+        let news: Vec<LoggedDetection> = logs[j]
+            .detections
+            .iter()
+            .filter(|d| d.produced_at >= from && d.produced_at < s)
+            .cloned()
+            .collect();
+        for d in news {
+            if d.step < first {
+                self.track.counts.add("received.detection.rejected.late", 1);
+                continue;
+            }
+            let keys = vec![pose(d.observer, d.step), pose(d.target, d.step)];
+            let f = self
+                .front
+                .detection(keys[0], keys[1], d.bearing, d.weight)?;
+            self.add_or_wait(d.step, keys, f, "received.detection")?;
+        }
+        self.det_watermark[j] = self.det_watermark[j].max(s);
+        Ok(())
+    }
+
+    /// One keyframe. `delivered[j]` is the step of robot `j`'s message arriving now.
+    pub fn step(
+        &mut self,
+        k: usize,
+        inputs: &KeyframeInputs,
+        logs: &[Log],
+        delivered: &[Option<usize>],
+    ) -> Result<(), ConfigError> {
+        let start = Instant::now();
+        let me = self.id;
+        if k == 0 {
+            // Every robot's known start pose: the gauge.
+            for r in 0..self.n {
+                let x = inputs.truth[r][0];
+                let f = self.front.prior(pose(r, 0), &x, None)?;
+                self.insert_pose(0, pose(r, 0), x, vec![f]);
+                self.chain[r] = Some(0);
+            }
+        } else if let Some(odo) = &inputs.odometry[me][k] {
+            let prev = self.estimate(me, k - 1);
+            let x = self.initial(prev, &odo.z);
+            let f = self.front.odometry(
+                pose(me, k - 1),
+                pose(me, k),
+                &odo.z,
+                (odo.steps > 1).then_some(&odo.cov),
+            )?;
+            self.insert_pose(k, pose(me, k), x, vec![f]);
+            self.chain[me] = Some(k);
+            self.track.counts.add("odometry.used", odo.steps);
+        }
+        for (j, d) in delivered.iter().enumerate() {
+            if let (true, Some(s)) = (j != me, *d) {
+                self.receive(j, s, k, inputs, logs)?;
+            }
+        }
+        // Own ranges.
+        for r in &inputs.ranges[k] {
+            let other = match (r.a == me, r.b == me) {
+                (true, _) => r.b,
+                (_, true) => r.a,
+                _ => continue,
+            };
+            if !self.available(other, k) {
+                self.track.counts.add("uwb.rejected.unavailable", 1);
+                continue;
+            }
+            let f = self.front.uwb(pose(r.a, k), pose(r.b, k), r.range)?;
+            self.add_or_wait(k, vec![pose(r.a, k), pose(r.b, k)], f, "uwb")?;
+        }
+        self.scans.push(k);
+        self.track
+            .detections_total
+            .push(inputs.detections[me][k].len());
+        self.track.detections_validated.push(0);
+        // Pending factors whose poses arrived, or that fell out of the window.
+        let first = self.first_kept(k);
+        let pending = std::mem::take(&mut self.pending);
+        for p in pending {
+            if p.step < first {
+                self.track
+                    .counts
+                    .add(&format!("{}.rejected.late", p.sensor), 1);
+            } else {
+                self.add_or_wait(p.step, p.keys, p.factor, p.sensor)?;
+            }
+        }
+        if let Err(e) = self.smoother.advance(k) {
+            self.track.counts.add("estimator.marginalization_failed", 1);
+            tracing_warn(&format!("robot {me} keyframe {k}: {e}"));
+        }
+        self.solve();
+        // Scans ready for association.
+        let mut marginals: Option<Marginals> = None;
+        let mut added = false;
+        let scans = std::mem::take(&mut self.scans);
+        for u in scans {
+            let dets = &inputs.detections[me][u];
+            if u < first {
+                self.track.counts.add("detection.rejected.late", dets.len());
+                continue;
+            }
+            let waiting =
+                (0..self.n).any(|j| j != me && self.available(j, k) && !self.has(pose(j, u)));
+            if waiting && u > first {
+                self.scans.push(u);
+                continue;
+            }
+            if dets.is_empty() {
+                continue;
+            }
+            if marginals.is_none() {
+                marginals = Marginals::new(&self.smoother.graph, &self.smoother.values).ok();
+            }
+            match marginals.as_mut() {
+                Some(m) => added |= self.associate(u, k, inputs, m)?,
+                None => self
+                    .track
+                    .counts
+                    .add("detection.rejected.no_covariance", dets.len()),
+            }
+        }
+        if added {
+            self.solve();
+        }
+        // Own estimate and its covariance for the broadcast.
+        let x = self.estimate(me, k).unwrap_or_else(Pose2::identity);
+        if marginals.is_none() || added {
+            marginals = Marginals::new(&self.smoother.graph, &self.smoother.values).ok();
+        }
+        if let Some(c) = marginals
+            .as_mut()
+            .and_then(|m| m.covariance(pose(me, k)).ok())
+        {
+            self.own_cov = to_matrix3(&c);
+        }
+        self.track.estimate.push(x);
+        self.track.step_seconds.push(start.elapsed().as_secs_f64());
+        Ok(())
+    }
+
+    /// The own pose estimate and covariance at the newest keyframe, for the log.
+    pub fn broadcast_estimate(&self) -> (Pose2, Matrix3<f64>) {
+        (
+            self.track
+                .estimate
+                .last()
+                .copied()
+                .unwrap_or_else(Pose2::identity),
+            self.own_cov,
+        )
+    }
+
+    fn solve(&mut self) {
+        if self.smoother.graph.is_empty() {
+            return;
+        }
+        let backup = self.smoother.values.clone();
+        let ok = match self.smoother.solve() {
+            Ok(_) => self.smoother.values.iter().all(|(_, v)| v.is_finite()),
+            Err(_) => false,
+        };
+        if !ok {
+            self.smoother.values = backup;
+            self.track.solve_failures += 1;
+        }
+    }
+
+    /// Associates the own scan of keyframe `u`; adds its detection factors. Returns whether
+    /// any was added.
+    fn associate(
+        &mut self,
+        u: usize,
+        k: usize,
+        inputs: &KeyframeInputs,
+        marginals: &mut Marginals,
+    ) -> Result<bool, ConfigError> {
+        let me = self.id;
+        let dets = &inputs.detections[me][u];
+        let a = self.assoc.clone();
+        let mut targets = Vec::new();
+        let mut ids = Vec::new();
+        for j in (0..self.n).filter(|&j| j != me && self.available(j, k)) {
+            let (ki, kj) = (pose(me, u), pose(j, u));
+            let (Some(xi), Some(xj)) = (self.estimate(me, u), self.estimate(j, u)) else {
+                continue;
+            };
+            let Ok(p) = marginals.joint_covariance(&[ki, kj]) else {
+                continue;
+            };
+            let probe = self.front.detection(ki, kj, 0.0, 1.0)?;
+            let d = probe.dim();
+            let mut r = vec![0.0; d];
+            let mut jac = vec![0.0; d * 6];
+            if probe
+                .evaluate(&self.smoother.values, &mut r, Some(&mut jac))
+                .is_err()
+            {
+                continue;
+            }
+            let h = DMatrix::from_column_slice(d, 6, &jac);
+            let noise_cov = probe
+                .noise()
+                .information_matrix()
+                .try_inverse()
+                .unwrap_or_else(|| DMatrix::identity(d, d));
+            let s = &h * &p * h.transpose() + noise_cov;
+            let sd = s[(0, 0)].max(0.0).sqrt();
+            let dist = (xj.t - xi.t).norm();
+            if r[0].abs() > inputs.half_fov + a.fov_margin_sigmas * sd
+                || dist > inputs.detection_range + a.fov_margin_sigmas * sd * dist.max(1.0)
+            {
+                continue;
+            }
+            targets.push(Target {
+                id: None,
+                zhat: DVector::from_vec(r),
+                s,
+            });
+            ids.push(j);
+        }
+        if targets.is_empty() {
+            self.track
+                .counts
+                .add("detection.rejected.no_target_in_view", dets.len());
+            return Ok(false);
+        }
+        let truth: Vec<Option<usize>> = dets
+            .iter()
+            .map(|d| d.truth.and_then(|t| ids.iter().position(|&j| j == t)))
+            .collect();
+        let scan = Scan {
+            d: 1,
+            targets,
+            detections: dets
+                .iter()
+                .map(|d| DVector::from_element(1, d.bearing))
+                .collect(),
+            p_d: a.p_d,
+            p_g: a.p_g,
+            gate: if a.p_g < 1.0 {
+                chi2_quantile(a.p_g, 1.0)
+            } else {
+                f64::INFINITY
+            },
+            clutter_density: a.clutter_density,
+            space: Space::Bearing,
+            truth: Some(truth.clone()),
+        };
+        let assoc = match self.associator.associate(&scan) {
+            Ok(x) => x,
+            Err(e) => {
+                self.track
+                    .counts
+                    .add("detection.rejected.association_failed", dets.len());
+                tracing_warn(&format!("robot {me} keyframe {u}: {e}"));
+                return Ok(false);
+            }
+        };
+        let hyp = Hypotheses::new(&scan);
+        let decided = decisions(&assoc);
+        for (jd, d) in decided.iter().enumerate() {
+            let gated = (0..ids.len()).any(|t| hyp.gated(jd, t));
+            let why = match (d, gated) {
+                (Some(_), _) => "detection.validated",
+                (None, false) => "detection.gated_out",
+                (None, true) => "detection.rejected.as_clutter",
+            };
+            self.track.counts.add(why, 1);
+        }
+        let validated = decided.iter().filter(|d| d.is_some()).count();
+        if let Some(v) = self.track.detections_validated.get_mut(u) {
+            *v = validated;
+        }
+        self.track.identity.add(&identity_metrics(&assoc, &truth));
+        let weighted = factor_weights(&scan, &assoc, a.weight_rule, a.min_weight);
+        let mut added = false;
+        for w in weighted {
+            let target = ids[w.target];
+            let f = self
+                .front
+                .detection(pose(me, u), pose(target, u), w.z[0], w.weight)?;
+            self.smoother
+                .insert(u, Vec::new(), vec![f])
+                .map_err(|e| crate::config::field("estimator", e.to_string()))?;
+            self.track.counts.add("detection_factors.added", 1);
+            self.logged.push(LoggedDetection {
+                step: u,
+                produced_at: k,
+                observer: me,
+                target,
+                bearing: w.z[0],
+                weight: w.weight,
+            });
+            added = true;
+        }
+        Ok(added)
+    }
+
+    /// Detections associated at this keyframe, for the log (drained).
+    pub fn take_logged(&mut self) -> Vec<LoggedDetection> {
+        std::mem::take(&mut self.logged)
+    }
+}
+
+fn tracing_warn(msg: &str) {
+    if std::env::var_os("FGRCL_VERBOSE").is_some() {
+        eprintln!("warning: {msg}");
+    }
+}

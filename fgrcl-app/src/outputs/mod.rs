@@ -1,0 +1,389 @@
+//! What a run or an ablation writes: `summary.json`, `summary.csv`, TUM trajectories per run
+//! and robot, the plots (SVG and PNG) and `report.md`.
+
+pub mod plots;
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use fg_core::Pose2;
+
+use crate::ablation::{Ablation, Row};
+use crate::config::ConfigError;
+use plots::{color, BarChart, LineChart, Series};
+
+fn io(path: &Path, e: impl std::fmt::Display) -> ConfigError {
+    ConfigError::Io {
+        file: path.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
+fn write(path: &Path, text: &str) -> Result<(), ConfigError> {
+    std::fs::write(path, text).map_err(|e| io(path, e))
+}
+
+/// A case label usable as a folder name.
+pub fn slug(label: &str) -> String {
+    label
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+/// TUM trajectory lines: `timestamp tx ty tz qx qy qz qw` (planar: z = 0, yaw about z).
+pub fn tum(times: &[f64], poses: &[Pose2]) -> String {
+    let mut s = String::new();
+    for (t, p) in times.iter().zip(poses) {
+        let (qz, qw) = (0.5 * p.theta).sin_cos();
+        let _ = writeln!(
+            s,
+            "{t:.6} {:.9} {:.9} 0 0 0 {qz:.12} {qw:.12}",
+            p.t.x, p.t.y
+        );
+    }
+    s
+}
+
+/// Reads TUM lines back as `(t, x, y, yaw)`; for tests and the reproduction check.
+pub fn read_tum(text: &str) -> Vec<(f64, f64, f64, f64)> {
+    text.lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+        .filter_map(|l| {
+            let v: Vec<f64> = l
+                .split_whitespace()
+                .filter_map(|x| x.parse().ok())
+                .collect();
+            (v.len() == 8).then(|| (v[0], v[1], v[2], 2.0 * v[6].atan2(v[7])))
+        })
+        .collect()
+}
+
+const CSV_HEADER: &str = "case,robot,seeds,position_rmse_mean,position_rmse_std,position_rmse_min,position_rmse_max,heading_rmse_deg_mean,heading_rmse_deg_std,max_position_error,step_ms_median,step_ms_p99,detections_total,detections_validated,correct,wrong_target,clutter_accepted,missed,clutter_rejected,solve_failures,all_finite";
+
+fn csv_row(r: &Row) -> String {
+    let i = &r.identity;
+    format!(
+        "{},{},{},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.4},{:.4},{},{},{},{},{},{},{},{},{}",
+        r.case,
+        r.robot,
+        r.seeds,
+        r.position_rmse.mean,
+        r.position_rmse.std,
+        r.position_rmse.min,
+        r.position_rmse.max,
+        r.heading_rmse_deg.mean,
+        r.heading_rmse_deg.std,
+        r.max_position_error,
+        r.step_ms_median,
+        r.step_ms_p99,
+        r.detections_total,
+        r.detections_validated,
+        i.correct,
+        i.wrong_target,
+        i.clutter_accepted,
+        i.missed,
+        i.clutter_rejected,
+        r.solve_failures,
+        r.all_finite
+    )
+}
+
+/// The table printed and put in the report.
+pub fn table(a: &Ablation) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "| case | robot | position RMSE (m) mean ± std [min, max] | heading RMSE (deg) | step ms median / p99 | detections validated / total | correct / wrong / clutter accepted |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+    for r in &a.rows {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.3} ± {:.3} [{:.3}, {:.3}] | {:.2} ± {:.2} | {:.3} / {:.3} | {} / {} | {} / {} / {} |",
+            r.case,
+            r.robot,
+            r.position_rmse.mean,
+            r.position_rmse.std,
+            r.position_rmse.min,
+            r.position_rmse.max,
+            r.heading_rmse_deg.mean,
+            r.heading_rmse_deg.std,
+            r.step_ms_median,
+            r.step_ms_p99,
+            r.detections_validated,
+            r.detections_total,
+            r.identity.correct,
+            r.identity.wrong_target,
+            r.identity.clutter_accepted,
+        );
+    }
+    s
+}
+
+/// Writes everything under `dir`; returns the files of the plots.
+pub fn write_all(a: &Ablation, dir: &Path) -> Result<Vec<PathBuf>, ConfigError> {
+    std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+    let summary = serde_json::json!({
+        "format": "fgrcl-summary",
+        "version": 1,
+        "seeds": a.seeds,
+        "cases": a.cases,
+        "wall_seconds": a.wall_seconds,
+        "rows": a.rows,
+        "config": a.base,
+    });
+    let p = dir.join("summary.json");
+    write(
+        &p,
+        &serde_json::to_string_pretty(&summary).map_err(|e| io(&p, e))?,
+    )?;
+    let mut csv = String::from(CSV_HEADER);
+    csv.push('\n');
+    for r in &a.rows {
+        csv.push_str(&csv_row(r));
+        csv.push('\n');
+    }
+    write(&dir.join("summary.csv"), &csv)?;
+    if a.base.output.tum {
+        for (case, per) in a.cases.iter().zip(&a.runs) {
+            for run in per {
+                let d = dir
+                    .join("runs")
+                    .join(slug(&case.label))
+                    .join(format!("seed{}", run.seed));
+                std::fs::create_dir_all(&d).map_err(|e| io(&d, e))?;
+                for (r, track) in run.robots.iter().enumerate() {
+                    write(
+                        &d.join(format!("robot{r}_estimate.tum")),
+                        &tum(&run.times, &track.estimate),
+                    )?;
+                    write(
+                        &d.join(format!("robot{r}_truth.tum")),
+                        &tum(&run.times, &run.truth[r]),
+                    )?;
+                }
+            }
+        }
+    }
+    let plots = if a.base.output.plots {
+        write_plots(a, dir)?
+    } else {
+        Vec::new()
+    };
+    write(&dir.join("report.md"), &report(a, &plots, dir))?;
+    Ok(plots)
+}
+
+fn write_plots(a: &Ablation, dir: &Path) -> Result<Vec<PathBuf>, ConfigError> {
+    let pd = dir.join("plots");
+    std::fs::create_dir_all(&pd).map_err(|e| io(&pd, e))?;
+    let mut out = Vec::new();
+    let Some(first) = a.runs.first().and_then(|r| r.first()) else {
+        return Ok(out);
+    };
+    let n = first.robots.len();
+    let plot_err = |p: &Path, e: String| io(p, e);
+    for r in 0..n {
+        // Fig. 3: trajectories of the first seed against ground truth.
+        let mut series = vec![Series {
+            name: "ground truth (case 1)".into(),
+            points: first.truth[r].iter().map(|p| (p.t.x, p.t.y)).collect(),
+            color: color(0),
+            dashed: true,
+        }];
+        for (c, case) in a.cases.iter().enumerate() {
+            series.push(Series {
+                name: case.label.clone(),
+                points: a.runs[c][0].robots[r]
+                    .estimate
+                    .iter()
+                    .map(|p| (p.t.x, p.t.y))
+                    .collect(),
+                color: color(c + 1),
+                dashed: false,
+            });
+        }
+        let stem = pd.join(format!("trajectories_robot{r}"));
+        plots::line_chart(
+            &stem,
+            &LineChart {
+                title: format!("Robot {r}: trajectories (seed {})", first.seed),
+                x_label: "x (m)".into(),
+                y_label: "y (m)".into(),
+                series,
+                equal_axes: true,
+            },
+        )
+        .map_err(|e| plot_err(&stem, e))?;
+        out.push(stem);
+        // Fig. 4: RMSE over time, over seeds.
+        let series = a
+            .cases
+            .iter()
+            .enumerate()
+            .map(|(c, case)| {
+                let per = &a.runs[c];
+                let steps = per[0].times.len();
+                Series {
+                    name: case.label.clone(),
+                    points: (0..steps)
+                        .map(|k| {
+                            let ms = per
+                                .iter()
+                                .map(|run| run.errors[r].position_error[k].powi(2))
+                                .sum::<f64>()
+                                / per.len() as f64;
+                            (per[0].times[k], ms.sqrt())
+                        })
+                        .collect(),
+                    color: color(c + 1),
+                    dashed: false,
+                }
+            })
+            .collect();
+        let stem = pd.join(format!("rmse_robot{r}"));
+        plots::line_chart(
+            &stem,
+            &LineChart {
+                title: format!("Robot {r}: position RMSE over {} seeds", a.seeds.len()),
+                x_label: "time (s)".into(),
+                y_label: "RMSE (m)".into(),
+                series,
+                equal_axes: false,
+            },
+        )
+        .map_err(|e| plot_err(&stem, e))?;
+        out.push(stem);
+        // Fig. 5: detections per epoch, total and validated, first seed.
+        let mut series = vec![Series {
+            name: "total".into(),
+            points: first.robots[r]
+                .detections_total
+                .iter()
+                .enumerate()
+                .map(|(k, &v)| (first.times[k], v as f64))
+                .collect(),
+            color: color(0),
+            dashed: true,
+        }];
+        for (c, case) in a.cases.iter().enumerate() {
+            let run = &a.runs[c][0];
+            series.push(Series {
+                name: format!("validated: {}", case.label),
+                points: run.robots[r]
+                    .detections_validated
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &v)| (run.times[k], v as f64))
+                    .collect(),
+                color: color(c + 1),
+                dashed: false,
+            });
+        }
+        let stem = pd.join(format!("detections_robot{r}"));
+        plots::line_chart(
+            &stem,
+            &LineChart {
+                title: format!("Robot {r}: detections per keyframe (seed {})", first.seed),
+                x_label: "time (s)".into(),
+                y_label: "detections".into(),
+                series,
+                equal_axes: false,
+            },
+        )
+        .map_err(|e| plot_err(&stem, e))?;
+        out.push(stem);
+    }
+    let stem = pd.join("ablation");
+    plots::bar_chart(
+        &stem,
+        &BarChart {
+            title: format!("Position RMSE, mean over {} seeds", a.seeds.len()),
+            y_label: "RMSE (m)".into(),
+            groups: a.cases.iter().map(|c| c.label.clone()).collect(),
+            bars: (0..n)
+                .map(|r| {
+                    (
+                        format!("robot {r}"),
+                        a.cases
+                            .iter()
+                            .map(|c| {
+                                a.rows
+                                    .iter()
+                                    .find(|row| row.case == c.label && row.robot == r)
+                                    .map_or(f64::NAN, |row| row.position_rmse.mean)
+                            })
+                            .collect(),
+                    )
+                })
+                .collect(),
+        },
+    )
+    .map_err(|e| plot_err(&stem, e))?;
+    out.push(stem);
+    Ok(out)
+}
+
+fn report(a: &Ablation, plots: &[PathBuf], dir: &Path) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# FG-RCL ablation\n");
+    let _ = writeln!(
+        s,
+        "{} case(s) × {} seed(s) ({}..={}), {:.1} s wall time. Cases:\n",
+        a.cases.len(),
+        a.seeds.len(),
+        a.seeds.first().copied().unwrap_or(0),
+        a.seeds.last().copied().unwrap_or(0),
+        a.wall_seconds
+    );
+    for c in &a.cases {
+        let _ = writeln!(s, "- `{}`: `{}`", c.label, c.sets.join("; "));
+    }
+    let _ = writeln!(
+        s,
+        "\nPosition and heading RMSE of each robot's online estimate of its own pose at every \
+         keyframe against ground truth (mean ± std, min and max over seeds); the per-step time \
+         is one robot's whole keyframe update (association and solves); detections and identity \
+         metrics are summed over seeds.\n"
+    );
+    s.push_str(&table(a));
+    s.push('\n');
+    for p in plots {
+        let rel = p
+            .strip_prefix(dir)
+            .unwrap_or(p)
+            .with_extension("png")
+            .display()
+            .to_string();
+        let name = p
+            .file_stem()
+            .map(|x| x.to_string_lossy().to_string())
+            .unwrap_or_default();
+        let _ = writeln!(s, "![{name}]({rel})\n");
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tum_round_trips_poses() {
+        let poses = vec![Pose2::new(1.0, -2.0, 0.3), Pose2::new(3.5, 0.25, -2.9)];
+        let back = read_tum(&tum(&[0.0, 0.05], &poses));
+        assert_eq!(back.len(), 2);
+        for (b, p) in back.iter().zip(&poses) {
+            assert!((b.1 - p.t.x).abs() < 1e-9 && (b.2 - p.t.y).abs() < 1e-9);
+            assert!(fg_core::manifold::wrap_angle(b.3 - p.theta).abs() < 1e-9);
+        }
+        assert_eq!(slug("a=b,c"), "a_b_c");
+    }
+}
