@@ -27,7 +27,7 @@ pub(crate) fn field(path: impl Into<String>, message: impl Into<String>) -> Conf
     }
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
     pub source: SourceConfig,
@@ -39,27 +39,22 @@ pub struct Config {
     pub output: OutputConfig,
 }
 
-impl Default for Config {
-    fn default() -> Self {
-        Self {
-            source: SourceConfig::default(),
-            front_end: FrontEndConfig::default(),
-            association: AssociationConfig::default(),
-            back_end: BackEndConfig::default(),
-            communication: CommunicationConfig::default(),
-            faults: Vec::new(),
-            output: OutputConfig::default(),
-        }
-    }
-}
-
 /// Where the measurements come from.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SourceConfig {
     /// `simulation` (the paper's Section 3.1).
     pub kind: String,
     pub simulation: SimulationConfig,
+}
+
+impl Default for SourceConfig {
+    fn default() -> Self {
+        Self {
+            kind: "simulation".into(),
+            simulation: SimulationConfig::default(),
+        }
+    }
 }
 
 pub const SOURCES: &[&str] = &["simulation"];

@@ -97,6 +97,9 @@ pub fn run(c: &Config) -> Result<RunResult, ConfigError> {
             logs[i].estimates.push(robot.broadcast_estimate());
         }
     }
+    for r in &mut robots {
+        r.finish(&inputs);
+    }
     let tracks: Vec<RobotTrack> = robots.into_iter().map(|r| r.track).collect();
     let errors = tracks
         .iter()
@@ -116,42 +119,114 @@ pub fn run(c: &Config) -> Result<RunResult, ConfigError> {
 mod tests {
     use super::*;
 
-    #[test]
-    fn quick_look() {
+    fn short(sets: &[&str]) -> Config {
         fg_factors::link();
         fg_solvers::link();
         fg_assoc::link();
-        for m in ["oracle", "none", "gnn", "pda", "jpda"] {
-            let mut sets = vec![format!("association.method={m}")];
-            if let Ok(x) = std::env::var("SETS") {
-                sets.extend(x.split(' ').map(String::from));
+        let mut all = vec!["source.simulation.steps=60".to_string()];
+        all.extend(sets.iter().map(|s| s.to_string()));
+        Config::load(None, &all).unwrap()
+    }
+
+    /// Every input measurement of every robot ends in exactly one outcome.
+    fn balanced(r: &RunResult) {
+        for (i, t) in r.robots.iter().enumerate() {
+            for sensor in ["odometry", "uwb", "detection"] {
+                assert_eq!(
+                    t.counts.get(&format!("{sensor}.input")),
+                    t.counts.outcomes(sensor),
+                    "robot {i} {sensor}: {:?}",
+                    t.counts
+                );
             }
-            let c = Config::load(None, &sets).unwrap();
-            let t = std::time::Instant::now();
-            let r = run(&c).unwrap();
-            let e: Vec<String> = r
-                .errors
-                .iter()
-                .map(|e| format!("{:.3}/{:.2}", e.position_rmse, e.heading_rmse_deg))
-                .collect();
-            eprintln!(
-                "{m}: {e:?} fails {:?} {:.2}s {:?}",
-                r.robots
-                    .iter()
-                    .map(|t| t.solve_failures)
-                    .collect::<Vec<_>>(),
-                t.elapsed().as_secs_f64(),
-                r.robots
-                    .iter()
-                    .map(|t| (
-                        t.identity.correct,
-                        t.identity.wrong_target,
-                        t.identity.clutter_accepted,
-                        t.identity.missed,
-                        t.identity.clutter_rejected
-                    ))
-                    .collect::<Vec<_>>()
+        }
+    }
+
+    #[test]
+    fn measurements_are_all_accounted_for() {
+        for sets in [
+            vec!["association.method=jpda"],
+            vec!["association.method=none", "association.p_g=1.0"],
+            vec![
+                "front_end.keyframe_every=3",
+                "front_end.uwb_attach=\"synchronous\"",
+            ],
+            vec![
+                "communication.loss_probability=0.3",
+                "communication.delay_steps=2",
+                "back_end.initialization=\"dead_reckoning\"",
+            ],
+        ] {
+            let r = run(&short(&sets)).unwrap();
+            balanced(&r);
+            assert!(r.errors.iter().all(|e| e.finite), "{sets:?}");
+            assert!(
+                r.robots[2].counts.get("detection.validated") > 0,
+                "{sets:?}"
             );
         }
+    }
+
+    #[test]
+    fn faults_are_applied_and_counted() {
+        let mut c = short(&[]);
+        c.faults = vec![
+            crate::config::Fault::SensorOff {
+                sensor: crate::config::Sensor::Uwb,
+                robots: vec![],
+                start: 0.5,
+                end: 1.5,
+            },
+            crate::config::Fault::Leave {
+                robot: 1,
+                start: 1.0,
+                end: 2.0,
+            },
+            crate::config::Fault::ClutterBurst {
+                robots: vec![2],
+                start: 0.0,
+                end: 1.0,
+                extra: 3,
+            },
+        ];
+        let r = run(&c).unwrap();
+        balanced(&r);
+        let t0 = &r.robots[0].counts;
+        // UWB off for 1 s at 80 Hz: 80 ranges per pair and robot.
+        let off = t0.get("uwb.rejected.sensor_off");
+        assert!((2 * 80..=2 * 82).contains(&off), "{off}");
+        // Robot 1 left for 1 s: robot 0 rejects ranges to it after the timeout, and robot 1
+        // rejoins with a prior once its messages resume.
+        assert!(t0.get("uwb.rejected.unavailable") > 0, "{t0:?}");
+        assert!(t0.get("received.rejoin") >= 1, "{t0:?}");
+        // Three extra clutter detections per keyframe for robot 2 during the first second.
+        let plain = run(&short(&[])).unwrap();
+        let extra = r.robots[2].counts.get("detection.input")
+            - plain.robots[2].counts.get("detection.input");
+        // 20 keyframes in [0, 1) s; the accumulated times may put a 21st just below 1.
+        assert!(extra == 3 * 20 || extra == 3 * 21, "{extra}");
+        assert!(r.errors.iter().all(|e| e.finite && e.position_rmse < 10.0));
+    }
+
+    #[test]
+    fn the_oracle_beats_no_association_without_gate() {
+        // Seed-averaged over a few short runs: false detections at weight 1 hurt.
+        let (mut oracle, mut none) = (0.0, 0.0);
+        for seed in 1..=3 {
+            let s = format!("source.simulation.seed={seed}");
+            oracle += run(&short(&["association.method=oracle", &s]))
+                .unwrap()
+                .errors[2]
+                .heading_rmse_deg;
+            none += run(&short(&[
+                "association.method=none",
+                "association.p_g=1.0",
+                &s,
+            ]))
+            .unwrap()
+            .errors[2]
+                .heading_rmse_deg;
+        }
+        assert!(oracle < none, "oracle {oracle} none {none}");
     }
 }

@@ -144,7 +144,7 @@ impl KeyframeInputs {
         }
         // Detections at keyframes, clutter bursts added.
         let half_fov = 0.5 * s.field_of_view_deg.to_radians();
-        let mut rng = StdRng::seed_from_u64(s.seed ^ 0x5eed_c1u64);
+        let mut rng = StdRng::seed_from_u64(s.seed ^ 0x005e_edc1_u64);
         let mut detections = vec![Vec::with_capacity(kf.len()); n];
         for (r, dets) in detections.iter_mut().enumerate() {
             for step in 0..steps {

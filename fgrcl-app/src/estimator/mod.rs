@@ -455,6 +455,21 @@ impl RobotEstimator {
         Ok(())
     }
 
+    /// Ends the run: what still waits is counted as pending at the end.
+    pub fn finish(&mut self, inputs: &KeyframeInputs) {
+        for p in std::mem::take(&mut self.pending) {
+            self.track
+                .counts
+                .add(&format!("{}.rejected.pending_at_end", p.sensor), 1);
+        }
+        for u in std::mem::take(&mut self.scans) {
+            self.track.counts.add(
+                "detection.rejected.pending_at_end",
+                inputs.detections[self.id][u].len(),
+            );
+        }
+    }
+
     /// The own pose estimate and covariance at the newest keyframe, for the log.
     pub fn broadcast_estimate(&self) -> (Pose2, Matrix3<f64>) {
         (

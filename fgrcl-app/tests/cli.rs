@@ -1,0 +1,150 @@
+//! The `fgrcl` binary end to end: config errors, `run` and `ablate` outputs.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn fgrcl(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_fgrcl"))
+        .args(args)
+        .output()
+        .expect("the fgrcl binary runs")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("fgrcl-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+#[test]
+fn default_config_prints_and_bad_configs_exit_2_naming_the_field() {
+    let o = fgrcl(&["config", "--default"]);
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("[association]") && text.contains("# "));
+    for (set, want) in [
+        ("association.p_d=2", "association.p_d"),
+        ("association.method=magic", "jpda"),
+        ("back_end.window=0", "back_end.window"),
+        ("front_end.detection.kind=nope", "front_end.detection.kind"),
+        (
+            "source.simulation.bearing_sigma=-0.1",
+            "source.simulation.bearing_sigma",
+        ),
+        ("association.typo=1", "typo"),
+    ] {
+        let o = fgrcl(&["run", "--set", set, "--out", "/nonexistent/never"]);
+        assert_eq!(o.status.code(), Some(2), "{set}");
+        assert!(stderr(&o).contains(want), "{set}: {}", stderr(&o));
+    }
+    let d = tmp("badfile");
+    let f = d.join("bad.toml");
+    std::fs::write(&f, "[association]\nmethod = \"jpda\"\np_d = [oops\n").unwrap();
+    let o = fgrcl(&["run", "--config", f.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(e.contains("bad.toml") && e.contains("line 3"), "{e}");
+    std::fs::write(&f, "[back_end]\nwindow = \"ten\"\n").unwrap();
+    let o = fgrcl(&["run", "--config", f.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("back_end.window"), "{}", stderr(&o));
+    let o = fgrcl(&[
+        "ablate",
+        "--vary",
+        "association.method=jpda,magic",
+        "--seeds",
+        "1",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("association.method"), "{}", stderr(&o));
+}
+
+fn rmse_from_tum(est: &Path, gt: &Path) -> f64 {
+    let e = fgrcl_app::outputs::read_tum(&std::fs::read_to_string(est).unwrap());
+    let g = fgrcl_app::outputs::read_tum(&std::fs::read_to_string(gt).unwrap());
+    assert_eq!(e.len(), g.len());
+    let s: f64 = e
+        .iter()
+        .zip(&g)
+        .map(|(a, b)| {
+            assert!((a.0 - b.0).abs() < 1e-9, "timestamps match");
+            (a.1 - b.1).powi(2) + (a.2 - b.2).powi(2)
+        })
+        .sum();
+    (s / e.len() as f64).sqrt()
+}
+
+#[test]
+fn run_writes_summary_trajectories_plots_and_report() {
+    let d = tmp("run");
+    let o = fgrcl(&[
+        "run",
+        "--set",
+        "source.simulation.steps=40",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
+    let rows = s["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    for (r, row) in rows.iter().enumerate() {
+        let run = d.join("runs/run/seed1");
+        let rmse = rmse_from_tum(
+            &run.join(format!("robot{r}_estimate.tum")),
+            &run.join(format!("robot{r}_truth.tum")),
+        );
+        let reported = row["position_rmse"]["mean"].as_f64().unwrap();
+        assert!(
+            (rmse - reported).abs() < 1e-6,
+            "robot {r}: {rmse} vs {reported}"
+        );
+        assert!(row["step_ms_median"].as_f64().unwrap() > 0.0);
+    }
+    for f in [
+        "summary.csv",
+        "report.md",
+        "plots/ablation.svg",
+        "plots/trajectories_robot0.png",
+    ] {
+        assert!(d.join(f).exists(), "{f}");
+    }
+    let png = std::fs::read(d.join("plots/rmse_robot1.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let report = std::fs::read_to_string(d.join("report.md")).unwrap();
+    assert!(report.contains("plots/trajectories_robot2.png"));
+}
+
+#[test]
+fn ablate_runs_the_product_over_seeds() {
+    let d = tmp("ablate");
+    let o = fgrcl(&[
+        "ablate",
+        "--set",
+        "source.simulation.steps=30",
+        "--vary",
+        "association.method=oracle,jpda",
+        "--case",
+        "no-uwb:front_end.uwb.enabled=false",
+        "--seeds",
+        "2",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(d.join("summary.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 1 + 3 * 3);
+    assert!(lines[0].starts_with("case,robot,seeds,position_rmse_mean"));
+    assert!(lines[1].starts_with("oracle,0,2,"));
+    assert!(lines.iter().any(|l| l.starts_with("no-uwb,2,2,")));
+    assert!(d.join("runs/jpda/seed2/robot1_estimate.tum").exists());
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(table.contains("| jpda | 2 |"), "{table}");
+}
