@@ -6,7 +6,7 @@
 //! | [`range`] | `range_pose3`, `range_pose2` (UWB) |
 //! | [`direction`] | `direction_world`, `direction_body` (visual detection) |
 //! | [`prior`] | `prior_pose3`, `prior_pose2`, `prior_point2`, `prior_point3` |
-//! | [`range_bearing`] | `range_bearing_pose2`, `bearing_pose2`, `range_bearing_landmark2` |
+//! | [`range_bearing`] | `range_bearing_pose2`, `bearing_pose2`, `bearing_world_pose2`, `range_bearing_landmark2` |
 //! | [`linearized_prior`] | `linearized_prior` (what marginalisation leaves) |
 //! | [`io`] | g2o and TORO pose-graph files |
 
@@ -26,6 +26,7 @@ pub const SHIPPED_KINDS: &[&str] = &[
     "between_pose2",
     "between_pose3",
     "bearing_pose2",
+    "bearing_world_pose2",
     "direction_body",
     "direction_world",
     "linearized_prior",

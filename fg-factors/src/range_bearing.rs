@@ -4,7 +4,8 @@
 //! `β = atan2(q_y, q_x)`:
 //! - `range_bearing_pose2` (target a Pose2) and `range_bearing_landmark2` (target a Point2):
 //!   `r = [ρ − z_ρ; wrap(β − z_β)]`;
-//! - `bearing_pose2`: `r = wrap(β − z_β)`, the planar visual detection.
+//! - `bearing_pose2`: `r = wrap(β − z_β)`, the planar visual detection;
+//! - `bearing_world_pose2`: the world-frame bearing (the paper's form), positions only.
 //!
 //! Right perturbations `t ← t + R v`, `θ ← θ + ω` give `∂q/∂v_i = −I`, `∂q/∂ω_i = [q_y; −q_x]`,
 //! `∂q/∂v_j = R_iᵀR_j`, `∂q/∂l = R_iᵀ` (landmark); then `∂ρ/∂q = qᵀ/ρ`,
@@ -331,6 +332,89 @@ impl FactorKind for BearingPose2 {
 }
 
 fg_core::register_factor!(BearingPose2);
+
+/// The paper's visual detection in the plane (eqs. 21-23): the bearing of the target in the
+/// world frame, `r = wrap(atan2(Δ_y, Δ_x) − z_w)` with `Δ = t_j − t_i`; the front end makes
+/// `z_w` from the measured body bearing and the observer's current heading estimate, so the
+/// factor constrains positions only. `∂α/∂Δ = [−Δ_y, Δ_x]/d²`, `∂Δ/∂v_i = −R_i`,
+/// `∂Δ/∂v_j = R_j`, no heading derivative.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BearingWorldPose2 {
+    pub keys: [Key; 2],
+    /// World-frame bearing (rad).
+    pub bearing: f64,
+    pub weight: f64,
+    pub noise: NoiseModel,
+    pub robust: Option<RobustKernel>,
+}
+
+#[typetag::serde(name = "bearing_world_pose2")]
+impl Factor for BearingWorldPose2 {
+    fg_core::factor_common!(1);
+    weight_methods!();
+
+    fn evaluate(
+        &self,
+        values: &Values,
+        r: &mut [f64],
+        j: Option<&mut [f64]>,
+    ) -> Result<(), FactorError> {
+        let xi: &Pose2 = values.get(self.keys[0])?;
+        let xj: &Pose2 = values.get(self.keys[1])?;
+        let (_, alpha, _, da) = polar(&(xj.t - xi.t));
+        r[0] = wrap_angle(alpha - self.bearing);
+        if let Some(j) = j {
+            let hi = -(da * xi.rotation());
+            let hj = da * xj.rotation();
+            put_block(j, 0, &SMatrix::<f64, 1, 3>::new(hi[0], hi[1], 0.0));
+            put_block(j, 3, &SMatrix::<f64, 1, 3>::new(hj[0], hj[1], 0.0));
+        }
+        Ok(())
+    }
+
+    fn validate(&self) -> Result<(), FactorError> {
+        check_weight(self.weight)?;
+        check_bearing(self.bearing)
+    }
+}
+
+impl FactorKind for BearingWorldPose2 {
+    const NAME: &'static str = "bearing_world_pose2";
+    const DESCRIPTION: &'static str =
+        "The paper's planar visual detection: world-frame bearing between two Pose2 positions (weighted)";
+    const CONFIG_FIELDS: &'static [FieldDoc] = B_CONFIG_FIELDS;
+    const MEASUREMENT_FIELDS: &'static [FieldDoc] = MEASUREMENT_FIELDS;
+    type Config = BearingConfig;
+    type Measurement = RangeBearingMeasurement;
+
+    fn from_parts(c: BearingConfig, m: RangeBearingMeasurement) -> Result<Self, FactorError> {
+        if m.range.is_some() {
+            return Err(FactorError::Invalid {
+                field: "measurement.range".into(),
+                reason: "bearing_world_pose2 takes no range".into(),
+            });
+        }
+        Ok(Self {
+            keys: m.keys,
+            bearing: m.bearing,
+            weight: m.weight,
+            noise: pick_noise(c.noise, m.noise),
+            robust: c.robust,
+        })
+    }
+
+    fn sample(rng: &mut dyn RngCore) -> (RangeBearingMeasurement, Values) {
+        let (mut m, v) = BearingPose2::sample(rng);
+        if let (Ok(xi), Ok(xj)) = (v.get::<Pose2>(m.keys[0]), v.get::<Pose2>(m.keys[1])) {
+            let d = xj.t - xi.t;
+            m.bearing = wrap_angle(d.y.atan2(d.x) + random::uniform(rng, -0.3, 0.3));
+        }
+        (m, v)
+    }
+}
+
+fg_core::register_factor!(BearingWorldPose2);
 
 /// Range and bearing from a Pose2 to a Point2 landmark.
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -8,7 +8,9 @@
 //! | uwb | `keys = [x_i, x_j]`, `range` |
 //! | detection | `keys = [observer, target]`, `bearing` (observer's frame), `weight` |
 //!
-//! A role's noise left out of its config is the source's sensor noise.
+//! A detection kind in [`WORLD_FRAME_KINDS`] takes the bearing in the world frame instead: the
+//! front end adds the observer's current heading estimate to the measured bearing (the
+//! paper's eq. 21). A role's noise left out of its config is the source's sensor noise.
 
 use fg_core::factor::Factor;
 use fg_core::registry::{factor_plugin, BuildError};
@@ -17,6 +19,9 @@ use nalgebra::Matrix3;
 use serde_json::{json, Value as Json};
 
 use crate::config::{field, plugin_error, Config, ConfigError, FactorRole};
+
+/// Detection kinds whose bearing is in the world frame.
+pub const WORLD_FRAME_KINDS: &[&str] = &["bearing_world_pose2"];
 
 /// One sensor role's factor kind and its merged settings.
 #[derive(Clone, Debug)]
@@ -33,7 +38,10 @@ pub struct FrontEnd {
     pub odometry: Role,
     pub uwb: Role,
     pub detection: Role,
+    /// The detection kind takes world-frame bearings.
+    pub detection_world: bool,
     prior: Json,
+    probe: Json,
 }
 
 fn merged(
@@ -68,6 +76,12 @@ impl FrontEnd {
     pub fn new(c: &Config) -> Result<Self, ConfigError> {
         let s = &c.source.simulation;
         let fe = &c.front_end;
+        let detection = merged(
+            &fe.detection,
+            "bearing_pose2",
+            &[s.bearing_sigma],
+            "front_end.detection",
+        )?;
         let this = Self {
             odometry: merged(
                 &fe.odometry,
@@ -76,12 +90,9 @@ impl FrontEnd {
                 "front_end.odometry",
             )?,
             uwb: merged(&fe.uwb, "range_pose2", &[s.uwb_sigma], "front_end.uwb")?,
-            detection: merged(
-                &fe.detection,
-                "bearing_pose2",
-                &[s.bearing_sigma],
-                "front_end.detection",
-            )?,
+            detection_world: WORLD_FRAME_KINDS.contains(&detection.kind.as_str()),
+            probe: json!({"noise": detection.config["noise"].clone()}),
+            detection,
             prior: json!({"noise": {"type": "diagonal", "sigmas": fe.start_prior_sigmas}}),
         };
         // Build one factor of each role so that bad settings fail here, naming the field.
@@ -89,6 +100,7 @@ impl FrontEnd {
         this.odometry(a, b, &Pose2::new(1.0, 0.0, 0.0), None)?;
         this.uwb(a, b, 1.0)?;
         this.detection(a, b, 0.0, 1.0)?;
+        this.body_probe(a, b)?;
         Ok(this)
     }
 
@@ -136,6 +148,17 @@ impl FrontEnd {
             &self.detection,
             json!({"keys": [observer, target], "bearing": bearing, "weight": weight}),
         )
+    }
+
+    /// A body-frame bearing factor (`bearing_pose2`) with the detection noise at bearing 0:
+    /// its residual and Jacobian are the predicted measurement and `H` for association.
+    pub fn body_probe(&self, observer: Key, target: Key) -> Result<Box<dyn Factor>, ConfigError> {
+        fg_core::registry::build_factor(
+            "bearing_pose2",
+            &self.probe,
+            &json!({"keys": [observer, target], "bearing": 0.0, "weight": 1.0}),
+        )
+        .map_err(|e| field("front_end.detection.config.noise", e.to_string()))
     }
 
     /// A prior on a pose: the start prior, or a received estimate with its covariance.

@@ -519,7 +519,7 @@ impl RobotEstimator {
             let Ok(p) = marginals.joint_covariance(&[ki, kj]) else {
                 continue;
             };
-            let probe = self.front.detection(ki, kj, 0.0, 1.0)?;
+            let probe = self.front.body_probe(ki, kj)?;
             let d = probe.dim();
             let mut r = vec![0.0; d];
             let mut jac = vec![0.0; d * 6];
@@ -606,11 +606,17 @@ impl RobotEstimator {
         self.track.identity.add(&identity_metrics(&assoc, &truth));
         let weighted = factor_weights(&scan, &assoc, a.weight_rule, a.min_weight);
         let mut added = false;
+        let heading = self.estimate(me, u).map_or(0.0, |x| x.theta);
         for w in weighted {
             let target = ids[w.target];
+            let bearing = if self.front.detection_world {
+                fg_core::manifold::wrap_angle(heading + w.z[0])
+            } else {
+                w.z[0]
+            };
             let f = self
                 .front
-                .detection(pose(me, u), pose(target, u), w.z[0], w.weight)?;
+                .detection(pose(me, u), pose(target, u), bearing, w.weight)?;
             self.smoother
                 .insert(u, Vec::new(), vec![f])
                 .map_err(|e| crate::config::field("estimator", e.to_string()))?;
@@ -620,7 +626,7 @@ impl RobotEstimator {
                 produced_at: k,
                 observer: me,
                 target,
-                bearing: w.z[0],
+                bearing,
                 weight: w.weight,
             });
             added = true;
