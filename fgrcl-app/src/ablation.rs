@@ -294,7 +294,8 @@ fn summarise(cases: &[Case], runs: &[Vec<RunResult>]) -> Vec<Row> {
 
 /// The paper's Section 3.1 cases (case 1, ground truth, is drawn in the plots): case 2
 /// `oracle` (true detections only), case 3 `none` without a gate (no association at all),
-/// case 4 `jpda`, with `none` gated, `gnn` and `pda` as extra rows.
+/// case 4 `jpda`, with `none` gated, `gnn` and `pda` as extra rows, and `jpda-robust`: JPDA
+/// with a 90% gate and a Cauchy kernel on the detection factors (ours, not the paper's).
 pub fn paper_cases() -> Vec<Case> {
     [
         "oracle:association.method=oracle",
@@ -303,6 +304,7 @@ pub fn paper_cases() -> Vec<Case> {
         "gnn:association.method=gnn",
         "pda:association.method=pda",
         "jpda:association.method=jpda",
+        "jpda-robust:association.method=jpda;association.p_g=0.9;front_end.detection.config.robust={type=\"cauchy\",k=1.0}",
     ]
     .iter()
     .filter_map(|s| Case::parse(s).ok())
@@ -332,7 +334,7 @@ mod tests {
         assert_eq!(c.label, "no-uwb");
         assert_eq!(c.sets.len(), 2);
         assert!(Case::parse("x:bad").is_err());
-        assert_eq!(paper_cases().len(), 6);
+        assert_eq!(paper_cases().len(), 7);
     }
 
     #[test]

@@ -118,7 +118,7 @@ impl Default for FrontEndConfig {
             uwb_attach: UwbAttach::Nearest,
             odometry: FactorRole::new("between_pose2"),
             uwb: FactorRole::new("range_pose2"),
-            detection: FactorRole::new("bearing_pose2"),
+            detection: FactorRole::new("bearing_world_pose2"),
             start_prior_sigmas: [0.01, 0.01, 0.001],
         }
     }

@@ -210,17 +210,20 @@ mod tests {
 
     #[test]
     fn the_oracle_beats_no_association_without_gate() {
-        // Seed-averaged over a few short runs: false detections at weight 1 hurt.
+        // Seed-averaged over a few short runs: false detections at weight 1 hurt, through the
+        // body-frame bearing, the observer's heading most.
         let (mut oracle, mut none) = (0.0, 0.0);
         for seed in 1..=3 {
             let s = format!("source.simulation.seed={seed}");
-            oracle += run(&short(&["association.method=oracle", &s]))
+            let body = "front_end.detection.kind=bearing_pose2";
+            oracle += run(&short(&["association.method=oracle", body, &s]))
                 .unwrap()
                 .errors[2]
                 .heading_rmse_deg;
             none += run(&short(&[
                 "association.method=none",
                 "association.p_g=1.0",
+                body,
                 &s,
             ]))
             .unwrap()

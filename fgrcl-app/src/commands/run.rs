@@ -44,7 +44,7 @@ pub struct AblateArgs {
     /// several settings). Cases come after the `--vary` product.
     #[arg(long = "case")]
     pub cases: Vec<String>,
-    /// The paper's cases (oracle, none without gate, none, gnn, pda, jpda); the default when
+    /// The paper's cases (oracle, none without gate, none, gnn, pda, jpda, jpda-robust); the default when
     /// neither --vary nor --case is given.
     #[arg(long)]
     pub paper_cases: bool,

@@ -78,7 +78,7 @@ impl FrontEnd {
         let fe = &c.front_end;
         let detection = merged(
             &fe.detection,
-            "bearing_pose2",
+            "bearing_world_pose2",
             &[s.bearing_sigma],
             "front_end.detection",
         )?;
