@@ -67,6 +67,9 @@ impl Hypotheses {
                 let nu = match scan.space {
                     Space::Euclidean => z - &tg.zhat,
                     Space::Bearing => (z - &tg.zhat).map(wrap),
+                    Space::RangeBearing => {
+                        DVector::from_vec(vec![z[0] - tg.zhat[0], wrap(z[1] - tg.zhat[1])])
+                    }
                     Space::Direction => basis
                         .as_ref()
                         .map(|b| b.transpose() * (z - &tg.zhat))

@@ -4,7 +4,7 @@
 //! JSON form (numbers f64, indices 0-based, `id` a label):
 //! `{"d": 2, "targets": [{"id": 2, "zhat": [..], "S": [[..], ..]}], "detections": [[..], ..],
 //!   "p_d": 0.9, "p_g": 0.99, "gate": 9.21, "clutter_density": 0.01}`
-//! with optional `"space"` (`euclidean`, `bearing`, `direction`) and `"truth"` (per detection
+//! with optional `"space"` (`euclidean`, `bearing`, `direction`, `range_bearing`) and `"truth"` (per detection
 //! the true target `id`, or `null` for clutter; the oracle and the metrics use it).
 
 use nalgebra::{DMatrix, DVector};
@@ -24,6 +24,8 @@ pub enum Space {
     /// Unit 3-vectors: `ν = z − ẑ` projected on the tangent plane at `ẑ` (`(I − ẑẑᵀ)(z − ẑ)`),
     /// with `S` taken on the same plane (`d = 3`, rank 2: the normal direction is ignored).
     Direction,
+    /// `[range (m), bearing (rad)]`: `ν = [z₀ − ẑ₀, wrap(z₁ − ẑ₁)]` (`d = 2`).
+    RangeBearing,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -103,6 +105,9 @@ impl TryFrom<ScanInput> for Scan {
         }
         if i.space == Space::Direction && i.d != 3 {
             return Err(field("space", "direction measurements need d = 3"));
+        }
+        if i.space == Space::RangeBearing && i.d != 2 {
+            return Err(field("space", "range_bearing measurements need d = 2"));
         }
         for (name, p) in [("p_d", i.p_d), ("p_g", i.p_g)] {
             if !(p.is_finite() && p > 0.0 && p <= 1.0) {

@@ -4,8 +4,8 @@
 //!
 //! - `per_detection`: one factor per validated pair `(j, t)`, measurement `z_j`, weight `β_jt`;
 //! - `combined`: one factor per target, measurement the mean of its validated detections with
-//!   weights `β_jt / Σ_j β_jt` (on the measurement's manifold: circular mean for bearings, the
-//!   renormalised sum for unit directions), weight `1 − β_0t`, the probability that the target
+//!   weights `β_jt / Σ_j β_jt` (on the measurement's manifold: circular mean for bearings (the
+//!   bearing of range-bearing pairs; their range arithmetic), the renormalised sum for unit directions), weight `1 − β_0t`, the probability that the target
 //!   was detected at all (PDA-style). For `none`, whose rows do not sum to one, `min(1, Σ_j β_jt)`.
 //!
 //! Pairs with a weight at or below `min_weight` are dropped (and counted by the caller).
@@ -34,22 +34,31 @@ pub struct WeightedMeasurement {
     pub weight: f64,
 }
 
+fn circular(scan: &Scan, parts: &[(usize, f64)], i: usize) -> f64 {
+    let (s, c) = parts.iter().fold((0.0, 0.0), |(s, c), &(j, b)| {
+        (
+            s + b * scan.detections[j][i].sin(),
+            c + b * scan.detections[j][i].cos(),
+        )
+    });
+    s.atan2(c)
+}
+
 fn mean(scan: &Scan, parts: &[(usize, f64)]) -> DVector<f64> {
     let total: f64 = parts.iter().map(|p| p.1).sum();
     let d = scan.d;
     match scan.space {
+        Space::RangeBearing => DVector::from_vec(vec![
+            parts
+                .iter()
+                .map(|&(j, b)| scan.detections[j][0] * b / total)
+                .sum(),
+            circular(scan, parts, 1),
+        ]),
         Space::Euclidean => parts.iter().fold(DVector::zeros(d), |acc, &(j, b)| {
             acc + &scan.detections[j] * (b / total)
         }),
-        Space::Bearing => DVector::from_fn(d, |i, _| {
-            let (s, c) = parts.iter().fold((0.0, 0.0), |(s, c), &(j, b)| {
-                (
-                    s + b * scan.detections[j][i].sin(),
-                    c + b * scan.detections[j][i].cos(),
-                )
-            });
-            s.atan2(c)
-        }),
+        Space::Bearing => DVector::from_fn(d, |i, _| circular(scan, parts, i)),
         Space::Direction => {
             let v = parts.iter().fold(DVector::zeros(d), |acc, &(j, b)| {
                 acc + &scan.detections[j] * b

@@ -452,3 +452,32 @@ fn clustering_splits_independent_targets_without_changing_beta() {
         }
     }
 }
+
+#[test]
+fn range_bearing_wraps_the_bearing_only() {
+    // Range 3 m from the prediction: far outside the gate, though 3 wraps to near -3.28 rad.
+    // Bearing 2π + 0.01 rad from the prediction: wraps to 0.01 rad, inside.
+    let v = json!({"d": 2, "space": "range_bearing",
+        "targets": [{"zhat": [2.0, 3.1], "S": [[0.01, 0.0], [0.0, 0.01]]}],
+        "detections": [[5.0 + 2.0 * std::f64::consts::PI, 3.1], [2.05, 3.11 - 2.0 * std::f64::consts::PI]],
+        "p_d": 0.9, "p_g": 0.99, "clutter_density": 0.1});
+    let scan = Scan::from_json(&v).unwrap();
+    let h = Hypotheses::new(&scan);
+    assert!(!h.gated(0, 0));
+    assert!(h.gated(1, 0));
+    let bad = json!({"d": 1, "space": "range_bearing", "targets": [], "detections": [[1.0]],
+        "p_d": 0.9, "p_g": 0.99, "clutter_density": 0.1});
+    assert!(Scan::from_json(&bad).unwrap_err().to_string().starts_with("space"));
+    // The combined mean: arithmetic in range, circular in bearing.
+    let v = json!({"d": 2, "space": "range_bearing",
+        "targets": [{"zhat": [2.0, 3.1], "S": [[1.0, 0.0], [0.0, 1.0]]}],
+        "detections": [[1.0, 3.0], [3.0, -3.0]],
+        "p_d": 0.9, "p_g": 0.999, "clutter_density": 0.1});
+    let scan = Scan::from_json(&v).unwrap();
+    let a = assoc("jpda", &v);
+    let w = fg_assoc::weights::factor_weights(&scan, &a, fg_assoc::weights::WeightRule::Combined, 0.0);
+    assert_eq!(w.len(), 1);
+    let (b0, b1) = (a.beta[0][0], a.beta[1][0]);
+    assert!((w[0].z[0] - (b0 * 1.0 + b1 * 3.0) / (b0 + b1)).abs() < 1e-12);
+    assert!(w[0].z[1].abs() > 3.0, "the bearing mean is near ±π, not 0: {}", w[0].z[1]);
+}

@@ -62,15 +62,14 @@ pub fn plugins<P: Plugin + inventory::Collect>() -> Vec<&'static P> {
 pub fn find_plugin<P: Plugin + inventory::Collect>(
     name: &str,
 ) -> Result<&'static P, RegistryError> {
-    let all = plugins::<P>();
-    all.iter()
-        .copied()
-        .find(|p| p.name() == name)
-        .ok_or_else(|| RegistryError::Unknown {
-            category: P::CATEGORY,
-            name: name.to_string(),
-            known: all.iter().map(|p| p.name()).collect(),
-        })
+    if let Some(p) = inventory::iter::<P>.into_iter().find(|p| p.name() == name) {
+        return Ok(p);
+    }
+    Err(RegistryError::Unknown {
+        category: P::CATEGORY,
+        name: name.to_string(),
+        known: plugins::<P>().iter().map(|p| p.name()).collect(),
+    })
 }
 
 /// Fails when two plugins of a category share a name.

@@ -142,6 +142,8 @@ pub struct Row {
     pub robot: usize,
     pub seeds: usize,
     pub position_rmse: Stats,
+    pub aligned_position_rmse: Stats,
+    pub formation_rmse: Stats,
     pub heading_rmse_deg: Stats,
     pub max_position_error: f64,
     pub step_ms_median: f64,
@@ -171,10 +173,11 @@ pub fn ablate(
     cases: Vec<Case>,
     n_seeds: usize,
     threads: usize,
+    robot_threads: usize,
     progress: bool,
 ) -> Result<Ablation, ConfigError> {
     let start = std::time::Instant::now();
-    let seed0 = base.source.simulation.seed;
+    let seed0 = base.seed();
     let seeds: Vec<u64> = (0..n_seeds as u64).map(|s| seed0 + s).collect();
     let mut configs = Vec::new();
     for c in &cases {
@@ -205,8 +208,8 @@ pub fn ablate(
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(&(c, s)) = jobs.get(i) else { break };
                 let mut cfg = configs[c].clone();
-                cfg.source.simulation.seed = seeds[s];
-                let r = run(&cfg);
+                cfg.set_seed(seeds[s]);
+                let r = run(&cfg, robot_threads);
                 if let Ok(mut v) = results.lock() {
                     v[i] = Some(r);
                 }
@@ -267,6 +270,16 @@ fn summarise(cases: &[Case], runs: &[Vec<RunResult>]) -> Vec<Row> {
                 robot,
                 seeds: per.len(),
                 position_rmse: Stats::of(&pos),
+                aligned_position_rmse: Stats::of(
+                    &per.iter()
+                        .map(|r| r.errors[robot].aligned_position_rmse)
+                        .collect::<Vec<_>>(),
+                ),
+                formation_rmse: Stats::of(
+                    &per.iter()
+                        .map(|r| r.errors[robot].formation_rmse)
+                        .collect::<Vec<_>>(),
+                ),
                 heading_rmse_deg: Stats::of(&head),
                 max_position_error: per
                     .iter()
@@ -311,6 +324,23 @@ pub fn paper_cases() -> Vec<Case> {
     .collect()
 }
 
+/// The paper's Table 1 rows on real data (without UWB, without detection, proposed), with
+/// odometry alone, GNN, no association and the oracle identities.
+pub fn table1_cases() -> Vec<Case> {
+    [
+        "odometry-only:front_end.uwb.enabled=false;front_end.detection.enabled=false",
+        "without-uwb:front_end.uwb.enabled=false;association.method=jpda",
+        "without-detection:front_end.detection.enabled=false",
+        "proposed-jpda:association.method=jpda",
+        "gnn:association.method=gnn",
+        "none:association.method=none",
+        "oracle:association.method=oracle",
+    ]
+    .iter()
+    .filter_map(|s| Case::parse(s).ok())
+    .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -335,6 +365,7 @@ mod tests {
         assert_eq!(c.sets.len(), 2);
         assert!(Case::parse("x:bad").is_err());
         assert_eq!(paper_cases().len(), 7);
+        assert_eq!(table1_cases().len(), 7);
     }
 
     #[test]

@@ -7,6 +7,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::scenario::mrclam::MrclamConfig;
+use crate::scenario::recording::SensorNoise;
 use crate::scenario::simulation::SimulationConfig;
 
 /// A bad configuration: the path of the offending field and what was expected.
@@ -43,9 +45,10 @@ pub struct Config {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SourceConfig {
-    /// `simulation` (the paper's Section 3.1).
+    /// `simulation` (the paper's Section 3.1) or `mrclam` (the UTIAS dataset).
     pub kind: String,
     pub simulation: SimulationConfig,
+    pub mrclam: MrclamConfig,
 }
 
 impl Default for SourceConfig {
@@ -53,11 +56,12 @@ impl Default for SourceConfig {
         Self {
             kind: "simulation".into(),
             simulation: SimulationConfig::default(),
+            mrclam: MrclamConfig::default(),
         }
     }
 }
 
-pub const SOURCES: &[&str] = &["simulation"];
+pub const SOURCES: &[&str] = &["simulation", "mrclam"];
 
 /// A factor kind chosen for one sensor role, with its plugin settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -107,6 +111,8 @@ pub struct FrontEndConfig {
     pub odometry: FactorRole,
     pub uwb: FactorRole,
     pub detection: FactorRole,
+    /// Known-map landmark observations (sources with a map).
+    pub landmark: FactorRole,
     /// σ (m, m, rad) of the prior on every robot's known start pose (the gauge).
     pub start_prior_sigmas: [f64; 3],
 }
@@ -119,6 +125,7 @@ impl Default for FrontEndConfig {
             odometry: FactorRole::new("between_pose2"),
             uwb: FactorRole::new("range_pose2"),
             detection: FactorRole::new("bearing_world_pose2"),
+            landmark: FactorRole::new("range_bearing_landmark2"),
             start_prior_sigmas: [0.01, 0.01, 0.001],
         }
     }
@@ -343,9 +350,13 @@ impl Config {
                 ),
             ));
         }
-        self.source.simulation.validate().map_err(|m| {
+        let (name, check) = match self.source.kind.as_str() {
+            "mrclam" => ("mrclam", self.source.mrclam.validate()),
+            _ => ("simulation", self.source.simulation.validate()),
+        };
+        check.map_err(|m| {
             let (p, msg) = m.split_once(": ").unwrap_or(("", &m));
-            field(format!("source.simulation.{p}"), msg)
+            field(format!("source.{name}.{p}"), msg)
         })?;
         let fe = &self.front_end;
         if fe.keyframe_every == 0 {
@@ -395,7 +406,7 @@ impl Config {
                 format!("must be in [0, 1), got {}", c.loss_probability),
             ));
         }
-        let robots = self.source.simulation.robots;
+        let robots = self.robots();
         let check_interval = |path: String, start: f64, end: f64| {
             if !(start.is_finite() && end.is_finite() && start <= end) {
                 Err(field(
@@ -447,12 +458,45 @@ impl Config {
             }
         }
         // The plugins: names and settings, built once here so that a run cannot fail later.
-        crate::estimator::frontend::FrontEnd::new(self).map(|_| ())?;
+        crate::estimator::frontend::FrontEnd::new(self, &self.nominal_noise()).map(|_| ())?;
         fg_assoc::build_associator(&a.method, &a.settings)
             .map_err(|e| plugin_error("association", "settings", e))?;
         fg_solvers::build_solver(&self.back_end.solver, &self.back_end.settings)
             .map_err(|e| plugin_error("back_end", "settings", e))?;
         Ok(())
+    }
+}
+
+impl Config {
+    /// Robots of the source.
+    pub fn robots(&self) -> usize {
+        match self.source.kind.as_str() {
+            "mrclam" => self.source.mrclam.robots.len(),
+            _ => self.source.simulation.robots,
+        }
+    }
+
+    /// The seed a run varies: the simulation's, or the synthetic UWB's on a dataset.
+    pub fn seed(&self) -> u64 {
+        match self.source.kind.as_str() {
+            "mrclam" => self.source.mrclam.uwb_seed,
+            _ => self.source.simulation.seed,
+        }
+    }
+
+    pub fn set_seed(&mut self, seed: u64) {
+        match self.source.kind.as_str() {
+            "mrclam" => self.source.mrclam.uwb_seed = seed,
+            _ => self.source.simulation.seed = seed,
+        }
+    }
+
+    /// The source's nominal sensor noise.
+    pub fn nominal_noise(&self) -> SensorNoise {
+        match self.source.kind.as_str() {
+            "mrclam" => self.source.mrclam.noise(),
+            _ => self.source.simulation.noise(),
+        }
     }
 }
 

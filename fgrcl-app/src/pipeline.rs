@@ -3,17 +3,21 @@
 
 use fg_core::manifold::wrap_angle;
 use fg_core::Pose2;
+use nalgebra::{Matrix2, Vector2};
 use serde::Serialize;
 
 use crate::config::{Config, ConfigError};
 use crate::estimator::inputs::KeyframeInputs;
 use crate::estimator::{Log, RobotEstimator, RobotTrack};
-use crate::scenario::simulation::Simulation;
 
 /// Errors of one robot's online own-pose estimate against ground truth.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct RobotErrors {
     pub position_rmse: f64,
+    /// After one SE(2) alignment of the whole team's estimates to ground truth.
+    pub aligned_position_rmse: f64,
+    /// Of the positions relative to every other robot (each robot's own estimates).
+    pub formation_rmse: f64,
     pub heading_rmse_deg: f64,
     pub max_position_error: f64,
     /// Position error per keyframe (m).
@@ -37,6 +41,8 @@ impl RobotErrors {
             .sum();
         Self {
             position_rmse: (position_error.iter().map(|e| e * e).sum::<f64>() / n).sqrt(),
+            aligned_position_rmse: f64::NAN,
+            formation_rmse: f64::NAN,
             heading_rmse_deg: (heading / n).sqrt().to_degrees(),
             max_position_error: position_error.iter().fold(0.0, |a, &b| a.max(b)),
             finite: estimate
@@ -56,6 +62,50 @@ pub struct RunResult {
     pub errors: Vec<RobotErrors>,
 }
 
+/// The SE(2) transform `(R, t)` minimising `Σ ‖R p̂ + t − p‖²` (2-D Umeyama, no scale).
+fn align(pairs: &[(Vector2<f64>, Vector2<f64>)]) -> (Matrix2<f64>, Vector2<f64>) {
+    let n = pairs.len().max(1) as f64;
+    let ce = pairs.iter().fold(Vector2::zeros(), |a, p| a + p.0) / n;
+    let ct = pairs.iter().fold(Vector2::zeros(), |a, p| a + p.1) / n;
+    let (mut sc, mut ss) = (0.0, 0.0);
+    for (e, t) in pairs {
+        let (de, dt) = (e - ce, t - ct);
+        sc += de.dot(&dt);
+        ss += de.x * dt.y - de.y * dt.x;
+    }
+    let r = fg_core::manifold::rot2(ss.atan2(sc));
+    (r, ct - r * ce)
+}
+
+/// The aligned and formation errors, which need the whole team.
+fn team_errors(tracks: &[RobotTrack], truth: &[Vec<Pose2>], errors: &mut [RobotErrors]) {
+    let pairs: Vec<(Vector2<f64>, Vector2<f64>)> = tracks
+        .iter()
+        .zip(truth)
+        .flat_map(|(t, g)| t.estimate.iter().zip(g).map(|(e, g)| (e.t, g.t)))
+        .collect();
+    let (r, t) = align(&pairs);
+    for (i, e) in errors.iter_mut().enumerate() {
+        let est = &tracks[i].estimate;
+        let k = est.len().min(truth[i].len()).max(1) as f64;
+        let sq: f64 = est
+            .iter()
+            .zip(&truth[i])
+            .map(|(x, g)| (r * x.t + t - g.t).norm_squared())
+            .sum();
+        e.aligned_position_rmse = (sq / k).sqrt();
+        let (mut f, mut m) = (0.0, 0usize);
+        for j in (0..tracks.len()).filter(|&j| j != i) {
+            for (step, (xi, xj)) in est.iter().zip(&tracks[j].estimate).enumerate() {
+                let (gi, gj) = (truth[i][step].t, truth[j][step].t);
+                f += ((xj.t - xi.t) - (gj - gi)).norm_squared();
+                m += 1;
+            }
+        }
+        e.formation_rmse = (f / m.max(1) as f64).sqrt();
+    }
+}
+
 /// A uniform draw in `[0, 1)` from the loss seed and the message's sender, receiver and step,
 /// so that losses do not depend on the order of evaluation.
 fn loss_draw(seed: u64, from: usize, to: usize, step: usize) -> f64 {
@@ -70,44 +120,106 @@ fn loss_draw(seed: u64, from: usize, to: usize, step: usize) -> f64 {
     (z >> 11) as f64 / (1u64 << 53) as f64
 }
 
-/// Runs one configuration.
-pub fn run(c: &Config) -> Result<RunResult, ConfigError> {
-    let sim = Simulation::generate(&c.source.simulation)
-        .map_err(|m| crate::config::field("source.simulation", m))?;
-    let inputs = KeyframeInputs::new(&sim, c);
+/// Runs one configuration, the robots of each keyframe on up to `robot_threads` threads.
+pub fn run(c: &Config, robot_threads: usize) -> Result<RunResult, ConfigError> {
+    let rec = crate::scenario::recording_of(c)?;
+    let inputs = KeyframeInputs::new(&rec, c);
     let n = inputs.robots;
     let mut robots: Vec<RobotEstimator> = (0..n)
         .map(|i| RobotEstimator::new(i, c, &inputs))
         .collect::<Result<_, _>>()?;
     let mut logs = vec![Log::default(); n];
     let comm = &c.communication;
-    let seed = c.source.simulation.seed.wrapping_add(comm.seed_offset);
-    let mut delivered = vec![None; n];
-    for k in 0..inputs.keyframes() {
-        for (i, robot) in robots.iter_mut().enumerate() {
-            for (j, d) in delivered.iter_mut().enumerate() {
-                *d = k.checked_sub(comm.delay_steps).filter(|&s| {
+    let seed = c.seed().wrapping_add(comm.seed_offset);
+    let deliveries = |i: usize, k: usize| -> Vec<Option<usize>> {
+        (0..n)
+            .map(|j| {
+                k.checked_sub(comm.delay_steps).filter(|&s| {
                     j != i
                         && !inputs.in_outage(j, s)
                         && loss_draw(seed, j, i, s) >= comm.loss_probability
-                });
+                })
+            })
+            .collect()
+    };
+    // The robots' keyframe updates only read what was broadcast before this keyframe, so they
+    // run in parallel: each worker keeps its robots for the whole run, and the logs grow
+    // between two barriers.
+    let threads = robot_threads.clamp(1, n);
+    let keyframes = inputs.keyframes();
+    if threads == 1 {
+        for k in 0..keyframes {
+            for robot in robots.iter_mut() {
+                let d = deliveries(robot.id, k);
+                robot.step(k, &inputs, &logs, &d)?;
             }
-            robot.step(k, &inputs, &logs, &delivered)?;
-            logs[i].detections.extend(robot.take_logged());
-            logs[i].estimates.push(robot.broadcast_estimate());
+            for (i, robot) in robots.iter_mut().enumerate() {
+                logs[i].detections.extend(robot.take_logged());
+                logs[i].estimates.push(robot.broadcast_estimate());
+            }
         }
+    } else {
+        let shared = std::sync::RwLock::new(std::mem::take(&mut logs));
+        let barrier = std::sync::Barrier::new(threads);
+        let failed = std::sync::atomic::AtomicBool::new(false);
+        let per = n.div_ceil(threads);
+        let results: Vec<Result<(), ConfigError>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = robots
+                .chunks_mut(per)
+                .map(|chunk| {
+                    let (shared, barrier, failed) = (&shared, &barrier, &failed);
+                    let deliveries = &deliveries;
+                    let inputs = &inputs;
+                    scope.spawn(move || -> Result<(), ConfigError> {
+                        let mut result = Ok(());
+                        for k in 0..keyframes {
+                            if result.is_ok() && !failed.load(std::sync::atomic::Ordering::Relaxed) {
+                                if let Ok(logs) = shared.read() {
+                                    for robot in chunk.iter_mut() {
+                                        let d = deliveries(robot.id, k);
+                                        if let Err(e) = robot.step(k, inputs, &logs, &d) {
+                                            failed.store(true, std::sync::atomic::Ordering::Relaxed);
+                                            result = Err(e);
+                                            break;
+                                        }
+                                    }
+                                }
+                            }
+                            barrier.wait();
+                            if let Ok(mut logs) = shared.write() {
+                                for robot in chunk.iter_mut() {
+                                    logs[robot.id].detections.extend(robot.take_logged());
+                                    logs[robot.id].estimates.push(robot.broadcast_estimate());
+                                }
+                            }
+                            barrier.wait();
+                        }
+                        result
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| {
+                    h.join()
+                        .unwrap_or_else(|_| Err(crate::config::field("", "a robot thread panicked")))
+                })
+                .collect()
+        });
+        results.into_iter().collect::<Result<Vec<()>, _>>()?;
     }
     for r in &mut robots {
         r.finish(&inputs);
     }
     let tracks: Vec<RobotTrack> = robots.into_iter().map(|r| r.track).collect();
-    let errors = tracks
+    let mut errors: Vec<RobotErrors> = tracks
         .iter()
         .zip(&inputs.truth)
         .map(|(t, tr)| RobotErrors::of(&t.estimate, tr))
         .collect();
+    team_errors(&tracks, &inputs.truth, &mut errors);
     Ok(RunResult {
-        seed: c.source.simulation.seed,
+        seed: c.seed(),
         times: inputs.times.clone(),
         truth: inputs.truth.clone(),
         robots: tracks,
@@ -118,6 +230,10 @@ pub fn run(c: &Config) -> Result<RunResult, ConfigError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn run1(c: &Config) -> Result<RunResult, ConfigError> {
+        run(c, 1)
+    }
 
     fn short(sets: &[&str]) -> Config {
         fg_factors::link();
@@ -157,7 +273,7 @@ mod tests {
                 "back_end.initialization=\"dead_reckoning\"",
             ],
         ] {
-            let r = run(&short(&sets)).unwrap();
+            let r = run1(&short(&sets)).unwrap();
             balanced(&r);
             assert!(r.errors.iter().all(|e| e.finite), "{sets:?}");
             assert!(
@@ -189,7 +305,7 @@ mod tests {
                 extra: 3,
             },
         ];
-        let r = run(&c).unwrap();
+        let r = run1(&c).unwrap();
         balanced(&r);
         let t0 = &r.robots[0].counts;
         // UWB off for 1 s at 80 Hz: 80 ranges per pair and robot.
@@ -200,7 +316,7 @@ mod tests {
         assert!(t0.get("uwb.rejected.unavailable") > 0, "{t0:?}");
         assert!(t0.get("received.rejoin") >= 1, "{t0:?}");
         // Three extra clutter detections per keyframe for robot 2 during the first second.
-        let plain = run(&short(&[])).unwrap();
+        let plain = run1(&short(&[])).unwrap();
         let extra = r.robots[2].counts.get("detection.input")
             - plain.robots[2].counts.get("detection.input");
         // 20 keyframes in [0, 1) s; the accumulated times may put a 21st just below 1.
@@ -216,11 +332,11 @@ mod tests {
         for seed in 1..=3 {
             let s = format!("source.simulation.seed={seed}");
             let body = "front_end.detection.kind=bearing_pose2";
-            oracle += run(&short(&["association.method=oracle", body, &s]))
+            oracle += run1(&short(&["association.method=oracle", body, &s]))
                 .unwrap()
                 .errors[2]
                 .heading_rmse_deg;
-            none += run(&short(&[
+            none += run1(&short(&[
                 "association.method=none",
                 "association.p_g=1.0",
                 body,

@@ -28,6 +28,9 @@ pub struct ConfigArgs {
     /// Threads running cases in parallel.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
+    /// Threads sharing the robots of each keyframe within one run (`run` uses 2).
+    #[arg(long)]
+    pub robot_threads: Option<usize>,
     /// Print the summary as JSON instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -48,6 +51,10 @@ pub struct AblateArgs {
     /// neither --vary nor --case is given.
     #[arg(long)]
     pub paper_cases: bool,
+    /// The paper's Table 1 rows (odometry only, without UWB, without detection, proposed JPDA,
+    /// GNN, none, oracle), for a dataset source.
+    #[arg(long)]
+    pub table1: bool,
     /// Seeds per case: the config's seed and the next ones.
     #[arg(long, default_value_t = DEFAULT_SEEDS)]
     pub seeds: usize,
@@ -65,8 +72,10 @@ pub fn print_default() -> ExitCode {
 
 /// `fgrcl run`: one configuration, one seed, the same outputs as an ablation.
 pub fn run(args: &ConfigArgs) -> ExitCode {
+    let mut common = args.clone();
+    common.robot_threads = Some(args.robot_threads.unwrap_or(2));
     let a = AblateArgs {
-        common: args.clone(),
+        common,
         cases: vec!["run:".into()],
         seeds: 1,
         ..Default::default()
@@ -102,6 +111,9 @@ fn ablate_inner(args: &AblateArgs) -> Result<(), ConfigError> {
             cases.push(Case::parse(s)?);
         }
     }
+    if args.table1 {
+        cases.extend(crate::ablation::table1_cases());
+    }
     if cases.is_empty() || args.paper_cases {
         cases.extend(paper_cases());
     }
@@ -114,7 +126,14 @@ fn ablate_inner(args: &AblateArgs) -> Result<(), ConfigError> {
     }
     let out = c.out.clone().unwrap_or_else(|| base.output.dir.clone());
     let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let a = ablate(&base, cases, args.seeds, c.threads, progress)?;
+    let a = ablate(
+        &base,
+        cases,
+        args.seeds,
+        c.threads,
+        c.robot_threads.unwrap_or(1),
+        progress,
+    )?;
     write_all(&a, &out)?;
     if c.json {
         println!(

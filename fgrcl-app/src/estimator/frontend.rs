@@ -6,7 +6,8 @@
 //! |---|---|
 //! | odometry | `keys = [x_{k−1}, x_k]`, `z` (Pose2 `T_{k−1}⁻¹ T_k`), optional `noise` |
 //! | uwb | `keys = [x_i, x_j]`, `range` |
-//! | detection | `keys = [observer, target]`, `bearing` (observer's frame), `weight` |
+//! | detection | `keys = [observer, target]`, `bearing` (observer's frame), `weight`; `range` for kinds in [`RANGE_KINDS`] |
+//! | landmark | `keys = [observer, landmark]`, `range`, `bearing` |
 //!
 //! A detection kind in [`WORLD_FRAME_KINDS`] takes the bearing in the world frame instead: the
 //! front end adds the observer's current heading estimate to the measured bearing (the
@@ -19,9 +20,12 @@ use nalgebra::Matrix3;
 use serde_json::{json, Value as Json};
 
 use crate::config::{field, plugin_error, Config, ConfigError, FactorRole};
+use crate::scenario::recording::SensorNoise;
 
 /// Detection kinds whose bearing is in the world frame.
 pub const WORLD_FRAME_KINDS: &[&str] = &["bearing_world_pose2"];
+/// Detection kinds that take the camera's range with the bearing.
+pub const RANGE_KINDS: &[&str] = &["range_bearing_pose2"];
 
 /// One sensor role's factor kind and its merged settings.
 #[derive(Clone, Debug)]
@@ -38,8 +42,11 @@ pub struct FrontEnd {
     pub odometry: Role,
     pub uwb: Role,
     pub detection: Role,
+    pub landmark: Role,
     /// The detection kind takes world-frame bearings.
     pub detection_world: bool,
+    /// The detection kind takes the range too.
+    pub detection_range: bool,
     prior: Json,
     probe: Json,
 }
@@ -73,23 +80,35 @@ fn merged(
 }
 
 impl FrontEnd {
-    pub fn new(c: &Config) -> Result<Self, ConfigError> {
-        let s = &c.source.simulation;
+    pub fn new(c: &Config, s: &SensorNoise) -> Result<Self, ConfigError> {
         let fe = &c.front_end;
-        let detection = merged(
-            &fe.detection,
-            "bearing_world_pose2",
-            &[s.bearing_sigma],
-            "front_end.detection",
-        )?;
+        let kind = if fe.detection.kind.is_empty() {
+            "bearing_world_pose2"
+        } else {
+            &fe.detection.kind
+        };
+        let ranged = RANGE_KINDS.contains(&kind);
+        let sigmas: Vec<f64> = if ranged {
+            vec![s.range, s.bearing]
+        } else {
+            vec![s.bearing]
+        };
+        let detection = merged(&fe.detection, kind, &sigmas, "front_end.detection")?;
         let this = Self {
             odometry: merged(
                 &fe.odometry,
                 "between_pose2",
-                &[s.vo_sigma_xy, s.vo_sigma_xy, s.vo_sigma_theta],
+                &s.odometry,
                 "front_end.odometry",
             )?,
-            uwb: merged(&fe.uwb, "range_pose2", &[s.uwb_sigma], "front_end.uwb")?,
+            uwb: merged(&fe.uwb, "range_pose2", &[s.uwb], "front_end.uwb")?,
+            landmark: merged(
+                &fe.landmark,
+                "range_bearing_landmark2",
+                &[s.range, s.bearing],
+                "front_end.landmark",
+            )?,
+            detection_range: ranged,
             detection_world: WORLD_FRAME_KINDS.contains(&detection.kind.as_str()),
             probe: json!({"noise": detection.config["noise"].clone()}),
             detection,
@@ -99,8 +118,9 @@ impl FrontEnd {
         let (a, b) = (Key::pose(0, 0), Key::pose(1, 0));
         this.odometry(a, b, &Pose2::new(1.0, 0.0, 0.0), None)?;
         this.uwb(a, b, 1.0)?;
-        this.detection(a, b, 0.0, 1.0)?;
+        this.detection(a, b, 0.0, Some(1.0), 1.0)?;
         this.body_probe(a, b)?;
+        this.landmark(a, Key::landmark(0), 1.0, 0.0)?;
         Ok(this)
     }
 
@@ -137,28 +157,68 @@ impl FrontEnd {
         Self::build(&self.uwb, json!({"keys": [a, b], "range": range}))
     }
 
+    /// A detection; the range is used when the kind takes one.
     pub fn detection(
         &self,
         observer: Key,
         target: Key,
         bearing: f64,
+        range: Option<f64>,
         weight: f64,
     ) -> Result<Box<dyn Factor>, ConfigError> {
+        let mut m = json!({"keys": [observer, target], "bearing": bearing, "weight": weight});
+        if self.detection_range {
+            m["range"] = json!(range.unwrap_or(0.0));
+        }
+        Self::build(&self.detection, m)
+    }
+
+    pub fn landmark(
+        &self,
+        observer: Key,
+        landmark: Key,
+        range: f64,
+        bearing: f64,
+    ) -> Result<Box<dyn Factor>, ConfigError> {
         Self::build(
-            &self.detection,
-            json!({"keys": [observer, target], "bearing": bearing, "weight": weight}),
+            &self.landmark,
+            json!({"keys": [observer, landmark], "range": range, "bearing": bearing}),
         )
     }
 
-    /// A body-frame bearing factor (`bearing_pose2`) with the detection noise at bearing 0:
-    /// its residual and Jacobian are the predicted measurement and `H` for association.
-    pub fn body_probe(&self, observer: Key, target: Key) -> Result<Box<dyn Factor>, ConfigError> {
+    /// A prior on a map landmark.
+    pub fn landmark_prior(
+        &self,
+        key: Key,
+        x: f64,
+        y: f64,
+        sigmas: [f64; 2],
+    ) -> Result<Box<dyn Factor>, ConfigError> {
         fg_core::registry::build_factor(
-            "bearing_pose2",
-            &self.probe,
-            &json!({"keys": [observer, target], "bearing": 0.0, "weight": 1.0}),
+            "prior_point2",
+            &json!({"noise": {"type": "diagonal", "sigmas": sigmas}}),
+            &json!({"key": key, "z": [x, y]}),
         )
-        .map_err(|e| field("front_end.detection.config.noise", e.to_string()))
+        .map_err(|e| field("source.mrclam.path", format!("landmark map: {e}")))
+    }
+
+    /// A body-frame factor (`bearing_pose2`, or `range_bearing_pose2` when detections carry
+    /// ranges) with the detection noise at a zero measurement: its residual and Jacobian are
+    /// the predicted measurement and `H` for association.
+    pub fn body_probe(&self, observer: Key, target: Key) -> Result<Box<dyn Factor>, ConfigError> {
+        let (kind, m) = if self.detection_range {
+            (
+                "range_bearing_pose2",
+                json!({"keys": [observer, target], "range": 0.0, "bearing": 0.0, "weight": 1.0}),
+            )
+        } else {
+            (
+                "bearing_pose2",
+                json!({"keys": [observer, target], "bearing": 0.0, "weight": 1.0}),
+            )
+        };
+        fg_core::registry::build_factor(kind, &self.probe, &m)
+            .map_err(|e| field("front_end.detection.config.noise", e.to_string()))
     }
 
     /// A prior on a pose: the start prior, or a received estimate with its covariance.

@@ -1,5 +1,5 @@
-//! Keyframe inputs: a recording cut to keyframes, with the faults applied and every
-//! measurement that does not reach an estimator counted with its reason.
+//! Keyframe inputs: a source's [`Recording`] cut to keyframes, with the faults applied and
+//! every measurement that does not reach an estimator counted with its reason.
 
 use fg_core::manifold::se2::adjoint2;
 use fg_core::Pose2;
@@ -9,7 +9,9 @@ use rand::{Rng, SeedableRng};
 
 use crate::config::{Config, Fault, Sensor, UwbAttach};
 use crate::estimator::Counts;
-use crate::scenario::simulation::{Detection, Simulation};
+use crate::scenario::recording::{
+    Detection, LandmarkObservation, MapLandmark, Recording, SensorNoise,
+};
 
 /// One robot's odometry into a keyframe: `T_{k−1}⁻¹ T_k` and its covariance (right
 /// perturbation, `[x, y, θ]`), composed over the VO steps in between.
@@ -17,8 +19,10 @@ use crate::scenario::simulation::{Detection, Simulation};
 pub struct Odometry {
     pub z: Pose2,
     pub cov: Matrix3<f64>,
-    /// VO steps composed.
+    /// Source steps composed.
     pub steps: usize,
+    /// The covariance differs from the nominal one (composed, or given by the source).
+    pub explicit: bool,
 }
 
 /// A range between two robots attached to a keyframe.
@@ -40,6 +44,10 @@ pub struct KeyframeInputs {
     pub ranges: Vec<Vec<Range>>,
     /// `detections[robot][keyframe]`.
     pub detections: Vec<Vec<Vec<Detection>>>,
+    /// `landmark_observations[robot][keyframe]` (map mode) and the map.
+    pub landmark_observations: Vec<Vec<Vec<LandmarkObservation>>>,
+    pub landmarks: Vec<MapLandmark>,
+    pub noise: SensorNoise,
     /// Per robot, the measurements removed before estimation, by reason.
     pub counts: Vec<Counts>,
     pub half_fov: f64,
@@ -57,12 +65,13 @@ fn applies(robots: &[usize], r: usize) -> bool {
 }
 
 impl KeyframeInputs {
-    pub fn new(sim: &Simulation, c: &Config) -> Self {
-        let n = sim.truth.len();
+    pub fn new(rec: &Recording, c: &Config) -> Self {
+        let n = rec.truth.len();
         let every = c.front_end.keyframe_every;
-        let steps = sim.times.len();
+        let steps = rec.times.len();
         let kf: Vec<usize> = (0..steps).step_by(every).collect();
-        let mut counts = vec![Counts::default(); n];
+        let mut counts = rec.counts.clone();
+        counts.resize(n, Counts::default());
         let sensor_off = |sensor: Sensor, r: usize, t: f64| {
             c.faults.iter().any(|f| match f {
                 Fault::SensorOff {
@@ -74,12 +83,6 @@ impl KeyframeInputs {
                 _ => false,
             })
         };
-        let s = &sim.config;
-        let step_cov = Matrix3::from_diagonal(&nalgebra::Vector3::new(
-            s.vo_sigma_xy.powi(2),
-            s.vo_sigma_xy.powi(2),
-            s.vo_sigma_theta.powi(2),
-        ));
         // Odometry composed between keyframes: z = z1 z2, Σ = Ad(z2⁻¹) Σ1 Ad(z2⁻¹)ᵀ + Σ2.
         let odometry = (0..n)
             .map(|r| {
@@ -88,9 +91,9 @@ impl KeyframeInputs {
                     let mut z = Pose2::identity();
                     let mut cov = Matrix3::zeros();
                     for step in w[0] + 1..=w[1] {
-                        let zi = sim.odometry[r][step - 1];
+                        let (zi, ci) = rec.odometry[r][step - 1];
                         let ad = adjoint2(&zi.inverse());
-                        cov = ad * cov * ad.transpose() + step_cov;
+                        cov = ad * cov * ad.transpose() + ci;
                         z = z.compose(&zi);
                     }
                     counts[r].add("odometry.input", w[1] - w[0]);
@@ -98,6 +101,7 @@ impl KeyframeInputs {
                         z,
                         cov,
                         steps: w[1] - w[0],
+                        explicit: rec.odometry_cov_explicit || w[1] - w[0] > 1,
                     }));
                 }
                 counts[r].add("odometry.input", steps - 1 - kf[kf.len() - 1]);
@@ -109,9 +113,9 @@ impl KeyframeInputs {
             })
             .collect();
         // Ranges to the nearest keyframe.
-        let times: Vec<f64> = kf.iter().map(|&k| sim.times[k]).collect();
+        let times: Vec<f64> = kf.iter().map(|&k| rec.times[k]).collect();
         let mut ranges = vec![Vec::new(); kf.len()];
-        for r in &sim.ranges {
+        for r in &rec.ranges {
             for who in [r.a, r.b] {
                 counts[who].add("uwb.input", 1);
             }
@@ -125,7 +129,7 @@ impl KeyframeInputs {
                 Some("uwb.rejected.not_synchronous")
             } else if !c.front_end.uwb.enabled {
                 Some("uwb.rejected.disabled")
-            } else if (r.time - times[k]).abs() > 0.5 * every as f64 / s.vo_rate_hz + 1e-9 {
+            } else if (r.time - times[k]).abs() > 0.5 * every as f64 / rec.rate_hz + 1e-9 {
                 Some("uwb.rejected.after_last_keyframe")
             } else {
                 None
@@ -143,13 +147,21 @@ impl KeyframeInputs {
             }
         }
         // Detections at keyframes, clutter bursts added.
-        let half_fov = 0.5 * s.field_of_view_deg.to_radians();
-        let mut rng = StdRng::seed_from_u64(s.seed ^ 0x005e_edc1_u64);
+        let half_fov = rec.half_fov;
+        let ranged = rec
+            .detections
+            .iter()
+            .flatten()
+            .flatten()
+            .any(|d| d.range.is_some());
+        let mut rng = StdRng::seed_from_u64(rec.seed ^ 0x005e_edc1_u64);
         let mut detections = vec![Vec::with_capacity(kf.len()); n];
+        let mut landmark_observations = vec![Vec::with_capacity(kf.len()); n];
         for (r, dets) in detections.iter_mut().enumerate() {
             for step in 0..steps {
-                let t = sim.times[step];
-                let mut d = sim.detections[r][step].clone();
+                let t = rec.times[step];
+                let mut d = rec.detections[r][step].clone();
+                let mut l = rec.landmark_observations[r][step].clone();
                 for f in &c.faults {
                     if let Fault::ClutterBurst {
                         robots,
@@ -162,6 +174,8 @@ impl KeyframeInputs {
                             for _ in 0..*extra {
                                 d.push(Detection {
                                     bearing: rng.random_range(-half_fov..=half_fov),
+                                    range: ranged
+                                        .then(|| rng.random_range(0.0..rec.detection_range)),
                                     truth: None,
                                 });
                             }
@@ -169,23 +183,27 @@ impl KeyframeInputs {
                     }
                 }
                 counts[r].add("detection.input", d.len());
+                counts[r].add("landmark.input", l.len());
                 let why = if step % every != 0 {
-                    Some("detection.rejected.between_keyframes")
+                    Some("rejected.between_keyframes")
                 } else if sensor_off(Sensor::Camera, r, t) {
-                    Some("detection.rejected.sensor_off")
-                } else if !c.front_end.detection.enabled {
-                    Some("detection.rejected.disabled")
+                    Some("rejected.sensor_off")
                 } else {
                     None
                 };
-                match why {
-                    Some(w) => {
-                        counts[r].add(w, d.len());
-                        if step % every == 0 {
-                            dets.push(Vec::new());
-                        }
-                    }
-                    None => dets.push(d),
+                let why_d = why.or((!c.front_end.detection.enabled).then_some("rejected.disabled"));
+                let why_l = why.or((!c.front_end.landmark.enabled).then_some("rejected.disabled"));
+                if let Some(w) = why_d {
+                    counts[r].add(&format!("detection.{w}"), d.len());
+                    d.clear();
+                }
+                if let Some(w) = why_l {
+                    counts[r].add(&format!("landmark.{w}"), l.len());
+                    l.clear();
+                }
+                if step % every == 0 {
+                    dets.push(d);
+                    landmark_observations[r].push(l);
                 }
             }
         }
@@ -201,7 +219,7 @@ impl KeyframeInputs {
         Self {
             robots: n,
             times,
-            truth: sim
+            truth: rec
                 .truth
                 .iter()
                 .map(|tr| kf.iter().map(|&k| tr[k]).collect())
@@ -209,9 +227,12 @@ impl KeyframeInputs {
             odometry,
             ranges,
             detections,
+            landmark_observations,
+            landmarks: rec.landmarks.clone(),
+            noise: rec.noise,
             counts,
             half_fov,
-            detection_range: s.detection_range,
+            detection_range: rec.detection_range,
             outages,
         }
     }

@@ -83,6 +83,7 @@ pub struct LoggedDetection {
     pub observer: usize,
     pub target: usize,
     pub bearing: f64,
+    pub range: Option<f64>,
     pub weight: f64,
 }
 
@@ -164,7 +165,7 @@ impl RobotEstimator {
             id,
             n,
             smoother: FixedLagSmoother::new(solver, c.back_end.window, c.back_end.marginalize),
-            front: FrontEnd::new(c)?,
+            front: FrontEnd::new(c, &inputs.noise)?,
             associator,
             assoc: c.association.clone(),
             init: c.back_end.initialization,
@@ -263,7 +264,7 @@ impl RobotEstimator {
                         pose(j, u - 1),
                         pose(j, u),
                         &odo.z,
-                        (odo.steps > 1).then_some(&odo.cov),
+                        odo.explicit.then_some(&odo.cov),
                     )?;
                     self.insert_pose(u, pose(j, u), x, vec![f]);
                     self.track.counts.add("received.odometry.used", 1);
@@ -327,7 +328,7 @@ impl RobotEstimator {
             let keys = vec![pose(d.observer, d.step), pose(d.target, d.step)];
             let f = self
                 .front
-                .detection(keys[0], keys[1], d.bearing, d.weight)?;
+                .detection(keys[0], keys[1], d.bearing, d.range, d.weight)?;
             self.add_or_wait(d.step, keys, f, "received.detection")?;
         }
         self.det_watermark[j] = self.det_watermark[j].max(s);
@@ -352,6 +353,18 @@ impl RobotEstimator {
                 self.insert_pose(0, pose(r, 0), x, vec![f]);
                 self.chain[r] = Some(0);
             }
+            // The known map, if the source has one: never marginalised.
+            if self.front.landmark.enabled {
+                for (l, m) in inputs.landmarks.iter().enumerate() {
+                    let key = Key::landmark(l as u64);
+                    let f = self.front.landmark_prior(key, m.x, m.y, [m.sx, m.sy])?;
+                    let _ = self.smoother.insert(
+                        usize::MAX,
+                        vec![(key, Value::Point2(nalgebra::Vector2::new(m.x, m.y)))],
+                        vec![f],
+                    );
+                }
+            }
         } else if let Some(odo) = &inputs.odometry[me][k] {
             let prev = self.estimate(me, k - 1);
             let x = self.initial(prev, &odo.z);
@@ -359,7 +372,7 @@ impl RobotEstimator {
                 pose(me, k - 1),
                 pose(me, k),
                 &odo.z,
-                (odo.steps > 1).then_some(&odo.cov),
+                odo.explicit.then_some(&odo.cov),
             )?;
             self.insert_pose(k, pose(me, k), x, vec![f]);
             self.chain[me] = Some(k);
@@ -439,16 +452,24 @@ impl RobotEstimator {
         if added {
             self.solve();
         }
-        // Own estimate and its covariance for the broadcast.
+        // Own estimate and its covariance for the broadcast: the marginal of this keyframe's
+        // association (before its detections: conservative), else a fresh one once per window,
+        // else the last one propagated through the odometry (`Ad P Adᵀ + Q`, conservative).
         let x = self.estimate(me, k).unwrap_or_else(Pose2::identity);
-        if marginals.is_none() || added {
+        if marginals.is_none() && k % self.smoother.lag == 0 {
             marginals = Marginals::new(&self.smoother.graph, &self.smoother.values).ok();
         }
-        if let Some(c) = marginals
+        match marginals
             .as_mut()
             .and_then(|m| m.covariance(pose(me, k)).ok())
         {
-            self.own_cov = to_matrix3(&c);
+            Some(c) => self.own_cov = to_matrix3(&c),
+            None => {
+                if let Some(odo) = &inputs.odometry[me][k] {
+                    let ad = adjoint2(&odo.z.inverse());
+                    self.own_cov = ad * self.own_cov * ad.transpose() + odo.cov;
+                }
+            }
         }
         self.track.estimate.push(x);
         self.track.step_seconds.push(start.elapsed().as_secs_f64());
@@ -536,9 +557,10 @@ impl RobotEstimator {
                 .try_inverse()
                 .unwrap_or_else(|| DMatrix::identity(d, d));
             let s = &h * &p * h.transpose() + noise_cov;
-            let sd = s[(0, 0)].max(0.0).sqrt();
+            // The bearing is the last component.
+            let sd = s[(d - 1, d - 1)].max(0.0).sqrt();
             let dist = (xj.t - xi.t).norm();
-            if r[0].abs() > inputs.half_fov + a.fov_margin_sigmas * sd
+            if r[d - 1].abs() > inputs.half_fov + a.fov_margin_sigmas * sd
                 || dist > inputs.detection_range + a.fov_margin_sigmas * sd * dist.max(1.0)
             {
                 continue;
@@ -560,12 +582,19 @@ impl RobotEstimator {
             .iter()
             .map(|d| d.truth.and_then(|t| ids.iter().position(|&j| j == t)))
             .collect();
+        let ranged = self.front.detection_range;
         let scan = Scan {
-            d: 1,
+            d: if ranged { 2 } else { 1 },
             targets,
             detections: dets
                 .iter()
-                .map(|d| DVector::from_element(1, d.bearing))
+                .map(|d| {
+                    if ranged {
+                        DVector::from_vec(vec![d.range.unwrap_or(0.0), d.bearing])
+                    } else {
+                        DVector::from_element(1, d.bearing)
+                    }
+                })
                 .collect(),
             p_d: a.p_d,
             p_g: a.p_g,
@@ -575,7 +604,11 @@ impl RobotEstimator {
                 f64::INFINITY
             },
             clutter_density: a.clutter_density,
-            space: Space::Bearing,
+            space: if ranged {
+                Space::RangeBearing
+            } else {
+                Space::Bearing
+            },
             truth: Some(truth.clone()),
         };
         let assoc = match self.associator.associate(&scan) {
@@ -609,14 +642,19 @@ impl RobotEstimator {
         let heading = self.estimate(me, u).map_or(0.0, |x| x.theta);
         for w in weighted {
             let target = ids[w.target];
-            let bearing = if self.front.detection_world {
-                fg_core::manifold::wrap_angle(heading + w.z[0])
+            let (range, body) = if ranged {
+                (Some(w.z[0]), w.z[1])
             } else {
-                w.z[0]
+                (None, w.z[0])
+            };
+            let bearing = if self.front.detection_world {
+                fg_core::manifold::wrap_angle(heading + body)
+            } else {
+                body
             };
             let f = self
                 .front
-                .detection(pose(me, u), pose(target, u), bearing, w.weight)?;
+                .detection(pose(me, u), pose(target, u), bearing, range, w.weight)?;
             self.smoother
                 .insert(u, Vec::new(), vec![f])
                 .map_err(|e| crate::config::field("estimator", e.to_string()))?;
@@ -627,6 +665,7 @@ impl RobotEstimator {
                 observer: me,
                 target,
                 bearing,
+                range,
                 weight: w.weight,
             });
             added = true;

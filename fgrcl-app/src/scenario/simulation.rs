@@ -21,6 +21,10 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
+use super::recording::{Recording, SensorNoise};
+use crate::estimator::Counts;
+use nalgebra::Matrix3;
+
 /// Settings of the simulation, with the paper's values where it gives them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -72,6 +76,16 @@ impl Default for SimulationConfig {
 }
 
 impl SimulationConfig {
+    /// The sensors' noise as simulated.
+    pub fn noise(&self) -> SensorNoise {
+        SensorNoise {
+            odometry: [self.vo_sigma_xy, self.vo_sigma_xy, self.vo_sigma_theta],
+            uwb: self.uwb_sigma,
+            bearing: self.bearing_sigma,
+            range: self.uwb_sigma,
+        }
+    }
+
     /// Checks every setting, naming the first bad one.
     pub fn validate(&self) -> Result<(), String> {
         let pos = |name: &str, v: f64| {
@@ -121,25 +135,7 @@ impl SimulationConfig {
     }
 }
 
-/// One UWB range, at a time between keyframes.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct UwbRange {
-    pub time: f64,
-    /// The keyframe whose time is nearest.
-    pub nearest_step: usize,
-    pub a: usize,
-    pub b: usize,
-    pub range: f64,
-    pub true_range: f64,
-}
-
-/// One camera detection: a bearing in the observer's frame.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct Detection {
-    pub bearing: f64,
-    /// The robot it really is, `None` for clutter.
-    pub truth: Option<usize>,
-}
+pub use super::recording::{Detection, UwbRange};
 
 /// A generated run.
 #[derive(Clone, Debug, Serialize)]
@@ -255,6 +251,7 @@ impl Simulation {
                         let b = q.y.atan2(q.x);
                         (b.abs() <= half_fov && q.norm() <= c.detection_range).then(|| Detection {
                             bearing: wrap_angle(b + gauss(&mut rng, c.bearing_sigma)),
+                            range: None,
                             truth: Some(j),
                         })
                     })
@@ -263,6 +260,7 @@ impl Simulation {
                 while dets.len() < count {
                     dets.push(Detection {
                         bearing: rng.random_range(-half_fov..=half_fov),
+                        range: None,
                         truth: None,
                     });
                 }
@@ -282,6 +280,39 @@ impl Simulation {
             ranges,
             detections,
         })
+    }
+}
+
+impl Simulation {
+    /// The run as the front end takes it.
+    pub fn recording(&self) -> Recording {
+        let c = &self.config;
+        let n = self.truth.len();
+        let cov = Matrix3::from_diagonal(&nalgebra::Vector3::new(
+            c.vo_sigma_xy.powi(2),
+            c.vo_sigma_xy.powi(2),
+            c.vo_sigma_theta.powi(2),
+        ));
+        Recording {
+            times: self.times.clone(),
+            truth: self.truth.clone(),
+            odometry: self
+                .odometry
+                .iter()
+                .map(|o| o.iter().map(|z| (*z, cov)).collect())
+                .collect(),
+            odometry_cov_explicit: false,
+            ranges: self.ranges.clone(),
+            detections: self.detections.clone(),
+            landmark_observations: vec![vec![Vec::new(); self.times.len()]; n],
+            landmarks: Vec::new(),
+            noise: c.noise(),
+            half_fov: 0.5 * c.field_of_view_deg.to_radians(),
+            detection_range: c.detection_range,
+            rate_hz: c.vo_rate_hz,
+            seed: c.seed,
+            counts: vec![Counts::default(); n],
+        }
     }
 }
 

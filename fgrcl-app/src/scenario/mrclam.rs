@@ -1,0 +1,586 @@
+//! The UTIAS MRCLAM dataset (Leung et al., IJRR 2011), read from its original files:
+//! `RobotK_Odometry.dat` (t, v, ω), `RobotK_Measurement.dat` (t, barcode, range, bearing),
+//! `RobotK_Groundtruth.dat` (t, x, y, θ), `Barcodes.dat` (subject, barcode) and
+//! `Landmark_Groundtruth.dat` (subject, x, y, σx, σy). Robots are subjects 1-5, landmarks
+//! 6-20. Lines starting with `#` are comments; a malformed line is an error naming the file,
+//! the line and the token.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use fg_core::manifold::wrap_angle;
+use fg_core::{random, Pose2};
+use nalgebra::{Matrix3, Vector2, Vector3};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+
+use super::recording::{
+    Detection, LandmarkObservation, MapLandmark, Recording, SensorNoise, UwbRange,
+};
+use crate::config::{field, ConfigError};
+use crate::estimator::Counts;
+
+/// One robot's streams, sorted by time.
+#[derive(Clone, Debug, Default)]
+pub struct RobotData {
+    /// `(t, v, ω)`.
+    pub odometry: Vec<(f64, f64, f64)>,
+    /// `(t, barcode, range, bearing)`.
+    pub measurements: Vec<(f64, u32, f64, f64)>,
+    /// `(t, x, y, θ)`.
+    pub groundtruth: Vec<(f64, f64, f64, f64)>,
+}
+
+#[derive(Clone, Debug)]
+pub struct Landmark {
+    pub subject: u32,
+    pub x: f64,
+    pub y: f64,
+    pub sx: f64,
+    pub sy: f64,
+}
+
+#[derive(Clone, Debug)]
+pub struct MrclamData {
+    pub dir: PathBuf,
+    /// Robot subjects as read (1-5), in order.
+    pub subjects: Vec<u32>,
+    pub robots: Vec<RobotData>,
+    /// Barcode → subject.
+    pub barcodes: BTreeMap<u32, u32>,
+    pub landmarks: Vec<Landmark>,
+}
+
+fn err(file: &Path, line: usize, message: String) -> ConfigError {
+    ConfigError::Io {
+        file: format!("{}:{line}", file.display()),
+        message,
+    }
+}
+
+/// The numeric columns of every data line of `file`, checked for count and finiteness.
+fn read_table(file: &Path, columns: usize) -> Result<Vec<(usize, Vec<f64>)>, ConfigError> {
+    let text = std::fs::read_to_string(file).map_err(|e| ConfigError::Io {
+        file: file.display().to_string(),
+        message: e.to_string(),
+    })?;
+    let mut rows = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let t = line.trim();
+        if t.is_empty() || t.starts_with('#') {
+            continue;
+        }
+        let mut v = Vec::with_capacity(columns);
+        for tok in t.split_whitespace() {
+            match tok.parse::<f64>() {
+                Ok(x) if x.is_finite() => v.push(x),
+                _ => {
+                    return Err(err(
+                        file,
+                        i + 1,
+                        format!("`{tok}` is not a finite number"),
+                    ))
+                }
+            }
+        }
+        if v.len() != columns {
+            return Err(err(
+                file,
+                i + 1,
+                format!("expected {columns} columns, got {}", v.len()),
+            ));
+        }
+        rows.push((i + 1, v));
+    }
+    Ok(rows)
+}
+
+fn sorted_by_time<T: Copy>(
+    file: &Path,
+    rows: Vec<(usize, Vec<f64>)>,
+    f: impl Fn(&[f64]) -> T,
+) -> Result<Vec<T>, ConfigError>
+where
+    T: HasTime,
+{
+    let mut out: Vec<T> = rows.iter().map(|(_, v)| f(v)).collect();
+    // Time must not go backwards (the files are in time order).
+    for w in rows.windows(2) {
+        if w[1].1[0] < w[0].1[0] {
+            return Err(err(
+                file,
+                w[1].0,
+                format!("time {} is before the previous line's {}", w[1].1[0], w[0].1[0]),
+            ));
+        }
+    }
+    out.sort_by(|a, b| a.time().total_cmp(&b.time()));
+    Ok(out)
+}
+
+trait HasTime {
+    fn time(&self) -> f64;
+}
+impl HasTime for (f64, f64, f64) {
+    fn time(&self) -> f64 {
+        self.0
+    }
+}
+impl HasTime for (f64, u32, f64, f64) {
+    fn time(&self) -> f64 {
+        self.0
+    }
+}
+impl HasTime for (f64, f64, f64, f64) {
+    fn time(&self) -> f64 {
+        self.0
+    }
+}
+
+fn as_id(file: &Path, line: usize, x: f64) -> Result<u32, ConfigError> {
+    if x >= 0.0 && x.fract() == 0.0 && x < u32::MAX as f64 {
+        Ok(x as u32)
+    } else {
+        Err(err(file, line, format!("`{x}` is not a subject or barcode number")))
+    }
+}
+
+impl MrclamData {
+    /// Reads the robots `subjects` (1-5) from the dataset folder `dir`.
+    pub fn read(dir: &Path, subjects: &[u32]) -> Result<Self, ConfigError> {
+        let f = dir.join("Barcodes.dat");
+        let mut barcodes = BTreeMap::new();
+        for (line, v) in read_table(&f, 2)? {
+            barcodes.insert(as_id(&f, line, v[1])?, as_id(&f, line, v[0])?);
+        }
+        let f = dir.join("Landmark_Groundtruth.dat");
+        let mut landmarks = Vec::new();
+        for (line, v) in read_table(&f, 5)? {
+            landmarks.push(Landmark {
+                subject: as_id(&f, line, v[0])?,
+                x: v[1],
+                y: v[2],
+                sx: v[3],
+                sy: v[4],
+            });
+        }
+        let mut robots = Vec::new();
+        for &s in subjects {
+            let f = dir.join(format!("Robot{s}_Odometry.dat"));
+            let odometry = sorted_by_time(&f, read_table(&f, 3)?, |v| (v[0], v[1], v[2]))?;
+            let f = dir.join(format!("Robot{s}_Measurement.dat"));
+            let rows = read_table(&f, 4)?;
+            for (line, v) in &rows {
+                as_id(&f, *line, v[1])?;
+            }
+            let measurements = sorted_by_time(&f, rows, |v| (v[0], v[1] as u32, v[2], v[3]))?;
+            let f = dir.join(format!("Robot{s}_Groundtruth.dat"));
+            let groundtruth = sorted_by_time(&f, read_table(&f, 4)?, |v| (v[0], v[1], v[2], v[3]))?;
+            if odometry.is_empty() || groundtruth.is_empty() {
+                return Err(ConfigError::Io {
+                    file: f.display().to_string(),
+                    message: "no odometry or ground truth".into(),
+                });
+            }
+            robots.push(RobotData {
+                odometry,
+                measurements,
+                groundtruth,
+            });
+        }
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            subjects: subjects.to_vec(),
+            robots,
+            barcodes,
+            landmarks,
+        })
+    }
+
+    /// The interval in which every robot has odometry and ground truth.
+    pub fn common_span(&self) -> (f64, f64) {
+        let mut span = (f64::NEG_INFINITY, f64::INFINITY);
+        for r in &self.robots {
+            for (a, b) in [
+                (r.odometry[0].0, r.odometry[r.odometry.len() - 1].0),
+                (r.groundtruth[0].0, r.groundtruth[r.groundtruth.len() - 1].0),
+            ] {
+                span = (span.0.max(a), span.1.min(b));
+            }
+        }
+        span
+    }
+}
+
+/// Settings of the MRCLAM source.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MrclamConfig {
+    /// The dataset folder (the original files).
+    pub path: PathBuf,
+    /// Robot subjects (1-5).
+    pub robots: Vec<u32>,
+    /// Seconds after the start of the common span; and how long (0: to the end).
+    pub start: f64,
+    pub duration: f64,
+    pub keyframe_rate_hz: f64,
+    /// Odometry timestamps lead the other clocks by this much (s); they are shifted back.
+    pub odometry_lag: f64,
+    /// `none`, or `ground_truth`: per-robot forward and yaw scale fitted to Vicon (an oracle
+    /// calibration, reported as such).
+    pub odometry_calibration: OdometryCalibration,
+    /// Odometry noise per keyframe: σ = floor + fraction of the motion, for
+    /// `[forward (m), lateral (m), yaw (rad)]`.
+    pub odometry_sigma_floor: [f64; 3],
+    pub odometry_sigma_fraction: [f64; 3],
+    /// Camera noise (robust spread measured against Vicon: 0.1 m, 0.37°).
+    pub range_sigma: f64,
+    pub bearing_sigma: f64,
+    /// Full field of view (deg) and farthest detection (m) of the cameras.
+    pub field_of_view_deg: f64,
+    pub detection_range: f64,
+    /// UWB between every pair, synthesised from ground truth (as the paper did for AirMuseum).
+    pub uwb_rate_hz: f64,
+    pub uwb_sigma: f64,
+    pub uwb_seed: u64,
+    /// Landmark detections: `map` (landmark factors, the map known), `clutter` (mixed into the
+    /// scans anonymously) or `ignore`.
+    pub landmarks: LandmarkUse,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OdometryCalibration {
+    #[default]
+    None,
+    GroundTruth,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LandmarkUse {
+    Map,
+    #[default]
+    Clutter,
+    Ignore,
+}
+
+impl Default for MrclamConfig {
+    fn default() -> Self {
+        Self {
+            path: PathBuf::from("../shared/datasets/mrclam/MRCLAM_Dataset6"),
+            robots: vec![1, 2, 3, 4, 5],
+            start: 0.0,
+            duration: 0.0,
+            keyframe_rate_hz: 5.0,
+            odometry_lag: 0.0,
+            odometry_calibration: OdometryCalibration::None,
+            odometry_sigma_floor: [0.005, 0.005, 0.02],
+            odometry_sigma_fraction: [0.1, 0.05, 0.25],
+            range_sigma: 0.1,
+            bearing_sigma: 0.37f64.to_radians(),
+            field_of_view_deg: 60.0,
+            detection_range: 7.0,
+            uwb_rate_hz: 10.0,
+            uwb_sigma: 0.1,
+            uwb_seed: 1,
+            landmarks: LandmarkUse::Clutter,
+        }
+    }
+}
+
+impl MrclamConfig {
+    /// Nominal noise: the odometry floor, synthetic UWB, the camera's range and bearing.
+    pub fn noise(&self) -> SensorNoise {
+        SensorNoise {
+            odometry: self.odometry_sigma_floor,
+            uwb: self.uwb_sigma,
+            bearing: self.bearing_sigma,
+            range: self.range_sigma,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if self.robots.len() < 2 || self.robots.iter().any(|r| !(1..=5).contains(r)) {
+            return Err(format!(
+                "robots: at least 2 subjects in 1..=5 are needed, got {:?}",
+                self.robots
+            ));
+        }
+        for (name, v) in [
+            ("keyframe_rate_hz", self.keyframe_rate_hz),
+            ("range_sigma", self.range_sigma),
+            ("bearing_sigma", self.bearing_sigma),
+            ("field_of_view_deg", self.field_of_view_deg),
+            ("detection_range", self.detection_range),
+            ("uwb_rate_hz", self.uwb_rate_hz),
+            ("uwb_sigma", self.uwb_sigma),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name}: must be finite and positive, got {v}"));
+            }
+        }
+        for (name, v) in [
+            ("start", self.start),
+            ("duration", self.duration),
+            ("odometry_lag", self.odometry_lag.abs()),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{name}: must be finite and non-negative, got {v}"));
+            }
+        }
+        for (i, (a, b)) in self
+            .odometry_sigma_floor
+            .iter()
+            .zip(&self.odometry_sigma_fraction)
+            .enumerate()
+        {
+            if !(a.is_finite() && *a > 0.0) {
+                return Err(format!("odometry_sigma_floor[{i}]: must be positive, got {a}"));
+            }
+            if !(b.is_finite() && *b >= 0.0) {
+                return Err(format!(
+                    "odometry_sigma_fraction[{i}]: must be non-negative, got {b}"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Ground truth at `t`, interpolated linearly (heading on the circle).
+fn truth_at(gt: &[(f64, f64, f64, f64)], t: f64) -> Pose2 {
+    let i = gt.partition_point(|g| g.0 <= t);
+    if i == 0 {
+        return Pose2::new(gt[0].1, gt[0].2, gt[0].3);
+    }
+    if i == gt.len() {
+        let g = gt[gt.len() - 1];
+        return Pose2::new(g.1, g.2, g.3);
+    }
+    let (a, b) = (gt[i - 1], gt[i]);
+    let u = if b.0 > a.0 { (t - a.0) / (b.0 - a.0) } else { 0.0 };
+    Pose2::new(
+        a.1 + u * (b.1 - a.1),
+        a.2 + u * (b.2 - a.2),
+        wrap_angle(a.3 + u * wrap_angle(b.3 - a.3)),
+    )
+}
+
+/// The robot's motion from `ta` to `tb` (`T(ta)⁻¹ T(tb)`) from its odometry, each sample held
+/// until the next one, timestamps shifted back by `lag`, velocities scaled by `scale`.
+fn integrate(odo: &[(f64, f64, f64)], lag: f64, scale: (f64, f64), ta: f64, tb: f64) -> Pose2 {
+    if tb < ta {
+        return integrate(odo, lag, scale, tb, ta).inverse();
+    }
+    let mut x = Pose2::identity();
+    let mut i = odo.partition_point(|o| o.0 - lag <= ta).saturating_sub(1);
+    let mut t = ta;
+    loop {
+        let next = odo.get(i + 1).map_or(f64::INFINITY, |o| o.0 - lag);
+        let end = next.min(tb);
+        if end > t {
+            let (v, w) = (odo[i].1 * scale.0, odo[i].2 * scale.1);
+            let dt = end - t;
+            x = x.compose(&Pose2::exp(&Vector3::new(v * dt, 0.0, w * dt)));
+        }
+        t = end;
+        if t >= tb {
+            break;
+        }
+        i += 1;
+    }
+    x
+}
+
+/// Per-robot forward and yaw scales fitted to ground truth over the keyframe increments (an
+/// oracle calibration): `s = Σ z_gt z_odo / Σ z_odo²`.
+fn fit_scales(odo: &[Pose2], gt: &[Pose2]) -> (f64, f64) {
+    let (mut fx, mut fxx, mut fw, mut fww) = (0.0, 0.0, 0.0, 0.0);
+    for (z, w) in odo.iter().zip(gt.windows(2)) {
+        let g = w[0].between(&w[1]);
+        fx += g.t.x * z.t.x;
+        fxx += z.t.x * z.t.x;
+        fw += g.theta * z.theta;
+        fww += z.theta * z.theta;
+    }
+    (
+        if fxx > 0.0 { fx / fxx } else { 1.0 },
+        if fww > 0.0 { fw / fww } else { 1.0 },
+    )
+}
+
+/// The dataset as a recording at the keyframe rate.
+pub fn recording(c: &MrclamConfig) -> Result<Recording, ConfigError> {
+    let data = MrclamData::read(&c.path, &c.robots)?;
+    let n = data.robots.len();
+    let (s0, s1) = data.common_span();
+    let t0 = s0 + c.start;
+    let t1 = if c.duration > 0.0 {
+        (t0 + c.duration).min(s1)
+    } else {
+        s1
+    };
+    if !(t1 > t0) {
+        return Err(field(
+            "source.mrclam.start",
+            format!(
+                "the span [{t0:.3}, {t1:.3}] is empty (the robots share {:.1} s of data)",
+                s1 - s0
+            ),
+        ));
+    }
+    let dt = 1.0 / c.keyframe_rate_hz;
+    let k_count = ((t1 - t0) / dt).floor() as usize + 1;
+    let abs: Vec<f64> = (0..k_count).map(|k| t0 + k as f64 * dt).collect();
+    let truth: Vec<Vec<Pose2>> = data
+        .robots
+        .iter()
+        .map(|r| abs.iter().map(|&t| truth_at(&r.groundtruth, t)).collect())
+        .collect();
+    let mut odometry = Vec::with_capacity(n);
+    for (r, rd) in data.robots.iter().enumerate() {
+        let raw: Vec<Pose2> = abs
+            .windows(2)
+            .map(|w| integrate(&rd.odometry, c.odometry_lag, (1.0, 1.0), w[0], w[1]))
+            .collect();
+        let scale = match c.odometry_calibration {
+            OdometryCalibration::None => (1.0, 1.0),
+            OdometryCalibration::GroundTruth => fit_scales(&raw, &truth[r]),
+        };
+        let (f, p) = (c.odometry_sigma_floor, c.odometry_sigma_fraction);
+        odometry.push(
+            abs.windows(2)
+                .map(|w| {
+                    let z = integrate(&rd.odometry, c.odometry_lag, scale, w[0], w[1]);
+                    let sig = [
+                        f[0] + p[0] * z.t.x.abs(),
+                        f[1] + p[1] * z.t.x.abs(),
+                        f[2] + p[2] * z.theta.abs(),
+                    ];
+                    let cov = Matrix3::from_diagonal(&Vector3::new(
+                        sig[0] * sig[0],
+                        sig[1] * sig[1],
+                        sig[2] * sig[2],
+                    ));
+                    (z, cov)
+                })
+                .collect(),
+        );
+    }
+    // Camera measurements, moved to the nearest keyframe through the observer's own motion.
+    let mut counts = vec![Counts::default(); n];
+    let mut detections = vec![vec![Vec::new(); k_count]; n];
+    let mut landmark_observations = vec![vec![Vec::new(); k_count]; n];
+    for (r, rd) in data.robots.iter().enumerate() {
+        for &(t, barcode, range, bearing) in &rd.measurements {
+            if t < t0 - 0.5 * dt || t > t1 + 0.5 * dt {
+                continue;
+            }
+            let k = (((t - t0) / dt).round().max(0.0) as usize).min(k_count - 1);
+            let delta = integrate(&rd.odometry, c.odometry_lag, (1.0, 1.0), abs[k], t);
+            let q = delta.transform_from(&Vector2::new(range * bearing.cos(), range * bearing.sin()));
+            let (range_k, bearing_k) = (q.norm(), q.y.atan2(q.x));
+            let subject = data.barcodes.get(&barcode).copied();
+            match subject {
+                None => {
+                    counts[r].add("detection.input", 1);
+                    counts[r].add("detection.rejected.unknown_barcode", 1);
+                }
+                Some(s) if (1..=5).contains(&s) => {
+                    let truth = data.subjects.iter().position(|&x| x == s);
+                    if truth == Some(r) {
+                        counts[r].add("detection.input", 1);
+                        counts[r].add("detection.rejected.self", 1);
+                        continue;
+                    }
+                    detections[r][k].push(Detection {
+                        bearing: bearing_k,
+                        range: Some(range_k),
+                        truth,
+                    });
+                }
+                Some(s) => match c.landmarks {
+                    LandmarkUse::Map => match data.landmarks.iter().position(|l| l.subject == s) {
+                        Some(l) => landmark_observations[r][k].push(LandmarkObservation {
+                            landmark: l,
+                            range: range_k,
+                            bearing: bearing_k,
+                        }),
+                        None => {
+                            counts[r].add("landmark.input", 1);
+                            counts[r].add("landmark.rejected.not_in_map", 1);
+                        }
+                    },
+                    LandmarkUse::Clutter => detections[r][k].push(Detection {
+                        bearing: bearing_k,
+                        range: Some(range_k),
+                        truth: None,
+                    }),
+                    LandmarkUse::Ignore => {
+                        counts[r].add("landmark.input", 1);
+                        counts[r].add("landmark.rejected.ignored", 1);
+                    }
+                },
+            }
+        }
+    }
+    // UWB between every pair from ground truth.
+    let mut rng = StdRng::seed_from_u64(c.uwb_seed);
+    let mut ranges = Vec::new();
+    let du = 1.0 / c.uwb_rate_hz;
+    let mut i = 0usize;
+    loop {
+        let t = t0 + i as f64 * du;
+        if t > t1 + 1e-9 {
+            break;
+        }
+        let k = (((t - t0) / dt).round() as usize).min(k_count - 1);
+        let p: Vec<Pose2> = data
+            .robots
+            .iter()
+            .map(|r| truth_at(&r.groundtruth, t))
+            .collect();
+        for a in 0..n {
+            for b in a + 1..n {
+                let d = (p[a].t - p[b].t).norm();
+                ranges.push(UwbRange {
+                    time: t - t0,
+                    nearest_step: k,
+                    a,
+                    b,
+                    range: d + random::normal(&mut rng) * c.uwb_sigma,
+                    true_range: d,
+                });
+            }
+        }
+        i += 1;
+    }
+    Ok(Recording {
+        times: abs.iter().map(|t| t - t0).collect(),
+        truth,
+        odometry,
+        odometry_cov_explicit: true,
+        ranges,
+        detections,
+        landmark_observations,
+        landmarks: data
+            .landmarks
+            .iter()
+            .map(|l| MapLandmark {
+                x: l.x,
+                y: l.y,
+                sx: l.sx.max(1e-4),
+                sy: l.sy.max(1e-4),
+            })
+            .collect(),
+        noise: c.noise(),
+        half_fov: 0.5 * c.field_of_view_deg.to_radians(),
+        detection_range: c.detection_range,
+        rate_hz: c.keyframe_rate_hz,
+        seed: c.uwb_seed,
+        counts,
+    })
+}
