@@ -467,7 +467,10 @@ fn range_bearing_wraps_the_bearing_only() {
     assert!(h.gated(1, 0));
     let bad = json!({"d": 1, "space": "range_bearing", "targets": [], "detections": [[1.0]],
         "p_d": 0.9, "p_g": 0.99, "clutter_density": 0.1});
-    assert!(Scan::from_json(&bad).unwrap_err().to_string().starts_with("space"));
+    assert!(Scan::from_json(&bad)
+        .unwrap_err()
+        .to_string()
+        .starts_with("space"));
     // The combined mean: arithmetic in range, circular in bearing.
     let v = json!({"d": 2, "space": "range_bearing",
         "targets": [{"zhat": [2.0, 3.1], "S": [[1.0, 0.0], [0.0, 1.0]]}],
@@ -475,9 +478,14 @@ fn range_bearing_wraps_the_bearing_only() {
         "p_d": 0.9, "p_g": 0.999, "clutter_density": 0.1});
     let scan = Scan::from_json(&v).unwrap();
     let a = assoc("jpda", &v);
-    let w = fg_assoc::weights::factor_weights(&scan, &a, fg_assoc::weights::WeightRule::Combined, 0.0);
+    let w =
+        fg_assoc::weights::factor_weights(&scan, &a, fg_assoc::weights::WeightRule::Combined, 0.0);
     assert_eq!(w.len(), 1);
     let (b0, b1) = (a.beta[0][0], a.beta[1][0]);
     assert!((w[0].z[0] - (b0 * 1.0 + b1 * 3.0) / (b0 + b1)).abs() < 1e-12);
-    assert!(w[0].z[1].abs() > 3.0, "the bearing mean is near ±π, not 0: {}", w[0].z[1]);
+    assert!(
+        w[0].z[1].abs() > 3.0,
+        "the bearing mean is near ±π, not 0: {}",
+        w[0].z[1]
+    );
 }

@@ -173,12 +173,14 @@ pub fn run(c: &Config, robot_threads: usize) -> Result<RunResult, ConfigError> {
                     scope.spawn(move || -> Result<(), ConfigError> {
                         let mut result = Ok(());
                         for k in 0..keyframes {
-                            if result.is_ok() && !failed.load(std::sync::atomic::Ordering::Relaxed) {
+                            if result.is_ok() && !failed.load(std::sync::atomic::Ordering::Relaxed)
+                            {
                                 if let Ok(logs) = shared.read() {
                                     for robot in chunk.iter_mut() {
                                         let d = deliveries(robot.id, k);
                                         if let Err(e) = robot.step(k, inputs, &logs, &d) {
-                                            failed.store(true, std::sync::atomic::Ordering::Relaxed);
+                                            failed
+                                                .store(true, std::sync::atomic::Ordering::Relaxed);
                                             result = Err(e);
                                             break;
                                         }
@@ -201,8 +203,9 @@ pub fn run(c: &Config, robot_threads: usize) -> Result<RunResult, ConfigError> {
             handles
                 .into_iter()
                 .map(|h| {
-                    h.join()
-                        .unwrap_or_else(|_| Err(crate::config::field("", "a robot thread panicked")))
+                    h.join().unwrap_or_else(|_| {
+                        Err(crate::config::field("", "a robot thread panicked"))
+                    })
                 })
                 .collect()
         });
@@ -247,7 +250,7 @@ mod tests {
     /// Every input measurement of every robot ends in exactly one outcome.
     fn balanced(r: &RunResult) {
         for (i, t) in r.robots.iter().enumerate() {
-            for sensor in ["odometry", "uwb", "detection"] {
+            for sensor in ["odometry", "uwb", "detection", "landmark"] {
                 assert_eq!(
                     t.counts.get(&format!("{sensor}.input")),
                     t.counts.outcomes(sensor),
@@ -347,5 +350,86 @@ mod tests {
                 .heading_rmse_deg;
         }
         assert!(oracle < none, "oracle {oracle} none {none}");
+    }
+
+    fn mrclam(sets: &[&str]) -> Config {
+        fg_factors::link();
+        fg_solvers::link();
+        fg_assoc::link();
+        let fixture = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mrclam6_60s");
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../configs/mrclam.toml"
+        ))
+        .unwrap();
+        let mut all = vec![format!("source.mrclam.path=\"{fixture}\"")];
+        all.extend(sets.iter().map(|s| s.to_string()));
+        Config::from_toml("configs/mrclam.toml", &text, &all).unwrap()
+    }
+
+    #[test]
+    fn mrclam_fixture_runs_accounted_and_cooperation_helps() {
+        let r = run(&mrclam(&[]), 2).unwrap();
+        balanced(&r);
+        assert_eq!(r.robots.len(), 5);
+        // About 60 s at 5 Hz.
+        assert!((300..=310).contains(&r.times.len()), "{}", r.times.len());
+        let alone = run1(&mrclam(&[
+            "front_end.uwb.enabled=false",
+            "front_end.detection.enabled=false",
+        ]))
+        .unwrap();
+        balanced(&alone);
+        for (i, (e, a)) in r.errors.iter().zip(&alone.errors).enumerate() {
+            assert!(e.finite && e.position_rmse < 0.5, "robot {i}: {e:?}");
+            // Cooperation keeps the formation far better than odometry alone.
+            assert!(e.formation_rmse < a.formation_rmse, "robot {i}");
+        }
+        // The same run on one thread gives the same estimates.
+        let one = run1(&mrclam(&[])).unwrap();
+        for (a, b) in one.robots.iter().zip(&r.robots) {
+            assert_eq!(a.estimate, b.estimate);
+        }
+        // Landmarks as a map: every landmark observation becomes a factor.
+        let m = run1(&mrclam(&["source.mrclam.landmarks=\"map\""])).unwrap();
+        balanced(&m);
+        assert!(
+            m.robots
+                .iter()
+                .map(|t| t.counts.get("landmark.used"))
+                .sum::<usize>()
+                > 100
+        );
+    }
+
+    #[test]
+    fn mrclam_malformed_lines_name_file_line_and_token() {
+        let src = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mrclam6_60s");
+        let dir = std::env::temp_dir().join(format!("fgrcl-mrclam-bad-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        for e in std::fs::read_dir(src).unwrap() {
+            let e = e.unwrap();
+            std::fs::copy(e.path(), dir.join(e.file_name())).unwrap();
+        }
+        let f = dir.join("Robot3_Measurement.dat");
+        let mut text = std::fs::read_to_string(&f).unwrap();
+        text.push_str("1248444200.5 \t 14 \t 2.5x \t 0.1\n");
+        std::fs::write(&f, &text).unwrap();
+        let lines = text.lines().count();
+        let e = crate::scenario::mrclam::MrclamData::read(&dir, &[1, 2, 3]).unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains(&format!("Robot3_Measurement.dat:{lines}")) && msg.contains("`2.5x`"),
+            "{msg}"
+        );
+        std::fs::write(&f, "1 2 3\n").unwrap();
+        let msg = crate::scenario::mrclam::MrclamData::read(&dir, &[3])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("Robot3_Measurement.dat:1") && msg.contains("expected 4 columns"),
+            "{msg}"
+        );
     }
 }

@@ -397,6 +397,16 @@ impl RobotEstimator {
             let f = self.front.uwb(pose(r.a, k), pose(r.b, k), r.range)?;
             self.add_or_wait(k, vec![pose(r.a, k), pose(r.b, k)], f, "uwb")?;
         }
+        // Own observations of known landmarks.
+        for o in &inputs.landmark_observations[me][k] {
+            let key = Key::landmark(o.landmark as u64);
+            if !self.has(key) {
+                self.track.counts.add("landmark.rejected.not_in_map", 1);
+                continue;
+            }
+            let f = self.front.landmark(pose(me, k), key, o.range, o.bearing)?;
+            self.add_or_wait(k, vec![pose(me, k), key], f, "landmark")?;
+        }
         self.scans.push(k);
         self.track
             .detections_total

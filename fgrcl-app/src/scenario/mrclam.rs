@@ -76,13 +76,7 @@ fn read_table(file: &Path, columns: usize) -> Result<Vec<(usize, Vec<f64>)>, Con
         for tok in t.split_whitespace() {
             match tok.parse::<f64>() {
                 Ok(x) if x.is_finite() => v.push(x),
-                _ => {
-                    return Err(err(
-                        file,
-                        i + 1,
-                        format!("`{tok}` is not a finite number"),
-                    ))
-                }
+                _ => return Err(err(file, i + 1, format!("`{tok}` is not a finite number"))),
             }
         }
         if v.len() != columns {
@@ -97,14 +91,11 @@ fn read_table(file: &Path, columns: usize) -> Result<Vec<(usize, Vec<f64>)>, Con
     Ok(rows)
 }
 
-fn sorted_by_time<T: Copy>(
+fn sorted_by_time<T: Copy + HasTime>(
     file: &Path,
     rows: Vec<(usize, Vec<f64>)>,
     f: impl Fn(&[f64]) -> T,
-) -> Result<Vec<T>, ConfigError>
-where
-    T: HasTime,
-{
+) -> Result<Vec<T>, ConfigError> {
     let mut out: Vec<T> = rows.iter().map(|(_, v)| f(v)).collect();
     // Time must not go backwards (the files are in time order).
     for w in rows.windows(2) {
@@ -112,7 +103,10 @@ where
             return Err(err(
                 file,
                 w[1].0,
-                format!("time {} is before the previous line's {}", w[1].1[0], w[0].1[0]),
+                format!(
+                    "time {} is before the previous line's {}",
+                    w[1].1[0], w[0].1[0]
+                ),
             ));
         }
     }
@@ -143,7 +137,11 @@ fn as_id(file: &Path, line: usize, x: f64) -> Result<u32, ConfigError> {
     if x >= 0.0 && x.fract() == 0.0 && x < u32::MAX as f64 {
         Ok(x as u32)
     } else {
-        Err(err(file, line, format!("`{x}` is not a subject or barcode number")))
+        Err(err(
+            file,
+            line,
+            format!("`{x}` is not a subject or barcode number"),
+        ))
     }
 }
 
@@ -226,7 +224,10 @@ pub struct MrclamConfig {
     pub start: f64,
     pub duration: f64,
     pub keyframe_rate_hz: f64,
-    /// Odometry timestamps lead the other clocks by this much (s); they are shifted back.
+    /// The wheel odometry's timestamps lead the motion by this much (s): a sample stamped
+    /// `t` describes the motion at `t + lag`, so the samples are shifted forward by it.
+    /// Cross-correlating odometry yaw rate with Vicon gives 0.14 s (a calibration against
+    /// ground truth; the default 0 does not correct it).
     pub odometry_lag: f64,
     /// `none`, or `ground_truth`: per-robot forward and yaw scale fitted to Vicon (an oracle
     /// calibration, reported as such).
@@ -338,7 +339,9 @@ impl MrclamConfig {
             .enumerate()
         {
             if !(a.is_finite() && *a > 0.0) {
-                return Err(format!("odometry_sigma_floor[{i}]: must be positive, got {a}"));
+                return Err(format!(
+                    "odometry_sigma_floor[{i}]: must be positive, got {a}"
+                ));
             }
             if !(b.is_finite() && *b >= 0.0) {
                 return Err(format!(
@@ -361,7 +364,11 @@ fn truth_at(gt: &[(f64, f64, f64, f64)], t: f64) -> Pose2 {
         return Pose2::new(g.1, g.2, g.3);
     }
     let (a, b) = (gt[i - 1], gt[i]);
-    let u = if b.0 > a.0 { (t - a.0) / (b.0 - a.0) } else { 0.0 };
+    let u = if b.0 > a.0 {
+        (t - a.0) / (b.0 - a.0)
+    } else {
+        0.0
+    };
     Pose2::new(
         a.1 + u * (b.1 - a.1),
         a.2 + u * (b.2 - a.2),
@@ -370,16 +377,16 @@ fn truth_at(gt: &[(f64, f64, f64, f64)], t: f64) -> Pose2 {
 }
 
 /// The robot's motion from `ta` to `tb` (`T(ta)⁻¹ T(tb)`) from its odometry, each sample held
-/// until the next one, timestamps shifted back by `lag`, velocities scaled by `scale`.
+/// until the next one, timestamps shifted forward by `lag`, velocities scaled by `scale`.
 fn integrate(odo: &[(f64, f64, f64)], lag: f64, scale: (f64, f64), ta: f64, tb: f64) -> Pose2 {
     if tb < ta {
         return integrate(odo, lag, scale, tb, ta).inverse();
     }
     let mut x = Pose2::identity();
-    let mut i = odo.partition_point(|o| o.0 - lag <= ta).saturating_sub(1);
+    let mut i = odo.partition_point(|o| o.0 + lag <= ta).saturating_sub(1);
     let mut t = ta;
     loop {
-        let next = odo.get(i + 1).map_or(f64::INFINITY, |o| o.0 - lag);
+        let next = odo.get(i + 1).map_or(f64::INFINITY, |o| o.0 + lag);
         let end = next.min(tb);
         if end > t {
             let (v, w) = (odo[i].1 * scale.0, odo[i].2 * scale.1);
@@ -423,7 +430,7 @@ pub fn recording(c: &MrclamConfig) -> Result<Recording, ConfigError> {
     } else {
         s1
     };
-    if !(t1 > t0) {
+    if t1 <= t0 {
         return Err(field(
             "source.mrclam.start",
             format!(
@@ -481,7 +488,8 @@ pub fn recording(c: &MrclamConfig) -> Result<Recording, ConfigError> {
             }
             let k = (((t - t0) / dt).round().max(0.0) as usize).min(k_count - 1);
             let delta = integrate(&rd.odometry, c.odometry_lag, (1.0, 1.0), abs[k], t);
-            let q = delta.transform_from(&Vector2::new(range * bearing.cos(), range * bearing.sin()));
+            let q =
+                delta.transform_from(&Vector2::new(range * bearing.cos(), range * bearing.sin()));
             let (range_k, bearing_k) = (q.norm(), q.y.atan2(q.x));
             let subject = data.barcodes.get(&barcode).copied();
             match subject {
