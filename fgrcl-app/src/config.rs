@@ -49,6 +49,8 @@ pub struct SourceConfig {
     pub kind: String,
     pub simulation: SimulationConfig,
     pub mrclam: MrclamConfig,
+    /// Settings of a source registered by another crate.
+    pub settings: serde_json::Value,
 }
 
 impl Default for SourceConfig {
@@ -57,11 +59,10 @@ impl Default for SourceConfig {
             kind: "simulation".into(),
             simulation: SimulationConfig::default(),
             mrclam: MrclamConfig::default(),
+            settings: serde_json::Value::Object(Default::default()),
         }
     }
 }
-
-pub const SOURCES: &[&str] = &["simulation", "mrclam"];
 
 /// A factor kind chosen for one sensor role, with its plugin settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -340,19 +341,12 @@ impl Config {
 
     /// Checks values the types do not, naming the first bad one.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if !SOURCES.contains(&self.source.kind.as_str()) {
-            return Err(field(
-                "source.kind",
-                format!(
-                    "unknown source `{}`; known: {}",
-                    self.source.kind,
-                    SOURCES.join(", ")
-                ),
-            ));
-        }
+        crate::scenario::SourcePlugin::find(&self.source.kind)
+            .map_err(|e| field("source.kind", e.to_string()))?;
         let (name, check) = match self.source.kind.as_str() {
             "mrclam" => ("mrclam", self.source.mrclam.validate()),
-            _ => ("simulation", self.source.simulation.validate()),
+            "simulation" => ("simulation", self.source.simulation.validate()),
+            _ => ("settings", Ok(())),
         };
         check.map_err(|m| {
             let (p, msg) = m.split_once(": ").unwrap_or(("", &m));
@@ -469,10 +463,12 @@ impl Config {
 
 impl Config {
     /// Robots of the source.
+    /// Robots of the source (unknown for a source from another crate: `usize::MAX`).
     pub fn robots(&self) -> usize {
         match self.source.kind.as_str() {
             "mrclam" => self.source.mrclam.robots.len(),
-            _ => self.source.simulation.robots,
+            "simulation" => self.source.simulation.robots,
+            _ => usize::MAX,
         }
     }
 
@@ -622,5 +618,10 @@ mod tests {
         }
         let e = Config::load(None, &["association.method=magic".into()]).unwrap_err();
         assert!(e.to_string().contains("jpda"), "known names listed: {e}");
+        let e = Config::load(None, &["source.kind=nowhere".into()]).unwrap_err();
+        assert!(
+            e.to_string().contains("mrclam, simulation"),
+            "known sources listed: {e}"
+        );
     }
 }

@@ -37,7 +37,11 @@ pub fn listing() -> Value {
         .into_iter()
         .map(entry)
         .collect();
-    json!({ "factors": factors, "associators": associators, "solvers": solvers, "constraints": constraints })
+    let sources: Vec<Value> = crate::scenario::source_plugins()
+        .into_iter()
+        .map(entry)
+        .collect();
+    json!({ "factors": factors, "associators": associators, "solvers": solvers, "constraints": constraints, "sources": sources })
 }
 
 pub fn run(as_json: bool) -> ExitCode {
@@ -51,6 +55,7 @@ pub fn run(as_json: bool) -> ExitCode {
         ("associators", "Associators"),
         ("solvers", "Solvers"),
         ("constraints", "Constraints (for the constrained solver)"),
+        ("sources", "Sources"),
     ] {
         let items = l[section].as_array().cloned().unwrap_or_default();
         println!("{title} ({}):", items.len());
