@@ -116,6 +116,8 @@ pub struct FrontEndConfig {
     pub landmark: FactorRole,
     /// σ (m, m, rad) of the prior on every robot's known start pose (the gauge).
     pub start_prior_sigmas: [f64; 3],
+    /// Pose3 state: σ of roll, pitch (rad) and z (m) in the odometry and priors.
+    pub out_of_plane_sigma: f64,
 }
 
 impl Default for FrontEndConfig {
@@ -128,6 +130,7 @@ impl Default for FrontEndConfig {
             detection: FactorRole::new("bearing_world_pose2"),
             landmark: FactorRole::new("range_bearing_landmark2"),
             start_prior_sigmas: [0.01, 0.01, 0.001],
+            out_of_plane_sigma: 0.001,
         }
     }
 }
@@ -178,9 +181,25 @@ pub enum Initialization {
     DeadReckoning,
 }
 
+/// The pose variables of the estimator.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StateKind {
+    /// Pose2 `(x, y, θ)`.
+    #[default]
+    Pose2,
+    /// Pose3 on the ground plane: the planar roles' kinds become their 3-D counterparts
+    /// (`between_pose3`, `range_pose3`, `direction_world`/`direction_body`; detections keep
+    /// their bearing only), with `front_end.out_of_plane_sigma` on roll, pitch and z; use the
+    /// `constrained` solver with the `planar` constraint to hold the plane exactly.
+    Pose3,
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BackEndConfig {
+    /// `pose2` or `pose3`.
+    pub state: StateKind,
     /// A registered solver (`gauss-newton`, `levenberg-marquardt`, `constrained`).
     pub solver: String,
     pub settings: serde_json::Value,
@@ -194,6 +213,7 @@ pub struct BackEndConfig {
 impl Default for BackEndConfig {
     fn default() -> Self {
         Self {
+            state: StateKind::Pose2,
             solver: "gauss-newton".into(),
             settings: serde_json::Value::Object(Default::default()),
             window: 10,
@@ -388,6 +408,21 @@ impl Config {
             return Err(field(
                 "association.min_weight",
                 format!("must be in [0, 1), got {}", a.min_weight),
+            ));
+        }
+        if !(fe.out_of_plane_sigma.is_finite() && fe.out_of_plane_sigma > 0.0) {
+            return Err(field(
+                "front_end.out_of_plane_sigma",
+                format!("must be finite and positive, got {}", fe.out_of_plane_sigma),
+            ));
+        }
+        if self.back_end.state == StateKind::Pose3
+            && self.source.kind == "mrclam"
+            && self.source.mrclam.landmarks == crate::scenario::mrclam::LandmarkUse::Map
+        {
+            return Err(field(
+                "source.mrclam.landmarks",
+                "the known map (range_bearing_landmark2) needs back_end.state = \"pose2\"",
             ));
         }
         if self.back_end.window == 0 {

@@ -250,6 +250,10 @@ fn solve_qp(
     qp.solve();
     match qp.solution.status {
         SolverStatus::Solved | SolverStatus::AlmostSolved => {}
+        // An inexact QP solution is still a step candidate: the merit test accepts it or
+        // shrinks the trust region.
+        SolverStatus::InsufficientProgress | SolverStatus::MaxIterations
+            if qp.solution.x.iter().all(|v| v.is_finite()) => {}
         SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
             return Err(SolveError::Linear(
                 "the linearised constraints are infeasible within the trust region".into(),

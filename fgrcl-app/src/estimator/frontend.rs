@@ -12,20 +12,75 @@
 //! A detection kind in [`WORLD_FRAME_KINDS`] takes the bearing in the world frame instead: the
 //! front end adds the observer's current heading estimate to the measured bearing (the
 //! paper's eq. 21). A role's noise left out of its config is the source's sensor noise.
+//!
+//! With the Pose3 state the planar kinds become their 3-D counterparts ([`lift_kind`]): poses
+//! are lifted to `(Rz(θ), [x, y, 0])`, planar covariances `[x, y, θ]` are embedded in the
+//! `[ω; v]` tangent (`θ → ω_z`, `x, y → v_x, v_y`) with `out_of_plane_sigma` on roll, pitch
+//! and z, and a bearing `b` becomes the unit direction `(cos b, sin b, 0)`.
 
 use fg_core::factor::Factor;
 use fg_core::registry::{factor_plugin, BuildError};
-use fg_core::{Key, Pose2};
-use nalgebra::Matrix3;
+use fg_core::{Key, Pose2, Pose3, Rot3};
+use nalgebra::{Matrix3, Vector3};
 use serde_json::{json, Value as Json};
 
-use crate::config::{field, plugin_error, Config, ConfigError, FactorRole};
+use crate::config::{field, plugin_error, Config, ConfigError, FactorRole, StateKind};
 use crate::scenario::recording::SensorNoise;
 
 /// Detection kinds whose bearing is in the world frame.
 pub const WORLD_FRAME_KINDS: &[&str] = &["bearing_world_pose2"];
 /// Detection kinds that take the camera's range with the bearing.
 pub const RANGE_KINDS: &[&str] = &["range_bearing_pose2"];
+
+/// Detection kinds whose bearing is in the world frame (both states).
+const WORLD_3D: &[&str] = &["direction_world"];
+
+/// The 3-D counterpart of a planar kind (others are kept).
+pub fn lift_kind(kind: &str) -> &str {
+    match kind {
+        "between_pose2" => "between_pose3",
+        "range_pose2" => "range_pose3",
+        "bearing_world_pose2" => "direction_world",
+        "bearing_pose2" | "range_bearing_pose2" => "direction_body",
+        "prior_pose2" => "prior_pose3",
+        k => k,
+    }
+}
+
+/// A pose lifted to the plane `z = 0`.
+pub fn lift(p: &Pose2) -> Pose3 {
+    Pose3::new(
+        Rot3::from_axis_angle(&Vector3::z(), p.theta),
+        Vector3::new(p.t.x, p.t.y, 0.0),
+    )
+}
+
+/// A Pose3 projected on the plane: `(x, y, yaw)`.
+pub fn project(p: &Pose3) -> Pose2 {
+    let r = p.rot.matrix();
+    Pose2::new(p.t.x, p.t.y, r[(1, 0)].atan2(r[(0, 0)]))
+}
+
+/// Tangent indices of the planar `[x, y, θ]` in the Pose3 `[ω; v]`.
+pub const PLANAR_IN_POSE3: [usize; 3] = [3, 4, 2];
+
+/// A planar covariance embedded in the Pose3 tangent, `oop²` on the other axes (rows).
+fn embed(c: &Matrix3<f64>, oop: f64) -> Vec<Vec<f64>> {
+    let mut m = vec![vec![0.0; 6]; 6];
+    for i in [0, 1, 5] {
+        m[i][i] = oop * oop;
+    }
+    for (a, &i) in PLANAR_IN_POSE3.iter().enumerate() {
+        for (b, &j) in PLANAR_IN_POSE3.iter().enumerate() {
+            m[i][j] = c[(a, b)];
+        }
+    }
+    m
+}
+
+fn rows3(c: &Matrix3<f64>) -> Vec<Vec<f64>> {
+    (0..3).map(|i| (0..3).map(|j| c[(i, j)]).collect()).collect()
+}
 
 /// One sensor role's factor kind and its merged settings.
 #[derive(Clone, Debug)]
@@ -49,10 +104,13 @@ pub struct FrontEnd {
     pub detection_range: bool,
     prior: Json,
     probe: Json,
+    pose3: bool,
+    oop: f64,
 }
 
 fn merged(
     role: &FactorRole,
+    pose3: bool,
     default_kind: &str,
     noise_sigmas: &[f64],
     path: &'static str,
@@ -62,6 +120,7 @@ fn merged(
     } else {
         &role.kind
     };
+    let kind = if pose3 { lift_kind(kind) } else { kind };
     let mut config = match &role.config {
         Json::Object(m) => Json::Object(m.clone()),
         Json::Null => json!({}),
@@ -82,37 +141,63 @@ fn merged(
 impl FrontEnd {
     pub fn new(c: &Config, s: &SensorNoise) -> Result<Self, ConfigError> {
         let fe = &c.front_end;
+        let pose3 = c.back_end.state == StateKind::Pose3;
+        let oop = fe.out_of_plane_sigma;
         let kind = if fe.detection.kind.is_empty() {
             "bearing_world_pose2"
         } else {
             &fe.detection.kind
         };
-        let ranged = RANGE_KINDS.contains(&kind);
-        let sigmas: Vec<f64> = if ranged {
+        let ranged = !pose3 && RANGE_KINDS.contains(&kind);
+        let sigmas: Vec<f64> = if pose3 {
+            vec![s.bearing; 3]
+        } else if ranged {
             vec![s.range, s.bearing]
         } else {
             vec![s.bearing]
         };
-        let detection = merged(&fe.detection, kind, &sigmas, "front_end.detection")?;
+        let detection = merged(&fe.detection, pose3, kind, &sigmas, "front_end.detection")?;
+        let odo_sigmas: Vec<f64> = if pose3 {
+            vec![oop, oop, s.odometry[2], s.odometry[0], s.odometry[1], oop]
+        } else {
+            s.odometry.to_vec()
+        };
+        let p = fe.start_prior_sigmas;
+        let prior_sigmas: Vec<f64> = if pose3 {
+            vec![oop, oop, p[2], p[0], p[1], oop]
+        } else {
+            p.to_vec()
+        };
+        let world = WORLD_FRAME_KINDS.contains(&detection.kind.as_str())
+            || WORLD_3D.contains(&detection.kind.as_str());
+        let probe_noise = if pose3 {
+            json!({"type": "diagonal", "sigmas": [s.bearing]})
+        } else {
+            detection.config["noise"].clone()
+        };
         let this = Self {
             odometry: merged(
                 &fe.odometry,
+                pose3,
                 "between_pose2",
-                &s.odometry,
+                &odo_sigmas,
                 "front_end.odometry",
             )?,
-            uwb: merged(&fe.uwb, "range_pose2", &[s.uwb], "front_end.uwb")?,
+            uwb: merged(&fe.uwb, pose3, "range_pose2", &[s.uwb], "front_end.uwb")?,
             landmark: merged(
                 &fe.landmark,
+                false,
                 "range_bearing_landmark2",
                 &[s.range, s.bearing],
                 "front_end.landmark",
             )?,
             detection_range: ranged,
-            detection_world: WORLD_FRAME_KINDS.contains(&detection.kind.as_str()),
-            probe: json!({"noise": detection.config["noise"].clone()}),
+            detection_world: world,
+            probe: json!({ "noise": probe_noise }),
             detection,
-            prior: json!({"noise": {"type": "diagonal", "sigmas": fe.start_prior_sigmas}}),
+            prior: json!({"noise": {"type": "diagonal", "sigmas": prior_sigmas}}),
+            pose3,
+            oop,
         };
         // Build one factor of each role so that bad settings fail here, naming the field.
         let (a, b) = (Key::pose(0, 0), Key::pose(1, 0));
@@ -120,8 +205,23 @@ impl FrontEnd {
         this.uwb(a, b, 1.0)?;
         this.detection(a, b, 0.0, Some(1.0), 1.0)?;
         this.body_probe(a, b)?;
-        this.landmark(a, Key::landmark(0), 1.0, 0.0)?;
+        if !pose3 {
+            this.landmark(a, Key::landmark(0), 1.0, 0.0)?;
+        }
         Ok(this)
+    }
+
+    pub fn is_pose3(&self) -> bool {
+        self.pose3
+    }
+
+    /// A planar covariance as the rows of the state's covariance.
+    fn rows(&self, c: &Matrix3<f64>) -> Vec<Vec<f64>> {
+        if self.pose3 {
+            embed(c, self.oop)
+        } else {
+            rows3(c)
+        }
     }
 
     fn build(role: &Role, m: Json) -> Result<Box<dyn Factor>, ConfigError> {
@@ -143,12 +243,13 @@ impl FrontEnd {
         z: &Pose2,
         cov: Option<&Matrix3<f64>>,
     ) -> Result<Box<dyn Factor>, ConfigError> {
-        let mut m = json!({"keys": [a, b], "z": z});
+        let mut m = if self.pose3 {
+            json!({"keys": [a, b], "z": lift(z)})
+        } else {
+            json!({"keys": [a, b], "z": z})
+        };
         if let Some(c) = cov {
-            let rows: Vec<Vec<f64>> = (0..3)
-                .map(|i| (0..3).map(|j| c[(i, j)]).collect())
-                .collect();
-            m["noise"] = json!({"type": "covariance", "matrix": rows});
+            m["noise"] = json!({"type": "covariance", "matrix": self.rows(c)});
         }
         Self::build(&self.odometry, m)
     }
@@ -166,6 +267,13 @@ impl FrontEnd {
         range: Option<f64>,
         weight: f64,
     ) -> Result<Box<dyn Factor>, ConfigError> {
+        if self.pose3 {
+            let z = [bearing.cos(), bearing.sin(), 0.0];
+            return Self::build(
+                &self.detection,
+                json!({"keys": [observer, target], "z": z, "weight": weight}),
+            );
+        }
         let mut m = json!({"keys": [observer, target], "bearing": bearing, "weight": weight});
         if self.detection_range {
             m["range"] = json!(range.unwrap_or(0.0));
@@ -228,14 +336,15 @@ impl FrontEnd {
         z: &Pose2,
         cov: Option<&Matrix3<f64>>,
     ) -> Result<Box<dyn Factor>, ConfigError> {
-        let mut m = json!({"key": key, "z": z});
+        let (kind, mut m) = if self.pose3 {
+            ("prior_pose3", json!({"key": key, "z": lift(z)}))
+        } else {
+            ("prior_pose2", json!({"key": key, "z": z}))
+        };
         if let Some(c) = cov {
-            let rows: Vec<Vec<f64>> = (0..3)
-                .map(|i| (0..3).map(|j| c[(i, j)]).collect())
-                .collect();
-            m["noise"] = json!({"type": "covariance", "matrix": rows});
+            m["noise"] = json!({"type": "covariance", "matrix": self.rows(c)});
         }
-        fg_core::registry::build_factor("prior_pose2", &self.prior, &m)
+        fg_core::registry::build_factor(kind, &self.prior, &m)
             .map_err(|e| field("front_end.start_prior_sigmas", e.to_string()))
     }
 }

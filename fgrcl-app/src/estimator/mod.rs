@@ -193,7 +193,26 @@ impl RobotEstimator {
     }
 
     fn estimate(&self, r: usize, k: usize) -> Option<Pose2> {
-        self.smoother.values.get::<Pose2>(pose(r, k)).ok().copied()
+        if self.front.is_pose3() {
+            self.smoother
+                .values
+                .get::<fg_core::Pose3>(pose(r, k))
+                .ok()
+                .map(frontend::project)
+        } else {
+            self.smoother.values.get::<Pose2>(pose(r, k)).ok().copied()
+        }
+    }
+
+    /// The planar `[x, y, θ]` block of a marginal covariance of `keys.len()` poses.
+    fn planar(&self, m: DMatrix<f64>, poses: usize) -> DMatrix<f64> {
+        if !self.front.is_pose3() {
+            return m;
+        }
+        let idx: Vec<usize> = (0..poses)
+            .flat_map(|p| frontend::PLANAR_IN_POSE3.iter().map(move |i| 6 * p + i))
+            .collect();
+        DMatrix::from_fn(idx.len(), idx.len(), |a, b| m[(idx[a], idx[b])])
     }
 
     fn initial(&self, prev: Option<Pose2>, z: &Pose2) -> Pose2 {
@@ -232,10 +251,13 @@ impl RobotEstimator {
     }
 
     fn insert_pose(&mut self, step: usize, key: Key, x: Pose2, factors: Vec<Box<dyn Factor>>) {
+        let v = if self.front.is_pose3() {
+            Value::Pose3(frontend::lift(&x))
+        } else {
+            Value::Pose2(x)
+        };
         // Inserting values and factors whose keys are present cannot fail.
-        let _ = self
-            .smoother
-            .insert(step, vec![(key, Value::Pose2(x))], factors);
+        let _ = self.smoother.insert(step, vec![(key, v)], factors);
     }
 
     /// Extends robot `j`'s chain with the data of its message `M_j(s)`.
@@ -354,7 +376,7 @@ impl RobotEstimator {
                 self.chain[r] = Some(0);
             }
             // The known map, if the source has one: never marginalised.
-            if self.front.landmark.enabled {
+            if self.front.landmark.enabled && !self.front.is_pose3() {
                 for (l, m) in inputs.landmarks.iter().enumerate() {
                     let key = Key::landmark(l as u64);
                     let f = self.front.landmark_prior(key, m.x, m.y, [m.sx, m.sy])?;
@@ -473,7 +495,7 @@ impl RobotEstimator {
             .as_mut()
             .and_then(|m| m.covariance(pose(me, k)).ok())
         {
-            Some(c) => self.own_cov = to_matrix3(&c),
+            Some(c) => self.own_cov = to_matrix3(&self.planar(c, 1)),
             None => {
                 if let Some(odo) = &inputs.odometry[me][k] {
                     let ad = adjoint2(&odo.z.inverse());
@@ -520,7 +542,10 @@ impl RobotEstimator {
         let backup = self.smoother.values.clone();
         let ok = match self.smoother.solve() {
             Ok(_) => self.smoother.values.iter().all(|(_, v)| v.is_finite()),
-            Err(_) => false,
+            Err(e) => {
+                tracing_warn(&format!("robot {}: solve failed: {e}", self.id));
+                false
+            }
         };
         if !ok {
             self.smoother.values = backup;
@@ -550,14 +575,16 @@ impl RobotEstimator {
             let Ok(p) = marginals.joint_covariance(&[ki, kj]) else {
                 continue;
             };
+            let p = self.planar(p, 2);
             let probe = self.front.body_probe(ki, kj)?;
             let d = probe.dim();
             let mut r = vec![0.0; d];
             let mut jac = vec![0.0; d * 6];
-            if probe
-                .evaluate(&self.smoother.values, &mut r, Some(&mut jac))
-                .is_err()
-            {
+            // The planar prediction, on the poses as Pose2.
+            let mut planar = fg_core::Values::new();
+            planar.set(ki, xi);
+            planar.set(kj, xj);
+            if probe.evaluate(&planar, &mut r, Some(&mut jac)).is_err() {
                 continue;
             }
             let h = DMatrix::from_column_slice(d, 6, &jac);
