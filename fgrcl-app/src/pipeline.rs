@@ -432,4 +432,36 @@ mod tests {
             "{msg}"
         );
     }
+
+    #[test]
+    fn pose3_state_on_the_plane_matches_pose2() {
+        let p2 = run1(&short(&["source.simulation.steps=30"])).unwrap();
+        let p3 = run1(&short(&[
+            "source.simulation.steps=30",
+            "back_end.state=\"pose3\"",
+            "back_end.solver=\"constrained\"",
+            "back_end.settings={constraints=[{kind=\"planar\"}]}",
+        ]))
+        .unwrap();
+        balanced(&p3);
+        for (a, b) in p2.errors.iter().zip(&p3.errors) {
+            assert!(b.finite);
+            // Bearing vs unit-direction residuals differ slightly; the estimates agree closely.
+            assert!(
+                (a.position_rmse - b.position_rmse).abs() < 0.05 * a.position_rmse.max(0.1),
+                "{} vs {}",
+                a.position_rmse,
+                b.position_rmse
+            );
+        }
+        assert!(p3.robots.iter().all(|t| t.solve_failures == 0));
+        // The map needs Pose2.
+        let mut c = mrclam(&["source.mrclam.landmarks=\"map\""]);
+        c.back_end.state = crate::config::StateKind::Pose3;
+        assert!(c
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .starts_with("source.mrclam.landmarks"));
+    }
 }

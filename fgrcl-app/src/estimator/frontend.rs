@@ -79,7 +79,9 @@ fn embed(c: &Matrix3<f64>, oop: f64) -> Vec<Vec<f64>> {
 }
 
 fn rows3(c: &Matrix3<f64>) -> Vec<Vec<f64>> {
-    (0..3).map(|i| (0..3).map(|j| c[(i, j)]).collect()).collect()
+    (0..3)
+        .map(|i| (0..3).map(|j| c[(i, j)]).collect())
+        .collect()
 }
 
 /// One sensor role's factor kind and its merged settings.
