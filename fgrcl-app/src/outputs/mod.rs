@@ -65,12 +65,12 @@ pub fn read_tum(text: &str) -> Vec<(f64, f64, f64, f64)> {
         .collect()
 }
 
-const CSV_HEADER: &str = "case,robot,seeds,position_rmse_mean,position_rmse_std,position_rmse_min,position_rmse_max,aligned_position_rmse_mean,formation_rmse_mean,heading_rmse_deg_mean,heading_rmse_deg_std,max_position_error,step_ms_median,step_ms_p99,detections_total,detections_validated,correct,wrong_target,clutter_accepted,missed,clutter_rejected,solve_failures,all_finite";
+const CSV_HEADER: &str = "case,robot,seeds,position_rmse_mean,position_rmse_std,position_rmse_min,position_rmse_max,aligned_position_rmse_mean,formation_rmse_mean,heading_rmse_deg_mean,heading_rmse_deg_std,heading_rmse_deg_min,heading_rmse_deg_max,max_position_error,step_ms_median,step_ms_p99,detections_total,detections_validated,correct,wrong_target,clutter_accepted,missed,clutter_rejected,solve_failures,all_finite";
 
 fn csv_row(r: &Row) -> String {
     let i = &r.identity;
     format!(
-        "{},{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.4},{:.4},{},{},{},{},{},{},{},{},{}",
+        "{},{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{},{},{},{},{},{},{},{}",
         r.case,
         r.robot,
         r.seeds,
@@ -82,6 +82,8 @@ fn csv_row(r: &Row) -> String {
         r.formation_rmse.mean,
         r.heading_rmse_deg.mean,
         r.heading_rmse_deg.std,
+        r.heading_rmse_deg.min,
+        r.heading_rmse_deg.max,
         r.max_position_error,
         r.step_ms_median,
         r.step_ms_p99,
