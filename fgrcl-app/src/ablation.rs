@@ -179,14 +179,11 @@ pub fn ablate(
     let start = std::time::Instant::now();
     let seed0 = base.seed();
     let seeds: Vec<u64> = (0..n_seeds as u64).map(|s| seed0 + s).collect();
-    let mut configs = Vec::new();
-    for c in &cases {
-        let mut cfg = base.clone();
-        for s in &c.sets {
-            cfg = cfg.with_set(s)?;
-        }
-        configs.push(cfg);
-    }
+    // Every case's config is checked before any runs.
+    let configs: Vec<Config> = cases
+        .iter()
+        .map(|c| base.with_sets(&c.sets))
+        .collect::<Result<_, _>>()?;
     let jobs: Vec<(usize, usize)> = (0..cases.len())
         .flat_map(|c| (0..seeds.len()).map(move |s| (c, s)))
         .collect();

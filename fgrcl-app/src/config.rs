@@ -353,10 +353,10 @@ impl Config {
         Ok(c)
     }
 
-    /// The configuration with `path=value` applied.
-    pub fn with_set(&self, set: &str) -> Result<Self, ConfigError> {
+    /// The configuration with `path=value` overrides applied (and validated once).
+    pub fn with_sets(&self, sets: &[String]) -> Result<Self, ConfigError> {
         let text = toml::to_string(self).map_err(|e| field("", e.to_string()))?;
-        Self::from_toml("<config>", &text, &[set.to_string()])
+        Self::from_toml("<config>", &text, sets)
     }
 
     /// Checks values the types do not, naming the first bad one.

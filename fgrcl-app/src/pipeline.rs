@@ -5,6 +5,8 @@ use fg_core::manifold::wrap_angle;
 use fg_core::Pose2;
 use nalgebra::{Matrix2, Vector2};
 use serde::Serialize;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Barrier, RwLock};
 
 use crate::config::{Config, ConfigError};
 use crate::estimator::inputs::KeyframeInputs;
@@ -120,6 +122,40 @@ fn loss_draw(seed: u64, from: usize, to: usize, step: usize) -> f64 {
     (z >> 11) as f64 / (1u64 << 53) as f64
 }
 
+/// One worker: its robots' updates at every keyframe, the logs growing between two barriers
+/// (every worker passes both, also after a failure, so that none waits forever).
+fn drive(
+    chunk: &mut [RobotEstimator],
+    inputs: &KeyframeInputs,
+    logs: &RwLock<Vec<Log>>,
+    barrier: &Barrier,
+    failed: &AtomicBool,
+    deliveries: &impl Fn(usize, usize) -> Vec<Option<usize>>,
+) -> Result<(), ConfigError> {
+    let mut result = Ok(());
+    for k in 0..inputs.keyframes() {
+        if result.is_ok() && !failed.load(Ordering::Relaxed) {
+            if let Ok(l) = logs.read() {
+                result = chunk
+                    .iter_mut()
+                    .try_for_each(|r| r.step(k, inputs, &l, &deliveries(r.id, k)));
+                if result.is_err() {
+                    failed.store(true, Ordering::Relaxed);
+                }
+            }
+        }
+        barrier.wait();
+        if let Ok(mut l) = logs.write() {
+            for r in chunk.iter_mut() {
+                l[r.id].detections.extend(r.take_logged());
+                l[r.id].estimates.push(r.broadcast_estimate());
+            }
+        }
+        barrier.wait();
+    }
+    result
+}
+
 /// Runs one configuration, the robots of each keyframe on up to `robot_threads` threads.
 pub fn run(c: &Config, robot_threads: usize) -> Result<RunResult, ConfigError> {
     let rec = crate::scenario::recording_of(c)?;
@@ -128,7 +164,7 @@ pub fn run(c: &Config, robot_threads: usize) -> Result<RunResult, ConfigError> {
     let mut robots: Vec<RobotEstimator> = (0..n)
         .map(|i| RobotEstimator::new(i, c, &inputs))
         .collect::<Result<_, _>>()?;
-    let mut logs = vec![Log::default(); n];
+    let logs = vec![Log::default(); n];
     let comm = &c.communication;
     let seed = c.seed().wrapping_add(comm.seed_offset);
     let deliveries = |i: usize, k: usize| -> Vec<Option<usize>> {
@@ -143,61 +179,29 @@ pub fn run(c: &Config, robot_threads: usize) -> Result<RunResult, ConfigError> {
             .collect()
     };
     // The robots' keyframe updates only read what was broadcast before this keyframe, so they
-    // run in parallel: each worker keeps its robots for the whole run, and the logs grow
-    // between two barriers.
-    let threads = robot_threads.clamp(1, n);
-    let keyframes = inputs.keyframes();
-    if threads == 1 {
-        for k in 0..keyframes {
-            for robot in robots.iter_mut() {
-                let d = deliveries(robot.id, k);
-                robot.step(k, &inputs, &logs, &d)?;
-            }
-            for (i, robot) in robots.iter_mut().enumerate() {
-                logs[i].detections.extend(robot.take_logged());
-                logs[i].estimates.push(robot.broadcast_estimate());
-            }
-        }
+    // run in parallel: each worker keeps its robots for the whole run.
+    let per = n.div_ceil(robot_threads.clamp(1, n));
+    let workers = n.div_ceil(per);
+    let logs = RwLock::new(logs);
+    let barrier = Barrier::new(workers);
+    let failed = AtomicBool::new(false);
+    let results: Vec<Result<(), ConfigError>> = if workers == 1 {
+        vec![drive(
+            &mut robots,
+            &inputs,
+            &logs,
+            &barrier,
+            &failed,
+            &deliveries,
+        )]
     } else {
-        let shared = std::sync::RwLock::new(std::mem::take(&mut logs));
-        let barrier = std::sync::Barrier::new(threads);
-        let failed = std::sync::atomic::AtomicBool::new(false);
-        let per = n.div_ceil(threads);
-        let results: Vec<Result<(), ConfigError>> = std::thread::scope(|scope| {
+        std::thread::scope(|scope| {
             let handles: Vec<_> = robots
                 .chunks_mut(per)
                 .map(|chunk| {
-                    let (shared, barrier, failed) = (&shared, &barrier, &failed);
+                    let (inputs, logs, barrier, failed) = (&inputs, &logs, &barrier, &failed);
                     let deliveries = &deliveries;
-                    let inputs = &inputs;
-                    scope.spawn(move || -> Result<(), ConfigError> {
-                        let mut result = Ok(());
-                        for k in 0..keyframes {
-                            if result.is_ok() && !failed.load(std::sync::atomic::Ordering::Relaxed)
-                            {
-                                if let Ok(logs) = shared.read() {
-                                    for robot in chunk.iter_mut() {
-                                        let d = deliveries(robot.id, k);
-                                        if let Err(e) = robot.step(k, inputs, &logs, &d) {
-                                            failed
-                                                .store(true, std::sync::atomic::Ordering::Relaxed);
-                                            result = Err(e);
-                                            break;
-                                        }
-                                    }
-                                }
-                            }
-                            barrier.wait();
-                            if let Ok(mut logs) = shared.write() {
-                                for robot in chunk.iter_mut() {
-                                    logs[robot.id].detections.extend(robot.take_logged());
-                                    logs[robot.id].estimates.push(robot.broadcast_estimate());
-                                }
-                            }
-                            barrier.wait();
-                        }
-                        result
-                    })
+                    scope.spawn(move || drive(chunk, inputs, logs, barrier, failed, deliveries))
                 })
                 .collect();
             handles
@@ -208,9 +212,9 @@ pub fn run(c: &Config, robot_threads: usize) -> Result<RunResult, ConfigError> {
                     })
                 })
                 .collect()
-        });
-        results.into_iter().collect::<Result<Vec<()>, _>>()?;
-    }
+        })
+    };
+    results.into_iter().collect::<Result<Vec<()>, _>>()?;
     for r in &mut robots {
         r.finish(&inputs);
     }
@@ -385,10 +389,12 @@ mod tests {
             // Cooperation keeps the formation far better than odometry alone.
             assert!(e.formation_rmse < a.formation_rmse, "robot {i}");
         }
-        // The same run on one thread gives the same estimates.
-        let one = run1(&mrclam(&[])).unwrap();
-        for (a, b) in one.robots.iter().zip(&r.robots) {
-            assert_eq!(a.estimate, b.estimate);
+        // The same run on one thread, or on more threads than fit, gives the same estimates.
+        for threads in [1, 4] {
+            let other = run(&mrclam(&[]), threads).unwrap();
+            for (a, b) in other.robots.iter().zip(&r.robots) {
+                assert_eq!(a.estimate, b.estimate, "{threads} threads");
+            }
         }
         // Landmarks as a map: every landmark observation becomes a factor.
         let m = run1(&mrclam(&["source.mrclam.landmarks=\"map\""])).unwrap();

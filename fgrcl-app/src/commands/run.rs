@@ -117,13 +117,6 @@ fn ablate_inner(args: &AblateArgs) -> Result<(), ConfigError> {
     if cases.is_empty() || args.paper_cases {
         cases.extend(paper_cases());
     }
-    // Check every case's config before running any.
-    for case in &cases {
-        let mut cfg = base.clone();
-        for s in &case.sets {
-            cfg = cfg.with_set(s)?;
-        }
-    }
     let out = c.out.clone().unwrap_or_else(|| base.output.dir.clone());
     let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let a = ablate(

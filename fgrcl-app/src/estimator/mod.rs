@@ -46,8 +46,14 @@ pub struct Counts(pub BTreeMap<String, usize>);
 
 impl Counts {
     pub fn add(&mut self, what: &str, n: usize) {
-        if n > 0 {
-            *self.0.entry(what.to_string()).or_default() += n;
+        if n == 0 {
+            return;
+        }
+        match self.0.get_mut(what) {
+            Some(v) => *v += n,
+            None => {
+                self.0.insert(what.to_string(), n);
+            }
         }
     }
 
@@ -110,11 +116,33 @@ pub struct RobotTrack {
     pub solve_failures: usize,
 }
 
+/// The outcome keys of one stream of factors that may wait for their poses.
+#[derive(Clone, Copy)]
+struct Stream {
+    used: &'static str,
+    late: &'static str,
+    at_end: &'static str,
+}
+
+macro_rules! stream {
+    ($name:ident, $p:literal) => {
+        const $name: Stream = Stream {
+            used: concat!($p, ".used"),
+            late: concat!($p, ".rejected.late"),
+            at_end: concat!($p, ".rejected.pending_at_end"),
+        };
+    };
+}
+stream!(UWB, "uwb");
+stream!(LANDMARK, "landmark");
+stream!(RECEIVED_UWB, "received.uwb");
+stream!(RECEIVED_DETECTION, "received.detection");
+
 struct Pending {
     step: usize,
     keys: Vec<Key>,
     factor: Box<dyn Factor>,
-    sensor: &'static str,
+    stream: Stream,
 }
 
 pub struct RobotEstimator {
@@ -232,19 +260,19 @@ impl RobotEstimator {
         step: usize,
         keys: Vec<Key>,
         factor: Box<dyn Factor>,
-        sensor: &'static str,
+        stream: Stream,
     ) -> Result<(), ConfigError> {
         if keys.iter().all(|&k| self.has(k)) {
             self.smoother
                 .insert(step, Vec::new(), vec![factor])
                 .map_err(|e| crate::config::field("estimator", e.to_string()))?;
-            self.track.counts.add(&format!("{sensor}.used"), 1);
+            self.track.counts.add(stream.used, 1);
         } else {
             self.pending.push(Pending {
                 step,
                 keys,
                 factor,
-                sensor,
+                stream,
             });
         }
         Ok(())
@@ -258,6 +286,24 @@ impl RobotEstimator {
         };
         // Inserting values and factors whose keys are present cannot fail.
         let _ = self.smoother.insert(step, vec![(key, v)], factors);
+    }
+
+    /// Adds robot `r`'s pose at keyframe `u` with its odometry from `u − 1`.
+    fn extend_chain(
+        &mut self,
+        r: usize,
+        u: usize,
+        odo: &inputs::Odometry,
+    ) -> Result<(), ConfigError> {
+        let x = self.initial(self.estimate(r, u - 1), &odo.z);
+        let f = self.front.odometry(
+            pose(r, u - 1),
+            pose(r, u),
+            &odo.z,
+            odo.explicit.then_some(&odo.cov),
+        )?;
+        self.insert_pose(u, pose(r, u), x, vec![f]);
+        Ok(())
     }
 
     /// Extends robot `j`'s chain with the data of its message `M_j(s)`.
@@ -277,19 +323,10 @@ impl RobotEstimator {
         match self.chain[j] {
             Some(h) if h >= first && self.has(pose(j, h)) => {
                 for u in h + 1..=s {
-                    let Some(odo) = &inputs.odometry[j][u] else {
-                        continue;
-                    };
-                    let prev = self.estimate(j, u - 1);
-                    let x = self.initial(prev, &odo.z);
-                    let f = self.front.odometry(
-                        pose(j, u - 1),
-                        pose(j, u),
-                        &odo.z,
-                        odo.explicit.then_some(&odo.cov),
-                    )?;
-                    self.insert_pose(u, pose(j, u), x, vec![f]);
-                    self.track.counts.add("received.odometry.used", 1);
+                    if let Some(odo) = &inputs.odometry[j][u] {
+                        self.extend_chain(j, u, odo)?;
+                        self.track.counts.add("received.odometry.used", 1);
+                    }
                 }
                 if s > h {
                     self.chain[j] = Some(s);
@@ -326,11 +363,11 @@ impl RobotEstimator {
                     continue;
                 }
                 if u < first {
-                    self.track.counts.add("received.uwb.rejected.late", 1);
+                    self.track.counts.add(RECEIVED_UWB.late, 1);
                     continue;
                 }
                 let f = self.front.uwb(pose(a, u), pose(b, u), r.range)?;
-                self.add_or_wait(u, vec![pose(a, u), pose(b, u)], f, "received.uwb")?;
+                self.add_or_wait(u, vec![pose(a, u), pose(b, u)], f, RECEIVED_UWB)?;
             }
         }
         self.range_watermark[j] = Some(s);
@@ -344,14 +381,14 @@ impl RobotEstimator {
             .collect();
         for d in news {
             if d.step < first {
-                self.track.counts.add("received.detection.rejected.late", 1);
+                self.track.counts.add(RECEIVED_DETECTION.late, 1);
                 continue;
             }
             let keys = vec![pose(d.observer, d.step), pose(d.target, d.step)];
             let f = self
                 .front
                 .detection(keys[0], keys[1], d.bearing, d.range, d.weight)?;
-            self.add_or_wait(d.step, keys, f, "received.detection")?;
+            self.add_or_wait(d.step, keys, f, RECEIVED_DETECTION)?;
         }
         self.det_watermark[j] = self.det_watermark[j].max(s);
         Ok(())
@@ -388,15 +425,7 @@ impl RobotEstimator {
                 }
             }
         } else if let Some(odo) = &inputs.odometry[me][k] {
-            let prev = self.estimate(me, k - 1);
-            let x = self.initial(prev, &odo.z);
-            let f = self.front.odometry(
-                pose(me, k - 1),
-                pose(me, k),
-                &odo.z,
-                odo.explicit.then_some(&odo.cov),
-            )?;
-            self.insert_pose(k, pose(me, k), x, vec![f]);
+            self.extend_chain(me, k, odo)?;
             self.chain[me] = Some(k);
             self.track.counts.add("odometry.used", odo.steps);
         }
@@ -417,7 +446,7 @@ impl RobotEstimator {
                 continue;
             }
             let f = self.front.uwb(pose(r.a, k), pose(r.b, k), r.range)?;
-            self.add_or_wait(k, vec![pose(r.a, k), pose(r.b, k)], f, "uwb")?;
+            self.add_or_wait(k, vec![pose(r.a, k), pose(r.b, k)], f, UWB)?;
         }
         // Own observations of known landmarks.
         for o in &inputs.landmark_observations[me][k] {
@@ -427,7 +456,7 @@ impl RobotEstimator {
                 continue;
             }
             let f = self.front.landmark(pose(me, k), key, o.range, o.bearing)?;
-            self.add_or_wait(k, vec![pose(me, k), key], f, "landmark")?;
+            self.add_or_wait(k, vec![pose(me, k), key], f, LANDMARK)?;
         }
         self.scans.push(k);
         self.track
@@ -439,11 +468,9 @@ impl RobotEstimator {
         let pending = std::mem::take(&mut self.pending);
         for p in pending {
             if p.step < first {
-                self.track
-                    .counts
-                    .add(&format!("{}.rejected.late", p.sensor), 1);
+                self.track.counts.add(p.stream.late, 1);
             } else {
-                self.add_or_wait(p.step, p.keys, p.factor, p.sensor)?;
+                self.add_or_wait(p.step, p.keys, p.factor, p.stream)?;
             }
         }
         if let Err(e) = self.smoother.advance(k) {
@@ -511,9 +538,7 @@ impl RobotEstimator {
     /// Ends the run: what still waits is counted as pending at the end.
     pub fn finish(&mut self, inputs: &KeyframeInputs) {
         for p in std::mem::take(&mut self.pending) {
-            self.track
-                .counts
-                .add(&format!("{}.rejected.pending_at_end", p.sensor), 1);
+            self.track.counts.add(p.stream.at_end, 1);
         }
         for u in std::mem::take(&mut self.scans) {
             self.track.counts.add(

@@ -196,6 +196,12 @@ fn write_plots(a: &Ablation, dir: &Path) -> Result<Vec<PathBuf>, ConfigError> {
     };
     let n = first.robots.len();
     let plot_err = |p: &Path, e: String| io(p, e);
+    let line = |out: &mut Vec<PathBuf>, name: String, chart: &LineChart| {
+        let stem = pd.join(name);
+        plots::line_chart(&stem, chart).map_err(|e| plot_err(&stem, e))?;
+        out.push(stem);
+        Ok::<(), ConfigError>(())
+    };
     for r in 0..n {
         // Fig. 3: trajectories of the first seed against ground truth.
         let mut series = vec![Series {
@@ -216,9 +222,9 @@ fn write_plots(a: &Ablation, dir: &Path) -> Result<Vec<PathBuf>, ConfigError> {
                 dashed: false,
             });
         }
-        let stem = pd.join(format!("trajectories_robot{r}"));
-        plots::line_chart(
-            &stem,
+        line(
+            &mut out,
+            format!("trajectories_robot{r}"),
             &LineChart {
                 title: format!("Robot {r}: trajectories (seed {})", first.seed),
                 x_label: "x (m)".into(),
@@ -226,9 +232,7 @@ fn write_plots(a: &Ablation, dir: &Path) -> Result<Vec<PathBuf>, ConfigError> {
                 series,
                 equal_axes: true,
             },
-        )
-        .map_err(|e| plot_err(&stem, e))?;
-        out.push(stem);
+        )?;
         // Fig. 4: RMSE over time, over seeds.
         let series = a
             .cases
@@ -254,9 +258,9 @@ fn write_plots(a: &Ablation, dir: &Path) -> Result<Vec<PathBuf>, ConfigError> {
                 }
             })
             .collect();
-        let stem = pd.join(format!("rmse_robot{r}"));
-        plots::line_chart(
-            &stem,
+        line(
+            &mut out,
+            format!("rmse_robot{r}"),
             &LineChart {
                 title: format!("Robot {r}: position RMSE over {} seeds", a.seeds.len()),
                 x_label: "time (s)".into(),
@@ -264,9 +268,7 @@ fn write_plots(a: &Ablation, dir: &Path) -> Result<Vec<PathBuf>, ConfigError> {
                 series,
                 equal_axes: false,
             },
-        )
-        .map_err(|e| plot_err(&stem, e))?;
-        out.push(stem);
+        )?;
         // Fig. 5: detections per epoch, total and validated, first seed.
         let mut series = vec![Series {
             name: "total".into(),
@@ -293,9 +295,9 @@ fn write_plots(a: &Ablation, dir: &Path) -> Result<Vec<PathBuf>, ConfigError> {
                 dashed: false,
             });
         }
-        let stem = pd.join(format!("detections_robot{r}"));
-        plots::line_chart(
-            &stem,
+        line(
+            &mut out,
+            format!("detections_robot{r}"),
             &LineChart {
                 title: format!("Robot {r}: detections per keyframe (seed {})", first.seed),
                 x_label: "time (s)".into(),
@@ -303,9 +305,7 @@ fn write_plots(a: &Ablation, dir: &Path) -> Result<Vec<PathBuf>, ConfigError> {
                 series,
                 equal_axes: false,
             },
-        )
-        .map_err(|e| plot_err(&stem, e))?;
-        out.push(stem);
+        )?;
     }
     let stem = pd.join("ablation");
     plots::bar_chart(

@@ -91,13 +91,12 @@ fn read_table(file: &Path, columns: usize) -> Result<Vec<(usize, Vec<f64>)>, Con
     Ok(rows)
 }
 
-fn sorted_by_time<T: Copy + HasTime>(
+/// The rows as records, checking that time (the first column) never goes backwards.
+fn in_time_order<T>(
     file: &Path,
     rows: Vec<(usize, Vec<f64>)>,
     f: impl Fn(&[f64]) -> T,
 ) -> Result<Vec<T>, ConfigError> {
-    let mut out: Vec<T> = rows.iter().map(|(_, v)| f(v)).collect();
-    // Time must not go backwards (the files are in time order).
     for w in rows.windows(2) {
         if w[1].1[0] < w[0].1[0] {
             return Err(err(
@@ -110,27 +109,7 @@ fn sorted_by_time<T: Copy + HasTime>(
             ));
         }
     }
-    out.sort_by(|a, b| a.time().total_cmp(&b.time()));
-    Ok(out)
-}
-
-trait HasTime {
-    fn time(&self) -> f64;
-}
-impl HasTime for (f64, f64, f64) {
-    fn time(&self) -> f64 {
-        self.0
-    }
-}
-impl HasTime for (f64, u32, f64, f64) {
-    fn time(&self) -> f64 {
-        self.0
-    }
-}
-impl HasTime for (f64, f64, f64, f64) {
-    fn time(&self) -> f64 {
-        self.0
-    }
+    Ok(rows.iter().map(|(_, v)| f(v)).collect())
 }
 
 fn as_id(file: &Path, line: usize, x: f64) -> Result<u32, ConfigError> {
@@ -167,15 +146,15 @@ impl MrclamData {
         let mut robots = Vec::new();
         for &s in subjects {
             let f = dir.join(format!("Robot{s}_Odometry.dat"));
-            let odometry = sorted_by_time(&f, read_table(&f, 3)?, |v| (v[0], v[1], v[2]))?;
+            let odometry = in_time_order(&f, read_table(&f, 3)?, |v| (v[0], v[1], v[2]))?;
             let f = dir.join(format!("Robot{s}_Measurement.dat"));
             let rows = read_table(&f, 4)?;
             for (line, v) in &rows {
                 as_id(&f, *line, v[1])?;
             }
-            let measurements = sorted_by_time(&f, rows, |v| (v[0], v[1] as u32, v[2], v[3]))?;
+            let measurements = in_time_order(&f, rows, |v| (v[0], v[1] as u32, v[2], v[3]))?;
             let f = dir.join(format!("Robot{s}_Groundtruth.dat"));
-            let groundtruth = sorted_by_time(&f, read_table(&f, 4)?, |v| (v[0], v[1], v[2], v[3]))?;
+            let groundtruth = in_time_order(&f, read_table(&f, 4)?, |v| (v[0], v[1], v[2], v[3]))?;
             if odometry.is_empty() || groundtruth.is_empty() {
                 return Err(ConfigError::Io {
                     file: f.display().to_string(),
