@@ -40,16 +40,22 @@ pub enum GraphError {
 pub const GRAPH_FORMAT: &str = "fg-graph";
 pub const GRAPH_VERSION: u32 = 1;
 
+/// Factors under handles that are never reused. Removal is `O(live)` and iteration visits only
+/// live factors, so a sliding window that adds and removes factors for hours costs the same per
+/// step as in its first minute (the dead prefix of the slots is trimmed).
 #[derive(Default, Clone)]
 pub struct FactorGraph {
-    slots: Vec<Option<Box<dyn Factor>>>,
-    live: usize,
+    /// Slot `i` holds the factor with handle `base + i`.
+    slots: std::collections::VecDeque<Option<Box<dyn Factor>>>,
+    base: u64,
+    /// Handles of the live factors, increasing.
+    live: Vec<FactorId>,
 }
 
 impl std::fmt::Debug for FactorGraph {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("FactorGraph")
-            .field("factors", &self.live)
+            .field("factors", &self.live.len())
             .finish()
     }
 }
@@ -60,49 +66,61 @@ impl FactorGraph {
     }
 
     pub fn len(&self) -> usize {
-        self.live
+        self.live.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.live == 0
+        self.live.is_empty()
     }
 
     /// Adds a validated factor.
     pub fn add(&mut self, factor: Box<dyn Factor>) -> Result<FactorId, GraphError> {
-        let id = FactorId(self.slots.len() as u64);
+        let id = FactorId(self.base + self.slots.len() as u64);
         validate_factor(factor.as_ref()).map_err(|source| GraphError::Factor {
             id,
             kind: factor.kind(),
             keys: format_keys(factor.keys()),
             source,
         })?;
-        self.slots.push(Some(factor));
-        self.live += 1;
+        self.slots.push_back(Some(factor));
+        self.live.push(id);
         Ok(id)
     }
 
+    fn slot(&self, id: FactorId) -> Option<usize> {
+        id.0.checked_sub(self.base).map(|i| i as usize)
+    }
+
     pub fn remove(&mut self, id: FactorId) -> Option<Box<dyn Factor>> {
-        let f = self.slots.get_mut(id.0 as usize)?.take();
-        if f.is_some() {
-            self.live -= 1;
+        let i = self.slot(id)?;
+        let f = self.slots.get_mut(i)?.take()?;
+        if let Ok(p) = self.live.binary_search(&id) {
+            self.live.remove(p);
         }
-        f
+        while let Some(None) = self.slots.front() {
+            self.slots.pop_front();
+            self.base += 1;
+        }
+        Some(f)
     }
 
     pub fn get(&self, id: FactorId) -> Option<&dyn Factor> {
-        self.slots.get(id.0 as usize)?.as_deref()
+        self.slots.get(self.slot(id)?)?.as_deref()
     }
 
     pub fn get_mut(&mut self, id: FactorId) -> Option<&mut Box<dyn Factor>> {
-        self.slots.get_mut(id.0 as usize)?.as_mut()
+        let i = self.slot(id)?;
+        self.slots.get_mut(i)?.as_mut()
     }
 
     /// Live factors in handle order.
     pub fn iter(&self) -> impl Iterator<Item = (FactorId, &dyn Factor)> {
-        self.slots
-            .iter()
-            .enumerate()
-            .filter_map(|(i, s)| s.as_deref().map(|f| (FactorId(i as u64), f)))
+        self.live.iter().map(|&id| {
+            let f = self.slots[(id.0 - self.base) as usize]
+                .as_deref()
+                .expect("live handle has a factor");
+            (id, f)
+        })
     }
 
     /// The sparsity structure: the keys each live factor touches.

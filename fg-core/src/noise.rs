@@ -202,17 +202,7 @@ impl NoiseModel {
         match &self.whitener {
             Whitener::Scalar(s) => r.iter_mut().for_each(|x| *x *= s),
             Whitener::Diagonal(d) => r.iter_mut().zip(d.iter()).for_each(|(x, s)| *x *= s),
-            Whitener::Triangular(w) => {
-                let n = self.dim;
-                let mut tmp = [0.0; 16];
-                if n <= 16 {
-                    tmp[..n].copy_from_slice(r);
-                    apply(w, &tmp[..n], r);
-                } else {
-                    let t = r.to_vec();
-                    apply(w, &t, r);
-                }
-            }
+            Whitener::Triangular(w) => apply_columns(w, self.dim, r),
         }
     }
 
@@ -221,7 +211,10 @@ impl NoiseModel {
         let n = self.dim;
         match &self.whitener {
             Whitener::Scalar(s) => j.iter_mut().for_each(|x| *x *= s),
-            _ => j.chunks_exact_mut(n).for_each(|col| self.whiten(col)),
+            Whitener::Diagonal(d) => j
+                .chunks_exact_mut(n)
+                .for_each(|col| col.iter_mut().zip(d.iter()).for_each(|(x, s)| *x *= s)),
+            Whitener::Triangular(w) => apply_columns(w, n, j),
         }
     }
 
@@ -253,11 +246,46 @@ impl NoiseModel {
     }
 }
 
-/// `out = W x` for a row-major `W`.
-fn apply(w: &[f64], x: &[f64], out: &mut [f64]) {
-    let n = x.len();
-    for (o, row) in out.iter_mut().zip(w.chunks_exact(n)) {
-        *o = row.iter().zip(x).map(|(a, b)| a * b).sum();
+/// `x ← W x` for every column `x` (length `n`) of the column-major `cols`, `W` row-major
+/// `n × n`; the common sizes unroll.
+fn apply_columns(w: &[f64], n: usize, cols: &mut [f64]) {
+    match n {
+        2 => apply_n::<2>(w, cols),
+        3 => apply_n::<3>(w, cols),
+        6 => apply_n::<6>(w, cols),
+        _ => {
+            let (mut stack, mut heap) = ([0.0; 16], Vec::new());
+            let tmp: &mut [f64] = if n <= 16 {
+                &mut stack[..n]
+            } else {
+                heap.resize(n, 0.0);
+                &mut heap
+            };
+            for col in cols.chunks_exact_mut(n) {
+                tmp.copy_from_slice(col);
+                for (o, row) in col.iter_mut().zip(w.chunks_exact(n)) {
+                    *o = row.iter().zip(tmp.iter()).map(|(a, b)| a * b).sum();
+                }
+            }
+        }
+    }
+}
+
+fn apply_n<const N: usize>(w: &[f64], cols: &mut [f64]) {
+    let mut rows = [[0.0; N]; N];
+    for (row, src) in rows.iter_mut().zip(w.chunks_exact(N)) {
+        row.copy_from_slice(src);
+    }
+    for col in cols.chunks_exact_mut(N) {
+        let mut x = [0.0; N];
+        x.copy_from_slice(col);
+        for (o, row) in col.iter_mut().zip(&rows) {
+            let mut acc = 0.0;
+            for k in 0..N {
+                acc += row[k] * x[k];
+            }
+            *o = acc;
+        }
     }
 }
 

@@ -2,8 +2,8 @@
 
 use fg_core::factor::{error, linearize, put_block, Factor, FactorError};
 use fg_core::{
-    check_jacobians, CheckOptions, FactorGraph, Key, NoiseModel, NoiseSpec, Point3, Pose3,
-    RobustKernel, Values, ValuesError, VariableKind,
+    check_jacobians, CheckOptions, FactorGraph, FactorId, Key, NoiseModel, NoiseSpec, Point3,
+    Pose3, RobustKernel, Values, ValuesError, VariableKind,
 };
 use nalgebra::{DMatrix, Matrix3};
 use serde::{Deserialize, Serialize};
@@ -252,6 +252,48 @@ fn graph_handles_cost_and_robust_reweighting() {
         .unwrap_err()
         .to_string()
         .contains("no value for key l0"));
+}
+
+#[test]
+fn graph_handles_survive_a_sliding_window() {
+    let key = Key::landmark(0);
+    let mk = || {
+        Box::new(WrongJacobian {
+            keys: [key],
+            noise: NoiseModel::isotropic(3, 1.0).unwrap(),
+            robust: None,
+        }) as Box<dyn Factor>
+    };
+    let mut g = FactorGraph::new();
+    // A long-lived factor at the front, then a window of 3 sliding over 100 additions.
+    let pinned = g.add(mk()).unwrap();
+    let mut window = std::collections::VecDeque::new();
+    let mut all = vec![pinned];
+    for _ in 0..100 {
+        let id = g.add(mk()).unwrap();
+        assert!(!all.contains(&id), "handle {id} reused");
+        all.push(id);
+        window.push_back(id);
+        if window.len() > 3 {
+            let old = window.pop_front().unwrap();
+            assert!(g.remove(old).is_some());
+            assert!(g.remove(old).is_none(), "removed twice");
+            assert!(g.get(old).is_none());
+        }
+    }
+    let live: Vec<_> = g.iter().map(|(id, _)| id).collect();
+    let mut expected = vec![pinned];
+    expected.extend(window.iter().copied());
+    assert_eq!(live, expected);
+    assert_eq!(g.len(), 4);
+    // Removing the pinned front factor trims the dead prefix; the others stay reachable.
+    assert!(g.remove(pinned).is_some());
+    for &id in &window {
+        assert!(g.get(id).is_some());
+    }
+    assert!(g.get(FactorId(0)).is_none() && g.remove(FactorId(10_000)).is_none());
+    let next = g.add(mk()).unwrap();
+    assert!(next.0 > window.back().unwrap().0);
 }
 
 #[test]

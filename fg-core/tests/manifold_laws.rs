@@ -53,6 +53,13 @@ proptest! {
     }
 
     #[test]
+    fn pose3_between_residual_alone_equals_with_jacobians(x in strategies::pose3(), y in strategies::pose3(), z in strategies::pose3(), c in chart()) {
+        let (r, _, _) = x.between_error(&y, &z, c);
+        prop_assert!((x.between_residual(&y, &z, c) - r).norm() < 1e-12);
+        prop_assert!((Pose3::chart_point(&x, c) - Pose3::chart_coordinates(&x, c).0).norm() < 1e-12);
+    }
+
+    #[test]
     fn pose3_retract_local(x in strategies::pose3(), y in strategies::pose3(), d in small6(), c in chart()) {
         prop_assert!(pose3_close(&x.retract_chart(c, &x.local_chart(c, &y)), &y, 1e-9));
         prop_assert!((x.local_chart(c, &x.retract_chart(c, &d)) - d).norm() < 1e-9);

@@ -82,12 +82,14 @@ impl Factor for BetweenPose3 {
     ) -> Result<(), FactorError> {
         let xi: &Pose3 = values.get(self.keys[0])?;
         let xj: &Pose3 = values.get(self.keys[1])?;
+        let Some(j) = j else {
+            r.copy_from_slice(xi.between_residual(xj, &self.z, self.chart).as_slice());
+            return Ok(());
+        };
         let (e, hi, hj) = xi.between_error(xj, &self.z, self.chart);
         r.copy_from_slice(e.as_slice());
-        if let Some(j) = j {
-            put_block(j, 0, &hi);
-            put_block(j, 6, &hj);
-        }
+        put_block(j, 0, &hi);
+        put_block(j, 6, &hj);
         Ok(())
     }
 

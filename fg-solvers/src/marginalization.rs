@@ -11,6 +11,13 @@
 //! (`R = S^{½} Vᵀ`, `e = S^{-½} Vᵀ γ`). The cost's constant term is not kept.
 //! On a linear-Gaussian problem this is exact: a window's estimate equals the batch solution.
 
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::{
+    cholesky_in_place, cholesky_in_place_scratch, LltRegularization,
+};
+use faer::linalg::matmul::matmul;
+use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
+use faer::{Accum, Mat, MatMut, Par};
 use fg_core::factor::{format_keys, linearize};
 use fg_core::{FactorGraph, FactorId, Key, Values};
 use fg_factors::linearized_prior::LinearizedPrior;
@@ -61,20 +68,21 @@ pub fn marginalize(
         offs.push(offs.last().unwrap() + v.dim());
     }
     let (nm, n) = (offs[leaving.len()], *offs.last().unwrap());
-    let mut h = DMatrix::<f64>::zeros(n, n);
-    let mut g = DVector::<f64>::zeros(n);
+    let nb = n - nm;
+    let (mut h, mut g) = (vec![0.0; n * n], vec![0.0; n]);
     let (mut r, mut j) = (Vec::new(), Vec::new());
+    let mut cols: Vec<(usize, usize, usize)> = Vec::new();
     for &id in &touching {
         let f = graph.get(id).expect("live factor");
-        let cols: Vec<(usize, usize)> = f
-            .keys()
-            .iter()
-            .map(|k| {
-                let i = order.iter().position(|o| o == k).expect("key in order");
-                (offs[i], offs[i + 1] - offs[i])
-            })
-            .collect();
-        let width: usize = cols.iter().map(|c| c.1).sum();
+        // (global offset, dimension, column in the factor's Jacobian) per key.
+        cols.clear();
+        let mut width = 0;
+        for k in f.keys() {
+            let i = order.iter().position(|o| o == k).expect("key in order");
+            let d = offs[i + 1] - offs[i];
+            cols.push((offs[i], d, width));
+            width += d;
+        }
         let m = f.dim();
         r.resize(m, 0.0);
         j.resize(m * width, 0.0);
@@ -86,25 +94,31 @@ pub fn marginalize(
                 source,
             })
         })?;
-        let jm = DMatrix::from_column_slice(m, width, &j);
-        let rv = DVector::from_column_slice(&r);
-        let mut ca = 0;
-        for &(oa, da) in &cols {
-            let ja = jm.columns(ca, da);
-            let mut g_block = g.rows_mut(oa, da);
-            g_block += ja.transpose() * &rv;
-            let mut cb = 0;
-            for &(ob, db) in &cols {
-                let jb = jm.columns(cb, db);
-                let mut hb = h.view_mut((oa, ob), (da, db));
-                hb += ja.transpose() * jb;
-                cb += db;
+        // Upper triangle of H += JᵀJ (mirrored below), g += Jᵀr, column by column.
+        let col = |c: usize| &j[c * m..(c + 1) * m];
+        for &(ob, db, cb) in &cols {
+            for q in 0..db {
+                let jq = col(cb + q);
+                let hc = &mut h[(ob + q) * n..(ob + q + 1) * n];
+                g[ob + q] += dot(jq, &r);
+                for &(oa, da, ca) in &cols {
+                    for p in 0..da {
+                        if oa + p <= ob + q {
+                            hc[oa + p] += dot(col(ca + p), jq);
+                        }
+                    }
+                }
             }
-            ca += da;
         }
     }
-    let hmm = h.view((0, 0), (nm, nm)).into_owned();
-    let chol = hmm.cholesky().ok_or_else(|| SolveError::Unconstrained {
+    for c in 0..n {
+        for rr in c + 1..n {
+            h[c * n + rr] = h[rr * n + c];
+        }
+    }
+    let mut h = MatMut::from_column_major_slice_mut(&mut h, n, n);
+    let mut g = MatMut::from_column_major_slice_mut(&mut g, n, 1);
+    let unconstrained = || SolveError::Unconstrained {
         variables: leaving
             .iter()
             .map(|&k| Unconstrained {
@@ -113,11 +127,34 @@ pub fn marginalize(
                 factors: touching.iter().map(|id| id.to_string()).collect(),
             })
             .collect(),
-    })?;
-    let hbm = h.view((nm, 0), (n - nm, nm));
-    let x = chol.solve(&hbm.transpose());
-    let lambda = h.view((nm, nm), (n - nm, n - nm)) - hbm * &x;
-    let gamma = g.rows(nm, n - nm) - x.transpose() * g.rows(0, nm);
+    };
+    // H_MM = L Lᵀ; Y = L⁻¹ H_MB; Λ = H_BB − YᵀY; γ = g_B − Yᵀ L⁻¹ g_M.
+    let (hm, hb) = h.as_mut().split_at_col_mut(nm);
+    let (mut l_mm, _) = hm.split_at_row_mut(nm);
+    llt_in_place(l_mm.as_mut()).map_err(|_| unconstrained())?;
+    let (mut y, mut lambda) = hb.split_at_row_mut(nm);
+    solve_lower_triangular_in_place(l_mm.as_ref(), y.as_mut(), Par::Seq);
+    let (mut g_m, g_b) = g.as_mut().split_at_row_mut(nm);
+    solve_lower_triangular_in_place(l_mm.as_ref(), g_m.as_mut(), Par::Seq);
+    matmul(
+        lambda.as_mut(),
+        Accum::Add,
+        y.as_ref().transpose(),
+        y.as_ref(),
+        -1.0,
+        Par::Seq,
+    );
+    let mut gamma = g_b.to_owned();
+    matmul(
+        gamma.as_mut(),
+        Accum::Add,
+        y.as_ref().transpose(),
+        g_m.as_ref(),
+        -1.0,
+        Par::Seq,
+    );
+    let lambda = DMatrix::from_fn(nb, nb, |a, b| 0.5 * (lambda[(a, b)] + lambda[(b, a)]));
+    let gamma = DVector::from_fn(nb, |a, _| gamma[(a, 0)]);
     for id in &touching {
         graph.remove(*id);
     }
@@ -138,26 +175,27 @@ pub fn marginalize(
     if blanket.is_empty() {
         return Ok(out);
     }
-    let sym = (&lambda + lambda.transpose()) * 0.5;
-    let nb = n - nm;
     // Positive definite (the usual case): R = Lᵀ, e = L⁻¹γ from Λ = L Lᵀ. Otherwise keep the
     // eigen-directions above the rank tolerance.
-    let (rm, e) = match sym.clone().cholesky().filter(|c| {
-        let d = c.l_dirty().diagonal();
-        let (lo, hi) = d.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &x| {
-            (a.min(x * x), b.max(x * x))
+    let mut l = Mat::<f64>::from_fn(nb, nb, |a, b| if a >= b { lambda[(a, b)] } else { 0.0 });
+    let well_conditioned = llt_in_place(l.as_mut()).is_ok() && {
+        let (lo, hi) = (0..nb).fold((f64::INFINITY, 0.0f64), |(a, b), i| {
+            let d = l[(i, i)] * l[(i, i)];
+            (a.min(d), b.max(d))
         });
         lo > rank_tolerance * hi
-    }) {
-        Some(c) => {
-            let l = c.l();
-            let e = l
-                .solve_lower_triangular(&gamma)
-                .unwrap_or_else(|| DVector::zeros(nb));
-            (l.transpose(), e)
+    };
+    let (rm, e) = match well_conditioned {
+        true => {
+            let mut e = Mat::<f64>::from_fn(nb, 1, |a, _| gamma[a]);
+            solve_lower_triangular_in_place(l.as_ref(), e.as_mut(), Par::Seq);
+            (
+                DMatrix::from_fn(nb, nb, |a, b| if a <= b { l[(b, a)] } else { 0.0 }),
+                DVector::from_fn(nb, |a, _| e[(a, 0)]),
+            )
         }
-        None => {
-            let eig = sym.symmetric_eigen();
+        false => {
+            let eig = lambda.symmetric_eigen();
             let smax = eig.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b));
             let keep: Vec<usize> = (0..eig.eigenvalues.len())
                 .filter(|&i| eig.eigenvalues[i] > rank_tolerance * smax && eig.eigenvalues[i] > 0.0)
@@ -182,4 +220,45 @@ pub fn marginalize(
     out.rank = rank;
     out.prior = Some(graph.add(Box::new(prior))?);
     Ok(out)
+}
+
+/// In-place lower Cholesky (faer, blocked); the strict upper triangle is not referenced.
+fn llt_in_place(a: MatMut<'_, f64>) -> Result<(), ()> {
+    let n = a.nrows();
+    let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(
+        n,
+        Par::Seq,
+        Default::default(),
+    ));
+    let reg = LltRegularization {
+        dynamic_regularization_delta: 0.0,
+        dynamic_regularization_epsilon: 0.0,
+    };
+    cholesky_in_place(
+        a,
+        reg,
+        Par::Seq,
+        MemStack::new(&mut mem),
+        Default::default(),
+    )
+    .map(|_| ())
+    .map_err(|_| ())
+}
+
+/// Dot product with four accumulators (vectorisable).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }

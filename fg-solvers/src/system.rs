@@ -132,24 +132,13 @@ impl LinearSystem {
             let m = slot.rows;
             let r = &self.residuals[slot.res_off..slot.res_off + m];
             let jac = &self.jacobians[slot.jac_off..slot.jac_off + m * slot.width];
-            let col = |c: usize| &jac[c * m..(c + 1) * m];
-            for (i, &a) in slot.vars.iter().enumerate() {
-                let off = s.offsets[a];
-                for rr in 0..s.dims[a] {
-                    self.gradient[off + rr] += dot(col(slot.cols[i] + rr), r);
-                }
-            }
-            for &(i, j, rel) in &slot.pairs {
-                let (a, b) = (slot.vars[i], slot.vars[j]);
-                let (da, db) = (s.dims[a], s.dims[b]);
-                for cc in 0..db {
-                    let jc = col(slot.cols[j] + cc);
-                    let start = s.col_ptr[s.offsets[b] + cc] + rel;
-                    let rows = if a == b { cc + 1 } else { da };
-                    for rr in 0..rows {
-                        self.h[start + rr] += dot(col(slot.cols[i] + rr), jc);
-                    }
-                }
+            let (h, g) = (&mut self.h[..], &mut self.gradient[..]);
+            match m {
+                1 => accumulate::<1>(s, slot, r, jac, h, g),
+                2 => accumulate::<2>(s, slot, r, jac, h, g),
+                3 => accumulate::<3>(s, slot, r, jac, h, g),
+                6 => accumulate::<6>(s, slot, r, jac, h, g),
+                _ => accumulate_any(s, slot, r, jac, h, g),
             }
         }
         for c in 0..s.n_scalar() {
@@ -354,6 +343,82 @@ fn cost_chunk(
         cost += error_with(f, values, r).map_err(|e| factor_error(slot, f, e))?;
     }
     Ok(cost)
+}
+
+/// Adds one factor's `Jᵀr` into `g` and its upper `JᵀJ` blocks into `H`, for `M` rows known at
+/// compile time (the common residual sizes: the dot products unroll).
+#[inline(always)]
+fn accumulate<const M: usize>(
+    s: &Structure,
+    slot: &FactorSlot,
+    r: &[f64],
+    jac: &[f64],
+    h: &mut [f64],
+    g: &mut [f64],
+) {
+    let (Some(r), (cols, [])) = (r.first_chunk::<M>(), jac.as_chunks::<M>()) else {
+        return accumulate_any(s, slot, r, jac, h, g);
+    };
+    let dot_m = |a: &[f64; M], b: &[f64; M]| {
+        let mut acc = 0.0;
+        for k in 0..M {
+            acc += a[k] * b[k];
+        }
+        acc
+    };
+    for (i, &a) in slot.vars.iter().enumerate() {
+        let off = s.offsets[a];
+        for (rr, c) in cols[slot.cols[i]..slot.cols[i] + s.dims[a]]
+            .iter()
+            .enumerate()
+        {
+            g[off + rr] += dot_m(c, r);
+        }
+    }
+    for &(i, j, rel) in &slot.pairs {
+        let (a, b) = (slot.vars[i], slot.vars[j]);
+        let (da, db) = (s.dims[a], s.dims[b]);
+        let ci = &cols[slot.cols[i]..slot.cols[i] + da];
+        for cc in 0..db {
+            let jc = &cols[slot.cols[j] + cc];
+            let start = s.col_ptr[s.offsets[b] + cc] + rel;
+            let rows = if a == b { cc + 1 } else { da };
+            for (hv, c) in h[start..start + rows].iter_mut().zip(ci) {
+                *hv += dot_m(c, jc);
+            }
+        }
+    }
+}
+
+/// [`accumulate`] for any number of rows.
+fn accumulate_any(
+    s: &Structure,
+    slot: &FactorSlot,
+    r: &[f64],
+    jac: &[f64],
+    h: &mut [f64],
+    g: &mut [f64],
+) {
+    let m = slot.rows;
+    let col = |c: usize| &jac[c * m..(c + 1) * m];
+    for (i, &a) in slot.vars.iter().enumerate() {
+        let off = s.offsets[a];
+        for rr in 0..s.dims[a] {
+            g[off + rr] += dot(col(slot.cols[i] + rr), r);
+        }
+    }
+    for &(i, j, rel) in &slot.pairs {
+        let (a, b) = (slot.vars[i], slot.vars[j]);
+        let (da, db) = (s.dims[a], s.dims[b]);
+        for cc in 0..db {
+            let jc = col(slot.cols[j] + cc);
+            let start = s.col_ptr[s.offsets[b] + cc] + rel;
+            let rows = if a == b { cc + 1 } else { da };
+            for rr in 0..rows {
+                h[start + rr] += dot(col(slot.cols[i] + rr), jc);
+            }
+        }
+    }
 }
 
 /// Dot product with four independent accumulators (vectorisable; `m` is small but the

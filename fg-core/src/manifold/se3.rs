@@ -198,9 +198,30 @@ impl Pose3 {
         }
     }
 
+    /// The coordinates of [`Pose3::chart_coordinates`] without the Jacobian.
+    pub fn chart_point(e: &Self, chart: PoseChart) -> Vector6<f64> {
+        match chart {
+            PoseChart::Lie => e.log(),
+            PoseChart::Product => {
+                let w = e.rot.log();
+                Vector6::new(w.x, w.y, w.z, e.t.x, e.t.y, e.t.z)
+            }
+        }
+    }
+
     /// Inverse of [`Pose3::retract_chart`]: chart coordinates of `T⁻¹ S`.
     pub fn local_chart(&self, chart: PoseChart, other: &Self) -> Vector6<f64> {
-        Self::chart_coordinates(&self.between(other), chart).0
+        Self::chart_point(&self.between(other), chart)
+    }
+
+    /// The residual of [`Pose3::between_error`] alone: `chart(Z⁻¹ T⁻¹ S)`.
+    pub fn between_residual(
+        &self,
+        other: &Self,
+        measured: &Self,
+        chart: PoseChart,
+    ) -> Vector6<f64> {
+        Self::chart_point(&measured.between(&self.between(other)), chart)
     }
 
     /// `r = chart(Z⁻¹ T⁻¹ S)` with the Jacobians with respect to right perturbations of

@@ -515,7 +515,7 @@ impl RobotEstimator {
         // association (before its detections: conservative), else a fresh one once per window,
         // else the last one propagated through the odometry (`Ad P Adᵀ + Q`, conservative).
         let x = self.estimate(me, k).unwrap_or_else(Pose2::identity);
-        if marginals.is_none() && k % self.smoother.lag == 0 {
+        if marginals.is_none() && k.is_multiple_of(self.smoother.lag) {
             marginals = Marginals::new(&self.smoother.graph, &self.smoother.values).ok();
         }
         match marginals
