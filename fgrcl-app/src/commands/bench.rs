@@ -79,6 +79,8 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
     };
     let steps = split_by_step(&pg.graph, &pg.values, k_steps);
     let mut times = Vec::new();
+    // Steps after the window is full (every one marginalises; the pattern repeats).
+    let mut steady = Vec::new();
     let mut iterations = 0;
     let mut phases = fg_solvers::report::PhaseTimes::default();
     for _ in 0..a.repeats.max(1) {
@@ -87,11 +89,14 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
             Err(e) => return bad(format!("--solver {}: {e}", a.solver)),
         };
         let mut sm = FixedLagSmoother::new(solver, a.window, !a.no_marginalize);
-        for step in &steps {
+        for (i, step) in steps.iter().enumerate() {
             let (vals, fs) = (step.predicted_values(&sm.values), step.factors());
             match sm.update(vals, fs) {
                 Ok(r) => {
                     times.push(r.seconds);
+                    if i >= a.window {
+                        steady.push(r.seconds);
+                    }
                     iterations += r.solve.iterations;
                     let t = &r.solve.times;
                     phases.structure += t.structure;
@@ -113,6 +118,7 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
     let mut sorted = times.clone();
     sorted.sort_by(f64::total_cmp);
     let ms = |x: f64| x * 1e3;
+    steady.sort_by(f64::total_cmp);
     let out = json!({
         "input": a.input.display().to_string(),
         "window": a.window,
@@ -124,6 +130,9 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
         "max_ms": ms(*sorted.last().unwrap_or(&f64::NAN)),
         "mean_ms": ms(total / n as f64),
         "iterations_per_step": iterations as f64 / n as f64,
+        "steady_steps": steady.len(),
+        "steady_median_ms": ms(percentile(&steady, 0.5)),
+        "steady_p99_ms": ms(percentile(&steady, 0.99)),
         "mean_phase_ms": {
             "structure": ms(phases.structure / n as f64),
             "symbolic": ms(phases.symbolic / n as f64),
@@ -137,7 +146,7 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
         println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
     } else {
         println!(
-            "{}: window {} steps, {} updates: median {:.3} ms, p99 {:.3} ms, max {:.3} ms, mean {:.3} ms, {:.2} iterations per step",
+            "{}: window {} steps, {} updates: median {:.3} ms, p99 {:.3} ms, max {:.3} ms, mean {:.3} ms, {:.2} iterations per step; window full: median {:.3} ms, p99 {:.3} ms",
             a.input.display(),
             a.window,
             n,
@@ -145,7 +154,9 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
             out["p99_ms"].as_f64().unwrap_or(f64::NAN),
             out["max_ms"].as_f64().unwrap_or(f64::NAN),
             out["mean_ms"].as_f64().unwrap_or(f64::NAN),
-            out["iterations_per_step"].as_f64().unwrap_or(f64::NAN)
+            out["iterations_per_step"].as_f64().unwrap_or(f64::NAN),
+            out["steady_median_ms"].as_f64().unwrap_or(f64::NAN),
+            out["steady_p99_ms"].as_f64().unwrap_or(f64::NAN)
         );
     }
     ExitCode::SUCCESS
