@@ -3,6 +3,7 @@
 //! | file | kinds |
 //! |---|---|
 //! | [`between`] | `between_pose3`, `between_pose2` (odometry, local state estimation) |
+//! | [`between_scaled`] | `between_pose2_scaled` (wheel odometry with an estimated scale) |
 //! | [`range`] | `range_pose3`, `range_pose2` (UWB) |
 //! | [`direction`] | `direction_world`, `direction_body` (visual detection) |
 //! | [`prior`] | `prior_pose3`, `prior_pose2`, `prior_point2`, `prior_point3` |
@@ -11,6 +12,7 @@
 //! | [`io`] | g2o and TORO pose-graph files |
 
 pub mod between;
+pub mod between_scaled;
 mod common;
 pub mod direction;
 pub mod io;
@@ -24,6 +26,7 @@ pub use common::{PoseConfig2, PoseConfig3, MIN_DISTANCE};
 /// Every kind this crate ships; a test fails if one is missing from the registry.
 pub const SHIPPED_KINDS: &[&str] = &[
     "between_pose2",
+    "between_pose2_scaled",
     "between_pose3",
     "bearing_pose2",
     "bearing_world_pose2",

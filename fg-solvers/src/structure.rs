@@ -5,13 +5,11 @@
 //! Built once per sparsity structure; every iteration then linearises into preallocated
 //! buffers and scatters without searching.
 
-use std::collections::HashMap;
-
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::linalg::amd;
 use faer::sparse::SymbolicSparseColMatRef;
 use fg_core::factor::format_keys;
-use fg_core::{FactorGraph, FactorId, Key, Values};
+use fg_core::{FactorGraph, FactorId, Key, KeyMap, Values};
 
 use crate::error::{SolveError, Unconstrained};
 
@@ -41,7 +39,7 @@ pub struct Structure {
     pub dims: Vec<usize>,
     /// Scalar offset of each variable (length `keys.len() + 1`).
     pub offsets: Vec<usize>,
-    pub index: HashMap<Key, usize>,
+    pub index: KeyMap<usize>,
     pub(crate) factors: Vec<FactorSlot>,
     /// Upper triangle of `H`, CSC, scalar indices in elimination order; the diagonal is the
     /// last entry of each column.
@@ -93,7 +91,8 @@ impl Structure {
     /// every factor key must have a value.
     pub fn new(graph: &FactorGraph, values: &Values) -> Result<Self, SolveError> {
         // Variables in first-seen order.
-        let mut index: HashMap<Key, usize> = HashMap::new();
+        let mut index: KeyMap<usize> = KeyMap::default();
+        index.reserve(values.len());
         let mut keys = Vec::new();
         let mut dims = Vec::new();
         let mut pattern = Vec::new();
@@ -106,16 +105,20 @@ impl Structure {
                         key: k,
                     });
                 }
-                if let std::collections::hash_map::Entry::Vacant(e) = index.entry(k) {
-                    let v = values.value(k).map_err(|_| SolveError::MissingValue {
-                        key: k,
-                        factor: format!("{id} {} [{}]", f.kind(), format_keys(f.keys())),
-                    })?;
-                    e.insert(keys.len());
-                    keys.push(k);
-                    dims.push(v.dim());
-                }
-                pattern.push(index[&k] as u32);
+                let slot = match index.entry(k) {
+                    std::collections::hash_map::Entry::Occupied(e) => *e.get(),
+                    std::collections::hash_map::Entry::Vacant(e) => {
+                        let v = values.value(k).map_err(|_| SolveError::MissingValue {
+                            key: k,
+                            factor: format!("{id} {} [{}]", f.kind(), format_keys(f.keys())),
+                        })?;
+                        e.insert(keys.len());
+                        keys.push(k);
+                        dims.push(v.dim());
+                        keys.len() - 1
+                    }
+                };
+                pattern.push(slot as u32);
             }
         }
         let untouched: Vec<Unconstrained> = values
@@ -159,7 +162,7 @@ impl Structure {
         let dims_first_seen = dims.clone();
         let keys: Vec<Key> = perm.iter().map(|&o| keys[o]).collect();
         let dims: Vec<usize> = perm.iter().map(|&o| dims[o]).collect();
-        let index: HashMap<Key, usize> = keys.iter().enumerate().map(|(i, &k)| (k, i)).collect();
+        let index: KeyMap<usize> = keys.iter().enumerate().map(|(i, &k)| (k, i)).collect();
         let mut offsets = Vec::with_capacity(n + 1);
         offsets.push(0);
         for d in &dims {

@@ -135,6 +135,18 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[i]
 }
 
+/// The mean of the scales that are known, `None` if none is.
+fn mean_scale(scales: impl Iterator<Item = Option<[f64; 2]>>) -> Option<[f64; 2]> {
+    let known: Vec<[f64; 2]> = scales.flatten().collect();
+    let n = known.len() as f64;
+    (!known.is_empty()).then(|| {
+        let s = known
+            .iter()
+            .fold([0.0; 2], |a, c| [a[0] + c[0], a[1] + c[1]]);
+        [s[0] / n, s[1] / n]
+    })
+}
+
 /// One row of the summary: a case and a robot over all seeds.
 #[derive(Clone, Debug, Serialize)]
 pub struct Row {
@@ -155,6 +167,9 @@ pub struct Row {
     pub solve_failures: usize,
     pub all_finite: bool,
     pub counts: Counts,
+    /// Own odometry scale `[forward, yaw]` at the end, mean over seeds (self-calibrating
+    /// odometry only).
+    pub odometry_scale: Option<[f64; 2]>,
 }
 
 pub struct Ablation {
@@ -296,6 +311,7 @@ fn summarise(cases: &[Case], runs: &[Vec<RunResult>]) -> Vec<Row> {
                 solve_failures: per.iter().map(|r| r.robots[robot].solve_failures).sum(),
                 all_finite: per.iter().all(|r| r.errors[robot].finite),
                 counts,
+                odometry_scale: mean_scale(per.iter().map(|r| r.robots[robot].odometry_scale)),
             });
         }
     }

@@ -118,6 +118,9 @@ pub struct FrontEndConfig {
     pub start_prior_sigmas: [f64; 3],
     /// Pose3 state: σ of roll, pitch (rad) and z (m) in the odometry and priors.
     pub out_of_plane_sigma: f64,
+    /// Odometry kinds with a scale variable (`between_pose2_scaled`): σ of the prior on every
+    /// robot's `[forward, yaw]` scale, centred on 1.
+    pub odometry_scale_sigmas: [f64; 2],
 }
 
 impl Default for FrontEndConfig {
@@ -131,6 +134,7 @@ impl Default for FrontEndConfig {
             landmark: FactorRole::new("range_bearing_landmark2"),
             start_prior_sigmas: [0.01, 0.01, 0.001],
             out_of_plane_sigma: 0.001,
+            odometry_scale_sigmas: [0.1, 0.1],
         }
     }
 }
@@ -380,6 +384,14 @@ impl Config {
             if !(s.is_finite() && *s > 0.0) {
                 return Err(field(
                     format!("front_end.start_prior_sigmas[{i}]"),
+                    format!("must be finite and positive, got {s}"),
+                ));
+            }
+        }
+        for (i, s) in fe.odometry_scale_sigmas.iter().enumerate() {
+            if !(s.is_finite() && *s > 0.0) {
+                return Err(field(
+                    format!("front_end.odometry_scale_sigmas[{i}]"),
                     format!("must be finite and positive, got {s}"),
                 ));
             }

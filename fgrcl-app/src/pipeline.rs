@@ -440,6 +440,41 @@ mod tests {
     }
 
     #[test]
+    fn self_calibrating_odometry_on_real_data() {
+        let sets = ["front_end.odometry.kind=\"between_pose2_scaled\""];
+        let r = run1(&mrclam(&sets)).unwrap();
+        balanced(&r);
+        for (i, (t, e)) in r.robots.iter().zip(&r.errors).enumerate() {
+            assert!(e.finite && e.position_rmse < 0.5, "robot {i}: {e:?}");
+            // Weakly observable in 60 s (the whole dataset gives 0.92-0.96 forward, 0.85-0.94
+            // yaw): within two prior sigmas (0.1).
+            let [f, y] = t.odometry_scale.expect("scale estimated");
+            assert!(
+                (0.8..1.2).contains(&f) && (0.8..1.2).contains(&y),
+                "robot {i}: {f} {y}"
+            );
+        }
+        // Odometry alone cannot tell the scale: it stays at the prior's 1.
+        let alone = run1(&mrclam(&[
+            sets[0],
+            "front_end.uwb.enabled=false",
+            "front_end.detection.enabled=false",
+        ]))
+        .unwrap();
+        for t in &alone.robots {
+            let [f, y] = t.odometry_scale.unwrap();
+            assert!((f - 1.0).abs() < 1e-6 && (y - 1.0).abs() < 1e-6, "{f} {y}");
+        }
+        // Pose3 has no scaled odometry kind: a clear error naming the field.
+        let mut c = mrclam(&sets);
+        c.back_end.state = crate::config::StateKind::Pose3;
+        let msg = crate::estimator::frontend::FrontEnd::new(&c, &c.nominal_noise())
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("front_end.odometry.kind"), "{msg}");
+    }
+
+    #[test]
     fn pose3_state_on_the_plane_matches_pose2() {
         let p2 = run1(&short(&["source.simulation.steps=30"])).unwrap();
         let p3 = run1(&short(&[

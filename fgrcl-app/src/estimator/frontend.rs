@@ -4,7 +4,7 @@
 //!
 //! | role | measurement fields |
 //! |---|---|
-//! | odometry | `keys = [x_{k−1}, x_k]`, `z` (Pose2 `T_{k−1}⁻¹ T_k`), optional `noise` |
+//! | odometry | `keys = [x_{k−1}, x_k]`, `z` (Pose2 `T_{k−1}⁻¹ T_k`), optional `noise`; kinds in [`SCALED_KINDS`] add the robot's scale key ([`scale_key`]) |
 //! | uwb | `keys = [x_i, x_j]`, `range` |
 //! | detection | `keys = [observer, target]`, `bearing` (observer's frame), `weight`; `range` for kinds in [`RANGE_KINDS`] |
 //! | landmark | `keys = [observer, landmark]`, `range`, `bearing` |
@@ -31,6 +31,14 @@ use crate::scenario::recording::SensorNoise;
 pub const WORLD_FRAME_KINDS: &[&str] = &["bearing_world_pose2"];
 /// Detection kinds that take the camera's range with the bearing.
 pub const RANGE_KINDS: &[&str] = &["range_bearing_pose2"];
+
+/// Odometry kinds that take the robot's scale variable as a third key.
+pub const SCALED_KINDS: &[&str] = &["between_pose2_scaled"];
+
+/// Robot `r`'s odometry scale variable `[s_forward, s_yaw]` (a Point2): `c{r}:0`.
+pub fn scale_key(r: u16) -> Key {
+    Key::new('c', r, 0).expect("robot ids are valid key robots")
+}
 
 /// Detection kinds whose bearing is in the world frame (both states).
 const WORLD_3D: &[&str] = &["direction_world"];
@@ -104,6 +112,9 @@ pub struct FrontEnd {
     pub detection_world: bool,
     /// The detection kind takes the range too.
     pub detection_range: bool,
+    /// The odometry kind takes the robot's scale variable.
+    pub odometry_scaled: bool,
+    scale_prior: Json,
     prior: Json,
     probe: Json,
     pose3: bool,
@@ -177,7 +188,21 @@ impl FrontEnd {
         } else {
             detection.config["noise"].clone()
         };
+        let odometry_kind = if fe.odometry.kind.is_empty() {
+            "between_pose2"
+        } else {
+            &fe.odometry.kind
+        };
+        let odometry_scaled = SCALED_KINDS.contains(&odometry_kind);
+        if pose3 && odometry_scaled {
+            return Err(field(
+                "front_end.odometry.kind",
+                format!("{odometry_kind} has no Pose3 counterpart; use back_end.state = \"pose2\""),
+            ));
+        }
         let this = Self {
+            odometry_scaled,
+            scale_prior: json!({"noise": {"type": "diagonal", "sigmas": fe.odometry_scale_sigmas}}),
             odometry: merged(
                 &fe.odometry,
                 pose3,
@@ -204,6 +229,9 @@ impl FrontEnd {
         // Build one factor of each role so that bad settings fail here, naming the field.
         let (a, b) = (Key::pose(0, 0), Key::pose(1, 0));
         this.odometry(a, b, &Pose2::new(1.0, 0.0, 0.0), None)?;
+        if odometry_scaled {
+            this.scale_prior(0)?;
+        }
         this.uwb(a, b, 1.0)?;
         this.detection(a, b, 0.0, Some(1.0), 1.0)?;
         this.body_probe(a, b)?;
@@ -247,6 +275,9 @@ impl FrontEnd {
     ) -> Result<Box<dyn Factor>, ConfigError> {
         let mut m = if self.pose3 {
             json!({"keys": [a, b], "z": lift(z)})
+        } else if self.odometry_scaled {
+            let c = scale_key(a.robot().unwrap_or_default());
+            json!({"keys": [a, b, c], "z": z})
         } else {
             json!({"keys": [a, b], "z": z})
         };
@@ -294,6 +325,16 @@ impl FrontEnd {
             &self.landmark,
             json!({"keys": [observer, landmark], "range": range, "bearing": bearing}),
         )
+    }
+
+    /// The prior `N(1, σ²)` on robot `r`'s odometry scale `[s_forward, s_yaw]`.
+    pub fn scale_prior(&self, r: u16) -> Result<Box<dyn Factor>, ConfigError> {
+        fg_core::registry::build_factor(
+            "prior_point2",
+            &self.scale_prior,
+            &json!({"key": scale_key(r), "z": [1.0, 1.0]}),
+        )
+        .map_err(|e| field("front_end.odometry_scale_sigmas", e.to_string()))
     }
 
     /// A prior on a map landmark.

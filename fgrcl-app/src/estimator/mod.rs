@@ -114,6 +114,9 @@ pub struct RobotTrack {
     pub identity: IdentityMetrics,
     pub counts: Counts,
     pub solve_failures: usize,
+    /// Own odometry scale `[forward, yaw]` as estimated at the last keyframe (self-calibrating
+    /// odometry kinds only).
+    pub odometry_scale: Option<[f64; 2]>,
 }
 
 /// The outcome keys of one stream of factors that may wait for their poses.
@@ -243,11 +246,31 @@ impl RobotEstimator {
         DMatrix::from_fn(idx.len(), idx.len(), |a, b| m[(idx[a], idx[b])])
     }
 
-    fn initial(&self, prev: Option<Pose2>, z: &Pose2) -> Pose2 {
+    /// The initial value of a new pose: dead reckoning from `prev` through `z`, scaled by
+    /// robot `r`'s current scale estimate when the odometry is self-calibrated.
+    fn initial(&self, r: usize, prev: Option<Pose2>, z: &Pose2) -> Pose2 {
         match (self.init, prev) {
-            (Initialization::DeadReckoning, Some(p)) => p.compose(z),
+            (Initialization::DeadReckoning, Some(p)) => p.compose(&self.scaled(r, z)),
             _ => Pose2::identity(),
         }
+    }
+
+    /// `z` scaled by robot `r`'s scale estimate (unchanged without self-calibration).
+    fn scaled(&self, r: usize, z: &Pose2) -> Pose2 {
+        let key = frontend::scale_key(r as u16);
+        match self.smoother.values.get::<fg_core::Point2>(key) {
+            Ok(c) if self.front.odometry_scaled => {
+                fg_factors::between_scaled::BetweenPose2Scaled::scaled(z, c)
+            }
+            _ => *z,
+        }
+    }
+
+    /// Robot `r`'s `[forward, yaw]` odometry scale estimate, with self-calibration.
+    pub fn scale_estimate(&self, r: usize) -> Option<[f64; 2]> {
+        let key = frontend::scale_key(r as u16);
+        let c = self.smoother.values.get::<fg_core::Point2>(key).ok()?;
+        Some([c.x, c.y])
     }
 
     fn available(&self, j: usize, k: usize) -> bool {
@@ -295,7 +318,7 @@ impl RobotEstimator {
         u: usize,
         odo: &inputs::Odometry,
     ) -> Result<(), ConfigError> {
-        let x = self.initial(self.estimate(r, u - 1), &odo.z);
+        let x = self.initial(r, self.estimate(r, u - 1), &odo.z);
         let f = self.front.odometry(
             pose(r, u - 1),
             pose(r, u),
@@ -411,6 +434,20 @@ impl RobotEstimator {
                 let f = self.front.prior(pose(r, 0), &x, None)?;
                 self.insert_pose(0, pose(r, 0), x, vec![f]);
                 self.chain[r] = Some(0);
+            }
+            // Odometry scale variables (self-calibration): never marginalised.
+            if self.front.odometry_scaled {
+                for r in 0..self.n {
+                    let f = self.front.scale_prior(r as u16)?;
+                    let _ = self.smoother.insert(
+                        usize::MAX,
+                        vec![(
+                            frontend::scale_key(r as u16),
+                            Value::Point2(nalgebra::Vector2::new(1.0, 1.0)),
+                        )],
+                        vec![f],
+                    );
+                }
             }
             // The known map, if the source has one: never marginalised.
             if self.front.landmark.enabled && !self.front.is_pose3() {
@@ -531,6 +568,11 @@ impl RobotEstimator {
             }
         }
         self.track.estimate.push(x);
+        self.track.odometry_scale = self
+            .front
+            .odometry_scaled
+            .then(|| self.scale_estimate(me))
+            .flatten();
         self.track.step_seconds.push(start.elapsed().as_secs_f64());
         Ok(())
     }
