@@ -49,16 +49,13 @@ impl Marginals {
         }
         let n = s.n_scalar();
         let m = cols.len();
-        let mut out = DMatrix::zeros(m, m);
-        let mut rhs = vec![0.0; n];
+        // All unit columns in one multi-right-hand-side solve.
+        let mut rhs = vec![0.0; n * m];
         for (j, &c) in cols.iter().enumerate() {
-            rhs.fill(0.0);
-            rhs[c] = 1.0;
-            self.sys.solve_unit(&mut rhs);
-            for (i, &r) in cols.iter().enumerate() {
-                out[(i, j)] = rhs[r];
-            }
+            rhs[j * n + c] = 1.0;
         }
+        self.sys.solve_unit_many(&mut rhs, m);
+        let out = DMatrix::from_fn(m, m, |i, j| rhs[j * n + cols[i]]);
         // Symmetrise the rounding.
         Ok((&out + out.transpose()) * 0.5)
     }

@@ -450,12 +450,22 @@ pub fn norm(x: &[f64]) -> f64 {
 impl LinearSystem {
     /// `x = H⁻¹ b` in place with the last (undamped) factorisation.
     pub fn solve_unit(&mut self, b: &mut [f64]) {
-        for (c, v) in b.iter_mut().enumerate() {
-            *v *= self.inv_sqrt[c];
+        self.solve_unit_many(b, 1);
+    }
+
+    /// `X = H⁻¹ B` in place for the `k` columns of the column-major `n × k` `b`.
+    pub fn solve_unit_many(&mut self, b: &mut [f64], k: usize) {
+        let n = self.inv_sqrt.len();
+        for col in b.chunks_exact_mut(n) {
+            for (v, s) in col.iter_mut().zip(&self.inv_sqrt) {
+                *v *= s;
+            }
         }
-        self.chol.solve_in_place(b);
-        for (c, v) in b.iter_mut().enumerate() {
-            *v *= self.inv_sqrt[c];
+        self.chol.solve_many_in_place(b, k);
+        for col in b.chunks_exact_mut(n) {
+            for (v, s) in col.iter_mut().zip(&self.inv_sqrt) {
+                *v *= s;
+            }
         }
     }
 }

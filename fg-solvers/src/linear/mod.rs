@@ -65,6 +65,8 @@ struct SparseFactor {
     /// Index of each `L_kk` in `l_values`.
     diag: Vec<usize>,
     mem: MemBuffer,
+    /// Scratch for solves with several right-hand sides (capacity in columns).
+    mem_k: (usize, MemBuffer),
     nnz_a: usize,
 }
 
@@ -119,6 +121,7 @@ impl SparseCholesky {
             l_values,
             diag,
             mem: MemBuffer::new(req),
+            mem_k: (0, MemBuffer::new(StackReq::EMPTY)),
             nnz_a: row_idx.len(),
         }));
         Ok(Self {
@@ -224,40 +227,59 @@ impl SparseCholesky {
 
     /// Solves `A x = b` in place with the last factorisation.
     pub fn solve_in_place(&mut self, rhs: &mut [f64]) {
+        self.solve_many_in_place(rhs, 1);
+    }
+
+    /// Solves `A X = B` in place for the `k` columns of the column-major `n × k` `rhs`.
+    pub fn solve_many_in_place(&mut self, rhs: &mut [f64], k: usize) {
         assert!(self.factorized, "solve before a successful factorisation");
         let n = self.n;
+        assert_eq!(rhs.len(), n * k, "right-hand side is not n × k");
         match &mut self.inner {
             Inner::Sparse(f) => {
                 let SparseFactor {
                     symbolic,
                     l_values,
                     mem,
+                    mem_k,
                     ..
                 } = f.as_mut();
                 let llt = LltRef::<usize, f64>::new(symbolic, l_values);
-                let stack = MemStack::new(mem);
+                let stack = if k == 1 {
+                    MemStack::new(mem)
+                } else {
+                    if mem_k.0 < k {
+                        *mem_k = (
+                            k,
+                            MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(k, Par::Seq)),
+                        );
+                    }
+                    MemStack::new(&mut mem_k.1)
+                };
                 llt.solve_in_place_with_conj(
                     Conj::No,
-                    MatMut::from_column_major_slice_mut(rhs, n, 1),
+                    MatMut::from_column_major_slice_mut(rhs, n, k),
                     Par::Seq,
                     stack,
                 );
             }
             Inner::Dense { l } => {
-                // L y = b, then Lᵀ x = y (column-major L).
-                for j in 0..n {
-                    let y = rhs[j] / l[j * n + j];
-                    rhs[j] = y;
-                    for i in j + 1..n {
-                        rhs[i] -= l[j * n + i] * y;
+                for rhs in rhs.chunks_exact_mut(n) {
+                    // L y = b, then Lᵀ x = y (column-major L).
+                    for j in 0..n {
+                        let y = rhs[j] / l[j * n + j];
+                        rhs[j] = y;
+                        for i in j + 1..n {
+                            rhs[i] -= l[j * n + i] * y;
+                        }
                     }
-                }
-                for j in (0..n).rev() {
-                    let mut s = rhs[j];
-                    for i in j + 1..n {
-                        s -= l[j * n + i] * rhs[i];
+                    for j in (0..n).rev() {
+                        let mut s = rhs[j];
+                        for i in j + 1..n {
+                            s -= l[j * n + i] * rhs[i];
+                        }
+                        rhs[j] = s / l[j * n + j];
                     }
-                    rhs[j] = s / l[j * n + j];
                 }
             }
         }

@@ -172,6 +172,16 @@ pub struct RobotEstimator {
     pub track: RobotTrack,
 }
 
+/// The validation gate `γ` for gate probability `p_g` on a `dim`-dimensional measurement: the
+/// χ² quantile with `dim` degrees of freedom (range and bearing: 2); none for `p_g = 1`.
+fn gate(p_g: f64, dim: usize) -> f64 {
+    if p_g < 1.0 {
+        chi2_quantile(p_g, dim as f64)
+    } else {
+        f64::INFINITY
+    }
+}
+
 pub(crate) fn pose(r: usize, k: usize) -> Key {
     Key::pose(r as u16, k as u64)
 }
@@ -634,13 +644,30 @@ impl RobotEstimator {
         let a = self.assoc.clone();
         let mut targets = Vec::new();
         let mut ids = Vec::new();
-        for j in (0..self.n).filter(|&j| j != me && self.available(j, k)) {
-            let (ki, kj) = (pose(me, u), pose(j, u));
+        let ki = pose(me, u);
+        let candidates: Vec<usize> = (0..self.n)
+            .filter(|&j| j != me && self.available(j, k) && self.estimate(j, u).is_some())
+            .collect();
+        // One joint covariance of the observer and every candidate (one multi-column solve).
+        let keys: Vec<Key> = std::iter::once(ki)
+            .chain(candidates.iter().map(|&j| pose(j, u)))
+            .collect();
+        let joint = marginals.joint_covariance(&keys).ok();
+        for (c, &j) in candidates.iter().enumerate() {
+            let kj = pose(j, u);
             let (Some(xi), Some(xj)) = (self.estimate(me, u), self.estimate(j, u)) else {
                 continue;
             };
-            let Ok(p) = marginals.joint_covariance(&[ki, kj]) else {
-                continue;
+            let p = match &joint {
+                Some(m) => {
+                    let dim = m.nrows() / keys.len();
+                    let idx: Vec<usize> = (0..dim).chain((c + 1) * dim..(c + 2) * dim).collect();
+                    DMatrix::from_fn(2 * dim, 2 * dim, |a, b| m[(idx[a], idx[b])])
+                }
+                None => match marginals.joint_covariance(&[ki, kj]) {
+                    Ok(m) => m,
+                    Err(_) => continue,
+                },
             };
             let p = self.planar(p, 2);
             let probe = self.front.body_probe(ki, kj)?;
@@ -687,8 +714,9 @@ impl RobotEstimator {
             .map(|d| d.truth.and_then(|t| ids.iter().position(|&j| j == t)))
             .collect();
         let ranged = self.front.detection_range;
+        let d = if ranged { 2 } else { 1 };
         let scan = Scan {
-            d: if ranged { 2 } else { 1 },
+            d,
             targets,
             detections: dets
                 .iter()
@@ -702,11 +730,7 @@ impl RobotEstimator {
                 .collect(),
             p_d: a.p_d,
             p_g: a.p_g,
-            gate: if a.p_g < 1.0 {
-                chi2_quantile(a.p_g, 1.0)
-            } else {
-                f64::INFINITY
-            },
+            gate: gate(a.p_g, d),
             clutter_density: a.clutter_density,
             space: if ranged {
                 Space::RangeBearing
@@ -786,5 +810,16 @@ impl RobotEstimator {
 fn tracing_warn(msg: &str) {
     if std::env::var_os("FGRCL_VERBOSE").is_some() {
         eprintln!("warning: {msg}");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_gate_has_the_measurements_dimension() {
+        // χ² quantiles at 0.99: 6.635 (1 dof, a bearing), 9.210 (2 dof, range and bearing).
+        assert!((super::gate(0.99, 1) - 6.635).abs() < 1e-3);
+        assert!((super::gate(0.99, 2) - 9.210).abs() < 1e-3);
+        assert!(super::gate(1.0, 2).is_infinite());
     }
 }
