@@ -13,14 +13,74 @@ use fg_core::{FactorGraph, FactorId, Key, KeyMap, Values};
 
 use crate::error::{SolveError, Unconstrained};
 
+/// A short list stored inline up to `N` entries (most factors touch one to three variables),
+/// on the heap beyond: building a structure allocates per window, not per factor.
+#[derive(Clone, Debug)]
+pub(crate) struct Small<T: Copy + Default, const N: usize> {
+    len: usize,
+    inline: [T; N],
+    heap: Vec<T>,
+}
+
+impl<T: Copy + Default, const N: usize> Small<T, N> {
+    pub fn new() -> Self {
+        Self {
+            len: 0,
+            inline: [T::default(); N],
+            heap: Vec::new(),
+        }
+    }
+
+    pub fn push(&mut self, x: T) {
+        if self.heap.is_empty() && self.len < N {
+            self.inline[self.len] = x;
+        } else {
+            if self.heap.is_empty() {
+                self.heap.extend_from_slice(&self.inline[..self.len]);
+            }
+            self.heap.push(x);
+        }
+        self.len += 1;
+    }
+}
+
+impl<T: Copy + Default, const N: usize> std::ops::Deref for Small<T, N> {
+    type Target = [T];
+    fn deref(&self) -> &[T] {
+        if self.heap.is_empty() {
+            &self.inline[..self.len]
+        } else {
+            &self.heap
+        }
+    }
+}
+
+impl<'a, T: Copy + Default, const N: usize> IntoIterator for &'a Small<T, N> {
+    type Item = &'a T;
+    type IntoIter = std::slice::Iter<'a, T>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.iter()
+    }
+}
+
+impl<T: Copy + Default, const N: usize> FromIterator<T> for Small<T, N> {
+    fn from_iter<I: IntoIterator<Item = T>>(it: I) -> Self {
+        let mut s = Self::new();
+        for x in it {
+            s.push(x);
+        }
+        s
+    }
+}
+
 /// Where one factor's linearisation lives and how it scatters into `H`.
 #[derive(Clone, Debug)]
 pub(crate) struct FactorSlot {
     pub id: FactorId,
     /// Permuted variable index of each key.
-    pub vars: Vec<usize>,
+    pub vars: Small<usize, 4>,
     /// Column offset of each key's block inside the factor's Jacobian.
-    pub cols: Vec<usize>,
+    pub cols: Small<usize, 4>,
     pub rows: usize,
     pub width: usize,
     pub res_off: usize,
@@ -28,7 +88,7 @@ pub(crate) struct FactorSlot {
     /// `(slot_row, slot_col, rel)`: block `H[var(slot_row), var(slot_col)]` of the upper
     /// triangle (`var(slot_row) <= var(slot_col)`); `rel` is the block's first row inside the
     /// columns of `var(slot_col)`.
-    pub pairs: Vec<(usize, usize, usize)>,
+    pub pairs: Small<(usize, usize, usize), 10>,
 }
 
 /// Variables, order and sparsity.
@@ -138,9 +198,9 @@ impl Structure {
         let n = keys.len();
         // Block adjacency (both triangles and the diagonal) for AMD.
         let mut adj: Vec<Vec<usize>> = (0..n).map(|i| vec![i]).collect();
-        let mut factor_vars: Vec<(FactorId, Vec<usize>)> = Vec::with_capacity(graph.len());
+        let mut factor_vars: Vec<(FactorId, Small<usize, 4>)> = Vec::with_capacity(graph.len());
         for (id, f) in graph.iter() {
-            let vs: Vec<usize> = f.keys().iter().map(|k| index[k]).collect();
+            let vs: Small<usize, 4> = f.keys().iter().map(|k| index[k]).collect();
             for &a in &vs {
                 for &b in &vs {
                     if a != b {
@@ -209,15 +269,15 @@ impl Structure {
         let (mut res_off, mut jac_off, mut nnz) = (0, 0, 0);
         for (id, olds) in factor_vars {
             let f = graph.get(id).expect("live factor");
-            let vars: Vec<usize> = olds.iter().map(|&o| inv[o]).collect();
-            let mut cols = Vec::with_capacity(vars.len());
+            let vars: Small<usize, 4> = olds.iter().map(|&o| inv[o]).collect();
+            let mut cols = Small::new();
             let mut width = 0;
             for &v in &vars {
                 cols.push(width);
                 width += dims[v];
             }
             let rows = f.dim();
-            let mut pairs = Vec::new();
+            let mut pairs = Small::new();
             for i in 0..vars.len() {
                 for j in 0..vars.len() {
                     let (a, b) = (vars[i], vars[j]);

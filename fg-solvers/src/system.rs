@@ -375,7 +375,7 @@ fn accumulate<const M: usize>(
             g[off + rr] += dot_m(c, r);
         }
     }
-    for &(i, j, rel) in &slot.pairs {
+    for &(i, j, rel) in slot.pairs.iter() {
         let (a, b) = (slot.vars[i], slot.vars[j]);
         let (da, db) = (s.dims[a], s.dims[b]);
         let ci = &cols[slot.cols[i]..slot.cols[i] + da];
@@ -407,7 +407,7 @@ fn accumulate_any(
             g[off + rr] += dot(col(slot.cols[i] + rr), r);
         }
     }
-    for &(i, j, rel) in &slot.pairs {
+    for &(i, j, rel) in slot.pairs.iter() {
         let (a, b) = (slot.vars[i], slot.vars[j]);
         let (da, db) = (s.dims[a], s.dims[b]);
         for cc in 0..db {
