@@ -40,22 +40,21 @@ pub enum GraphError {
 pub const GRAPH_FORMAT: &str = "fg-graph";
 pub const GRAPH_VERSION: u32 = 1;
 
-/// Factors under handles that are never reused. Removal is `O(live)` and iteration visits only
-/// live factors, so a sliding window that adds and removes factors for hours costs the same per
-/// step as in its first minute (the dead prefix of the slots is trimmed).
+/// Factors under handles that are never reused. Only live factors are stored, in handle order
+/// (lookup by binary search, removal `O(live)`), so a sliding window that adds and removes
+/// factors for hours costs the same per step as in its first minute.
 #[derive(Default, Clone)]
 pub struct FactorGraph {
-    /// Slot `i` holds the factor with handle `base + i`.
-    slots: std::collections::VecDeque<Option<Box<dyn Factor>>>,
-    base: u64,
-    /// Handles of the live factors, increasing.
-    live: Vec<FactorId>,
+    /// The live factors, by increasing handle.
+    factors: Vec<(FactorId, Box<dyn Factor>)>,
+    /// The next handle.
+    next: u64,
 }
 
 impl std::fmt::Debug for FactorGraph {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("FactorGraph")
-            .field("factors", &self.live.len())
+            .field("factors", &self.factors.len())
             .finish()
     }
 }
@@ -66,61 +65,57 @@ impl FactorGraph {
     }
 
     pub fn len(&self) -> usize {
-        self.live.len()
+        self.factors.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.live.is_empty()
+        self.factors.is_empty()
     }
 
     /// Adds a validated factor.
     pub fn add(&mut self, factor: Box<dyn Factor>) -> Result<FactorId, GraphError> {
-        let id = FactorId(self.base + self.slots.len() as u64);
+        let id = FactorId(self.next);
         validate_factor(factor.as_ref()).map_err(|source| GraphError::Factor {
             id,
             kind: factor.kind(),
             keys: format_keys(factor.keys()),
             source,
         })?;
-        self.slots.push_back(Some(factor));
-        self.live.push(id);
+        self.factors.push((id, factor));
+        self.next += 1;
         Ok(id)
     }
 
-    fn slot(&self, id: FactorId) -> Option<usize> {
-        id.0.checked_sub(self.base).map(|i| i as usize)
+    fn position(&self, id: FactorId) -> Option<usize> {
+        self.factors.binary_search_by_key(&id, |(i, _)| *i).ok()
     }
 
     pub fn remove(&mut self, id: FactorId) -> Option<Box<dyn Factor>> {
-        let i = self.slot(id)?;
-        let f = self.slots.get_mut(i)?.take()?;
-        if let Ok(p) = self.live.binary_search(&id) {
-            self.live.remove(p);
-        }
-        while let Some(None) = self.slots.front() {
-            self.slots.pop_front();
-            self.base += 1;
-        }
-        Some(f)
+        let p = self.position(id)?;
+        Some(self.factors.remove(p).1)
     }
 
     pub fn get(&self, id: FactorId) -> Option<&dyn Factor> {
-        self.slots.get(self.slot(id)?)?.as_deref()
+        self.position(id).map(|p| self.factors[p].1.as_ref())
+    }
+
+    /// [`get`](Self::get) when the caller knows where the factor probably is (its position in
+    /// [`iter`](Self::iter) order): `O(1)` when right, a binary search otherwise.
+    pub fn get_hinted(&self, id: FactorId, hint: usize) -> Option<&dyn Factor> {
+        match self.factors.get(hint) {
+            Some((i, f)) if *i == id => Some(f.as_ref()),
+            _ => self.get(id),
+        }
     }
 
     pub fn get_mut(&mut self, id: FactorId) -> Option<&mut Box<dyn Factor>> {
-        let i = self.slot(id)?;
-        self.slots.get_mut(i)?.as_mut()
+        let p = self.position(id)?;
+        Some(&mut self.factors[p].1)
     }
 
     /// Live factors in handle order.
     pub fn iter(&self) -> impl Iterator<Item = (FactorId, &dyn Factor)> {
-        self.live.iter().map(|&id| {
-            let f = self.slots[(id.0 - self.base) as usize]
-                .as_deref()
-                .expect("live handle has a factor");
-            (id, f)
-        })
+        self.factors.iter().map(|(id, f)| (*id, f.as_ref()))
     }
 
     /// The sparsity structure: the keys each live factor touches.

@@ -77,6 +77,8 @@ impl<T: Copy + Default, const N: usize> FromIterator<T> for Small<T, N> {
 #[derive(Clone, Debug)]
 pub(crate) struct FactorSlot {
     pub id: FactorId,
+    /// Position of the factor in the graph's iteration order (a lookup hint).
+    pub pos: usize,
     /// Permuted variable index of each key.
     pub vars: Small<usize, 4>,
     /// Column offset of each key's block inside the factor's Jacobian.
@@ -267,7 +269,7 @@ impl Structure {
         };
         let mut factors = Vec::with_capacity(factor_vars.len());
         let (mut res_off, mut jac_off, mut nnz) = (0, 0, 0);
-        for (id, olds) in factor_vars {
+        for (pos, (id, olds)) in factor_vars.into_iter().enumerate() {
             let f = graph.get(id).expect("live factor");
             let vars: Small<usize, 4> = olds.iter().map(|&o| inv[o]).collect();
             let mut cols = Small::new();
@@ -288,6 +290,7 @@ impl Structure {
             }
             factors.push(FactorSlot {
                 id,
+                pos,
                 vars,
                 cols,
                 rows,

@@ -316,7 +316,9 @@ fn linearize_chunk(
 ) -> Result<f64, SolveError> {
     let mut cost = 0.0;
     for slot in slots {
-        let f = graph.get(slot.id).expect("structure matches graph");
+        let f = graph
+            .get_hinted(slot.id, slot.pos)
+            .expect("structure matches graph");
         let r = &mut residuals[slot.res_off - r0..slot.res_off - r0 + slot.rows];
         let j = &mut jacobians[slot.jac_off - j0..slot.jac_off - j0 + slot.rows * slot.width];
         cost += linearize_sized(f, values, r, j).map_err(|e| factor_error(slot, f, e))?;
@@ -333,7 +335,9 @@ fn cost_chunk(
     let mut big = Vec::new();
     let mut cost = 0.0;
     for slot in slots {
-        let f = graph.get(slot.id).expect("structure matches graph");
+        let f = graph
+            .get_hinted(slot.id, slot.pos)
+            .expect("structure matches graph");
         let r = if slot.rows <= buf.len() {
             &mut buf[..slot.rows]
         } else {
@@ -456,6 +460,9 @@ impl LinearSystem {
     /// `X = H⁻¹ B` in place for the `k` columns of the column-major `n × k` `b`.
     pub fn solve_unit_many(&mut self, b: &mut [f64], k: usize) {
         let n = self.inv_sqrt.len();
+        if n == 0 {
+            return;
+        }
         for col in b.chunks_exact_mut(n) {
             for (v, s) in col.iter_mut().zip(&self.inv_sqrt) {
                 *v *= s;

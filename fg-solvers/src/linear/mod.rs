@@ -235,6 +235,9 @@ impl SparseCholesky {
         assert!(self.factorized, "solve before a successful factorisation");
         let n = self.n;
         assert_eq!(rhs.len(), n * k, "right-hand side is not n × k");
+        if n == 0 {
+            return;
+        }
         match &mut self.inner {
             Inner::Sparse(f) => {
                 let SparseFactor {

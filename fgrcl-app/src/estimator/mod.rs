@@ -374,11 +374,10 @@ impl RobotEstimator {
                 let (x, p) = match (s, &inputs.odometry[j][s]) {
                     (0, _) | (_, None) => (x_prev, p_prev),
                     (_, Some(odo)) => {
-                        let ad = adjoint2(&odo.z.inverse());
-                        (
-                            x_prev.compose(&odo.z),
-                            ad * p_prev * ad.transpose() + odo.cov,
-                        )
+                        // Through the scale estimate when the odometry is self-calibrated.
+                        let z = self.scaled(j, &odo.z);
+                        let ad = adjoint2(&z.inverse());
+                        (x_prev.compose(&z), ad * p_prev * ad.transpose() + odo.cov)
                     }
                 };
                 let f = self.front.prior(pose(j, s), &x, Some(&p))?;
@@ -572,7 +571,7 @@ impl RobotEstimator {
             Some(c) => self.own_cov = to_matrix3(&self.planar(c, 1)),
             None => {
                 if let Some(odo) = &inputs.odometry[me][k] {
-                    let ad = adjoint2(&odo.z.inverse());
+                    let ad = adjoint2(&self.scaled(me, &odo.z).inverse());
                     self.own_cov = ad * self.own_cov * ad.transpose() + odo.cov;
                 }
             }
