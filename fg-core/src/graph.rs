@@ -95,6 +95,17 @@ impl FactorGraph {
         Some(self.factors.remove(p).1)
     }
 
+    /// Removes every factor of `ids` in one pass (`O(live + ids log ids)`); returns how many
+    /// were live.
+    pub fn remove_all(&mut self, ids: &[FactorId]) -> usize {
+        let mut sorted = ids.to_vec();
+        sorted.sort_unstable();
+        let before = self.factors.len();
+        self.factors
+            .retain(|(id, _)| sorted.binary_search(id).is_err());
+        before - self.factors.len()
+    }
+
     pub fn get(&self, id: FactorId) -> Option<&dyn Factor> {
         self.position(id).map(|p| self.factors[p].1.as_ref())
     }

@@ -294,6 +294,10 @@ fn graph_handles_survive_a_sliding_window() {
     assert!(g.get(FactorId(0)).is_none() && g.remove(FactorId(10_000)).is_none());
     let next = g.add(mk()).unwrap();
     assert!(next.0 > window.back().unwrap().0);
+    // Several at once, a dead one among them.
+    let ids: Vec<_> = window.iter().copied().chain([pinned]).collect();
+    assert_eq!(g.remove_all(&ids), window.len());
+    assert_eq!(g.iter().map(|(id, _)| id).collect::<Vec<_>>(), vec![next]);
 }
 
 #[test]

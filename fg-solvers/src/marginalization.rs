@@ -24,6 +24,7 @@ use fg_factors::linearized_prior::LinearizedPrior;
 use nalgebra::{DMatrix, DVector};
 
 use crate::error::{SolveError, Unconstrained};
+use crate::system::dot;
 
 /// What a marginalisation did.
 #[derive(Clone, Debug)]
@@ -155,9 +156,7 @@ pub fn marginalize(
     );
     let lambda = DMatrix::from_fn(nb, nb, |a, b| 0.5 * (lambda[(a, b)] + lambda[(b, a)]));
     let gamma = DVector::from_fn(nb, |a, _| gamma[(a, 0)]);
-    for id in &touching {
-        graph.remove(*id);
-    }
+    graph.remove_all(&touching);
     let blanket_values: Vec<_> = blanket
         .iter()
         .map(|&k| values.value(k).cloned())
@@ -243,22 +242,4 @@ fn llt_in_place(a: MatMut<'_, f64>) -> Result<(), ()> {
     )
     .map(|_| ())
     .map_err(|_| ())
-}
-
-/// Dot product with four accumulators (vectorisable).
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let tail: f64 = ca
-        .remainder()
-        .iter()
-        .zip(cb.remainder())
-        .map(|(x, y)| x * y)
-        .sum();
-    for (x, y) in ca.zip(cb) {
-        for k in 0..4 {
-            acc[k] += x[k] * y[k];
-        }
-    }
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }

@@ -394,7 +394,8 @@ fn accumulate<const M: usize>(
     }
 }
 
-/// [`accumulate`] for any number of rows.
+/// [`accumulate`] for any number of rows. (A single function with `M = 0` for "any" measured
+/// 4-10% more instructions per window step: slices instead of array chunks in the hot loop.)
 fn accumulate_any(
     s: &Structure,
     slot: &FactorSlot,
@@ -428,7 +429,7 @@ fn accumulate_any(
 /// Dot product with four independent accumulators (vectorisable; `m` is small but the
 /// marginal priors have up to a few dozen rows).
 #[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
     if n < 4 {

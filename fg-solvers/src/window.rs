@@ -126,9 +126,7 @@ impl FixedLagSmoother {
                     .filter(|(_, f)| f.keys().iter().any(|k| old.contains(k)))
                     .map(|(id, _)| id)
                     .collect();
-                for id in ids {
-                    self.graph.remove(id);
-                }
+                self.graph.remove_all(&ids);
                 for k in &old {
                     self.values.remove(*k);
                 }
