@@ -9,11 +9,14 @@
 //! - [`marginals`]: marginal covariances from the factorisation;
 //! - [`marginalization`]: Schur-complement marginalisation for sliding windows;
 //! - [`constrained`]: SQP on Clarabel with constraint plugins;
-//! - [`window`]: a fixed-lag smoother (sliding window) with marginalisation.
+//! - [`window`]: a fixed-lag smoother (sliding window) with marginalisation;
+//! - [`incremental`]: the same window kept factorised between updates, relinearising only
+//!   the variables that moved.
 
 pub mod constrained;
 pub mod error;
 pub mod gauss_newton;
+pub mod incremental;
 pub mod levenberg_marquardt;
 pub mod linear;
 pub mod marginalization;
@@ -30,6 +33,7 @@ use fg_core::{FactorGraph, Values};
 pub use constrained::{Constrained, ConstrainedSettings, Constraint, ConstraintPlugin};
 pub use error::{SolveError, Unconstrained};
 pub use gauss_newton::{GaussNewton, GaussNewtonSettings};
+pub use incremental::{IncrementalReport, IncrementalSettings, IncrementalSmoother};
 pub use levenberg_marquardt::{LevenbergMarquardt, LevenbergMarquardtSettings};
 pub use marginalization::{marginalize, Marginalized};
 pub use marginals::Marginals;

@@ -171,8 +171,29 @@ pub fn marginalize(
         prior: None,
         rank: 0,
     };
-    if blanket.is_empty() {
-        return Ok(out);
+    if let Some((prior, rank, _)) =
+        prior_from_information(blanket, blanket_values, &lambda, &gamma, rank_tolerance)?
+    {
+        out.rank = rank;
+        out.prior = Some(graph.add(Box::new(prior))?);
+    }
+    Ok(out)
+}
+
+/// The square-root prior `r = R δ + e` with `RᵀR = Λ`, `Rᵀe = γ` on `blanket` at
+/// `linearization`, with its rank and whether it is exact (`RᵀR = Λ` to rounding: the
+/// Cholesky path) or truncated to the eigen-directions above `rank_tolerance · max(S)`.
+/// `None` when `Λ` carries no information (or the blanket is empty).
+pub fn prior_from_information(
+    blanket: Vec<Key>,
+    linearization: Vec<fg_core::Value>,
+    lambda: &DMatrix<f64>,
+    gamma: &DVector<f64>,
+    rank_tolerance: f64,
+) -> Result<Option<(LinearizedPrior, usize, bool)>, SolveError> {
+    let nb = lambda.nrows();
+    if blanket.is_empty() || nb == 0 {
+        return Ok(None);
     }
     // Positive definite (the usual case): R = Lᵀ, e = L⁻¹γ from Λ = L Lᵀ. Otherwise keep the
     // eigen-directions above the rank tolerance.
@@ -194,13 +215,13 @@ pub fn marginalize(
             )
         }
         false => {
-            let eig = lambda.symmetric_eigen();
+            let eig = lambda.clone().symmetric_eigen();
             let smax = eig.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b));
             let keep: Vec<usize> = (0..eig.eigenvalues.len())
                 .filter(|&i| eig.eigenvalues[i] > rank_tolerance * smax && eig.eigenvalues[i] > 0.0)
                 .collect();
             if keep.is_empty() {
-                return Ok(out);
+                return Ok(None);
             }
             let mut rm = DMatrix::zeros(keep.len(), nb);
             let mut e = DVector::zeros(keep.len());
@@ -208,21 +229,19 @@ pub fn marginalize(
                 let s = eig.eigenvalues[i];
                 let v = eig.eigenvectors.column(i);
                 rm.row_mut(row).copy_from(&(v.transpose() * s.sqrt()));
-                e[row] = v.dot(&gamma) / s.sqrt();
+                e[row] = v.dot(gamma) / s.sqrt();
             }
             (rm, e)
         }
     };
     let rank = e.len();
-    let prior = LinearizedPrior::new(blanket, blanket_values, rm, e)
+    let prior = LinearizedPrior::new(blanket, linearization, rm, e)
         .map_err(|e| SolveError::Linear(e.to_string()))?;
-    out.rank = rank;
-    out.prior = Some(graph.add(Box::new(prior))?);
-    Ok(out)
+    Ok(Some((prior, rank, well_conditioned)))
 }
 
 /// In-place lower Cholesky (faer, blocked); the strict upper triangle is not referenced.
-fn llt_in_place(a: MatMut<'_, f64>) -> Result<(), ()> {
+pub(crate) fn llt_in_place(a: MatMut<'_, f64>) -> Result<(), ()> {
     let n = a.nrows();
     let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(
         n,

@@ -1,14 +1,18 @@
-//! `fgrcl bench-window --input multirobot_N{N}_K{K}.g2o [--window 10]`: replays a team problem
-//! step by step through the fixed-lag smoother (one step adds every robot's pose, odometry and
-//! ranges, marginalises the oldest step and re-solves) and prints the per-step time. New poses
-//! start at the window's estimate of the previous pose composed with the odometry.
+//! `fgrcl bench-window --input multirobot_N{N}_K{K}.g2o [--window 10] [--smoother batch|incremental]`:
+//! replays a team problem step by step through a fixed-lag smoother (one step adds every
+//! robot's pose, odometry and ranges, marginalises the oldest step and re-solves) and prints
+//! the per-step time. New poses start at the window's estimate of the previous pose composed
+//! with the odometry. With `--ground-truth` it also prints the position RMSE of the newest
+//! poses right after their update (filtering) and of every pose at its last update in the
+//! window (smoothed over the lag).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use fg_core::{Key, Pose3, Values};
 use fg_factors::io::{read_pose_graph, ReadOptions};
 use fg_solvers::window::split_by_step;
-use fg_solvers::FixedLagSmoother;
+use fg_solvers::{FixedLagSmoother, IncrementalSettings, IncrementalSmoother};
 use serde_json::json;
 
 use crate::EXIT_BAD_INPUT;
@@ -24,9 +28,16 @@ pub struct BenchWindowArgs {
     /// Steps per robot (default: read from the file name `..._K{K}`).
     #[arg(long)]
     pub steps: Option<u64>,
+    /// `batch` (re-solve the window with `--solver`) or `incremental` (keep it factorised,
+    /// relinearise what moved; `--settings` are then the incremental smoother's).
+    #[arg(long, default_value = "batch")]
+    pub smoother: String,
     #[arg(long, default_value = "gauss-newton")]
     pub solver: String,
-    /// Solver settings as JSON.
+    /// Ground-truth poses (`multirobot_..._gt.g2o`) for the estimate's RMSE.
+    #[arg(long)]
+    pub ground_truth: Option<PathBuf>,
+    /// Solver (or incremental smoother) settings as JSON.
     #[arg(long, default_value = "{}")]
     pub settings: String,
     /// Drop leaving variables instead of marginalising them.
@@ -77,26 +88,53 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
         Ok(p) => p,
         Err(e) => return bad(e.to_string()),
     };
+    let truth = match &a.ground_truth {
+        None => None,
+        Some(p) => match read_ground_truth(p) {
+            Ok(t) => Some(t),
+            Err(e) => return bad(e),
+        },
+    };
+    if a.smoother != "batch" && a.smoother != "incremental" {
+        return bad(format!(
+            "--smoother {}: unknown (known: batch, incremental)",
+            a.smoother
+        ));
+    }
     let steps = split_by_step(&pg.graph, &pg.values, k_steps);
     let mut times = Vec::new();
     // Steps after the window is full (every one marginalises; the pattern repeats).
     let mut steady = Vec::new();
     let mut iterations = 0;
+    let mut relinearized = 0;
+    let mut refactored = 0;
     let mut phases = fg_solvers::report::PhaseTimes::default();
-    for _ in 0..a.repeats.max(1) {
-        let solver = match fg_solvers::build_solver(&a.solver, &settings) {
-            Ok(s) => s,
-            Err(e) => return bad(format!("--solver {}: {e}", a.solver)),
+    let (mut filtered, mut smoothed) = (Vec::new(), Values::new());
+    for rep in 0..a.repeats.max(1) {
+        let mut sm = if a.smoother == "batch" {
+            let solver = match fg_solvers::build_solver(&a.solver, &settings) {
+                Ok(s) => s,
+                Err(e) => return bad(format!("--solver {}: {e}", a.solver)),
+            };
+            Smoother::Batch(FixedLagSmoother::new(solver, a.window, !a.no_marginalize))
+        } else {
+            if a.no_marginalize {
+                return bad("--no-marginalize is for the batch smoother".into());
+            }
+            let st: IncrementalSettings = match serde_json::from_value(settings.clone()) {
+                Ok(s) => s,
+                Err(e) => return bad(format!("--settings (incremental smoother): {e}")),
+            };
+            match IncrementalSmoother::new(st, a.window) {
+                Ok(s) => Smoother::Incremental(Box::new(s)),
+                Err(e) => return bad(format!("--settings: {e}")),
+            }
         };
-        let mut sm = FixedLagSmoother::new(solver, a.window, !a.no_marginalize);
         for (i, step) in steps.iter().enumerate() {
-            let (vals, fs) = (step.predicted_values(&sm.values), step.factors());
-            match sm.update(vals, fs) {
-                Ok(r) => {
-                    times.push(r.seconds);
-                    if i >= a.window {
-                        steady.push(r.seconds);
-                    }
+            let (vals, fs) = (step.predicted_values(sm.values()), step.factors());
+            let new_keys: Vec<Key> = vals.iter().map(|(k, _)| *k).collect();
+            let res = match &mut sm {
+                Smoother::Batch(b) => b.update(vals, fs).map(|r| {
                     iterations += r.solve.iterations;
                     let t = &r.solve.times;
                     phases.structure += t.structure;
@@ -105,10 +143,34 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
                     phases.factorize += t.factorize;
                     phases.solve += t.solve;
                     phases.evaluate += t.evaluate;
+                    r.seconds
+                }),
+                Smoother::Incremental(s) => s.update(vals, fs).map(|r| {
+                    relinearized += r.relinearized;
+                    refactored += r.refactored;
+                    r.seconds
+                }),
+            };
+            match res {
+                Ok(sec) => {
+                    times.push(sec);
+                    if i >= a.window {
+                        steady.push(sec);
+                    }
                 }
                 Err(e) => {
-                    eprintln!("error: step {}: {e}", times.len());
+                    eprintln!("error: step {i}: {e}");
                     return ExitCode::from(crate::EXIT_CHECK_FAILED);
+                }
+            }
+            if rep == 0 && truth.is_some() {
+                for k in &new_keys {
+                    if let Ok(p) = sm.values().get::<Pose3>(*k) {
+                        filtered.push((*k, *p));
+                    }
+                }
+                for (k, v) in sm.values().iter() {
+                    smoothed.set_value(k, v.clone());
                 }
             }
         }
@@ -129,7 +191,10 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
         "p99_ms": ms(percentile(&sorted, 0.99)),
         "max_ms": ms(*sorted.last().unwrap_or(&f64::NAN)),
         "mean_ms": ms(total / n as f64),
+        "smoother": a.smoother,
         "iterations_per_step": iterations as f64 / n as f64,
+        "relinearized_per_step": relinearized as f64 / n as f64,
+        "refactored_blocks_per_step": refactored as f64 / n as f64,
         "steady_steps": steady.len(),
         "steady_median_ms": ms(percentile(&steady, 0.5)),
         "steady_p99_ms": ms(percentile(&steady, 0.99)),
@@ -142,6 +207,15 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
             "evaluate": ms(phases.evaluate / n as f64),
         },
     });
+    let mut out = out;
+    if let Some(t) = &truth {
+        let smoothed: Vec<(Key, Pose3)> = smoothed
+            .iter()
+            .filter_map(|(k, _)| smoothed.get::<Pose3>(k).ok().map(|p| (k, *p)))
+            .collect();
+        out["filtered_rmse_m"] = json!(position_rmse(&filtered, t));
+        out["smoothed_rmse_m"] = json!(position_rmse(&smoothed, t));
+    }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
     } else {
@@ -158,6 +232,78 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
             out["steady_median_ms"].as_f64().unwrap_or(f64::NAN),
             out["steady_p99_ms"].as_f64().unwrap_or(f64::NAN)
         );
+        if truth.is_some() {
+            println!(
+                "position RMSE against the ground truth: newest poses {:.4} m, at the end of the lag {:.4} m",
+                out["filtered_rmse_m"].as_f64().unwrap_or(f64::NAN),
+                out["smoothed_rmse_m"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
     }
     ExitCode::SUCCESS
+}
+
+enum Smoother {
+    Batch(FixedLagSmoother),
+    Incremental(Box<IncrementalSmoother>),
+}
+
+impl Smoother {
+    fn values(&self) -> &Values {
+        match self {
+            Smoother::Batch(b) => &b.values,
+            Smoother::Incremental(s) => s.values(),
+        }
+    }
+}
+
+/// The `VERTEX_SE3:QUAT` poses of a ground-truth file.
+fn read_ground_truth(p: &std::path::Path) -> Result<Values, String> {
+    let text = std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
+    let mut out = Values::new();
+    for (no, line) in text.lines().enumerate() {
+        let t: Vec<&str> = line.split_whitespace().collect();
+        if t.first() != Some(&"VERTEX_SE3:QUAT") {
+            continue;
+        }
+        let at = |what: &str| format!("{}:{}: {what}", p.display(), no + 1);
+        if t.len() != 9 {
+            return Err(at(&format!(
+                "expected 8 fields after the tag, found {}",
+                t.len() - 1
+            )));
+        }
+        let id: u64 = t[1]
+            .parse()
+            .map_err(|_| at(&format!("bad id {:?}", t[1])))?;
+        let mut x = [0.0; 7];
+        for (i, v) in x.iter_mut().enumerate() {
+            *v = t[2 + i]
+                .parse()
+                .map_err(|_| at(&format!("bad number {:?}", t[2 + i])))?;
+        }
+        let rot = fg_core::Rot3::from_quaternion(x[6], x[3], x[4], x[5])
+            .ok_or_else(|| at("zero quaternion"))?;
+        let key = Key::plain(id).map_err(|e| at(&e.to_string()))?;
+        out.set(
+            key,
+            Pose3::new(rot, nalgebra::Vector3::new(x[0], x[1], x[2])),
+        );
+    }
+    if out.is_empty() {
+        return Err(format!("{}: no VERTEX_SE3:QUAT lines", p.display()));
+    }
+    Ok(out)
+}
+
+/// RMSE of the translations against `truth` (poses it lacks are skipped).
+fn position_rmse(est: &[(Key, Pose3)], truth: &Values) -> f64 {
+    let (mut s, mut n) = (0.0, 0);
+    for (k, p) in est {
+        if let Ok(t) = truth.get::<Pose3>(*k) {
+            s += (p.t - t.t).norm_squared();
+            n += 1;
+        }
+    }
+    (s / n.max(1) as f64).sqrt()
 }

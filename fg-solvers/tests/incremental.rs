@@ -1,0 +1,194 @@
+//! The incremental fixed-lag smoother: exact on a linear-Gaussian problem, one Gauss-Newton
+//! iteration of the batch window when it relinearises everything, incremental otherwise, and
+//! clear errors.
+
+mod common;
+
+use std::path::Path;
+
+use common::{linear_stream, PointDifference};
+use fg_core::{FactorGraph, Key, NoiseModel, Point2, Pose3, Value, Values};
+use fg_factors::io::{read_pose_graph, ReadOptions};
+use fg_solvers::window::split_by_step;
+use fg_solvers::{
+    build_solver, FixedLagSmoother, IncrementalSettings, IncrementalSmoother, SolveError,
+};
+
+fn settings(threshold: f64) -> IncrementalSettings {
+    IncrementalSettings {
+        relinearize_threshold: threshold,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn window_equals_batch_on_a_linear_gaussian_problem() {
+    let n = 40;
+    let window = 7;
+    let (factors, initial, newest) = linear_stream(n, 9);
+    let mut batch_graph = FactorGraph::new();
+    for f in &factors {
+        batch_graph.add(f.clone()).unwrap();
+    }
+    let mut batch = initial.clone();
+    build_solver("gauss-newton", &serde_json::json!({}))
+        .unwrap()
+        .optimize(&batch_graph, &mut batch)
+        .unwrap();
+    let k = |i: usize| Key::pose(0, i as u64);
+    for threshold in [1e9, 0.0, 0.05] {
+        let mut sm = IncrementalSmoother::new(settings(threshold), window).unwrap();
+        let mut marginalized = 0;
+        for i in 0..n {
+            let fs = factors
+                .iter()
+                .zip(&newest)
+                .filter(|(_, &t)| t == i)
+                .map(|(f, _)| f.clone())
+                .collect();
+            let value = initial.value(k(i)).unwrap().clone();
+            let r = sm.update(vec![(k(i), value)], fs).unwrap();
+            marginalized += r.marginalized.len();
+            // Without relinearisation only the columns from the oldest step a new factor
+            // touches are redone (the loop factors reach back 5 steps).
+            if threshold == 1e9 && i >= window {
+                let oldest = if i % 3 == 0 { i - 5 } else { i - 1 };
+                assert_eq!(r.refactored, i - oldest + 1, "step {i}");
+            }
+        }
+        assert_eq!(marginalized, n - window);
+        assert_eq!(sm.values().len(), window);
+        for i in n - window..n {
+            let (a, b) = (
+                sm.values().get::<Point2>(k(i)).unwrap(),
+                batch.get::<Point2>(k(i)).unwrap(),
+            );
+            assert!(
+                (a - b).norm() < 1e-9,
+                "threshold {threshold}, {}: incremental {a} vs batch {b}",
+                k(i)
+            );
+        }
+    }
+}
+
+fn team_fixture() -> (Vec<fg_solvers::window::RecordedStep>, usize) {
+    let p =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/multirobot_N3_K200_first30.g2o");
+    let pg = read_pose_graph(&p, &ReadOptions::default()).unwrap();
+    let steps = split_by_step(&pg.graph, &pg.values, 200);
+    (steps.into_iter().take(30).collect(), 10)
+}
+
+/// Relinearising every variable that moved makes each update one Gauss-Newton iteration of the
+/// batch window (same marginalisation, same linearisation points).
+#[test]
+fn threshold_zero_is_one_gauss_newton_iteration_of_the_batch_window() {
+    let (steps, window) = team_fixture();
+    let gn = build_solver("gauss-newton", &serde_json::json!({"max_iterations": 1})).unwrap();
+    let mut batch = FixedLagSmoother::new(gn, window, true);
+    let mut inc = IncrementalSmoother::new(settings(0.0), window).unwrap();
+    for (i, st) in steps.iter().enumerate() {
+        batch
+            .update(st.predicted_values(&batch.values), st.factors())
+            .unwrap();
+        inc.update(st.predicted_values(inc.values()), st.factors())
+            .unwrap();
+        assert_eq!(inc.values().len(), batch.values.len(), "step {i}");
+        for (k, _) in batch.values.iter() {
+            let (a, b) = (
+                inc.values().get::<Pose3>(k).unwrap(),
+                batch.values.get::<Pose3>(k).unwrap(),
+            );
+            let d = a.local(b);
+            assert!(
+                d.iter().all(|x| x.abs() < 1e-8),
+                "step {i}, {k}: incremental and batch differ by {d:?}"
+            );
+        }
+    }
+}
+
+/// With a threshold the update keeps most of the factorisation and stays within a few
+/// millimetres of the converged batch window.
+#[test]
+fn relinearising_what_moved_refactorises_only_the_newest_steps() {
+    let (steps, window) = team_fixture();
+    let lm = build_solver("levenberg-marquardt", &serde_json::json!({})).unwrap();
+    let mut batch = FixedLagSmoother::new(lm, window, true);
+    let mut inc = IncrementalSmoother::new(settings(0.1), window).unwrap();
+    let (mut refactored, mut blocks, mut worst) = (0, 0, 0.0f64);
+    for (i, st) in steps.iter().enumerate() {
+        batch
+            .update(st.predicted_values(&batch.values), st.factors())
+            .unwrap();
+        let r = inc
+            .update(st.predicted_values(inc.values()), st.factors())
+            .unwrap();
+        if i >= window {
+            refactored += r.refactored;
+            blocks += r.blocks;
+        }
+        for (k, _) in batch.values.iter() {
+            let (a, b) = (
+                inc.values().get::<Pose3>(k).unwrap(),
+                batch.values.get::<Pose3>(k).unwrap(),
+            );
+            worst = worst.max((a.t - b.t).norm());
+        }
+    }
+    assert!(
+        refactored * 2 < blocks,
+        "refactorised {refactored} of {blocks} block columns"
+    );
+    assert!(worst < 0.01, "{worst} m from the converged batch window");
+}
+
+#[test]
+fn a_gauge_freedom_names_the_variable() {
+    let mut sm = IncrementalSmoother::new(settings(0.01), 5).unwrap();
+    let (a, b) = (Key::pose(0, 0), Key::pose(0, 1));
+    let f = PointDifference {
+        keys: [a, b],
+        z: Point2::new(1.0, 0.0),
+        noise: NoiseModel::isotropic(2, 0.1).unwrap(),
+        robust: None,
+    };
+    let e = sm
+        .update(
+            vec![
+                (a, Value::Point2(Point2::zeros())),
+                (b, Value::Point2(Point2::zeros())),
+            ],
+            vec![Box::new(f)],
+        )
+        .unwrap_err();
+    let SolveError::Unconstrained { variables } = &e else {
+        panic!("{e}")
+    };
+    assert!(!variables.is_empty(), "{e}");
+    assert!(e.to_string().contains("test_point_difference"), "{e}");
+}
+
+#[test]
+fn a_factor_on_an_unknown_key_is_an_error_naming_it() {
+    let mut sm = IncrementalSmoother::new(settings(0.01), 5).unwrap();
+    let f = PointDifference {
+        keys: [Key::pose(0, 0), Key::landmark(7)],
+        z: Point2::new(1.0, 0.0),
+        noise: NoiseModel::isotropic(2, 0.1).unwrap(),
+        robust: None,
+    };
+    let e = sm
+        .update(
+            vec![(Key::pose(0, 0), Value::Point2(Point2::zeros()))],
+            vec![Box::new(f)],
+        )
+        .unwrap_err();
+    assert!(e.to_string().contains("l7"), "{e}");
+    let bad = IncrementalSmoother::new(settings(f64::NAN), 5)
+        .err()
+        .unwrap();
+    assert!(bad.to_string().contains("relinearize_threshold"), "{bad}");
+    let _ = Values::new();
+}
