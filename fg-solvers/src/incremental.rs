@@ -48,6 +48,9 @@ pub struct IncrementalSettings {
     /// Relinearise a variable when `‖local(x̄, x)‖∞` exceeds this (tangent units: rad, m).
     /// `0` relinearises every variable that moved.
     pub relinearize_threshold: f64,
+    /// Check for relinearisation at every `relinearize_skip`-th update only (iSAM2's
+    /// `relinearizeSkip`; 1 checks at every update).
+    pub relinearize_skip: usize,
     /// A pivot `L_pp² ≤ rank_tolerance · H_pp` marks an undetermined direction; marginal priors
     /// keep the eigen-directions above `rank_tolerance · λ_max`.
     pub rank_tolerance: f64,
@@ -56,7 +59,8 @@ pub struct IncrementalSettings {
 impl Default for IncrementalSettings {
     fn default() -> Self {
         Self {
-            relinearize_threshold: 0.01,
+            relinearize_threshold: 0.1,
+            relinearize_skip: 1,
             rank_tolerance: 1e-12,
         }
     }
@@ -71,6 +75,9 @@ impl IncrementalSettings {
             if !v.is_finite() || v < 0.0 {
                 return Err(format!("{name} must be finite and ≥ 0, got {v}"));
             }
+        }
+        if self.relinearize_skip == 0 {
+            return Err("relinearize_skip must be at least 1".into());
         }
         Ok(())
     }
@@ -121,10 +128,11 @@ struct Block {
     dim: usize,
     /// `L_jj` (`dim × dim`, column-major, lower triangle).
     diag: Vec<f64>,
-    /// Steps of the nonzero blocks below the diagonal, increasing.
+    /// Steps `i` of the nonzero blocks `L_ij` below the diagonal, increasing.
     rows: Vec<usize>,
-    /// `L_ij` per row (`dim_i × dim`, column-major).
-    below: Vec<Vec<f64>>,
+    /// `U_ji = L_ijᵀ` per row (`dim × dim_i`, column-major: the triangular solves that make
+    /// them have contiguous right-hand sides).
+    right: Vec<Vec<f64>>,
     /// Positions `k < j` with this block among their rows (valid after `symbolic`).
     deps: Vec<usize>,
     y: Vec<f64>,
@@ -141,7 +149,7 @@ impl Block {
             dim: 0,
             diag: Vec::new(),
             rows: Vec::new(),
-            below: Vec::new(),
+            right: Vec::new(),
             deps: Vec::new(),
             y: Vec::new(),
             delta: Vec::new(),
@@ -175,6 +183,8 @@ pub struct IncrementalSmoother {
     jacobian: Vec<f64>,
     chol_mem: MemBuffer,
     chol_mem_dim: usize,
+    /// Updates so far.
+    updates: usize,
 }
 
 impl IncrementalSmoother {
@@ -201,6 +211,7 @@ impl IncrementalSmoother {
                 Default::default(),
             )),
             chol_mem_dim: 0,
+            updates: 0,
         })
     }
 
@@ -422,8 +433,10 @@ impl IncrementalSmoother {
     pub fn advance(&mut self, newest: usize) -> Result<IncrementalReport, SolveError> {
         let start = Instant::now();
         let first_kept = (newest + 1).saturating_sub(self.lag);
+        let check = self.updates % self.settings.relinearize_skip == 0;
+        self.updates += 1;
         let mut report = IncrementalReport {
-            relinearized: self.relinearize(),
+            relinearized: if check { self.relinearize() } else { 0 },
             ..Default::default()
         };
         loop {
@@ -572,7 +585,7 @@ impl IncrementalSmoother {
             b.deps = d;
             if steps != b.rows || b.diag.len() != b.dim * b.dim {
                 b.rows = steps;
-                b.below = vec![Vec::new(); b.rows.len()];
+                b.right = vec![Vec::new(); b.rows.len()];
                 dirty.get_or_insert(b.step);
             }
         }
@@ -595,7 +608,7 @@ impl IncrementalSmoother {
             let b = &mut self.blocks[j];
             b.diag.clear();
             b.diag.resize(dim * dim, 0.0);
-            for (blk, di) in b.below.iter_mut().zip(dims) {
+            for (blk, di) in b.right.iter_mut().zip(dims) {
                 blk.clear();
                 blk.resize(di * dim, 0.0);
             }
@@ -635,25 +648,23 @@ impl IncrementalSmoother {
                         if pa < pb {
                             continue;
                         }
-                        let (row, ld) = if pa == pb {
-                            (None, self.blocks[pb].dim)
+                        // H_ab into L_bb (column q of b, rows of a), or H_ba into
+                        // U_ba = A_ba (column r of a, rows of b).
+                        let (dst, ld, cols, src_col, src_row, dst_col, dst_row, len) = if pa == pb {
+                            let blk = &mut self.blocks[pb];
+                            let ld = blk.dim;
+                            (&mut blk.diag, ld, db, cb, ca, ob, oa, da)
                         } else {
                             let step_a = self.blocks[pa].step;
-                            let r = self.blocks[pb]
-                                .rows
-                                .binary_search(&step_a)
-                                .expect("pattern covers H");
-                            (Some(r), self.blocks[pa].dim)
+                            let blk = &mut self.blocks[pb];
+                            let r = blk.rows.binary_search(&step_a).expect("pattern covers H");
+                            let ld = blk.dim;
+                            (&mut blk.right[r], ld, da, ca, cb, oa, ob, db)
                         };
-                        let blk = &mut self.blocks[pb];
-                        let dst = match row {
-                            None => &mut blk.diag,
-                            Some(r) => &mut blk.below[r],
-                        };
-                        for q in 0..db {
-                            let src = &lin.h[(cb + q) * w + ca..(cb + q) * w + ca + da];
-                            let d = &mut dst[(ob + q) * ld + oa..(ob + q) * ld + oa + da];
-                            for (x, s) in d.iter_mut().zip(src) {
+                        for q in 0..cols {
+                            let s0 = (src_col + q) * w + src_row;
+                            let d0 = (dst_col + q) * ld + dst_row;
+                            for (x, s) in dst[d0..d0 + len].iter_mut().zip(&lin.h[s0..s0 + len]) {
                                 *x += s;
                             }
                         }
@@ -679,21 +690,22 @@ impl IncrementalSmoother {
                 let bk = &done[k];
                 let nk = bk.dim;
                 let r = bk.rows.binary_search(&b.step).expect("dependency row");
-                let ljk = MatRef::from_column_major_slice(&bk.below[r], nj, nk);
+                // U_kj = L_jkᵀ: L_jj −= U_kjᵀ U_kj, U_ji −= U_kjᵀ U_ki, y_j −= U_kjᵀ y_k.
+                let ukj = MatRef::from_column_major_slice(&bk.right[r], nk, nj);
                 let d = MatMut::from_column_major_slice_mut(&mut b.diag, nj, nj);
-                matmul(d, Accum::Add, ljk, ljk.transpose(), -1.0, Par::Seq);
+                matmul(d, Accum::Add, ukj.transpose(), ukj, -1.0, Par::Seq);
                 for (ri, &si) in b.rows.iter().enumerate() {
                     if let Ok(rk) = bk.rows.binary_search(&si) {
-                        let lik = &bk.below[rk];
-                        let ni = lik.len() / nk;
-                        let lik = MatRef::from_column_major_slice(lik, ni, nk);
-                        let bi = MatMut::from_column_major_slice_mut(&mut b.below[ri], ni, nj);
-                        matmul(bi, Accum::Add, lik, ljk.transpose(), -1.0, Par::Seq);
+                        let uki = &bk.right[rk];
+                        let ni = uki.len() / nk;
+                        let uki = MatRef::from_column_major_slice(uki, nk, ni);
+                        let uji = MatMut::from_column_major_slice_mut(&mut b.right[ri], nj, ni);
+                        matmul(uji, Accum::Add, ukj.transpose(), uki, -1.0, Par::Seq);
                     }
                 }
                 let yk = MatRef::from_column_major_slice(&bk.y, nk, 1);
                 let yj = MatMut::from_column_major_slice_mut(&mut b.y, nj, 1);
-                matmul(yj, Accum::Add, ljk, yk, -1.0, Par::Seq);
+                matmul(yj, Accum::Add, ukj.transpose(), yk, -1.0, Par::Seq);
             }
             if self.chol_mem_dim < nj {
                 self.chol_mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(
@@ -732,11 +744,14 @@ impl IncrementalSmoother {
                 return Err(self.unconstrained(j, &bad));
             }
             let l = l.as_ref();
-            for bi in b.below.iter_mut() {
-                let ni = bi.len() / nj;
-                let bi = MatMut::from_column_major_slice_mut(bi, ni, nj);
-                // L_ij = B L_jjᵀ⁻¹  ⇔  L_jj L_ijᵀ = Bᵀ.
-                solve_lower_triangular_in_place(l, bi.transpose_mut(), Par::Seq);
+            for u in b.right.iter_mut() {
+                let ni = u.len() / nj;
+                // L_ij = A_ij L_jj⁻ᵀ  ⇔  L_jj U_ji = A_ji.
+                solve_lower_triangular_in_place(
+                    l,
+                    MatMut::from_column_major_slice_mut(u, nj, ni),
+                    Par::Seq,
+                );
             }
             let yj = MatMut::from_column_major_slice_mut(&mut b.y, nj, 1);
             solve_lower_triangular_in_place(l, yj, Par::Seq);
@@ -829,31 +844,26 @@ impl IncrementalSmoother {
                 }
             }
         }
-        // L_BM: the blanket's rows of the leaving column.
+        // U_MB = L_BMᵀ: the blanket's columns of the leaving block's U.
         let b0 = &self.blocks[0];
         let n0 = b0.dim;
-        let mut lbm = vec![0.0; nb * n0];
+        let mut umb = vec![0.0; n0 * nb];
         for (i, k) in blanket.iter().enumerate() {
             let v = &self.vars[k];
             let r = b0
                 .rows
                 .binary_search(&v.step)
                 .expect("blanket in the pattern");
-            let src = &b0.below[r];
-            let ni = src.len() / n0.max(1);
-            for c in 0..n0 {
-                for q in 0..v.dim {
-                    lbm[c * nb + boff[i] + q] = src[c * ni + v.off + q];
-                }
-            }
+            let src = &b0.right[r][v.off * n0..(v.off + v.dim) * n0];
+            umb[boff[i] * n0..(boff[i] + v.dim) * n0].copy_from_slice(src);
         }
-        let lbm = MatRef::from_column_major_slice(&lbm, nb, n0);
+        let umb = MatRef::from_column_major_slice(&umb, n0, nb);
         {
             let lam = MatMut::from_column_major_slice_mut(lambda.as_mut_slice(), nb, nb);
-            matmul(lam, Accum::Add, lbm, lbm.transpose(), -1.0, Par::Seq);
+            matmul(lam, Accum::Add, umb.transpose(), umb, -1.0, Par::Seq);
             let gam = MatMut::from_column_major_slice_mut(gamma.as_mut_slice(), nb, 1);
             let y0 = MatRef::from_column_major_slice(&b0.y, n0, 1);
-            matmul(gam, Accum::Add, lbm, y0, 1.0, Par::Seq);
+            matmul(gam, Accum::Add, umb.transpose(), y0, 1.0, Par::Seq);
         }
         let lambda = DMatrix::from_fn(nb, nb, |a, b| 0.5 * (lambda[(a, b)] + lambda[(b, a)]));
         let blanket_values: Vec<Value> = blanket
@@ -915,10 +925,10 @@ impl IncrementalSmoother {
             for (ri, &si) in b.rows.iter().enumerate() {
                 let bi = &tail[tail.partition_point(|x| x.step < si)];
                 let ni = bi.dim;
-                let lij = MatRef::from_column_major_slice(&b.below[ri], ni, nj);
+                let uji = MatRef::from_column_major_slice(&b.right[ri], nj, ni);
                 let di = MatRef::from_column_major_slice(&bi.delta, ni, 1);
                 let dj = MatMut::from_column_major_slice_mut(&mut b.delta, nj, 1);
-                matmul(dj, Accum::Add, lij.transpose(), di, -1.0, Par::Seq);
+                matmul(dj, Accum::Add, uji, di, -1.0, Par::Seq);
             }
             let l = MatRef::from_column_major_slice(&b.diag, nj, nj);
             let dj = MatMut::from_column_major_slice_mut(&mut b.delta, nj, 1);
