@@ -10,8 +10,12 @@ One update per time step with every robot's new pose and the step's factors (pri
 odometry, ranges); new poses start at the previous estimate composed with the odometry.
 GTSAM: smoother lag 0.5 s at 20 Hz (10 steps), the time of `update()` plus reading back the
 newest poses (its update defers part of the work to `calculateEstimate`), as in ANCHORS.md.
-fgrcl: window of 10 steps, one Gauss-Newton iteration per step, its own per-update wall time.
-Median and p99 over the steps after the window is full, pooled over the rounds.
+fgrcl: window of 10 steps, its own per-update wall time, as the batch window (one Gauss-Newton
+iteration per step) and as the incremental smoother (defaults: iSAM2's relinearisation policy,
+threshold 0.1 checked every 10th update, like GTSAM's defaults here). Median and p99 over the
+steps after the window is full, pooled over the rounds (fgrcl: median of the rounds' figures).
+Accuracy: position RMSE against the ground truth of the newest poses right after their update
+and of every pose at its last update in the window.
 """
 import argparse
 import json
@@ -60,6 +64,7 @@ def parse(path, k_steps):
 def run_gtsam(steps, lag_steps, dt=0.05):
     smoother = gtsam.IncrementalFixedLagSmoother(lag_steps * dt)
     estimate = {}
+    filtered = {}
     times = []
     for i, st in enumerate(steps):
         values = gtsam.Values()
@@ -80,13 +85,33 @@ def run_gtsam(steps, lag_steps, dt=0.05):
         for k in new:
             estimate[k] = result.atPose3(k)
         times.append(time.perf_counter() - t0)
-    return times
+        for k in new:
+            filtered[k] = estimate[k].translation()
+        for k in result.keys():
+            estimate[k] = result.atPose3(k)
+    return times, filtered, {k: p.translation() for k, p in estimate.items()}
 
 
-def run_fgrcl(path, window):
+def truth(path):
+    out = {}
+    for line in open(path):
+        t = line.split()
+        if t and t[0] == "VERTEX_SE3:QUAT":
+            out[int(t[1])] = np.array(list(map(float, t[2:5])))
+    return out
+
+
+def rmse(est, gt):
+    e = [np.sum((p - gt[k]) ** 2) for k, p in est.items() if k in gt]
+    return float(np.sqrt(np.mean(e)))
+
+
+def run_fgrcl(path, window, smoother):
+    settings = '{"max_iterations":1}' if smoother == "batch" else "{}"
     out = subprocess.run(
-        [FGRCL, "bench-window", "--input", path, "--window", str(window), "--settings", '{"max_iterations":1}',
-         "--repeats", "1", "--json"], check=True, capture_output=True, text=True).stdout
+        [FGRCL, "bench-window", "--input", path, "--ground-truth", path.replace(".g2o", "_gt.g2o"),
+         "--window", str(window), "--smoother", smoother, "--settings", settings, "--repeats", "1", "--json"],
+        check=True, capture_output=True, text=True).stdout
     return json.loads(out)
 
 
@@ -102,22 +127,30 @@ def main():
     ap.add_argument("--window", type=int, default=10)
     ap.add_argument("--problems", default="N3_K200,N10_K200")
     a = ap.parse_args()
-    print("| problem | method | per-update median | per-update p99 |")
-    print("|---|---|---|---|")
+    print("| problem | method | per-update median | per-update p99 | RMSE newest | RMSE end of lag |")
+    print("|---|---|---|---|---|---|")
     for name in a.problems.split(","):
         path = os.path.join(PROBLEMS, f"multirobot_{name}.g2o")
         k_steps = int(name.split("_K")[1])
         steps = parse(path, k_steps)
-        g, f_med, f_p99 = [], [], []
+        gt = truth(path.replace(".g2o", "_gt.g2o"))
+        g = []
+        runs = {"batch": [], "incremental": []}
         for _ in range(a.rounds):
-            g += run_gtsam(steps, a.window)[a.window:]
-            d = run_fgrcl(path, a.window)
-            f_med.append(d["steady_median_ms"])
-            f_p99.append(d["steady_p99_ms"])
+            t, filt, smooth = run_gtsam(steps, a.window)
+            g += t[a.window:]
+            for sm in runs:
+                runs[sm].append(run_fgrcl(path, a.window, sm))
         gm, gp = 1e3 * pct(g, 0.5), 1e3 * pct(g, 0.99)
-        fm, fp = float(np.median(f_med)), float(np.median(f_p99))
-        print(f"| {name} | GTSAM 4.3 IncrementalFixedLagSmoother | {gm:.3f} ms | {gp:.3f} ms |")
-        print(f"| {name} | fgrcl window, 1 GN iteration | {fm:.3f} ms ({gm / fm:.2f}x) | {fp:.3f} ms ({gp / fp:.2f}x) |")
+        print(f"| {name} | GTSAM 4.3 IncrementalFixedLagSmoother | {gm:.3f} ms | {gp:.3f} ms "
+              f"| {rmse(filt, gt):.3f} m | {rmse(smooth, gt):.3f} m |")
+        for sm, label in (("batch", "fgrcl batch window, 1 GN iteration"),
+                          ("incremental", "fgrcl incremental smoother")):
+            d = runs[sm]
+            fm = float(np.median([x["steady_median_ms"] for x in d]))
+            fp = float(np.median([x["steady_p99_ms"] for x in d]))
+            print(f"| {name} | {label} | {fm:.3f} ms ({gm / fm:.2f}x) | {fp:.3f} ms ({gp / fp:.2f}x) "
+                  f"| {d[0]['filtered_rmse_m']:.3f} m | {d[0]['smoothed_rmse_m']:.3f} m |")
 
 
 if __name__ == "__main__":

@@ -66,34 +66,14 @@ impl From<LinearizedPrior> for LinearizedPriorMeasurement {
 impl TryFrom<LinearizedPriorMeasurement> for LinearizedPrior {
     type Error = FactorError;
     fn try_from(m: LinearizedPriorMeasurement) -> Result<Self, FactorError> {
-        let invalid = |field: &str, reason: String| FactorError::Invalid {
-            field: format!("measurement.{field}"),
-            reason,
-        };
-        if m.keys.is_empty() {
-            return Err(invalid("keys", "at least one key is needed".into()));
-        }
-        if m.linearization.len() != m.keys.len() {
-            return Err(invalid(
-                "linearization",
-                format!("{} values for {} keys", m.linearization.len(), m.keys.len()),
-            ));
-        }
-        let mut offsets = vec![0];
-        for v in &m.linearization {
-            offsets.push(offsets.last().unwrap() + v.dim());
-        }
-        let n = *offsets.last().unwrap();
         let rows = m.e.len();
-        if rows == 0 {
-            return Err(invalid("e", "at least one row is needed".into()));
-        }
         if m.r.len() != rows {
             return Err(invalid(
                 "r",
                 format!("{} rows, e has {rows} entries", m.r.len()),
             ));
         }
+        let n: usize = m.linearization.iter().map(|v| v.dim()).sum();
         for (i, row) in m.r.iter().enumerate() {
             if row.len() != n {
                 return Err(invalid(
@@ -101,39 +81,70 @@ impl TryFrom<LinearizedPriorMeasurement> for LinearizedPrior {
                     format!("{} entries, the keys' tangent dimension is {n}", row.len()),
                 ));
             }
-            check_finite(&format!("measurement.r[{i}]"), row)?;
         }
-        check_finite("measurement.e", &m.e)?;
         let r = DMatrix::from_fn(rows, n, |i, j| m.r[i][j]);
-        let noise = NoiseModel::isotropic(rows, 1.0)?;
-        Ok(Self {
-            keys: m.keys,
-            linearization: m.linearization,
-            r,
-            e: DVector::from_vec(m.e),
-            offsets,
-            noise,
-            robust: None,
-        })
+        Self::new(m.keys, m.linearization, r, DVector::from_vec(m.e))
+    }
+}
+
+fn invalid(field: &str, reason: String) -> FactorError {
+    FactorError::Invalid {
+        field: format!("measurement.{field}"),
+        reason,
     }
 }
 
 impl LinearizedPrior {
-    /// From its parts (checked as when deserialised).
+    /// From its parts, checked: one linearisation value per key, `R` with `e.len()` rows and
+    /// `Σ_k dim(x̄_k)` columns, finite entries.
     pub fn new(
         keys: Vec<Key>,
         linearization: Vec<Value>,
         r: DMatrix<f64>,
         e: DVector<f64>,
     ) -> Result<Self, FactorError> {
-        let rows = (0..r.nrows())
-            .map(|i| r.row(i).iter().copied().collect())
-            .collect();
-        Self::try_from(LinearizedPriorMeasurement {
+        if keys.is_empty() {
+            return Err(invalid("keys", "at least one key is needed".into()));
+        }
+        if linearization.len() != keys.len() {
+            return Err(invalid(
+                "linearization",
+                format!("{} values for {} keys", linearization.len(), keys.len()),
+            ));
+        }
+        let mut offsets = vec![0];
+        for v in &linearization {
+            offsets.push(offsets.last().unwrap() + v.dim());
+        }
+        let n = *offsets.last().unwrap();
+        let rows = e.len();
+        if rows == 0 {
+            return Err(invalid("e", "at least one row is needed".into()));
+        }
+        if r.nrows() != rows || r.ncols() != n {
+            return Err(invalid(
+                "r",
+                format!(
+                    "{}×{}, expected {rows}×{n} (rows of e × the keys' tangent dimension)",
+                    r.nrows(),
+                    r.ncols()
+                ),
+            ));
+        }
+        if let Some(i) = (0..rows).find(|&i| r.row(i).iter().any(|x| !x.is_finite())) {
+            let row: Vec<f64> = r.row(i).iter().copied().collect();
+            check_finite(&format!("measurement.r[{i}]"), &row)?;
+        }
+        check_finite("measurement.e", e.as_slice())?;
+        let noise = NoiseModel::isotropic(rows, 1.0)?;
+        Ok(Self {
             keys,
             linearization,
-            r: rows,
-            e: e.as_slice().to_vec(),
+            r,
+            e,
+            offsets,
+            noise,
+            robust: None,
         })
     }
 }

@@ -46,7 +46,8 @@ use crate::system::dot;
 #[serde(default, deny_unknown_fields)]
 pub struct IncrementalSettings {
     /// Relinearise a variable when `‖local(x̄, x)‖∞` exceeds this (tangent units: rad, m).
-    /// `0` relinearises every variable that moved.
+    /// `0` relinearises every variable that moved. The defaults are iSAM2's (0.1, every 10th
+    /// update).
     pub relinearize_threshold: f64,
     /// Check for relinearisation at every `relinearize_skip`-th update only (iSAM2's
     /// `relinearizeSkip`; 1 checks at every update).
@@ -60,7 +61,7 @@ impl Default for IncrementalSettings {
     fn default() -> Self {
         Self {
             relinearize_threshold: 0.1,
-            relinearize_skip: 1,
+            relinearize_skip: 10,
             rank_tolerance: 1e-12,
         }
     }
