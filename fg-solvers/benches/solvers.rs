@@ -1,7 +1,8 @@
 //! criterion benchmarks on the exact inputs of ../shared/benchmarks/problems (ANCHORS.md):
 //! one Gauss-Newton iteration (linearise, factorise, solve) on sphere2500 and w20000, full
-//! Levenberg-Marquardt solves of the team problems, and one sliding-window step (window of 10
-//! keyframes, 3 and 10 robots: add a keyframe, marginalise the oldest, re-solve).
+//! Levenberg-Marquardt solves of the team problems, and one sliding-window step, batch and
+//! incremental (window of 10 keyframes, 3 and 10 robots: add a keyframe, marginalise the
+//! oldest, re-solve).
 //!
 //! `cargo bench -p fg-solvers`; set `FG_BENCH_LARGE=1` to add the slow full solves
 //! (sphere2500, w20000, N3_K2000, N50_K200). Problems that are not present are skipped.
@@ -16,7 +17,7 @@ use fg_solvers::linear::Factorization;
 use fg_solvers::report::PhaseTimes;
 use fg_solvers::system::{Damping, LinearSystem};
 use fg_solvers::window::split_by_step;
-use fg_solvers::{build_solver, FixedLagSmoother};
+use fg_solvers::{build_solver, FixedLagSmoother, IncrementalSettings, IncrementalSmoother};
 
 fn problems() -> PathBuf {
     std::env::var_os("FG_PROBLEMS")
@@ -135,5 +136,47 @@ fn window_step(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, gn_iteration, lm_solve, window_step);
+/// The same replay through the incremental smoother (default settings: iSAM2's relinearisation
+/// policy).
+fn incremental_window_step(c: &mut Criterion) {
+    let mut group = c.benchmark_group("incremental_window_step");
+    for (name, k) in [("multirobot_N3_K200", 200), ("multirobot_N10_K200", 200)] {
+        let Some((g, v)) = load(name) else { continue };
+        let steps = split_by_step(&g, &v, k);
+        let fresh = || IncrementalSmoother::new(IncrementalSettings::default(), 10).unwrap();
+        group.bench_function(name, |b| {
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                let mut sm = fresh();
+                let mut s = 0;
+                for _ in 0..iters {
+                    if s == steps.len() {
+                        sm = fresh();
+                        s = 0;
+                    }
+                    while s < 10 {
+                        sm.update(steps[s].predicted_values(sm.values()), steps[s].factors())
+                            .unwrap();
+                        s += 1;
+                    }
+                    let (vals, fs) = (steps[s].predicted_values(sm.values()), steps[s].factors());
+                    let t = Instant::now();
+                    sm.update(vals, fs).unwrap();
+                    total += t.elapsed();
+                    s += 1;
+                }
+                total
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(
+    benches,
+    gn_iteration,
+    lm_solve,
+    window_step,
+    incremental_window_step
+);
 criterion_main!(benches);

@@ -52,6 +52,8 @@ pub enum SolveError {
     },
     #[error("linear algebra: {0}")]
     Linear(String),
+    #[error("invalid settings: {0}")]
+    Settings(String),
     #[error(transparent)]
     Config(#[from] BuildError),
     #[error("the graph has no factors")]

@@ -190,7 +190,7 @@ pub struct IncrementalSmoother {
 
 impl IncrementalSmoother {
     pub fn new(settings: IncrementalSettings, lag: usize) -> Result<Self, SolveError> {
-        settings.validate().map_err(SolveError::Linear)?;
+        settings.validate().map_err(SolveError::Settings)?;
         Ok(Self {
             settings,
             lag: lag.max(1),
@@ -434,7 +434,7 @@ impl IncrementalSmoother {
     pub fn advance(&mut self, newest: usize) -> Result<IncrementalReport, SolveError> {
         let start = Instant::now();
         let first_kept = (newest + 1).saturating_sub(self.lag);
-        let check = self.updates % self.settings.relinearize_skip == 0;
+        let check = self.updates.is_multiple_of(self.settings.relinearize_skip);
         self.updates += 1;
         let mut report = IncrementalReport {
             relinearized: if check { self.relinearize() } else { 0 },

@@ -14,9 +14,11 @@ use fg_solvers::{
     build_solver, FixedLagSmoother, IncrementalSettings, IncrementalSmoother, SolveError,
 };
 
+/// Relinearisation checked at every update.
 fn settings(threshold: f64) -> IncrementalSettings {
     IncrementalSettings {
         relinearize_threshold: threshold,
+        relinearize_skip: 1,
         ..Default::default()
     }
 }
@@ -114,34 +116,39 @@ fn threshold_zero_is_one_gauss_newton_iteration_of_the_batch_window() {
 #[test]
 fn relinearising_what_moved_refactorises_only_the_newest_steps() {
     let (steps, window) = team_fixture();
-    let lm = build_solver("levenberg-marquardt", &serde_json::json!({})).unwrap();
-    let mut batch = FixedLagSmoother::new(lm, window, true);
-    let mut inc = IncrementalSmoother::new(settings(0.1), window).unwrap();
-    let (mut refactored, mut blocks, mut worst) = (0, 0, 0.0f64);
-    for (i, st) in steps.iter().enumerate() {
-        batch
-            .update(st.predicted_values(&batch.values), st.factors())
-            .unwrap();
-        let r = inc
-            .update(st.predicted_values(inc.values()), st.factors())
-            .unwrap();
-        if i >= window {
-            refactored += r.refactored;
-            blocks += r.blocks;
+    for st in [settings(0.1), IncrementalSettings::default()] {
+        let lm = build_solver("levenberg-marquardt", &serde_json::json!({})).unwrap();
+        let mut batch = FixedLagSmoother::new(lm, window, true);
+        let mut inc = IncrementalSmoother::new(st.clone(), window).unwrap();
+        let (mut refactored, mut blocks, mut worst) = (0, 0, 0.0f64);
+        for (i, step) in steps.iter().enumerate() {
+            batch
+                .update(step.predicted_values(&batch.values), step.factors())
+                .unwrap();
+            let r = inc
+                .update(step.predicted_values(inc.values()), step.factors())
+                .unwrap();
+            if i >= window {
+                refactored += r.refactored;
+                blocks += r.blocks;
+            }
+            for (k, _) in batch.values.iter() {
+                let (a, b) = (
+                    inc.values().get::<Pose3>(k).unwrap(),
+                    batch.values.get::<Pose3>(k).unwrap(),
+                );
+                worst = worst.max((a.t - b.t).norm());
+            }
         }
-        for (k, _) in batch.values.iter() {
-            let (a, b) = (
-                inc.values().get::<Pose3>(k).unwrap(),
-                batch.values.get::<Pose3>(k).unwrap(),
-            );
-            worst = worst.max((a.t - b.t).norm());
-        }
+        assert!(
+            refactored * 2 < blocks,
+            "{st:?}: refactorised {refactored} of {blocks} block columns"
+        );
+        assert!(
+            worst < 0.01,
+            "{st:?}: {worst} m from the converged batch window"
+        );
     }
-    assert!(
-        refactored * 2 < blocks,
-        "refactorised {refactored} of {blocks} block columns"
-    );
-    assert!(worst < 0.01, "{worst} m from the converged batch window");
 }
 
 #[test]

@@ -101,7 +101,13 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
             a.smoother
         ));
     }
-    let steps = split_by_step(&pg.graph, &pg.values, k_steps);
+    let mut steps = split_by_step(&pg.graph, &pg.values, k_steps);
+    // A trimmed file (the first steps of a problem) ends early.
+    let used = steps
+        .iter()
+        .rposition(|s| !s.values.is_empty())
+        .map_or(0, |i| i + 1);
+    steps.truncate(used);
     let mut times = Vec::new();
     // Steps after the window is full (every one marginalises; the pattern repeats).
     let mut steady = Vec::new();
