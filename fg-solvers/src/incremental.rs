@@ -13,8 +13,8 @@
 //!   of [`crate::marginalization`]); the rest of `L` and `y` stays as it is;
 //! - `δ = L⁻ᵀ y` over the whole window and `x = x̄ ⊕ δ`.
 //!
-//! With `relinearize_threshold = 0` every variable that moved is relinearised at each update,
-//! which makes an update one Gauss-Newton iteration of [`crate::FixedLagSmoother`] (where
+//! With `relinearize_threshold = 0` and `relinearize_skip = 1` every variable that moved is
+//! relinearised at each update, which makes an update one Gauss-Newton iteration of [`crate::FixedLagSmoother`] (where
 //! that iteration is accepted: the batch solver keeps the old values when the cost rises; this
 //! smoother, like iSAM2, never evaluates the nonlinear cost).
 
@@ -186,6 +186,8 @@ pub struct IncrementalSmoother {
     chol_mem_dim: usize,
     /// Updates so far.
     updates: usize,
+    /// The newest step inserted.
+    last: Option<usize>,
 }
 
 impl IncrementalSmoother {
@@ -213,6 +215,7 @@ impl IncrementalSmoother {
             )),
             chol_mem_dim: 0,
             updates: 0,
+            last: None,
         })
     }
 
@@ -231,14 +234,10 @@ impl IncrementalSmoother {
         &self.graph
     }
 
-    /// The newest step holding variables (step `usize::MAX`, for variables that never leave,
-    /// is not counted).
+    /// The newest step given to [`insert`](Self::insert) or [`update`](Self::update), with or
+    /// without variables (step `usize::MAX`, for variables that never leave, is not counted).
     pub fn newest(&self) -> Option<usize> {
-        self.blocks
-            .iter()
-            .rev()
-            .map(|b| b.step)
-            .find(|&s| s != usize::MAX)
+        self.last
     }
 
     /// Keys of the steps in the window, oldest first.
@@ -254,6 +253,11 @@ impl IncrementalSmoother {
     ) -> Result<IncrementalReport, SolveError> {
         let start = Instant::now();
         let step = self.newest().map_or(0, |s| s + 1);
+        if step == usize::MAX {
+            return Err(SolveError::Linear(
+                "step usize::MAX is reserved for variables that never leave".into(),
+            ));
+        }
         self.insert(step, new_values, new_factors)?;
         let mut report = self.advance(step)?;
         report.seconds = start.elapsed().as_secs_f64();
@@ -268,7 +272,15 @@ impl IncrementalSmoother {
         new_values: Vec<(Key, Value)>,
         new_factors: Vec<Box<dyn Factor>>,
     ) -> Result<(), SolveError> {
+        if step != usize::MAX {
+            self.last = Some(self.last.map_or(step, |l| l.max(step)));
+        }
         for (k, v) in new_values {
+            if v.dim() == 0 {
+                return Err(SolveError::Linear(format!(
+                    "{k}: a variable needs at least one tangent dimension"
+                )));
+            }
             if let Some(var) = self.vars.get(&k) {
                 if v.dim() != var.dim {
                     return Err(SolveError::Linear(format!(
@@ -329,6 +341,9 @@ impl IncrementalSmoother {
 
     fn add_factor(&mut self, f: Box<dyn Factor>) -> Result<FactorId, SolveError> {
         let keys = f.keys().to_vec();
+        if keys.is_empty() {
+            return Err(SolveError::Linear(format!("factor {}: no keys", f.kind())));
+        }
         let (mut lo, mut hi) = (usize::MAX, 0);
         for (i, &k) in keys.iter().enumerate() {
             if keys[..i].contains(&k) {
@@ -433,9 +448,10 @@ impl IncrementalSmoother {
     /// Marginalises the steps older than `newest + 1 − lag`, relinearises and solves.
     pub fn advance(&mut self, newest: usize) -> Result<IncrementalReport, SolveError> {
         let start = Instant::now();
-        let first_kept = (newest + 1).saturating_sub(self.lag);
-        let check = self.updates.is_multiple_of(self.settings.relinearize_skip);
+        let first_kept = newest.saturating_add(1).saturating_sub(self.lag);
+        // iSAM2: checked at updates skip, 2·skip, … (the first has nothing to relinearise).
         self.updates += 1;
+        let check = self.updates.is_multiple_of(self.settings.relinearize_skip);
         let mut report = IncrementalReport {
             relinearized: if check { self.relinearize() } else { 0 },
             ..Default::default()
@@ -509,7 +525,7 @@ impl IncrementalSmoother {
     fn linearize_stale(&mut self) -> Result<usize, SolveError> {
         let ids = std::mem::take(&mut self.stale);
         let mut n = 0;
-        for id in ids {
+        for (i, &id) in ids.iter().enumerate() {
             let Some(lin) = self.lins.get_mut(&id) else {
                 continue;
             };
@@ -526,15 +542,21 @@ impl IncrementalSmoother {
                 &self.linearization,
                 &mut self.residual,
                 &mut self.jacobian,
-            )
-            .map_err(|source| {
-                SolveError::Graph(GraphError::Factor {
-                    id,
-                    kind: f.kind(),
-                    keys: format_keys(f.keys()),
-                    source,
-                })
-            })?;
+            );
+            let cost = match cost {
+                Ok(c) => c,
+                Err(source) => {
+                    let e = SolveError::Graph(GraphError::Factor {
+                        id,
+                        kind: f.kind(),
+                        keys: format_keys(f.keys()),
+                        source,
+                    });
+                    // Keep what is still to do for the next attempt.
+                    self.stale.extend_from_slice(&ids[i..]);
+                    return Err(e);
+                }
+            };
             lin.h.resize(w * w, 0.0);
             lin.g.resize(w, 0.0);
             let (r, j) = (&self.residual[..m], &self.jacobian[..m * w]);
@@ -872,7 +894,9 @@ impl IncrementalSmoother {
             .map(|&k| self.linearization.value(k).cloned())
             .collect::<Result<_, _>>()
             .map_err(|e| SolveError::Linear(e.to_string()))?;
-        // Remove the step.
+        let tol = self.settings.rank_tolerance;
+        // Built before anything is removed, so that an error leaves the window as it was.
+        let prior = prior_from_information(blanket.clone(), blanket_values, &lambda, &gamma, tol)?;
         self.remove_factors(&touching);
         for k in &leaving {
             self.vars.remove(k);
@@ -887,27 +911,32 @@ impl IncrementalSmoother {
             prior: None,
             rank: 0,
         };
-        let tol = self.settings.rank_tolerance;
-        if let Some((prior, rank, exact)) =
-            prior_from_information(blanket, blanket_values, &lambda, &gamma, tol)?
-        {
-            let id = self.add_factor(Box::new(prior))?;
-            if exact {
-                // H_f = RᵀR = Λ and g_f = Rᵀe = γ at x̄: L and y are those of the new system.
-                let lin = self.lins.get_mut(&id).expect("just added");
-                lin.h = lambda.as_slice().to_vec();
-                lin.g = gamma.as_slice().to_vec();
-                lin.stale = false;
-                self.stale.retain(|&s| s != id);
+        match prior {
+            Some((prior, rank, exact)) => {
+                let cost = 0.5 * prior.e.norm_squared();
+                let id = self.add_factor(Box::new(prior))?;
+                if exact {
+                    // H_f = RᵀR = Λ and g_f = Rᵀe = γ at x̄: L and y are those of the new
+                    // system.
+                    let lin = self.lins.get_mut(&id).expect("just added");
+                    lin.h = lambda.as_slice().to_vec();
+                    lin.g = gamma.as_slice().to_vec();
+                    lin.cost = cost;
+                    lin.stale = false;
+                    self.stale.retain(|&s| s != id);
+                }
+                out.rank = rank;
+                out.prior = Some(id);
             }
-            out.rank = rank;
-            out.prior = Some(id);
-        } else {
-            // The blanket lost information it had through the leaving step.
-            if let Some(b) = self.blocks.first() {
-                let s = b.step;
-                self.mark_dirty(s);
+            // No information reaches the blanket: the columns that had it through the leaving
+            // step change.
+            None if !blanket.is_empty() => {
+                if let Some(b) = self.blocks.first() {
+                    let s = b.step;
+                    self.mark_dirty(s);
+                }
             }
+            None => {}
         }
         Ok(out)
     }

@@ -7,7 +7,7 @@ mod common;
 use std::path::Path;
 
 use common::{linear_stream, PointDifference};
-use fg_core::{FactorGraph, Key, NoiseModel, Point2, Pose3, Value, Values};
+use fg_core::{FactorGraph, Key, NoiseModel, Point2, Pose3, Value};
 use fg_factors::io::{read_pose_graph, ReadOptions};
 use fg_solvers::window::split_by_step;
 use fg_solvers::{
@@ -197,5 +197,34 @@ fn a_factor_on_an_unknown_key_is_an_error_naming_it() {
         .err()
         .unwrap();
     assert!(bad.to_string().contains("relinearize_threshold"), "{bad}");
-    let _ = Values::new();
+    let empty = Value::Vector(nalgebra::DVector::zeros(0));
+    let e = sm
+        .insert(3, vec![(Key::pose(1, 3), empty)], vec![])
+        .unwrap_err();
+    assert!(e.to_string().contains("x1:3"), "{e}");
+}
+
+#[test]
+fn a_non_finite_residual_names_the_factor_and_the_smoother_recovers() {
+    let mut sm = IncrementalSmoother::new(settings(0.1), 5).unwrap();
+    let a = Key::pose(0, 0);
+    let prior = fg_factors::prior::PriorPoint2 {
+        keys: [a],
+        z: Point2::new(1.0, 2.0),
+        noise: NoiseModel::isotropic(2, 0.1).unwrap(),
+        robust: None,
+    };
+    let e = sm
+        .update(
+            vec![(a, Value::Point2(Point2::new(f64::NAN, 0.0)))],
+            vec![Box::new(prior)],
+        )
+        .unwrap_err();
+    assert!(e.to_string().contains("prior_point2"), "{e}");
+    // Re-initialised, the same factor is linearised again and solved.
+    sm.insert(0, vec![(a, Value::Point2(Point2::zeros()))], vec![])
+        .unwrap();
+    sm.advance(0).unwrap();
+    let x = sm.values().get::<Point2>(a).unwrap();
+    assert!((x - Point2::new(1.0, 2.0)).norm() < 1e-12, "{x}");
 }
