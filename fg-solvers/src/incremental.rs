@@ -14,9 +14,11 @@
 //! - `δ = L⁻ᵀ y` over the whole window and `x = x̄ ⊕ δ`.
 //!
 //! With `relinearize_threshold = 0` and `relinearize_skip = 1` every variable that moved is
-//! relinearised at each update, which makes an update one Gauss-Newton iteration of [`crate::FixedLagSmoother`] (where
-//! that iteration is accepted: the batch solver keeps the old values when the cost rises; this
-//! smoother, like iSAM2, never evaluates the nonlinear cost).
+//! relinearised at each update, which makes an update one Gauss-Newton iteration of
+//! [`crate::FixedLagSmoother`] where that iteration is accepted (the batch solver keeps the old
+//! values when the cost rises; this smoother, like iSAM2, does not evaluate the nonlinear cost
+//! unless `reject_cost_increase` asks it to, and then follows the batch window exactly).
+//! `max_iterations > 1` repeats relinearise-and-solve within an update (Gauss-Newton).
 
 use std::collections::{BTreeMap, HashMap};
 use std::hash::BuildHasherDefault;
@@ -52,6 +54,13 @@ pub struct IncrementalSettings {
     /// Check for relinearisation at every `relinearize_skip`-th update only (iSAM2's
     /// `relinearizeSkip`; 1 checks at every update).
     pub relinearize_skip: usize,
+    /// Solves per update: after the first, the variables beyond the threshold are relinearised
+    /// and the window re-solved, until none is or this many solves are done (1: iSAM2's one
+    /// step per update; with threshold 0, Gauss-Newton to convergence).
+    pub max_iterations: usize,
+    /// Evaluate the nonlinear cost around every solve and undo a solve that raises it, which
+    /// ends the update (the batch Gauss-Newton's rule); off, like iSAM2, by default.
+    pub reject_cost_increase: bool,
     /// A pivot `L_pp² ≤ rank_tolerance · H_pp` marks an undetermined direction; marginal priors
     /// keep the eigen-directions above `rank_tolerance · λ_max`.
     pub rank_tolerance: f64,
@@ -62,6 +71,8 @@ impl Default for IncrementalSettings {
         Self {
             relinearize_threshold: 0.1,
             relinearize_skip: 10,
+            max_iterations: 1,
+            reject_cost_increase: false,
             rank_tolerance: 1e-12,
         }
     }
@@ -80,6 +91,9 @@ impl IncrementalSettings {
         if self.relinearize_skip == 0 {
             return Err("relinearize_skip must be at least 1".into());
         }
+        if self.max_iterations == 0 {
+            return Err("max_iterations must be at least 1".into());
+        }
         Ok(())
     }
 }
@@ -91,8 +105,12 @@ pub struct IncrementalReport {
     pub relinearized: usize,
     /// Factors linearised (new ones and those around relinearised variables).
     pub linearized: usize,
-    /// Block columns of `L` refactorised, of `blocks`.
+    /// Block columns of `L` refactorised (summed over the solves), of `blocks`.
     pub refactored: usize,
+    /// Solves done (at most `max_iterations`).
+    pub iterations: usize,
+    /// A solve raised the cost and was undone (`reject_cost_increase`).
+    pub rejected: bool,
     pub blocks: usize,
     pub marginalized: Vec<Marginalized>,
     /// `Σ` of the factors' costs at their linearisation points.
@@ -457,17 +475,7 @@ impl IncrementalSmoother {
             ..Default::default()
         };
         loop {
-            report.linearized += self.linearize_stale()?;
-            if self.symbolic_stale {
-                self.symbolic();
-            }
-            if let Some(d) = self.dirty {
-                let p = self.blocks.partition_point(|b| b.step < d);
-                report.refactored += self.blocks.len() - p;
-                self.assemble(p);
-                self.factorize(p)?;
-                self.dirty = None;
-            }
+            self.refresh(&mut report)?;
             match self.blocks.first() {
                 Some(b) if b.step < first_kept && self.blocks.len() > 1 => {
                     let m = self.marginalize_first()?;
@@ -489,11 +497,65 @@ impl IncrementalSmoother {
                 _ => break,
             }
         }
-        self.back_substitute();
+        report.iterations = 1;
+        if !self.solve_checked()? {
+            report.rejected = true;
+        }
+        // Further Gauss-Newton passes: relinearise what moved beyond the threshold and re-solve.
+        while !report.rejected && report.iterations < self.settings.max_iterations {
+            let moved = self.relinearize();
+            if moved == 0 {
+                break;
+            }
+            report.relinearized += moved;
+            self.refresh(&mut report)?;
+            report.iterations += 1;
+            if !self.solve_checked()? {
+                report.rejected = true;
+            }
+        }
         report.blocks = self.blocks.len();
         report.linearized_cost = self.lins.values().map(|l| l.cost).sum();
         report.seconds = start.elapsed().as_secs_f64();
         Ok(report)
+    }
+
+    /// Back substitution; with `reject_cost_increase`, undone (and `false` returned) when the
+    /// nonlinear cost rises.
+    fn solve_checked(&mut self) -> Result<bool, SolveError> {
+        if !self.settings.reject_cost_increase {
+            self.back_substitute();
+            return Ok(true);
+        }
+        let before = self.graph.error(&self.values)?;
+        let deltas: Vec<Vec<f64>> = self.blocks.iter().map(|b| b.delta.clone()).collect();
+        let values = self.values.clone();
+        self.back_substitute();
+        let after = self.graph.error(&self.values)?;
+        if after > before {
+            for (b, d) in self.blocks.iter_mut().zip(deltas) {
+                b.delta = d;
+            }
+            self.values = values;
+            return Ok(false);
+        }
+        Ok(true)
+    }
+
+    /// Linearises the stale factors, updates the pattern and refactorises what is dirty.
+    fn refresh(&mut self, report: &mut IncrementalReport) -> Result<(), SolveError> {
+        report.linearized += self.linearize_stale()?;
+        if self.symbolic_stale {
+            self.symbolic();
+        }
+        if let Some(d) = self.dirty {
+            let p = self.blocks.partition_point(|b| b.step < d);
+            report.refactored += self.blocks.len() - p;
+            self.assemble(p);
+            self.factorize(p)?;
+            self.dirty = None;
+        }
+        Ok(())
     }
 
     /// Moves `x̄` to `x` for the variables whose `‖δ‖∞` exceeds the threshold.

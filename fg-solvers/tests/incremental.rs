@@ -74,12 +74,57 @@ fn window_equals_batch_on_a_linear_gaussian_problem() {
     }
 }
 
-fn team_fixture() -> (Vec<fg_solvers::window::RecordedStep>, usize) {
-    let p =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/multirobot_N3_K200_first30.g2o");
+fn team_fixture_steps(steps: usize) -> (Vec<fg_solvers::window::RecordedStep>, usize) {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!(
+        "tests/fixtures/multirobot_N3_K200_first{steps}.g2o"
+    ));
     let pg = read_pose_graph(&p, &ReadOptions::default()).unwrap();
-    let steps = split_by_step(&pg.graph, &pg.values, 200);
-    (steps.into_iter().take(30).collect(), 10)
+    let all = split_by_step(&pg.graph, &pg.values, 200);
+    (all.into_iter().take(steps).collect(), 10)
+}
+
+fn team_fixture() -> (Vec<fg_solvers::window::RecordedStep>, usize) {
+    team_fixture_steps(30)
+}
+
+/// With the batch Gauss-Newton's rule (a solve that raises the cost is undone) the equality
+/// holds through the steps where Gauss-Newton rejects its step (the N3 problem has some
+/// between steps 60 and 80).
+#[test]
+fn with_cost_checks_it_follows_the_batch_window_through_rejected_steps() {
+    let (steps, window) = team_fixture_steps(80);
+    let gn = build_solver("gauss-newton", &serde_json::json!({"max_iterations": 1})).unwrap();
+    let mut batch = FixedLagSmoother::new(gn, window, true);
+    let mut st = settings(0.0);
+    st.reject_cost_increase = true;
+    let mut inc = IncrementalSmoother::new(st, window).unwrap();
+    let (mut rejected_batch, mut rejected_inc) = (0, 0);
+    for (i, step) in steps.iter().enumerate() {
+        let rb = batch
+            .update(step.predicted_values(&batch.values), step.factors())
+            .unwrap();
+        let ri = inc
+            .update(step.predicted_values(inc.values()), step.factors())
+            .unwrap();
+        rejected_batch += (rb.solve.termination == fg_solvers::Termination::CostIncreased) as usize;
+        rejected_inc += ri.rejected as usize;
+        for (k, _) in batch.values.iter() {
+            let d = inc
+                .values()
+                .get::<Pose3>(k)
+                .unwrap()
+                .local(batch.values.get::<Pose3>(k).unwrap());
+            assert!(
+                d.iter().all(|x| x.abs() < 1e-7),
+                "step {i}, {k}: incremental and batch differ by {d:?}"
+            );
+        }
+    }
+    assert!(
+        rejected_batch > 0,
+        "the fixture should exercise a rejected step"
+    );
+    assert_eq!(rejected_inc, rejected_batch);
 }
 
 /// Relinearising every variable that moved makes each update one Gauss-Newton iteration of the

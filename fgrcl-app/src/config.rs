@@ -212,6 +212,21 @@ pub struct BackEndConfig {
     pub initialization: Initialization,
     /// Marginalise the keyframes leaving the window (true) or drop them (false).
     pub marginalize: bool,
+    /// The batch window or the incremental smoother.
+    pub smoother: SmootherKind,
+    /// Settings of the incremental smoother.
+    pub incremental: fg_solvers::IncrementalSettings,
+}
+
+/// Which sliding window the estimators run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SmootherKind {
+    /// The window re-solved by `back_end.solver` at every keyframe.
+    #[default]
+    Batch,
+    /// [`fg_solvers::IncrementalSmoother`].
+    Incremental,
 }
 
 impl Default for BackEndConfig {
@@ -223,6 +238,8 @@ impl Default for BackEndConfig {
             window: 10,
             initialization: Initialization::Zero,
             marginalize: true,
+            smoother: SmootherKind::Batch,
+            incremental: fg_solvers::IncrementalSettings::default(),
         }
     }
 }
@@ -440,6 +457,16 @@ impl Config {
         if self.back_end.window == 0 {
             return Err(field("back_end.window", "must be at least 1 keyframe"));
         }
+        self.back_end
+            .incremental
+            .validate()
+            .map_err(|e| field("back_end.incremental", e))?;
+        if self.back_end.smoother == SmootherKind::Incremental && !self.back_end.marginalize {
+            return Err(field(
+                "back_end.marginalize",
+                "the incremental smoother always marginalises (smoother = \"incremental\")",
+            ));
+        }
         let c = &self.communication;
         if !(0.0..1.0).contains(&c.loss_probability) {
             return Err(field(
@@ -646,6 +673,11 @@ mod tests {
             ("back_end.window=\"ten\"", "back_end.window"),
             ("association.method=magic", "association.method"),
             ("back_end.solver=magic", "back_end.solver"),
+            ("back_end.smoother=\"fast\"", "back_end.smoother"),
+            (
+                "back_end.incremental.relinearize_skip=0",
+                "back_end.incremental",
+            ),
             ("front_end.uwb.kind=nope", "front_end.uwb.kind"),
             (
                 "front_end.uwb.config.noise={type=\"diagonal\", sigmas=[-1.0]}",
@@ -663,6 +695,15 @@ mod tests {
             let e = Config::load(None, &[set.into()]).unwrap_err();
             assert!(e.to_string().starts_with(want), "{set}: {e}");
         }
+        let e = Config::load(
+            None,
+            &[
+                "back_end.smoother=\"incremental\"".into(),
+                "back_end.marginalize=false".into(),
+            ],
+        )
+        .unwrap_err();
+        assert!(e.to_string().starts_with("back_end.marginalize"), "{e}");
         let e = Config::load(None, &["association.method=magic".into()]).unwrap_err();
         assert!(e.to_string().contains("jpda"), "known names listed: {e}");
         let e = Config::load(None, &["source.kind=nowhere".into()]).unwrap_err();

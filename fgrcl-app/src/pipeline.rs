@@ -474,6 +474,28 @@ mod tests {
         assert!(msg.contains("front_end.odometry.kind"), "{msg}");
     }
 
+    /// The incremental smoother in the estimators: on the MRCLAM fixture as accurate as the
+    /// batch window (robust detections and self-calibration included).
+    #[test]
+    fn incremental_smoother_matches_the_batch_window_on_real_data() {
+        let batch = run1(&mrclam(&[])).unwrap();
+        let inc = run1(&mrclam(&[
+            "back_end.smoother=\"incremental\"",
+            "back_end.incremental.max_iterations=5",
+        ]))
+        .unwrap();
+        balanced(&inc);
+        for (i, (a, b)) in inc.errors.iter().zip(&batch.errors).enumerate() {
+            assert!(a.finite, "robot {i}: {a:?}");
+            assert!(
+                a.position_rmse < 1.5 * b.position_rmse + 0.05,
+                "robot {i}: incremental {} m, batch {} m",
+                a.position_rmse,
+                b.position_rmse
+            );
+        }
+    }
+
     #[test]
     fn pose3_state_on_the_plane_matches_pose2() {
         let p2 = run1(&short(&["source.simulation.steps=30"])).unwrap();

@@ -20,6 +20,7 @@
 
 pub mod frontend;
 pub mod inputs;
+mod window;
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -32,13 +33,14 @@ use fg_assoc::{Associator, Hypotheses};
 use fg_core::factor::Factor;
 use fg_core::manifold::se2::adjoint2;
 use fg_core::{Key, Pose2, Value};
-use fg_solvers::{FixedLagSmoother, Marginals};
+use fg_solvers::{FixedLagSmoother, IncrementalSmoother, Marginals};
 use nalgebra::{DMatrix, DVector, Matrix3};
 use serde::Serialize;
 
-use crate::config::{AssociationConfig, Config, ConfigError, Initialization};
+use crate::config::{AssociationConfig, Config, ConfigError, Initialization, SmootherKind};
 use frontend::FrontEnd;
 use inputs::KeyframeInputs;
+use window::Window;
 
 /// Measurements by outcome (`uwb.used`, `detection.rejected.late`, ...).
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
@@ -151,7 +153,7 @@ struct Pending {
 pub struct RobotEstimator {
     pub id: usize,
     n: usize,
-    smoother: FixedLagSmoother,
+    smoother: Window,
     front: FrontEnd,
     associator: Box<dyn Associator>,
     assoc: AssociationConfig,
@@ -194,6 +196,20 @@ impl RobotEstimator {
     pub fn new(id: usize, c: &Config, inputs: &KeyframeInputs) -> Result<Self, ConfigError> {
         let solver = fg_solvers::build_solver(&c.back_end.solver, &c.back_end.settings)
             .map_err(|e| crate::config::plugin_error("back_end", "settings", e))?;
+        let smoother = match c.back_end.smoother {
+            SmootherKind::Batch => Window::Batch(FixedLagSmoother::new(
+                solver,
+                c.back_end.window,
+                c.back_end.marginalize,
+            )),
+            SmootherKind::Incremental => Window::Incremental {
+                smoother: Box::new(
+                    IncrementalSmoother::new(c.back_end.incremental.clone(), c.back_end.window)
+                        .map_err(|e| crate::config::field("back_end.incremental", e.to_string()))?,
+                ),
+                changed: false,
+            },
+        };
         let associator = fg_assoc::build_associator(&c.association.method, &c.association.settings)
             .map_err(|e| crate::config::plugin_error("association", "settings", e))?;
         let n = inputs.robots;
@@ -205,7 +221,7 @@ impl RobotEstimator {
         Ok(Self {
             id,
             n,
-            smoother: FixedLagSmoother::new(solver, c.back_end.window, c.back_end.marginalize),
+            smoother,
             front: FrontEnd::new(c, &inputs.noise)?,
             associator,
             assoc: c.association.clone(),
@@ -230,18 +246,22 @@ impl RobotEstimator {
     }
 
     fn has(&self, key: Key) -> bool {
-        self.smoother.values.contains(key)
+        self.smoother.values().contains(key)
     }
 
     fn estimate(&self, r: usize, k: usize) -> Option<Pose2> {
         if self.front.is_pose3() {
             self.smoother
-                .values
+                .values()
                 .get::<fg_core::Pose3>(pose(r, k))
                 .ok()
                 .map(frontend::project)
         } else {
-            self.smoother.values.get::<Pose2>(pose(r, k)).ok().copied()
+            self.smoother
+                .values()
+                .get::<Pose2>(pose(r, k))
+                .ok()
+                .copied()
         }
     }
 
@@ -268,7 +288,7 @@ impl RobotEstimator {
     /// `z` scaled by robot `r`'s scale estimate (unchanged without self-calibration).
     fn scaled(&self, r: usize, z: &Pose2) -> Pose2 {
         let key = frontend::scale_key(r as u16);
-        match self.smoother.values.get::<fg_core::Point2>(key) {
+        match self.smoother.values().get::<fg_core::Point2>(key) {
             Ok(c) if self.front.odometry_scaled => {
                 fg_factors::between_scaled::BetweenPose2Scaled::scaled(z, c)
             }
@@ -279,7 +299,7 @@ impl RobotEstimator {
     /// Robot `r`'s `[forward, yaw]` odometry scale estimate, with self-calibration.
     pub fn scale_estimate(&self, r: usize) -> Option<[f64; 2]> {
         let key = frontend::scale_key(r as u16);
-        let c = self.smoother.values.get::<fg_core::Point2>(key).ok()?;
+        let c = self.smoother.values().get::<fg_core::Point2>(key).ok()?;
         Some([c.x, c.y])
     }
 
@@ -544,7 +564,7 @@ impl RobotEstimator {
                 continue;
             }
             if marginals.is_none() {
-                marginals = Marginals::new(&self.smoother.graph, &self.smoother.values).ok();
+                marginals = Marginals::new(self.smoother.graph(), self.smoother.values()).ok();
             }
             match marginals.as_mut() {
                 Some(m) => added |= self.associate(u, k, inputs, m)?,
@@ -561,8 +581,8 @@ impl RobotEstimator {
         // association (before its detections: conservative), else a fresh one once per window,
         // else the last one propagated through the odometry (`Ad P Adᵀ + Q`, conservative).
         let x = self.estimate(me, k).unwrap_or_else(Pose2::identity);
-        if marginals.is_none() && k.is_multiple_of(self.smoother.lag) {
-            marginals = Marginals::new(&self.smoother.graph, &self.smoother.values).ok();
+        if marginals.is_none() && k.is_multiple_of(self.smoother.lag()) {
+            marginals = Marginals::new(self.smoother.graph(), self.smoother.values()).ok();
         }
         match marginals
             .as_mut()
@@ -612,19 +632,8 @@ impl RobotEstimator {
     }
 
     fn solve(&mut self) {
-        if self.smoother.graph.is_empty() {
-            return;
-        }
-        let backup = self.smoother.values.clone();
-        let ok = match self.smoother.solve() {
-            Ok(_) => self.smoother.values.iter().all(|(_, v)| v.is_finite()),
-            Err(e) => {
-                tracing_warn(&format!("robot {}: solve failed: {e}", self.id));
-                false
-            }
-        };
-        if !ok {
-            self.smoother.values = backup;
+        if let Err(e) = self.smoother.solve() {
+            tracing_warn(&format!("robot {}: solve failed: {e}", self.id));
             self.track.solve_failures += 1;
         }
     }
