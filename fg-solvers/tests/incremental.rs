@@ -273,3 +273,41 @@ fn a_non_finite_residual_names_the_factor_and_the_smoother_recovers() {
     let x = sm.values().get::<Point2>(a).unwrap();
     assert!((x - Point2::new(1.0, 2.0)).norm() < 1e-12, "{x}");
 }
+
+/// Covariances from the incremental factor equal `Marginals` at the linearisation points.
+#[test]
+fn covariances_from_the_factor_match_marginals() {
+    let (steps, window) = team_fixture();
+    let mut inc = IncrementalSmoother::new(IncrementalSettings::default(), window).unwrap();
+    assert!(inc.joint_covariance(&[]).is_err(), "no factorisation yet");
+    for st in &steps[..25] {
+        inc.update(st.predicted_values(inc.values()), st.factors())
+            .unwrap();
+    }
+    let keys: Vec<Key> = inc.window().flatten().copied().step_by(7).collect();
+    assert!(keys.len() >= 4);
+    let got = inc.joint_covariance(&keys).unwrap();
+    let mut m = fg_solvers::Marginals::new(inc.graph(), inc.linearization()).unwrap();
+    let want = m.joint_covariance(&keys).unwrap();
+    let scale = want.abs().max();
+    assert!(
+        (&got - &want).abs().max() < 1e-8 * scale,
+        "{}",
+        (&got - &want).abs().max()
+    );
+    // A variable of a new step is not in the factor; the others still are.
+    let late = Key::pose(7, 0);
+    inc.insert(25, vec![(late, Value::Pose3(Pose3::default()))], vec![])
+        .unwrap();
+    let e = inc.joint_covariance(&[late]).unwrap_err();
+    assert!(e.to_string().contains("x7:0"), "{e}");
+    assert!(inc.joint_covariance(&keys[..2]).is_ok());
+    // A solved step that gains a variable invalidates the factor until the next solve.
+    inc.insert(
+        24,
+        vec![(Key::pose(8, 0), Value::Pose3(Pose3::default()))],
+        vec![],
+    )
+    .unwrap();
+    assert!(inc.joint_covariance(&keys[..2]).is_err());
+}

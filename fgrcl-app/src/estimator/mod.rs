@@ -33,14 +33,14 @@ use fg_assoc::{Associator, Hypotheses};
 use fg_core::factor::Factor;
 use fg_core::manifold::se2::adjoint2;
 use fg_core::{Key, Pose2, Value};
-use fg_solvers::{FixedLagSmoother, IncrementalSmoother, Marginals};
+use fg_solvers::{FixedLagSmoother, IncrementalSmoother};
 use nalgebra::{DMatrix, DVector, Matrix3};
 use serde::Serialize;
 
 use crate::config::{AssociationConfig, Config, ConfigError, Initialization, SmootherKind};
 use frontend::FrontEnd;
 use inputs::KeyframeInputs;
-use window::Window;
+use window::{Covariances, Window};
 
 /// Measurements by outcome (`uwb.used`, `detection.rejected.late`, ...).
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
@@ -545,7 +545,7 @@ impl RobotEstimator {
         }
         self.solve();
         // Scans ready for association.
-        let mut marginals: Option<Marginals> = None;
+        let mut marginals: Option<Covariances> = None;
         let mut added = false;
         let scans = std::mem::take(&mut self.scans);
         for u in scans {
@@ -564,7 +564,7 @@ impl RobotEstimator {
                 continue;
             }
             if marginals.is_none() {
-                marginals = Marginals::new(self.smoother.graph(), self.smoother.values()).ok();
+                marginals = self.smoother.covariances();
             }
             match marginals.as_mut() {
                 Some(m) => added |= self.associate(u, k, inputs, m)?,
@@ -582,11 +582,11 @@ impl RobotEstimator {
         // else the last one propagated through the odometry (`Ad P Adᵀ + Q`, conservative).
         let x = self.estimate(me, k).unwrap_or_else(Pose2::identity);
         if marginals.is_none() && k.is_multiple_of(self.smoother.lag()) {
-            marginals = Marginals::new(self.smoother.graph(), self.smoother.values()).ok();
+            marginals = self.smoother.covariances();
         }
         match marginals
             .as_mut()
-            .and_then(|m| m.covariance(pose(me, k)).ok())
+            .and_then(|m| self.smoother.joint_covariance(m, &[pose(me, k)]).ok())
         {
             Some(c) => self.own_cov = to_matrix3(&self.planar(c, 1)),
             None => {
@@ -645,7 +645,7 @@ impl RobotEstimator {
         u: usize,
         k: usize,
         inputs: &KeyframeInputs,
-        marginals: &mut Marginals,
+        marginals: &mut Covariances,
     ) -> Result<bool, ConfigError> {
         let me = self.id;
         let dets = &inputs.detections[me][u];
@@ -660,7 +660,7 @@ impl RobotEstimator {
         let keys: Vec<Key> = std::iter::once(ki)
             .chain(candidates.iter().map(|&j| pose(j, u)))
             .collect();
-        let joint = marginals.joint_covariance(&keys).ok();
+        let joint = self.smoother.joint_covariance(marginals, &keys).ok();
         for (c, &j) in candidates.iter().enumerate() {
             let kj = pose(j, u);
             let (Some(xi), Some(xj)) = (self.estimate(me, u), self.estimate(j, u)) else {
@@ -672,7 +672,7 @@ impl RobotEstimator {
                     let idx: Vec<usize> = (0..dim).chain((c + 1) * dim..(c + 2) * dim).collect();
                     DMatrix::from_fn(2 * dim, 2 * dim, |a, b| m[(idx[a], idx[b])])
                 }
-                None => match marginals.joint_covariance(&[ki, kj]) {
+                None => match self.smoother.joint_covariance(marginals, &[ki, kj]) {
                     Ok(m) => m,
                     Err(_) => continue,
                 },

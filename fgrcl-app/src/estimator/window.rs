@@ -2,8 +2,16 @@
 //! by the configured solver at every keyframe, or the incremental one, which keeps the window
 //! factorised and relinearises only what moved (`back_end.incremental`).
 
-use fg_core::{Factor, FactorGraph, Key, Value, Values};
-use fg_solvers::{FixedLagSmoother, IncrementalSmoother, SolveError};
+use fg_core::{Factor, Key, Value, Values};
+use fg_solvers::{FixedLagSmoother, IncrementalSmoother, Marginals, SolveError};
+use nalgebra::DMatrix;
+
+/// Marginal covariances of the window as last solved: a fresh batch factorisation
+/// ([`Marginals`]), or the incremental smoother's own factor (nothing to compute).
+pub(crate) enum Covariances {
+    Batch(Box<Marginals>),
+    Incremental,
+}
 
 pub(crate) enum Window {
     Batch(FixedLagSmoother),
@@ -22,10 +30,30 @@ impl Window {
         }
     }
 
-    pub fn graph(&self) -> &FactorGraph {
+    /// Covariances of the window as last solved (none when the factorisation fails).
+    pub fn covariances(&self) -> Option<Covariances> {
         match self {
-            Window::Batch(b) => &b.graph,
-            Window::Incremental { smoother, .. } => smoother.graph(),
+            Window::Batch(b) => Marginals::new(&b.graph, &b.values)
+                .ok()
+                .map(|m| Covariances::Batch(Box::new(m))),
+            Window::Incremental { .. } => Some(Covariances::Incremental),
+        }
+    }
+
+    /// The joint covariance of `keys` (canonical right-perturbation tangent).
+    pub fn joint_covariance(
+        &self,
+        c: &mut Covariances,
+        keys: &[Key],
+    ) -> Result<DMatrix<f64>, SolveError> {
+        match (c, self) {
+            (Covariances::Batch(m), _) => m.joint_covariance(keys),
+            (Covariances::Incremental, Window::Incremental { smoother, .. }) => {
+                smoother.joint_covariance(keys)
+            }
+            (Covariances::Incremental, Window::Batch(_)) => Err(SolveError::Linear(
+                "covariances of the incremental smoother asked of the batch window".into(),
+            )),
         }
     }
 
