@@ -16,7 +16,7 @@ use fg_factors::io::{read_pose_graph, ReadOptions};
 use fg_solvers::linear::Factorization;
 use fg_solvers::report::PhaseTimes;
 use fg_solvers::system::{Damping, LinearSystem};
-use fg_solvers::window::split_by_step;
+use fg_solvers::window::{split_by_step, RecordedStep};
 use fg_solvers::{build_solver, FixedLagSmoother, IncrementalSettings, IncrementalSmoother};
 
 fn problems() -> PathBuf {
@@ -95,6 +95,34 @@ fn lm_solve(c: &mut Criterion) {
     group.finish();
 }
 
+/// Times `iters` window steps of a replay of `steps` (window of 10): the window is filled first
+/// so that every timed step marginalises, and restarted at the end of the recording.
+fn replay<S>(
+    iters: u64,
+    steps: &[RecordedStep],
+    fresh: impl Fn() -> S,
+    update: impl Fn(&mut S, &RecordedStep),
+) -> Duration {
+    let mut total = Duration::ZERO;
+    let mut sm = fresh();
+    let mut s = 0;
+    for _ in 0..iters {
+        if s == steps.len() {
+            sm = fresh();
+            s = 0;
+        }
+        while s < 10 {
+            update(&mut sm, &steps[s]);
+            s += 1;
+        }
+        let t = Instant::now();
+        update(&mut sm, &steps[s]);
+        total += t.elapsed();
+        s += 1;
+    }
+    total
+}
+
 fn window_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("window_step");
     for (name, k) in [("multirobot_N3_K200", 200), ("multirobot_N10_K200", 200)] {
@@ -109,27 +137,10 @@ fn window_step(c: &mut Criterion) {
         };
         group.bench_function(name, |b| {
             b.iter_custom(|iters| {
-                let mut total = Duration::ZERO;
-                let mut sm = fresh();
-                let mut s = 0;
-                for _ in 0..iters {
-                    if s == steps.len() {
-                        sm = fresh();
-                        s = 0;
-                    }
-                    // Fill the window first so that every timed step marginalises.
-                    while s < 10 {
-                        sm.update(steps[s].predicted_values(&sm.values), steps[s].factors())
-                            .unwrap();
-                        s += 1;
-                    }
-                    let (vals, fs) = (steps[s].predicted_values(&sm.values), steps[s].factors());
-                    let t = Instant::now();
-                    sm.update(vals, fs).unwrap();
-                    total += t.elapsed();
-                    s += 1;
-                }
-                total
+                replay(iters, &steps, fresh, |sm, st| {
+                    sm.update(st.predicted_values(&sm.values), st.factors())
+                        .unwrap();
+                })
             })
         });
     }
@@ -146,26 +157,10 @@ fn incremental_window_step(c: &mut Criterion) {
         let fresh = || IncrementalSmoother::new(IncrementalSettings::default(), 10).unwrap();
         group.bench_function(name, |b| {
             b.iter_custom(|iters| {
-                let mut total = Duration::ZERO;
-                let mut sm = fresh();
-                let mut s = 0;
-                for _ in 0..iters {
-                    if s == steps.len() {
-                        sm = fresh();
-                        s = 0;
-                    }
-                    while s < 10 {
-                        sm.update(steps[s].predicted_values(sm.values()), steps[s].factors())
-                            .unwrap();
-                        s += 1;
-                    }
-                    let (vals, fs) = (steps[s].predicted_values(sm.values()), steps[s].factors());
-                    let t = Instant::now();
-                    sm.update(vals, fs).unwrap();
-                    total += t.elapsed();
-                    s += 1;
-                }
-                total
+                replay(iters, &steps, fresh, |sm, st| {
+                    sm.update(st.predicted_values(sm.values()), st.factors())
+                        .unwrap();
+                })
             })
         });
     }

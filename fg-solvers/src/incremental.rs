@@ -262,6 +262,11 @@ impl IncrementalSmoother {
         self.last
     }
 
+    /// The oldest step the window keeps when `newest` is the newest: `newest + 1 − lag`.
+    pub fn first_kept(&self, newest: usize) -> usize {
+        newest.saturating_add(1).saturating_sub(self.lag)
+    }
+
     /// Keys of the steps in the window, oldest first.
     pub fn window(&self) -> impl Iterator<Item = &Vec<Key>> {
         self.blocks.iter().map(|b| &b.keys)
@@ -471,7 +476,7 @@ impl IncrementalSmoother {
     /// Marginalises the steps older than `newest + 1 − lag`, relinearises and solves.
     pub fn advance(&mut self, newest: usize) -> Result<IncrementalReport, SolveError> {
         let start = Instant::now();
-        let first_kept = newest.saturating_add(1).saturating_sub(self.lag);
+        let first_kept = self.first_kept(newest);
         // iSAM2: checked at updates skip, 2·skip, … (the first has nothing to relinearise).
         self.updates += 1;
         let check = self.updates.is_multiple_of(self.settings.relinearize_skip);

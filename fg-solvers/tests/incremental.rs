@@ -6,8 +6,8 @@ mod common;
 
 use std::path::Path;
 
-use common::{linear_stream, PointDifference};
-use fg_core::{FactorGraph, Key, NoiseModel, Point2, Pose3, Value};
+use common::{batch_solution, linear_stream, PointDifference};
+use fg_core::{Key, NoiseModel, Point2, Pose3, Value};
 use fg_factors::io::{read_pose_graph, ReadOptions};
 use fg_solvers::window::split_by_step;
 use fg_solvers::{
@@ -28,15 +28,7 @@ fn window_equals_batch_on_a_linear_gaussian_problem() {
     let n = 40;
     let window = 7;
     let (factors, initial, newest) = linear_stream(n, 9);
-    let mut batch_graph = FactorGraph::new();
-    for f in &factors {
-        batch_graph.add(f.clone()).unwrap();
-    }
-    let mut batch = initial.clone();
-    build_solver("gauss-newton", &serde_json::json!({}))
-        .unwrap()
-        .optimize(&batch_graph, &mut batch)
-        .unwrap();
+    let batch = batch_solution(&factors, &initial);
     let k = |i: usize| Key::pose(0, i as u64);
     for threshold in [1e9, 0.0, 0.05] {
         let mut sm = IncrementalSmoother::new(settings(threshold), window).unwrap();

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::linear_stream;
+use common::{batch_solution, linear_stream};
 use fg_core::{FactorGraph, Key, Point2, Values};
 use fg_solvers::{build_solver, marginalize};
 
@@ -12,16 +12,7 @@ fn windowed_solution_equals_batch_on_a_linear_gaussian_problem() {
     let n = 40;
     let window = 7;
     let (factors, initial, newest) = linear_stream(n, 9);
-    // Batch.
-    let mut batch_graph = FactorGraph::new();
-    for f in &factors {
-        batch_graph.add(f.clone()).unwrap();
-    }
-    let mut batch = initial.clone();
-    build_solver("gauss-newton", &serde_json::json!({}))
-        .unwrap()
-        .optimize(&batch_graph, &mut batch)
-        .unwrap();
+    let batch = batch_solution(&factors, &initial);
     // Window: add each variable and its factors, solve, marginalise the oldest beyond `window`.
     let mut g = FactorGraph::new();
     let mut v = Values::new();

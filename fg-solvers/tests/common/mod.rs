@@ -107,6 +107,21 @@ pub fn linear_stream(n: usize, seed: u64) -> (Vec<Box<dyn Factor>>, Values, Vec<
     (fs, v, newest)
 }
 
+/// The Gauss-Newton solution of all `factors` from `initial` (the batch reference of the
+/// window tests).
+pub fn batch_solution(factors: &[Box<dyn Factor>], initial: &Values) -> Values {
+    let mut graph = FactorGraph::new();
+    for f in factors {
+        graph.add(f.clone()).unwrap();
+    }
+    let mut batch = initial.clone();
+    fg_solvers::build_solver("gauss-newton", &serde_json::json!({}))
+        .unwrap()
+        .optimize(&graph, &mut batch)
+        .unwrap();
+    batch
+}
+
 /// Dense whitened Jacobian and residual of the graph, columns in `keys` order.
 pub fn dense_system(g: &FactorGraph, v: &Values, keys: &[Key]) -> (DMatrix<f64>, DMatrix<f64>) {
     let dims: Vec<usize> = keys.iter().map(|&k| v.value(k).unwrap().dim()).collect();

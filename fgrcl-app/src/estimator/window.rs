@@ -66,7 +66,10 @@ impl Window {
 
     /// The oldest keyframe the window keeps when `newest` is the newest.
     pub fn first_kept(&self, newest: usize) -> usize {
-        (newest + 1).saturating_sub(self.lag())
+        match self {
+            Window::Batch(b) => b.first_kept(newest),
+            Window::Incremental { smoother, .. } => smoother.first_kept(newest),
+        }
     }
 
     pub fn insert(
