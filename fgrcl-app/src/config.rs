@@ -37,8 +37,29 @@ pub struct Config {
     pub association: AssociationConfig,
     pub back_end: BackEndConfig,
     pub communication: CommunicationConfig,
+    pub team: TeamConfig,
     pub faults: Vec<Fault>,
     pub output: OutputConfig,
+}
+
+/// The team: its name on the network and the known start poses (the gauge).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TeamConfig {
+    /// Messages of another team are rejected; on Zenoh the name is part of every key.
+    pub name: String,
+    /// Every robot's start pose `[x, y, θ]`, robot 0 first; empty: the source's poses at the
+    /// first keyframe.
+    pub start_poses: Vec<[f64; 3]>,
+}
+
+impl Default for TeamConfig {
+    fn default() -> Self {
+        Self {
+            name: "fgrcl".into(),
+            start_poses: Vec::new(),
+        }
+    }
 }
 
 /// Where the measurements come from.
@@ -495,6 +516,36 @@ impl Config {
                 Ok(())
             }
         };
+        let t = &self.team;
+        if t.name.is_empty()
+            || t.name.len() > 64
+            || !t
+                .name
+                .chars()
+                .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_')
+        {
+            return Err(field(
+                "team.name",
+                "must be 1-64 characters of letters, digits, '-' and '_' (it is part of Zenoh keys)",
+            ));
+        }
+        if !t.start_poses.is_empty() && robots != usize::MAX && t.start_poses.len() != robots {
+            return Err(field(
+                "team.start_poses",
+                format!(
+                    "needs one pose per robot ({robots}), got {}",
+                    t.start_poses.len()
+                ),
+            ));
+        }
+        for (i, p) in t.start_poses.iter().enumerate() {
+            if !p.iter().all(|v| v.is_finite()) {
+                return Err(field(
+                    format!("team.start_poses[{i}]"),
+                    format!("must be finite, got {p:?}"),
+                ));
+            }
+        }
         for (i, o) in c.outages.iter().enumerate() {
             check_robot(format!("communication.outages[{i}].robot"), o.robot)?;
             check_interval(format!("communication.outages[{i}]"), o.start, o.end)?;

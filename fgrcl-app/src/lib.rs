@@ -8,6 +8,7 @@ pub mod estimator;
 pub mod outputs;
 pub mod pipeline;
 pub mod scenario;
+pub mod team;
 
 use std::process::ExitCode;
 

@@ -1,16 +1,19 @@
-//! One run: the source's recording, cut to keyframes, through every robot's estimator, with
-//! the broadcast in between; then the errors against ground truth.
+//! One run: the source's recording, cut to keyframes, through every robot's node, with the
+//! team messages in between; then the errors against ground truth.
 
 use fg_core::manifold::wrap_angle;
 use fg_core::Pose2;
 use nalgebra::{Matrix2, Vector2};
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Barrier, RwLock};
+use std::sync::{Arc, Barrier};
+use std::time::Duration;
 
 use crate::config::{Config, ConfigError};
-use crate::estimator::inputs::KeyframeInputs;
-use crate::estimator::{Log, RobotEstimator, RobotTrack};
+use crate::estimator::inputs::{KeyframeInputs, TeamSetup};
+use crate::estimator::RobotTrack;
+use crate::team::message::Encoding;
+use crate::team::{Bus, InProcess, Node, Transport, TransportError};
 
 /// Errors of one robot's online own-pose estimate against ground truth.
 #[derive(Clone, Debug, Default, Serialize)]
@@ -108,100 +111,85 @@ fn team_errors(tracks: &[RobotTrack], truth: &[Vec<Pose2>], errors: &mut [RobotE
     }
 }
 
-/// A uniform draw in `[0, 1)` from the loss seed and the message's sender, receiver and step,
-/// so that losses do not depend on the order of evaluation.
-fn loss_draw(seed: u64, from: usize, to: usize, step: usize) -> f64 {
-    let mut z = seed
-        ^ (from as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        ^ (to as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
-        ^ (step as u64).wrapping_mul(0x1656_67B1_9E37_79F9);
-    // splitmix64 finaliser.
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
-    (z >> 11) as f64 / (1u64 << 53) as f64
-}
-
-/// One worker: its robots' updates at every keyframe, the logs growing between two barriers
-/// (every worker passes both, also after a failure, so that none waits forever).
+/// One worker: its robots' updates at every keyframe; each keyframe's messages are all
+/// published before any is received (every worker passes the barrier, also after a failure,
+/// so that none waits forever).
 fn drive(
-    chunk: &mut [RobotEstimator],
-    inputs: &KeyframeInputs,
-    logs: &RwLock<Vec<Log>>,
+    chunk: &mut [(Node, InProcess)],
     barrier: &Barrier,
     failed: &AtomicBool,
-    deliveries: &impl Fn(usize, usize) -> Vec<Option<usize>>,
 ) -> Result<(), ConfigError> {
     let mut result = Ok(());
-    for k in 0..inputs.keyframes() {
-        if result.is_ok() && !failed.load(Ordering::Relaxed) {
-            if let Ok(l) = logs.read() {
-                result = chunk
-                    .iter_mut()
-                    .try_for_each(|r| r.step(k, inputs, &l, &deliveries(r.id, k)));
-                if result.is_err() {
-                    failed.store(true, Ordering::Relaxed);
-                }
-            }
+    let keyframes = chunk.first().map_or(0, |(n, _)| n.keyframes());
+    let transport_error = |e: TransportError| crate::config::field("communication", e.to_string());
+    for k in 0..keyframes {
+        let ok = result.is_ok() && !failed.load(Ordering::Relaxed);
+        if ok {
+            result = chunk.iter_mut().try_for_each(|(node, link)| {
+                let bytes = node.publish(k);
+                link.publish(k, &bytes).map_err(transport_error)
+            });
         }
         barrier.wait();
-        if let Ok(mut l) = logs.write() {
-            for r in chunk.iter_mut() {
-                l[r.id].detections.extend(r.take_logged());
-                l[r.id].estimates.push(r.broadcast_estimate());
-            }
+        if ok && result.is_ok() {
+            result = chunk.iter_mut().try_for_each(|(node, link)| {
+                let got = link.receive(Duration::ZERO).map_err(transport_error)?;
+                node.take(&got);
+                node.step(k)
+            });
         }
-        barrier.wait();
+        if result.is_err() {
+            failed.store(true, Ordering::Relaxed);
+        }
     }
     result
 }
 
-/// Runs one configuration, the robots of each keyframe on up to `robot_threads` threads.
-pub fn run(c: &Config, robot_threads: usize) -> Result<RunResult, ConfigError> {
+/// The recording of a configuration cut to keyframes, and the team's setup.
+pub fn team_inputs(c: &Config) -> Result<(KeyframeInputs, TeamSetup), ConfigError> {
     let rec = crate::scenario::recording_of(c)?;
     let inputs = KeyframeInputs::new(&rec, c);
+    if !c.team.start_poses.is_empty() && c.team.start_poses.len() != inputs.robots {
+        return Err(crate::config::field(
+            "team.start_poses",
+            format!(
+                "needs one pose per robot ({}), got {}",
+                inputs.robots,
+                c.team.start_poses.len()
+            ),
+        ));
+    }
+    let setup = inputs.setup(&c.team.start_poses);
+    Ok((inputs, setup))
+}
+
+/// Runs one configuration in this process, the robots of each keyframe on up to
+/// `robot_threads` threads, exchanging their messages over the in-process transport.
+pub fn run(c: &Config, robot_threads: usize) -> Result<RunResult, ConfigError> {
+    let (inputs, setup) = team_inputs(c)?;
     let n = inputs.robots;
-    let mut robots: Vec<RobotEstimator> = (0..n)
-        .map(|i| RobotEstimator::new(i, c, &inputs))
+    let bus = Arc::new(Bus::default());
+    let mut nodes: Vec<(Node, InProcess)> = (0..n)
+        .map(|i| {
+            Node::new(c, &setup, inputs.stream(i), Encoding::Postcard)
+                .map(|node| (node, InProcess::new(bus.clone(), i)))
+        })
         .collect::<Result<_, _>>()?;
-    let logs = vec![Log::default(); n];
-    let comm = &c.communication;
-    let seed = c.seed().wrapping_add(comm.seed_offset);
-    let deliveries = |i: usize, k: usize| -> Vec<Option<usize>> {
-        (0..n)
-            .map(|j| {
-                k.checked_sub(comm.delay_steps).filter(|&s| {
-                    j != i
-                        && !inputs.in_outage(j, s)
-                        && loss_draw(seed, j, i, s) >= comm.loss_probability
-                })
-            })
-            .collect()
-    };
-    // The robots' keyframe updates only read what was broadcast before this keyframe, so they
-    // run in parallel: each worker keeps its robots for the whole run.
+    // The robots' keyframe updates only read what was sent before them, so they run in
+    // parallel: each worker keeps its robots for the whole run.
     let per = n.div_ceil(robot_threads.clamp(1, n));
     let workers = n.div_ceil(per);
-    let logs = RwLock::new(logs);
     let barrier = Barrier::new(workers);
     let failed = AtomicBool::new(false);
     let results: Vec<Result<(), ConfigError>> = if workers == 1 {
-        vec![drive(
-            &mut robots,
-            &inputs,
-            &logs,
-            &barrier,
-            &failed,
-            &deliveries,
-        )]
+        vec![drive(&mut nodes, &barrier, &failed)]
     } else {
         std::thread::scope(|scope| {
-            let handles: Vec<_> = robots
+            let handles: Vec<_> = nodes
                 .chunks_mut(per)
                 .map(|chunk| {
-                    let (inputs, logs, barrier, failed) = (&inputs, &logs, &barrier, &failed);
-                    let deliveries = &deliveries;
-                    scope.spawn(move || drive(chunk, inputs, logs, barrier, failed, deliveries))
+                    let (barrier, failed) = (&barrier, &failed);
+                    scope.spawn(move || drive(chunk, barrier, failed))
                 })
                 .collect();
             handles
@@ -215,23 +203,32 @@ pub fn run(c: &Config, robot_threads: usize) -> Result<RunResult, ConfigError> {
         })
     };
     results.into_iter().collect::<Result<Vec<()>, _>>()?;
-    for r in &mut robots {
-        r.finish(&inputs);
+    let tracks: Vec<RobotTrack> = nodes.into_iter().map(|(n, _)| n.finish()).collect();
+    Ok(RunResult::of(
+        c.seed(),
+        inputs.times.clone(),
+        inputs.truth.clone(),
+        tracks,
+    ))
+}
+
+impl RunResult {
+    /// The result of a run from its tracks, with the errors against ground truth.
+    pub fn of(seed: u64, times: Vec<f64>, truth: Vec<Vec<Pose2>>, robots: Vec<RobotTrack>) -> Self {
+        let mut errors: Vec<RobotErrors> = robots
+            .iter()
+            .zip(&truth)
+            .map(|(t, tr)| RobotErrors::of(&t.estimate, tr))
+            .collect();
+        team_errors(&robots, &truth, &mut errors);
+        Self {
+            seed,
+            times,
+            truth,
+            robots,
+            errors,
+        }
     }
-    let tracks: Vec<RobotTrack> = robots.into_iter().map(|r| r.track).collect();
-    let mut errors: Vec<RobotErrors> = tracks
-        .iter()
-        .zip(&inputs.truth)
-        .map(|(t, tr)| RobotErrors::of(&t.estimate, tr))
-        .collect();
-    team_errors(&tracks, &inputs.truth, &mut errors);
-    Ok(RunResult {
-        seed: c.seed(),
-        times: inputs.times.clone(),
-        truth: inputs.truth.clone(),
-        robots: tracks,
-        errors,
-    })
 }
 
 #[cfg(test)]

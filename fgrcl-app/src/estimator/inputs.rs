@@ -33,6 +33,42 @@ pub struct Range {
     pub range: f64,
 }
 
+/// One robot's own sensor stream cut to keyframes: all that its estimator reads of the
+/// recording.
+#[derive(Clone, Debug)]
+pub struct RobotStream {
+    pub robot: usize,
+    pub times: Vec<f64>,
+    /// Into each keyframe (`None` at 0).
+    pub odometry: Vec<Option<Odometry>>,
+    /// At each keyframe, the ranges between this robot and another.
+    pub ranges: Vec<Vec<Range>>,
+    pub detections: Vec<Vec<Detection>>,
+    pub landmark_observations: Vec<Vec<LandmarkObservation>>,
+    /// Measurements removed before estimation, by reason.
+    pub counts: Counts,
+}
+
+impl RobotStream {
+    pub fn keyframes(&self) -> usize {
+        self.times.len()
+    }
+
+
+}
+
+/// What every robot of a team knows before the run: the roster's size, the known start poses
+/// (the gauge), the map, and the sensors' nominal noise and field of view.
+#[derive(Clone, Debug)]
+pub struct TeamSetup {
+    pub robots: usize,
+    pub start_poses: Vec<Pose2>,
+    pub landmarks: Vec<MapLandmark>,
+    pub noise: SensorNoise,
+    pub half_fov: f64,
+    pub detection_range: f64,
+}
+
 pub struct KeyframeInputs {
     pub robots: usize,
     pub times: Vec<f64>,
@@ -239,6 +275,48 @@ impl KeyframeInputs {
 
     pub fn keyframes(&self) -> usize {
         self.times.len()
+    }
+
+    /// Robot `r`'s own stream.
+    pub fn stream(&self, r: usize) -> RobotStream {
+        RobotStream {
+            robot: r,
+            times: self.times.clone(),
+            odometry: self.odometry[r].clone(),
+            ranges: self
+                .ranges
+                .iter()
+                .map(|at| {
+                    at.iter()
+                        .filter(|x| x.a == r || x.b == r)
+                        .copied()
+                        .collect()
+                })
+                .collect(),
+            detections: self.detections[r].clone(),
+            landmark_observations: self.landmark_observations[r].clone(),
+            counts: self.counts[r].clone(),
+        }
+    }
+
+    /// The team's setup; the start poses from `start_poses` when given, else the source's
+    /// poses at the first keyframe.
+    pub fn setup(&self, start_poses: &[[f64; 3]]) -> TeamSetup {
+        TeamSetup {
+            robots: self.robots,
+            start_poses: if start_poses.is_empty() {
+                self.truth.iter().map(|t| t[0]).collect()
+            } else {
+                start_poses
+                    .iter()
+                    .map(|p| Pose2::new(p[0], p[1], p[2]))
+                    .collect()
+            },
+            landmarks: self.landmarks.clone(),
+            noise: self.noise,
+            half_fov: self.half_fov,
+            detection_range: self.detection_range,
+        }
     }
 
     /// Whether robot `r`'s broadcast at keyframe `k` is out.

@@ -1,12 +1,13 @@
 //! The decentralised estimator (paper Section 2.2, eq. 6): every robot runs its own
-//! sliding-window estimate of the whole team's poses from its own measurements and what it
-//! receives over the broadcast.
+//! sliding-window estimate of the whole team's poses from its own sensor stream
+//! ([`inputs::RobotStream`]) and the team messages it receives ([`crate::team::message`]);
+//! it reads nothing else of its team mates.
 //!
-//! One keyframe `k` of robot `i`:
-//! 1. messages delivered now (`M_j(s)`, `s = k − delay`) extend robot `j`'s chain with its
-//!    odometry up to `s`, add its ranges to the others up to `s` and its weighted detections
-//!    associated before `s`; a robot whose chain left the window rejoins with a prior from its
-//!    own broadcast estimate (mean and covariance);
+//! One keyframe `k` of robot `i` (its own message `M_i(k)` was sent just before):
+//! 1. messages delivered now (`M_j(s)`) extend robot `j`'s chain with its odometry up to `s`,
+//!    add its ranges to the others up to `s` and its weighted detections associated before
+//!    `s`; a robot whose chain left the window rejoins with a prior from its own broadcast
+//!    estimate (mean and covariance);
 //! 2. own odometry, own UWB ranges to the robots of the available set (a robot is available
 //!    while its newest data is at most `timeout_steps` old);
 //! 3. the window moves (oldest keyframes marginalised) and is solved;
@@ -20,9 +21,10 @@
 
 pub mod frontend;
 pub mod inputs;
+mod messages;
 mod window;
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::time::Instant;
 
 use fg_assoc::gating::chi2_quantile;
@@ -39,7 +41,8 @@ use serde::Serialize;
 
 use crate::config::{AssociationConfig, Config, ConfigError, Initialization, SmootherKind};
 use frontend::FrontEnd;
-use inputs::KeyframeInputs;
+use crate::team::message::{DetectionFactor, Slot, TeamMessage};
+use inputs::{RobotStream, TeamSetup};
 use window::{Covariances, Window};
 
 /// Measurements by outcome (`uwb.used`, `detection.rejected.late`, ...).
@@ -82,28 +85,6 @@ impl Counts {
     }
 }
 
-/// A detection factor a robot associated, as broadcast.
-#[derive(Clone, Debug)]
-pub struct LoggedDetection {
-    pub step: usize,
-    /// The sender's keyframe at which it was associated.
-    pub produced_at: usize,
-    pub observer: usize,
-    pub target: usize,
-    pub bearing: f64,
-    pub range: Option<f64>,
-    pub weight: f64,
-}
-
-/// What a robot has broadcast so far; a message `M_j(s)` is the part of this log known at
-/// keyframe `s`.
-#[derive(Clone, Debug, Default)]
-pub struct Log {
-    pub detections: Vec<LoggedDetection>,
-    /// Own pose estimate at each keyframe, with its marginal covariance.
-    pub estimates: Vec<(Pose2, Matrix3<f64>)>,
-}
-
 /// What one robot recorded over a run.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct RobotTrack {
@@ -119,6 +100,8 @@ pub struct RobotTrack {
     /// Own odometry scale `[forward, yaw]` as estimated at the last keyframe (self-calibrating
     /// odometry kinds only).
     pub odometry_scale: Option<[f64; 2]>,
+    /// The team messages it sent and received.
+    pub messages: crate::team::MessageStats,
 }
 
 /// The outcome keys of one stream of factors that may wait for their poses.
@@ -167,10 +150,21 @@ pub struct RobotEstimator {
     det_watermark: Vec<usize>,
     /// Per sender: ranges up to this step were taken.
     range_watermark: Vec<Option<usize>>,
+    /// Per team mate: the newest step of our messages it reports having taken.
+    acked_by: Vec<Option<usize>>,
+    /// Our own slots still inside the window, for the next messages.
+    history: VecDeque<Slot>,
+    /// Detection factors associated at the last keyframe, for the next slot.
+    logged: Vec<DetectionFactor>,
+    team: String,
+    detection_kind: String,
     pending: Vec<Pending>,
     scans: Vec<usize>,
     own_cov: Matrix3<f64>,
-    logged: Vec<LoggedDetection>,
+    start_poses: Vec<Pose2>,
+    landmarks: Vec<crate::scenario::recording::MapLandmark>,
+    half_fov: f64,
+    detection_range: f64,
     pub track: RobotTrack,
 }
 
@@ -193,7 +187,14 @@ fn to_matrix3(m: &DMatrix<f64>) -> Matrix3<f64> {
 }
 
 impl RobotEstimator {
-    pub fn new(id: usize, c: &Config, inputs: &KeyframeInputs) -> Result<Self, ConfigError> {
+    /// Robot `id`'s estimator; `counts` are its stream's measurements removed before
+    /// estimation.
+    pub fn new(
+        id: usize,
+        c: &Config,
+        setup: &TeamSetup,
+        counts: &Counts,
+    ) -> Result<Self, ConfigError> {
         let solver = fg_solvers::build_solver(&c.back_end.solver, &c.back_end.settings)
             .map_err(|e| crate::config::plugin_error("back_end", "settings", e))?;
         let smoother = match c.back_end.smoother {
@@ -212,9 +213,9 @@ impl RobotEstimator {
         };
         let associator = fg_assoc::build_associator(&c.association.method, &c.association.settings)
             .map_err(|e| crate::config::plugin_error("association", "settings", e))?;
-        let n = inputs.robots;
+        let n = setup.robots;
         let mut track = RobotTrack {
-            counts: inputs.counts[id].clone(),
+            counts: counts.clone(),
             ..Default::default()
         };
         track.counts.0.retain(|_, v| *v > 0);
@@ -222,7 +223,7 @@ impl RobotEstimator {
             id,
             n,
             smoother,
-            front: FrontEnd::new(c, &inputs.noise)?,
+            front: FrontEnd::new(c, &setup.noise)?,
             associator,
             assoc: c.association.clone(),
             init: c.back_end.initialization,
@@ -231,12 +232,20 @@ impl RobotEstimator {
             received: vec![None; n],
             det_watermark: vec![0; n],
             range_watermark: vec![None; n],
+            acked_by: vec![None; n],
+            history: VecDeque::new(),
+            logged: Vec::new(),
+            team: c.team.name.clone(),
+            detection_kind: c.front_end.detection.kind.clone(),
             pending: Vec::new(),
             scans: Vec::new(),
             own_cov: Matrix3::from_diagonal(&nalgebra::Vector3::from_iterator(
                 c.front_end.start_prior_sigmas.iter().map(|s| s * s),
             )),
-            logged: Vec::new(),
+            start_poses: setup.start_poses.clone(),
+            landmarks: setup.landmarks.clone(),
+            half_fov: setup.half_fov,
+            detection_range: setup.detection_range,
             track,
         })
     }
@@ -359,107 +368,20 @@ impl RobotEstimator {
         Ok(())
     }
 
-    /// Extends robot `j`'s chain with the data of its message `M_j(s)`.
-    fn receive(
-        &mut self,
-        j: usize,
-        s: usize,
-        k: usize,
-        inputs: &KeyframeInputs,
-        logs: &[Log],
-    ) -> Result<(), ConfigError> {
-        self.received[j] = Some(self.received[j].map_or(s, |r| r.max(s)));
-        let first = self.first_kept(k);
-        if s < first {
-            return Ok(());
-        }
-        match self.chain[j] {
-            Some(h) if h >= first && self.has(pose(j, h)) => {
-                for u in h + 1..=s {
-                    if let Some(odo) = &inputs.odometry[j][u] {
-                        self.extend_chain(j, u, odo)?;
-                        self.track.counts.add("received.odometry.used", 1);
-                    }
-                }
-                if s > h {
-                    self.chain[j] = Some(s);
-                }
-            }
-            _ => {
-                // Rejoin: a prior from the sender's own estimate at s − 1, predicted by its
-                // odometry to s (or its estimate at s for the first keyframe).
-                let Some(&(x_prev, p_prev)) = logs[j].estimates.get(s.saturating_sub(1)) else {
-                    return Ok(());
-                };
-                let (x, p) = match (s, &inputs.odometry[j][s]) {
-                    (0, _) | (_, None) => (x_prev, p_prev),
-                    (_, Some(odo)) => {
-                        // Through the scale estimate when the odometry is self-calibrated.
-                        let z = self.scaled(j, &odo.z);
-                        let ad = adjoint2(&z.inverse());
-                        (x_prev.compose(&z), ad * p_prev * ad.transpose() + odo.cov)
-                    }
-                };
-                let f = self.front.prior(pose(j, s), &x, Some(&p))?;
-                self.insert_pose(s, pose(j, s), x, vec![f]);
-                self.chain[j] = Some(s);
-                self.track.counts.add("received.rejoin", 1);
-            }
-        }
-        // Ranges j measured to robots other than us (the pair's lower index sends them).
-        let from = self.range_watermark[j].map_or(0, |w| w + 1);
-        for u in from..=s {
-            for r in &inputs.ranges[u] {
-                let (a, b) = (r.a, r.b);
-                if a != j || b == self.id {
-                    continue;
-                }
-                if u < first {
-                    self.track.counts.add(RECEIVED_UWB.late, 1);
-                    continue;
-                }
-                let f = self.front.uwb(pose(a, u), pose(b, u), r.range)?;
-                self.add_or_wait(u, vec![pose(a, u), pose(b, u)], f, RECEIVED_UWB)?;
-            }
-        }
-        self.range_watermark[j] = Some(s);
-        // Detections j associated before s.
-        let from = self.det_watermark[j];
-        let news: Vec<LoggedDetection> = logs[j]
-            .detections
-            .iter()
-            .filter(|d| d.produced_at >= from && d.produced_at < s)
-            .cloned()
-            .collect();
-        for d in news {
-            if d.step < first {
-                self.track.counts.add(RECEIVED_DETECTION.late, 1);
-                continue;
-            }
-            let keys = vec![pose(d.observer, d.step), pose(d.target, d.step)];
-            let f = self
-                .front
-                .detection(keys[0], keys[1], d.bearing, d.range, d.weight)?;
-            self.add_or_wait(d.step, keys, f, RECEIVED_DETECTION)?;
-        }
-        self.det_watermark[j] = self.det_watermark[j].max(s);
-        Ok(())
-    }
-
-    /// One keyframe. `delivered[j]` is the step of robot `j`'s message arriving now.
+    /// One keyframe of the own stream, with the team mates' messages delivered now (each
+    /// validated for this robot).
     pub fn step(
         &mut self,
         k: usize,
-        inputs: &KeyframeInputs,
-        logs: &[Log],
-        delivered: &[Option<usize>],
+        own: &RobotStream,
+        delivered: &[TeamMessage],
     ) -> Result<(), ConfigError> {
         let start = Instant::now();
         let me = self.id;
         if k == 0 {
             // Every robot's known start pose: the gauge.
             for r in 0..self.n {
-                let x = inputs.truth[r][0];
+                let x = self.start_poses[r];
                 let f = self.front.prior(pose(r, 0), &x, None)?;
                 self.insert_pose(0, pose(r, 0), x, vec![f]);
                 self.chain[r] = Some(0);
@@ -480,7 +402,7 @@ impl RobotEstimator {
             }
             // The known map, if the source has one: never marginalised.
             if self.front.landmark.enabled && !self.front.is_pose3() {
-                for (l, m) in inputs.landmarks.iter().enumerate() {
+                for (l, m) in std::mem::take(&mut self.landmarks).iter().enumerate() {
                     let key = Key::landmark(l as u64);
                     let f = self.front.landmark_prior(key, m.x, m.y, [m.sx, m.sy])?;
                     let _ = self.smoother.insert(
@@ -490,18 +412,16 @@ impl RobotEstimator {
                     );
                 }
             }
-        } else if let Some(odo) = &inputs.odometry[me][k] {
+        } else if let Some(odo) = &own.odometry[k] {
             self.extend_chain(me, k, odo)?;
             self.chain[me] = Some(k);
             self.track.counts.add("odometry.used", odo.steps);
         }
-        for (j, d) in delivered.iter().enumerate() {
-            if let (true, Some(s)) = (j != me, *d) {
-                self.receive(j, s, k, inputs, logs)?;
-            }
+        for m in delivered {
+            self.receive(m, k)?;
         }
         // Own ranges.
-        for r in &inputs.ranges[k] {
+        for r in &own.ranges[k] {
             let other = match (r.a == me, r.b == me) {
                 (true, _) => r.b,
                 (_, true) => r.a,
@@ -515,7 +435,7 @@ impl RobotEstimator {
             self.add_or_wait(k, vec![pose(r.a, k), pose(r.b, k)], f, UWB)?;
         }
         // Own observations of known landmarks.
-        for o in &inputs.landmark_observations[me][k] {
+        for o in &own.landmark_observations[k] {
             let key = Key::landmark(o.landmark as u64);
             if !self.has(key) {
                 self.track.counts.add("landmark.rejected.not_in_map", 1);
@@ -527,7 +447,7 @@ impl RobotEstimator {
         self.scans.push(k);
         self.track
             .detections_total
-            .push(inputs.detections[me][k].len());
+            .push(own.detections[k].len());
         self.track.detections_validated.push(0);
         // Pending factors whose poses arrived, or that fell out of the window.
         let first = self.first_kept(k);
@@ -541,7 +461,7 @@ impl RobotEstimator {
         }
         if let Err(e) = self.smoother.advance(k) {
             self.track.counts.add("estimator.marginalization_failed", 1);
-            tracing_warn(&format!("robot {me} keyframe {k}: {e}"));
+            warn(&format!("robot {me} keyframe {k}: {e}"));
         }
         self.solve();
         // Scans ready for association.
@@ -549,7 +469,7 @@ impl RobotEstimator {
         let mut added = false;
         let scans = std::mem::take(&mut self.scans);
         for u in scans {
-            let dets = &inputs.detections[me][u];
+            let dets = &own.detections[u];
             if u < first {
                 self.track.counts.add("detection.rejected.late", dets.len());
                 continue;
@@ -567,7 +487,7 @@ impl RobotEstimator {
                 marginals = self.smoother.covariances();
             }
             match marginals.as_mut() {
-                Some(m) => added |= self.associate(u, k, inputs, m)?,
+                Some(m) => added |= self.associate(u, k, own, m)?,
                 None => self
                     .track
                     .counts
@@ -590,7 +510,7 @@ impl RobotEstimator {
         {
             Some(c) => self.own_cov = to_matrix3(&self.planar(c, 1)),
             None => {
-                if let Some(odo) = &inputs.odometry[me][k] {
+                if let Some(odo) = &own.odometry[k] {
                     let ad = adjoint2(&self.scaled(me, &odo.z).inverse());
                     self.own_cov = ad * self.own_cov * ad.transpose() + odo.cov;
                 }
@@ -607,14 +527,14 @@ impl RobotEstimator {
     }
 
     /// Ends the run: what still waits is counted as pending at the end.
-    pub fn finish(&mut self, inputs: &KeyframeInputs) {
+    pub fn finish(&mut self, own: &RobotStream) {
         for p in std::mem::take(&mut self.pending) {
             self.track.counts.add(p.stream.at_end, 1);
         }
         for u in std::mem::take(&mut self.scans) {
             self.track.counts.add(
                 "detection.rejected.pending_at_end",
-                inputs.detections[self.id][u].len(),
+                own.detections[u].len(),
             );
         }
     }
@@ -633,7 +553,7 @@ impl RobotEstimator {
 
     fn solve(&mut self) {
         if let Err(e) = self.smoother.solve() {
-            tracing_warn(&format!("robot {}: solve failed: {e}", self.id));
+            warn(&format!("robot {}: solve failed: {e}", self.id));
             self.track.solve_failures += 1;
         }
     }
@@ -644,11 +564,11 @@ impl RobotEstimator {
         &mut self,
         u: usize,
         k: usize,
-        inputs: &KeyframeInputs,
+        own: &RobotStream,
         marginals: &mut Covariances,
     ) -> Result<bool, ConfigError> {
         let me = self.id;
-        let dets = &inputs.detections[me][u];
+        let dets = &own.detections[u];
         let a = self.assoc.clone();
         let mut targets = Vec::new();
         let mut ids = Vec::new();
@@ -699,8 +619,8 @@ impl RobotEstimator {
             // The bearing is the last component.
             let sd = s[(d - 1, d - 1)].max(0.0).sqrt();
             let dist = (xj.t - xi.t).norm();
-            if r[d - 1].abs() > inputs.half_fov + a.fov_margin_sigmas * sd
-                || dist > inputs.detection_range + a.fov_margin_sigmas * sd * dist.max(1.0)
+            if r[d - 1].abs() > self.half_fov + a.fov_margin_sigmas * sd
+                || dist > self.detection_range + a.fov_margin_sigmas * sd * dist.max(1.0)
             {
                 continue;
             }
@@ -753,7 +673,7 @@ impl RobotEstimator {
                 self.track
                     .counts
                     .add("detection.rejected.association_failed", dets.len());
-                tracing_warn(&format!("robot {me} keyframe {u}: {e}"));
+                warn(&format!("robot {me} keyframe {u}: {e}"));
                 return Ok(false);
             }
         };
@@ -795,11 +715,9 @@ impl RobotEstimator {
                 .insert(u, Vec::new(), vec![f])
                 .map_err(|e| crate::config::field("estimator", e.to_string()))?;
             self.track.counts.add("detection_factors.added", 1);
-            self.logged.push(LoggedDetection {
-                step: u,
-                produced_at: k,
-                observer: me,
-                target,
+            self.logged.push(DetectionFactor {
+                step: u as u32,
+                target: target as u16,
                 bearing,
                 range,
                 weight: w.weight,
@@ -808,14 +726,9 @@ impl RobotEstimator {
         }
         Ok(added)
     }
-
-    /// Detections associated at this keyframe, for the log (drained).
-    pub fn take_logged(&mut self) -> Vec<LoggedDetection> {
-        std::mem::take(&mut self.logged)
-    }
 }
 
-fn tracing_warn(msg: &str) {
+pub(crate) fn warn(msg: &str) {
     if std::env::var_os("FGRCL_VERBOSE").is_some() {
         eprintln!("warning: {msg}");
     }

@@ -1,0 +1,120 @@
+//! One robot's node: its estimator, its own sensor stream and its inbox. The same node runs
+//! inside `fgrcl run` (in-process) and as its own process (`fgrcl node`).
+
+use serde::{Deserialize, Serialize};
+
+use super::link::{Faults, Inbox};
+use super::message::{Encoding, Receiver};
+use crate::config::{Config, ConfigError};
+use crate::estimator::inputs::{RobotStream, TeamSetup};
+use crate::estimator::{RobotEstimator, RobotTrack};
+
+/// What a node sent and received.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MessageStats {
+    pub sent: usize,
+    pub bytes_sent: usize,
+    pub max_bytes: usize,
+    /// Slots over all sent messages (one per message in a steady team).
+    pub slots_sent: usize,
+    pub received: usize,
+    pub bytes_received: usize,
+    /// Messages handed to the estimator after their keyframe (realtime clock).
+    pub late: usize,
+    /// Seconds of the run (keyframe times), for rates.
+    pub duration: f64,
+}
+
+impl MessageStats {
+    /// Bytes sent per second of the run.
+    pub fn bytes_per_second(&self) -> f64 {
+        if self.duration > 0.0 {
+            self.bytes_sent as f64 / self.duration
+        } else {
+            0.0
+        }
+    }
+}
+
+pub struct Node {
+    pub estimator: RobotEstimator,
+    pub stream: RobotStream,
+    pub inbox: Inbox,
+    pub stats: MessageStats,
+}
+
+impl Node {
+    pub fn new(
+        c: &Config,
+        setup: &TeamSetup,
+        stream: RobotStream,
+        encoding: Encoding,
+    ) -> Result<Self, ConfigError> {
+        let id = stream.robot;
+        let estimator = RobotEstimator::new(id, c, setup, &stream.counts)?;
+        let rx = Receiver {
+            team: c.team.name.clone(),
+            robots: setup.robots,
+            me: id,
+            detection_kind: c.front_end.detection.kind.clone(),
+        };
+        let inbox = Inbox::new(rx, encoding, Faults::of(c, setup.robots));
+        Ok(Self {
+            estimator,
+            stream,
+            inbox,
+            stats: MessageStats::default(),
+        })
+    }
+
+    pub fn id(&self) -> usize {
+        self.stream.robot
+    }
+
+    pub fn keyframes(&self) -> usize {
+        self.stream.keyframes()
+    }
+
+    /// The own message of keyframe `k`, encoded; call before [`Node::step`] at `k`.
+    pub fn publish(&mut self, k: usize) -> Vec<u8> {
+        let m = self.estimator.outbox(k, &self.stream);
+        let bytes = m.encode(self.inbox.encoding);
+        self.stats.sent += 1;
+        self.stats.bytes_sent += bytes.len();
+        self.stats.max_bytes = self.stats.max_bytes.max(bytes.len());
+        self.stats.slots_sent += m.slots.len();
+        bytes
+    }
+
+    /// Takes received payloads.
+    pub fn take(&mut self, payloads: &[Vec<u8>]) {
+        for p in payloads {
+            self.inbox.push(p);
+        }
+    }
+
+    /// The update at keyframe `k` with the messages due now.
+    pub fn step(&mut self, k: usize) -> Result<(), ConfigError> {
+        let due = self.inbox.due(k);
+        self.estimator.step(k, &self.stream, &due)
+    }
+
+    /// Ends the run: the track with every count.
+    pub fn finish(mut self) -> RobotTrack {
+        self.estimator.finish(&self.stream);
+        self.inbox.finish();
+        let mut track = self.estimator.track;
+        track.counts.merge(&self.inbox.counts);
+        let mut stats = self.stats;
+        stats.received = self.inbox.counts.get("message.input");
+        stats.bytes_received = self.inbox.bytes_received;
+        stats.late = self.inbox.late;
+        let t = &self.stream.times;
+        stats.duration = match (t.first(), t.last()) {
+            (Some(a), Some(b)) => b - a,
+            _ => 0.0,
+        };
+        track.messages = stats;
+        track
+    }
+}
