@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use crate::Association;
 
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct IdentityMetrics {
     pub detections: usize,
     pub correct: usize,

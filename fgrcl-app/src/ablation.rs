@@ -245,15 +245,34 @@ pub fn ablate(
         }
         runs.push(per);
     }
-    let rows = summarise(&cases, &runs);
-    Ok(Ablation {
-        base: base.clone(),
+    Ok(Ablation::of(
+        base,
         cases,
         seeds,
         runs,
-        rows,
-        wall_seconds: start.elapsed().as_secs_f64(),
-    })
+        start.elapsed().as_secs_f64(),
+    ))
+}
+
+impl Ablation {
+    /// The ablation of runs made elsewhere (`runs[case][seed]`), with its summary rows.
+    pub fn of(
+        base: &Config,
+        cases: Vec<Case>,
+        seeds: Vec<u64>,
+        runs: Vec<Vec<RunResult>>,
+        wall_seconds: f64,
+    ) -> Self {
+        let rows = summarise(&cases, &runs);
+        Ablation {
+            base: base.clone(),
+            cases,
+            seeds,
+            runs,
+            rows,
+            wall_seconds,
+        }
+    }
 }
 
 fn summarise(cases: &[Case], runs: &[Vec<RunResult>]) -> Vec<Row> {

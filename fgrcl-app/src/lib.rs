@@ -78,6 +78,21 @@ pub enum Command {
     Assoc(commands::assoc::AssocArgs),
     /// Time sliding-window steps on a synthetic team problem (median and p99 per step).
     BenchWindow(commands::bench::BenchWindowArgs),
+    /// Run one robot's estimator as its own process, exchanging messages with its team
+    /// mates over Zenoh.
+    #[cfg(feature = "zenoh")]
+    Node(commands::node::NodeArgs),
+    /// Run one `fgrcl node` process per robot on this machine over Zenoh and gather their
+    /// outputs like `fgrcl run`.
+    #[cfg(feature = "zenoh")]
+    Team(commands::team::TeamArgs),
+    /// `node` and `team` need a build with the `zenoh` feature.
+    #[cfg(not(feature = "zenoh"))]
+    #[command(name = "node", alias = "team", disable_help_flag = true)]
+    NeedsZenoh {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+        rest: Vec<String>,
+    },
 }
 
 /// Runs the command line; call from `main`.
@@ -102,5 +117,17 @@ pub fn main() -> ExitCode {
         Some(Command::Solve(args)) => commands::solve::run(&args),
         Some(Command::BenchWindow(args)) => commands::bench::run(&args),
         Some(Command::Assoc(args)) => commands::assoc::run(&args),
+        #[cfg(feature = "zenoh")]
+        Some(Command::Node(args)) => commands::node::node(&args),
+        #[cfg(feature = "zenoh")]
+        Some(Command::Team(args)) => commands::team::team(&args),
+        #[cfg(not(feature = "zenoh"))]
+        Some(Command::NeedsZenoh { .. }) => {
+            eprintln!(
+                "error: `fgrcl node` and `fgrcl team` need the zenoh feature: \
+                 cargo build --release -p fgrcl-app --features zenoh"
+            );
+            ExitCode::from(EXIT_BAD_INPUT)
+        }
     }
 }

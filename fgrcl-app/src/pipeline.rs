@@ -38,7 +38,19 @@ impl RobotErrors {
             .zip(truth)
             .map(|(e, t)| (e.t - t.t).norm())
             .collect();
-        let n = position_error.len().max(1) as f64;
+        if estimate.is_empty() {
+            // A robot without estimates (its node was killed): no figures.
+            return Self {
+                position_rmse: f64::NAN,
+                aligned_position_rmse: f64::NAN,
+                formation_rmse: f64::NAN,
+                heading_rmse_deg: f64::NAN,
+                max_position_error: f64::NAN,
+                position_error,
+                finite: false,
+            };
+        }
+        let n = position_error.len() as f64;
         let heading: f64 = estimate
             .iter()
             .zip(truth)
@@ -82,28 +94,41 @@ fn align(pairs: &[(Vector2<f64>, Vector2<f64>)]) -> (Matrix2<f64>, Vector2<f64>)
     (r, ct - r * ce)
 }
 
-/// The aligned and formation errors, which need the whole team.
+/// The aligned and formation errors, which need the whole team (each track from its
+/// `first_keyframe`).
 fn team_errors(tracks: &[RobotTrack], truth: &[Vec<Pose2>], errors: &mut [RobotErrors]) {
-    let pairs: Vec<(Vector2<f64>, Vector2<f64>)> = tracks
-        .iter()
-        .zip(truth)
-        .flat_map(|(t, g)| t.estimate.iter().zip(g).map(|(e, g)| (e.t, g.t)))
+    let own = |i: usize| truth[i].get(tracks[i].first_keyframe..).unwrap_or(&[]);
+    let pairs: Vec<(Vector2<f64>, Vector2<f64>)> = (0..tracks.len())
+        .flat_map(|i| {
+            tracks[i]
+                .estimate
+                .iter()
+                .zip(own(i))
+                .map(|(e, g)| (e.t, g.t))
+        })
         .collect();
     let (r, t) = align(&pairs);
     for (i, e) in errors.iter_mut().enumerate() {
         let est = &tracks[i].estimate;
-        let k = est.len().min(truth[i].len()).max(1) as f64;
+        if est.is_empty() {
+            continue;
+        }
+        let k = est.len().min(own(i).len()).max(1) as f64;
         let sq: f64 = est
             .iter()
-            .zip(&truth[i])
+            .zip(own(i))
             .map(|(x, g)| (r * x.t + t - g.t).norm_squared())
             .sum();
         e.aligned_position_rmse = (sq / k).sqrt();
         let (mut f, mut m) = (0.0, 0usize);
+        let fi = tracks[i].first_keyframe;
         for j in (0..tracks.len()).filter(|&j| j != i) {
-            for (step, (xi, xj)) in est.iter().zip(&tracks[j].estimate).enumerate() {
+            let fj = tracks[j].first_keyframe;
+            let end = (fi + est.len()).min(fj + tracks[j].estimate.len());
+            for step in fi.max(fj)..end {
+                let (xi, xj) = (est[step - fi].t, tracks[j].estimate[step - fj].t);
                 let (gi, gj) = (truth[i][step].t, truth[j][step].t);
-                f += ((xj.t - xi.t) - (gj - gi)).norm_squared();
+                f += ((xj - xi) - (gj - gi)).norm_squared();
                 m += 1;
             }
         }
@@ -218,7 +243,7 @@ impl RunResult {
         let mut errors: Vec<RobotErrors> = robots
             .iter()
             .zip(&truth)
-            .map(|(t, tr)| RobotErrors::of(&t.estimate, tr))
+            .map(|(t, tr)| RobotErrors::of(&t.estimate, tr.get(t.first_keyframe..).unwrap_or(&[])))
             .collect();
         team_errors(&robots, &truth, &mut errors);
         Self {

@@ -148,3 +148,82 @@ fn ablate_runs_the_product_over_seeds() {
     let table = String::from_utf8_lossy(&o.stdout);
     assert!(table.contains("| jpda | 2 |"), "{table}");
 }
+
+/// `fgrcl team` over Zenoh on loopback: one process per robot.
+#[cfg(feature = "zenoh")]
+mod team {
+    use super::*;
+    use fgrcl_app::commands::node::NodeOutput;
+    use fgrcl_app::config::Config;
+
+    fn port(offset: u16) -> String {
+        (20000 + (std::process::id() % 2000) as u16 * 10 + offset).to_string()
+    }
+
+    /// The team of processes in lockstep gives the in-process run's estimates.
+    fn equivalent(name: &str, config: Option<&str>, sets: &[&str], base_port: String) {
+        fg_factors::link();
+        fg_solvers::link();
+        fg_assoc::link();
+        let owned: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let c = Config::load(config.map(Path::new), &owned).unwrap();
+        let reference = fgrcl_app::pipeline::run(&c, 1).unwrap();
+        let out = tmp(name);
+        let mut args = vec!["team", "--base-port", &base_port, "--peer-timeout", "20"];
+        if let Some(f) = config {
+            args.extend(["--config", f]);
+        }
+        for s in sets {
+            args.extend(["--set", s]);
+        }
+        let o_s = out.to_string_lossy().to_string();
+        args.extend(["--out", &o_s]);
+        let o = fgrcl(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        for (r, want) in reference.robots.iter().enumerate() {
+            let text = std::fs::read_to_string(out.join(format!("nodes/robot{r}.json"))).unwrap();
+            let got: NodeOutput = serde_json::from_str(&text).unwrap();
+            assert_eq!(got.track.estimate.len(), want.estimate.len());
+            for (a, b) in got.track.estimate.iter().zip(&want.estimate) {
+                assert!(
+                    (a.t - b.t).norm() <= 1e-9 && (a.theta - b.theta).abs() <= 1e-9,
+                    "robot {r}: {a:?} vs {b:?}"
+                );
+            }
+            let plain = |t: &fgrcl_app::estimator::RobotTrack| {
+                let mut c = t.counts.clone();
+                c.0.retain(|k, _| !k.starts_with("message."));
+                c
+            };
+            assert_eq!(plain(&got.track), plain(want), "robot {r}");
+            assert_eq!(got.peer_timeouts, 0);
+            // Every received message ends in one outcome.
+            let c = &got.track.counts;
+            assert_eq!(c.get("message.input"), c.outcomes("message"), "{c:?}");
+            assert!(c.get("message.used") > 0);
+        }
+        assert!(out.join("summary.json").exists() && out.join("report.md").exists());
+    }
+
+    #[test]
+    fn a_team_of_processes_equals_the_in_process_run_on_the_simulation() {
+        equivalent(
+            "team-sim",
+            None,
+            &[
+                "source.simulation.steps=60",
+                "communication.loss_probability=0.2",
+                "communication.delay_steps=1",
+            ],
+            port(0),
+        );
+    }
+
+    #[test]
+    fn a_team_of_processes_equals_the_in_process_run_on_mrclam() {
+        let fixture = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mrclam6_60s");
+        let cfg = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/mrclam.toml");
+        let set = format!("source.mrclam.path=\"{fixture}\"");
+        equivalent("team-mrclam", Some(cfg), &[&set], port(5));
+    }
+}

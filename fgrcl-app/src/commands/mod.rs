@@ -3,6 +3,10 @@
 pub mod assoc;
 pub mod bench;
 pub mod check_jacobians;
+#[cfg(feature = "zenoh")]
+pub mod node;
 pub mod plugins;
 pub mod run;
 pub mod solve;
+#[cfg(feature = "zenoh")]
+pub mod team;

@@ -53,8 +53,6 @@ impl RobotStream {
     pub fn keyframes(&self) -> usize {
         self.times.len()
     }
-
-
 }
 
 /// What every robot of a team knows before the run: the roster's size, the known start poses

@@ -8,7 +8,7 @@ use super::inputs::RobotStream;
 use super::{pose, RobotEstimator, RECEIVED_DETECTION, RECEIVED_UWB};
 use crate::config::ConfigError;
 use crate::team::message::{
-    symmetric, upper, Header, OdometryIncrement, PoseEstimate, RangeMeasurement, Slot,
+    symmetric, upper, Header, OdometryIncrement, PoseEstimate, RangeMeasurement, Recall, Slot,
     TeamMessage, SCHEMA,
 };
 
@@ -54,7 +54,8 @@ impl RobotEstimator {
             .min()
             .unwrap_or(k)
             .max(horizon);
-        let estimate = (k > 0).then(|| {
+        let has_estimate = k > 0 && !self.relocalizing && !self.track.estimate.is_empty();
+        let estimate = has_estimate.then(|| {
             let (x, p) = self.broadcast_estimate();
             PoseEstimate {
                 step: k as u32 - 1,
@@ -80,7 +81,97 @@ impl RobotEstimator {
                 .collect(),
             estimate,
             odometry_scale: self.track.odometry_scale,
+            rejoining: self.relocalizing,
+            recall: (0..self.n)
+                .filter(|&j| self.asks_recall[j])
+                .filter_map(|j| {
+                    self.last_broadcast[j].clone().map(|estimate| Recall {
+                        robot: j as u16,
+                        estimate,
+                    })
+                })
+                .collect(),
         }
+    }
+
+    /// Starts over at keyframe `k0` without state (a restarted node): the team mates'
+    /// chains rejoin from their messages, and the own pose comes back from a team mate's
+    /// recall of the own last estimate, predicted to the current keyframe by the own
+    /// odometry. The own measurements before `k0` are counted as `rejected.node_down`.
+    pub fn restart(&mut self, k0: usize, own: &RobotStream) -> Result<(), ConfigError> {
+        self.static_variables()?;
+        self.relocalizing = true;
+        self.chain.iter_mut().for_each(|c| *c = None);
+        for u in 0..k0.min(own.keyframes()) {
+            self.reject_own(u, own, "node_down");
+        }
+        Ok(())
+    }
+
+    /// Counts the own measurements of keyframe `u` as `<sensor>.rejected.<why>`.
+    fn reject_own(&mut self, u: usize, own: &RobotStream, why: &str) {
+        let c = &mut self.track.counts;
+        if let Some(o) = &own.odometry[u] {
+            c.add(&format!("odometry.rejected.{why}"), o.steps);
+        }
+        c.add(&format!("uwb.rejected.{why}"), own.ranges[u].len());
+        c.add(
+            &format!("detection.rejected.{why}"),
+            own.detections[u].len(),
+        );
+        c.add(
+            &format!("landmark.rejected.{why}"),
+            own.landmark_observations[u].len(),
+        );
+        self.track.detections_total.push(own.detections[u].len());
+        self.track.detections_validated.push(0);
+    }
+
+    /// While relocalising: takes the messages and, once a team mate recalls the own pose,
+    /// puts it back at keyframe `k` (returns true); else counts the own keyframe as rejected.
+    pub(super) fn relocalize(
+        &mut self,
+        k: usize,
+        own: &RobotStream,
+        delivered: &[TeamMessage],
+    ) -> Result<bool, ConfigError> {
+        let me = self.id;
+        for m in delivered {
+            self.receive(m, k)?;
+        }
+        let recall = delivered
+            .iter()
+            .flat_map(|m| m.recall.iter())
+            .filter(|r| r.robot as usize == me && (r.estimate.step as usize) < k)
+            .map(|r| &r.estimate)
+            .max_by_key(|e| e.step);
+        let Some(e) = recall.cloned() else {
+            self.reject_own(k, own, "relocalizing");
+            return Ok(false);
+        };
+        // The recalled pose predicted through the own odometry to k (what the robot's
+        // driver integrated while the estimator was down).
+        let mut x = Pose2::new(e.pose[0], e.pose[1], e.pose[2]);
+        let mut p = symmetric(&e.cov);
+        for u in e.step as usize + 1..=k {
+            if let Some(o) = &own.odometry[u] {
+                let z = self.scaled(me, &o.z);
+                let ad = adjoint2(&z.inverse());
+                x = x.compose(&z);
+                p = ad * p * ad.transpose() + o.cov;
+            }
+        }
+        let f = self.front.prior(pose(me, k), &x, Some(&p))?;
+        self.insert_pose(k, pose(me, k), x, vec![f]);
+        self.own_cov = p;
+        self.chain[me] = Some(k);
+        self.relocalizing = false;
+        self.track.first_keyframe = k;
+        self.track.counts.add("estimator.relocalized", 1);
+        if let Some(o) = &own.odometry[k] {
+            self.track.counts.add("odometry.used", o.steps);
+        }
+        Ok(true)
     }
 
     /// What the message `M_j(s)` adds at keyframe `k`: `j`'s chain extended with its odometry
@@ -90,6 +181,10 @@ impl RobotEstimator {
     pub(super) fn receive(&mut self, m: &TeamMessage, k: usize) -> Result<(), ConfigError> {
         let (j, s) = (m.sender(), m.step());
         self.track.counts.add("message.used", 1);
+        if let Some(e) = &m.estimate {
+            self.last_broadcast[j] = Some(e.clone());
+        }
+        self.asks_recall[j] = m.rejoining;
         if let Some(a) = m.acks[self.id] {
             let a = a as usize;
             self.acked_by[j] = Some(self.acked_by[j].map_or(a, |b| b.max(a)));

@@ -40,13 +40,13 @@ use nalgebra::{DMatrix, DVector, Matrix3};
 use serde::Serialize;
 
 use crate::config::{AssociationConfig, Config, ConfigError, Initialization, SmootherKind};
-use frontend::FrontEnd;
 use crate::team::message::{DetectionFactor, Slot, TeamMessage};
+use frontend::FrontEnd;
 use inputs::{RobotStream, TeamSetup};
 use window::{Covariances, Window};
 
 /// Measurements by outcome (`uwb.used`, `detection.rejected.late`, ...).
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct Counts(pub BTreeMap<String, usize>);
 
 impl Counts {
@@ -86,7 +86,7 @@ impl Counts {
 }
 
 /// What one robot recorded over a run.
-#[derive(Clone, Debug, Default, Serialize)]
+#[derive(Clone, Debug, Default, Serialize, serde::Deserialize)]
 pub struct RobotTrack {
     /// Own pose as estimated at each keyframe (online).
     pub estimate: Vec<Pose2>,
@@ -102,6 +102,10 @@ pub struct RobotTrack {
     pub odometry_scale: Option<[f64; 2]>,
     /// The team messages it sent and received.
     pub messages: crate::team::MessageStats,
+    /// The keyframe of `estimate[0]` and `step_seconds[0]` (after a restart: where the node
+    /// had its pose again); 0 otherwise.
+    #[serde(default)]
+    pub first_keyframe: usize,
 }
 
 /// The outcome keys of one stream of factors that may wait for their poses.
@@ -158,6 +162,11 @@ pub struct RobotEstimator {
     logged: Vec<DetectionFactor>,
     team: String,
     detection_kind: String,
+    /// Per team mate: its newest own estimate received, and whether it asks for it back.
+    last_broadcast: Vec<Option<crate::team::message::PoseEstimate>>,
+    asks_recall: Vec<bool>,
+    /// Restarted without state: waiting for a team mate's recall of the own pose.
+    relocalizing: bool,
     pending: Vec<Pending>,
     scans: Vec<usize>,
     own_cov: Matrix3<f64>,
@@ -237,6 +246,9 @@ impl RobotEstimator {
             logged: Vec::new(),
             team: c.team.name.clone(),
             detection_kind: c.front_end.detection.kind.clone(),
+            last_broadcast: vec![None; n],
+            asks_recall: vec![false; n],
+            relocalizing: false,
             pending: Vec::new(),
             scans: Vec::new(),
             own_cov: Matrix3::from_diagonal(&nalgebra::Vector3::from_iterator(
@@ -248,6 +260,11 @@ impl RobotEstimator {
             detection_range: setup.detection_range,
             track,
         })
+    }
+
+    /// Keyframes in the window.
+    pub fn lag(&self) -> usize {
+        self.smoother.lag()
     }
 
     fn first_kept(&self, k: usize) -> usize {
@@ -377,6 +394,23 @@ impl RobotEstimator {
         delivered: &[TeamMessage],
     ) -> Result<(), ConfigError> {
         let start = Instant::now();
+        if self.relocalizing {
+            // The messages first: the own pose comes back through them.
+            if !self.relocalize(k, own, delivered)? {
+                return Ok(());
+            }
+        } else {
+            self.own_motion(k, own)?;
+            for m in delivered {
+                self.receive(m, k)?;
+            }
+        }
+        self.own_measurements(k, own, start)
+    }
+
+    /// The gauge at keyframe 0 (every start pose, the scale variables, the map), else the own
+    /// odometry into `k`.
+    fn own_motion(&mut self, k: usize, own: &RobotStream) -> Result<(), ConfigError> {
         let me = self.id;
         if k == 0 {
             // Every robot's known start pose: the gauge.
@@ -386,40 +420,60 @@ impl RobotEstimator {
                 self.insert_pose(0, pose(r, 0), x, vec![f]);
                 self.chain[r] = Some(0);
             }
-            // Odometry scale variables (self-calibration): never marginalised.
-            if self.front.odometry_scaled {
-                for r in 0..self.n {
-                    let f = self.front.scale_prior(r as u16)?;
-                    let _ = self.smoother.insert(
+            self.static_variables()?;
+        } else if let Some(odo) = &own.odometry[k] {
+            self.extend_chain(me, k, odo)?;
+            self.chain[me] = Some(k);
+            self.track.counts.add("odometry.used", odo.steps);
+        }
+        Ok(())
+    }
+
+    /// The variables that never leave the window: the odometry scales (self-calibration)
+    /// and the known map.
+    fn static_variables(&mut self) -> Result<(), ConfigError> {
+        // Odometry scale variables (self-calibration): never marginalised.
+        if self.front.odometry_scaled {
+            for r in 0..self.n {
+                let f = self.front.scale_prior(r as u16)?;
+                self.smoother
+                    .insert(
                         usize::MAX,
                         vec![(
                             frontend::scale_key(r as u16),
                             Value::Point2(nalgebra::Vector2::new(1.0, 1.0)),
                         )],
                         vec![f],
-                    );
-                }
+                    )
+                    .map_err(|e| crate::config::field("estimator", e.to_string()))?;
             }
-            // The known map, if the source has one: never marginalised.
-            if self.front.landmark.enabled && !self.front.is_pose3() {
-                for (l, m) in std::mem::take(&mut self.landmarks).iter().enumerate() {
-                    let key = Key::landmark(l as u64);
-                    let f = self.front.landmark_prior(key, m.x, m.y, [m.sx, m.sy])?;
-                    let _ = self.smoother.insert(
+        }
+        // The known map, if the source has one: never marginalised.
+        if self.front.landmark.enabled && !self.front.is_pose3() {
+            for (l, m) in std::mem::take(&mut self.landmarks).iter().enumerate() {
+                let key = Key::landmark(l as u64);
+                let f = self.front.landmark_prior(key, m.x, m.y, [m.sx, m.sy])?;
+                self.smoother
+                    .insert(
                         usize::MAX,
                         vec![(key, Value::Point2(nalgebra::Vector2::new(m.x, m.y)))],
                         vec![f],
-                    );
-                }
+                    )
+                    .map_err(|e| crate::config::field("estimator", e.to_string()))?;
             }
-        } else if let Some(odo) = &own.odometry[k] {
-            self.extend_chain(me, k, odo)?;
-            self.chain[me] = Some(k);
-            self.track.counts.add("odometry.used", odo.steps);
         }
-        for m in delivered {
-            self.receive(m, k)?;
-        }
+        Ok(())
+    }
+
+    /// Own ranges and landmarks, the window moved and solved, own scans associated, the own
+    /// estimate recorded.
+    fn own_measurements(
+        &mut self,
+        k: usize,
+        own: &RobotStream,
+        start: Instant,
+    ) -> Result<(), ConfigError> {
+        let me = self.id;
         // Own ranges.
         for r in &own.ranges[k] {
             let other = match (r.a == me, r.b == me) {
@@ -445,9 +499,7 @@ impl RobotEstimator {
             self.add_or_wait(k, vec![pose(me, k), key], f, LANDMARK)?;
         }
         self.scans.push(k);
-        self.track
-            .detections_total
-            .push(own.detections[k].len());
+        self.track.detections_total.push(own.detections[k].len());
         self.track.detections_validated.push(0);
         // Pending factors whose poses arrived, or that fell out of the window.
         let first = self.first_kept(k);
@@ -532,10 +584,9 @@ impl RobotEstimator {
             self.track.counts.add(p.stream.at_end, 1);
         }
         for u in std::mem::take(&mut self.scans) {
-            self.track.counts.add(
-                "detection.rejected.pending_at_end",
-                own.detections[u].len(),
-            );
+            self.track
+                .counts
+                .add("detection.rejected.pending_at_end", own.detections[u].len());
         }
     }
 

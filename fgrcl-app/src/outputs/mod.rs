@@ -168,7 +168,10 @@ pub fn write_all(a: &Ablation, dir: &Path) -> Result<Vec<PathBuf>, ConfigError> 
                 for (r, track) in run.robots.iter().enumerate() {
                     write(
                         &d.join(format!("robot{r}_estimate.tum")),
-                        &tum(&run.times, &track.estimate),
+                        &tum(
+                            run.times.get(track.first_keyframe..).unwrap_or(&[]),
+                            &track.estimate,
+                        ),
                     )?;
                     write(
                         &d.join(format!("robot{r}_truth.tum")),
@@ -244,13 +247,14 @@ fn write_plots(a: &Ablation, dir: &Path) -> Result<Vec<PathBuf>, ConfigError> {
                 Series {
                     name: case.label.clone(),
                     points: (0..steps)
-                        .map(|k| {
-                            let ms = per
-                                .iter()
-                                .map(|run| run.errors[r].position_error[k].powi(2))
-                                .sum::<f64>()
-                                / per.len() as f64;
-                            (per[0].times[k], ms.sqrt())
+                        .filter_map(|k| {
+                            // A restarted node's errors begin at its first keyframe.
+                            let mut sq = 0.0;
+                            for run in per {
+                                let i = k.checked_sub(run.robots[r].first_keyframe)?;
+                                sq += run.errors[r].position_error.get(i)?.powi(2);
+                            }
+                            Some((per[0].times[k], (sq / per.len() as f64).sqrt()))
                         })
                         .collect(),
                     color: color(c + 1),

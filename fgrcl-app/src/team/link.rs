@@ -81,6 +81,8 @@ pub struct Inbox {
     pub bytes_received: usize,
     /// Messages handed over after their keyframe `k − delay` (realtime clock).
     pub late: usize,
+    /// Per sender: its newest message's step and what it acknowledged of ours.
+    newest: Vec<Option<(usize, Option<usize>)>>,
 }
 
 impl Inbox {
@@ -95,6 +97,7 @@ impl Inbox {
             counts: Counts::default(),
             bytes_received: 0,
             late: 0,
+            newest: vec![None; n],
         }
     }
 
@@ -109,6 +112,10 @@ impl Inbox {
             }
             Ok(m) => {
                 let (j, s) = (m.sender(), m.step());
+                if self.newest[j].is_none_or(|(t, _)| s >= t) {
+                    let ack = m.acks[self.rx.me].map(|a| a as usize);
+                    self.newest[j] = Some((s, ack));
+                }
                 if self.done[j].is_some_and(|d| s <= d) {
                     self.counts.add("message.rejected.old", 1);
                 } else if self.waiting[j].insert(s, m).is_some() {
@@ -118,10 +125,32 @@ impl Inbox {
         }
     }
 
+    /// The newest keyframe of any message received.
+    pub fn newest(&self) -> Option<usize> {
+        let waiting = self
+            .waiting
+            .iter()
+            .filter_map(|w| w.last_key_value().map(|(s, _)| *s));
+        waiting.chain(self.done.iter().flatten().copied()).max()
+    }
+
+    /// Whether sender `j`'s message of keyframe `step` itself has arrived (lockstep).
+    pub fn has_exactly(&self, j: usize, step: usize) -> bool {
+        self.done[j].is_some_and(|d| d >= step) || self.waiting[j].contains_key(&step)
+    }
+
+    /// What team mate `j` acknowledged of our messages in its newest message (none: nothing
+    /// heard, or it has taken none of ours).
+    pub fn acked_by(&self, j: usize) -> Option<usize> {
+        self.newest[j].and_then(|(_, a)| a)
+    }
+
     /// Whether sender `j`'s message of keyframe `step` (or a later one) has arrived.
     pub fn has(&self, j: usize, step: usize) -> bool {
         self.done[j].is_some_and(|d| d >= step)
-            || self.waiting[j].last_key_value().is_some_and(|(s, _)| *s >= step)
+            || self.waiting[j]
+                .last_key_value()
+                .is_some_and(|(s, _)| *s >= step)
     }
 
     /// The messages due at keyframe `k`, in sender order: of each sender the messages of

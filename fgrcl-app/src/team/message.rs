@@ -106,6 +106,17 @@ pub struct TeamMessage {
     pub estimate: Option<PoseEstimate>,
     /// `[forward, yaw]`, with self-calibrating odometry.
     pub odometry_scale: Option<[f64; 2]>,
+    /// The sender restarted without its state and asks for its last pose.
+    pub rejoining: bool,
+    /// For each rejoining team mate, its own last estimate as this sender received it.
+    pub recall: Vec<Recall>,
+}
+
+/// A team mate's last broadcast estimate, sent back to it after its restart.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Recall {
+    pub robot: u16,
+    pub estimate: PoseEstimate,
 }
 
 /// How a message is written on the wire.
@@ -308,6 +319,18 @@ impl TeamMessage {
                 return bad("estimate".into());
             }
         }
+        if self.recall.len() > rx.robots {
+            return bad(format!("{} recalls", self.recall.len()));
+        }
+        for r in &self.recall {
+            let e = &r.estimate;
+            if !e.pose.iter().chain(&e.cov).all(|v| v.is_finite()) {
+                return Err(MessageError::NonFinite("recall"));
+            }
+            if r.robot as usize >= rx.robots || e.step > h.step || !covariance_ok(&e.cov) {
+                return bad(format!("recall of robot {}", r.robot));
+            }
+        }
         if let Some(c) = &self.odometry_scale {
             if !c.iter().all(|v| v.is_finite()) {
                 return Err(MessageError::NonFinite("odometry_scale"));
@@ -363,4 +386,174 @@ pub fn upper(m: &nalgebra::Matrix3<f64>) -> [f64; 6] {
 /// The symmetric 3×3 matrix of an upper triangle.
 pub fn symmetric(c: &[f64; 6]) -> nalgebra::Matrix3<f64> {
     nalgebra::Matrix3::new(c[0], c[1], c[2], c[1], c[3], c[4], c[2], c[4], c[5])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn rx() -> Receiver {
+        Receiver {
+            team: "t".into(),
+            robots: 3,
+            me: 2,
+            detection_kind: "bearing_world_pose2".into(),
+        }
+    }
+
+    fn sample() -> TeamMessage {
+        TeamMessage {
+            header: Header {
+                schema: SCHEMA,
+                team: "t".into(),
+                robot: 0,
+                step: 7,
+                stamp: 0.35,
+            },
+            detection_kind: "bearing_world_pose2".into(),
+            acks: vec![None, Some(6), Some(5)],
+            slots: (6..=7)
+                .map(|s| Slot {
+                    step: s,
+                    odometry: Some(OdometryIncrement {
+                        z: [0.05, 0.001, -0.002],
+                        cov: [1e-4, 0.0, 0.0, 1e-4, 0.0, 1e-4],
+                        steps: 1,
+                        explicit: false,
+                    }),
+                    ranges: vec![RangeMeasurement { to: 1, range: 3.1 }],
+                    detections: vec![DetectionFactor {
+                        step: s - 1,
+                        target: 2,
+                        bearing: 0.4,
+                        range: Some(2.0),
+                        weight: 0.8,
+                    }],
+                })
+                .collect(),
+            estimate: Some(PoseEstimate {
+                step: 6,
+                pose: [1.0, 2.0, 0.1],
+                cov: [1e-3, 0.0, 0.0, 1e-3, 0.0, 1e-4],
+            }),
+            odometry_scale: None,
+            rejoining: false,
+            recall: vec![Recall {
+                robot: 1,
+                estimate: PoseEstimate {
+                    step: 3,
+                    pose: [0.0, 1.0, 0.0],
+                    cov: [1e-3, 0.0, 0.0, 1e-3, 0.0, 1e-4],
+                },
+            }],
+        }
+    }
+
+    #[test]
+    fn round_trips_in_both_encodings() {
+        let m = sample();
+        for e in [Encoding::Postcard, Encoding::Json] {
+            let b = m.encode(e);
+            assert_eq!(TeamMessage::decode(&b, e, &rx()).unwrap(), m);
+        }
+        // Compact: two slots in well under 300 bytes.
+        let n = m.encode(Encoding::Postcard).len();
+        assert!(n < 300, "{n} bytes");
+        assert_eq!(m.slot(6).unwrap().step, 6);
+        assert!(m.slot(5).is_none());
+    }
+
+    #[test]
+    fn foreign_and_bad_messages_are_rejected_with_their_reason() {
+        let reason = |m: &TeamMessage| {
+            TeamMessage::decode(&m.encode(Encoding::Postcard), Encoding::Postcard, &rx())
+                .unwrap_err()
+                .reason()
+        };
+        let mut m = sample();
+        m.header.team = "other".into();
+        assert_eq!(reason(&m), "message.rejected.other_team");
+        let mut m = sample();
+        m.header.robot = 3;
+        assert_eq!(reason(&m), "message.rejected.not_in_roster");
+        let mut m = sample();
+        m.header.robot = 2;
+        assert_eq!(reason(&m), "message.rejected.own");
+        let mut m = sample();
+        m.header.schema = 2;
+        assert_eq!(reason(&m), "message.rejected.schema");
+        let mut m = sample();
+        m.slots[0].odometry.as_mut().unwrap().z[2] = f64::NAN;
+        assert_eq!(reason(&m), "message.rejected.non_finite");
+        let mut m = sample();
+        m.slots[1].detections[0].weight = f64::INFINITY;
+        assert_eq!(reason(&m), "message.rejected.non_finite");
+        let mut m = sample();
+        m.slots[1].detections[0].target = 0;
+        assert_eq!(reason(&m), "message.rejected.inconsistent");
+        let mut m = sample();
+        m.slots.swap(0, 1);
+        assert_eq!(reason(&m), "message.rejected.inconsistent");
+        let mut m = sample();
+        m.acks.pop();
+        assert_eq!(reason(&m), "message.rejected.inconsistent");
+        let mut m = sample();
+        m.detection_kind = "bearing_pose2".into();
+        assert_eq!(reason(&m), "message.rejected.detection_kind");
+        // Every truncation is malformed, never a panic.
+        let b = sample().encode(Encoding::Postcard);
+        for n in 0..b.len() {
+            let e = TeamMessage::decode(&b[..n], Encoding::Postcard, &rx()).unwrap_err();
+            assert_eq!(e.reason(), "message.rejected.malformed", "{n} bytes");
+        }
+        let mut long = b.clone();
+        long.push(0);
+        assert!(TeamMessage::decode(&long, Encoding::Postcard, &rx()).is_err());
+        let huge = vec![0u8; MAX_MESSAGE_BYTES + 1];
+        assert_eq!(
+            TeamMessage::decode(&huge, Encoding::Postcard, &rx())
+                .unwrap_err()
+                .reason(),
+            "message.rejected.too_large"
+        );
+        let json = br#"{"header":{"schema":9}}"#;
+        assert_eq!(
+            TeamMessage::decode(json, Encoding::Json, &rx())
+                .unwrap_err()
+                .reason(),
+            "message.rejected.schema"
+        );
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(3000))]
+
+        /// The decoder's fuzz test: random bytes, and a valid message with random bytes
+        /// overwritten, inserted or cut, never panic; what decodes passes validation.
+        #[test]
+        fn the_decoder_survives_arbitrary_bytes(
+            noise in proptest::collection::vec(any::<u8>(), 0..400),
+            edits in proptest::collection::vec((any::<u16>(), any::<u8>(), 0u8..3), 0..8),
+        ) {
+            for e in [Encoding::Postcard, Encoding::Json] {
+                if let Ok(m) = TeamMessage::decode(&noise, e, &rx()) {
+                    prop_assert!(m.validate(&rx()).is_ok());
+                }
+                let mut b = sample().encode(e);
+                for &(at, v, op) in &edits {
+                    let i = at as usize % (b.len() + 1);
+                    match op {
+                        0 if i < b.len() => b[i] = v,
+                        1 => b.insert(i, v),
+                        _ => b.truncate(i),
+                    }
+                }
+                if let Ok(m) = TeamMessage::decode(&b, e, &rx()) {
+                    prop_assert!(m.validate(&rx()).is_ok());
+                    prop_assert!(m.slots.len() <= MAX_SLOTS);
+                }
+            }
+        }
+    }
 }

@@ -37,6 +37,8 @@ impl MessageStats {
 }
 
 pub struct Node {
+    /// The own encoded messages still inside the window, oldest first, for re-sending.
+    pub sent: std::collections::VecDeque<(usize, Vec<u8>)>,
     pub estimator: RobotEstimator,
     pub stream: RobotStream,
     pub inbox: Inbox,
@@ -60,6 +62,7 @@ impl Node {
         };
         let inbox = Inbox::new(rx, encoding, Faults::of(c, setup.robots));
         Ok(Self {
+            sent: Default::default(),
             estimator,
             stream,
             inbox,
@@ -75,6 +78,11 @@ impl Node {
         self.stream.keyframes()
     }
 
+    /// Starts over at keyframe `k0` without state (a restarted node).
+    pub fn restart(&mut self, k0: usize) -> Result<(), ConfigError> {
+        self.estimator.restart(k0, &self.stream)
+    }
+
     /// The own message of keyframe `k`, encoded; call before [`Node::step`] at `k`.
     pub fn publish(&mut self, k: usize) -> Vec<u8> {
         let m = self.estimator.outbox(k, &self.stream);
@@ -83,7 +91,26 @@ impl Node {
         self.stats.bytes_sent += bytes.len();
         self.stats.max_bytes = self.stats.max_bytes.max(bytes.len());
         self.stats.slots_sent += m.slots.len();
+        self.sent.push_back((k, bytes.clone()));
+        let lag = self.estimator.lag();
+        while self.sent.front().is_some_and(|(s, _)| s + lag < k) {
+            self.sent.pop_front();
+        }
         bytes
+    }
+
+    /// The own messages some team mate (not in `silent`) has not acknowledged.
+    pub fn unacknowledged(&self, silent: &[bool]) -> Vec<&[u8]> {
+        let from = (0..silent.len())
+            .filter(|&j| !silent[j] && j != self.id())
+            .map(|j| self.inbox.acked_by(j).map_or(0, |a| a + 1))
+            .min()
+            .unwrap_or(usize::MAX);
+        self.sent
+            .iter()
+            .filter(|(s, _)| *s >= from)
+            .map(|(_, b)| b.as_slice())
+            .collect()
     }
 
     /// Takes received payloads.

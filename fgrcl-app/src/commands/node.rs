@@ -1,0 +1,339 @@
+//! `fgrcl node`: one robot's estimator as its own process, on the Zenoh transport; and
+//! `fgrcl team`: one `fgrcl node` process per robot on this machine, their outputs gathered
+//! into the outputs of `fgrcl run`.
+//!
+//! Clocks: `lockstep` (a node waits for its team mates' messages of keyframe `k − delay`,
+//! at most `--peer-timeout` seconds, before its update at `k`: a run without loss is
+//! reproducible and equals the in-process run) and `realtime` (keyframe `k` at its recorded
+//! time divided by `--speed`; what has arrived by then is used, the rest is late).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use clap::{Args, ValueEnum};
+use serde::{Deserialize, Serialize};
+
+use crate::config::{field, Config, ConfigError};
+use crate::estimator::RobotTrack;
+use crate::team::message::Encoding;
+use crate::team::zenoh::{ZenohOptions, ZenohTransport};
+use crate::team::{Node, Transport};
+use crate::EXIT_BAD_INPUT;
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
+pub enum Clock {
+    #[default]
+    Lockstep,
+    Realtime,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
+pub enum TransportKind {
+    #[default]
+    Zenoh,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct NodeArgs {
+    /// TOML configuration (default: the built-in paper simulation); the same for every node.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override a field: `--set association.method=gnn` (repeatable).
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    pub sets: Vec<String>,
+    /// This node's robot (0-based).
+    #[arg(long)]
+    pub robot: usize,
+    #[arg(long, value_enum, default_value_t = TransportKind::Zenoh)]
+    pub transport: TransportKind,
+    /// Zenoh endpoint to listen on, e.g. `tcp/0.0.0.0:7447` (repeatable).
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// Zenoh endpoint of a team mate, e.g. `tcp/192.168.1.12:7447` (repeatable).
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// Also find peers by Zenoh's multicast scouting.
+    #[arg(long)]
+    pub multicast_scouting: bool,
+    /// A Zenoh configuration file (JSON5), e.g. with TLS or user-password authentication;
+    /// --listen, --connect and peer mode are applied on top.
+    #[arg(long)]
+    pub zenoh_config: Option<PathBuf>,
+    #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
+    pub clock: Clock,
+    /// Realtime clock: the recording replayed this many times faster than recorded.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Seconds a node waits for a team mate's message before it goes on without it (lockstep);
+    /// a silent team mate is waited for again once it is heard.
+    #[arg(long, default_value_t = 5.0)]
+    pub peer_timeout: f64,
+    /// Seconds to wait for the whole team at the start.
+    #[arg(long, default_value_t = 30.0)]
+    pub start_timeout: f64,
+    #[arg(long, value_enum, default_value_t = Encoding::Postcard)]
+    pub encoding: Encoding,
+    /// Rejoin a running team after a restart: start at the team's current keyframe without
+    /// state, and take the own pose back from the team mates' messages.
+    #[arg(long)]
+    pub rejoin: bool,
+    /// Output folder: `robot<R>.json` (the track: estimates, step times, counts, message
+    /// figures) and `robot<R>_estimate.tum`.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// What a node writes at the end: its track and how its run went.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct NodeOutput {
+    pub robot: usize,
+    pub clock: Clock,
+    /// Keyframe times (s from the start).
+    pub times: Vec<f64>,
+    pub track: RobotTrack,
+    /// Keyframes at which it went on without a silent team mate.
+    pub peer_timeouts: usize,
+    /// Its own message re-sent while it waited.
+    pub republished: usize,
+    /// Realtime clock: keyframes whose update ended after the next keyframe's time.
+    pub keyframes_late: usize,
+    pub wall_seconds: f64,
+}
+
+fn fail(e: impl std::fmt::Display) -> ExitCode {
+    eprintln!("error: {e}");
+    ExitCode::from(EXIT_BAD_INPUT)
+}
+
+pub fn node(args: &NodeArgs) -> ExitCode {
+    match node_inner(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => fail(e),
+    }
+}
+
+fn check(args: &NodeArgs) -> Result<(), ConfigError> {
+    if !(args.speed.is_finite() && args.speed > 0.0) {
+        return Err(field("--speed", "must be finite and positive"));
+    }
+    for (name, v) in [
+        ("--peer-timeout", args.peer_timeout),
+        ("--start-timeout", args.start_timeout),
+    ] {
+        if !(v.is_finite() && v > 0.0 && v < 1e6) {
+            return Err(field(name, "must be positive seconds below 1e6"));
+        }
+    }
+    Ok(())
+}
+
+fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
+    check(args)?;
+    let c = Config::load(args.config.as_deref(), &args.sets)?;
+    let (inputs, setup) = crate::pipeline::team_inputs(&c)?;
+    if args.robot >= setup.robots {
+        return Err(field(
+            "--robot",
+            format!(
+                "robot {} is not in the team of {}",
+                args.robot, setup.robots
+            ),
+        ));
+    }
+    let stream = inputs.stream(args.robot);
+    drop(inputs);
+    let times = stream.times.clone();
+    let mut node = Node::new(&c, &setup, stream, args.encoding)?;
+    std::fs::create_dir_all(&args.out).map_err(|e| io(&args.out, e))?;
+    let opts = ZenohOptions {
+        listen: args.listen.clone(),
+        connect: args.connect.clone(),
+        multicast_scouting: args.multicast_scouting,
+        config_file: args.zenoh_config.clone(),
+    };
+    let mut net = ZenohTransport::open(&c.team.name, args.robot, &opts)
+        .map_err(|e| field("--listen/--connect", e.to_string()))?;
+    let start = Instant::now();
+    let mut out = NodeOutput {
+        robot: args.robot,
+        clock: args.clock,
+        times: times.clone(),
+        track: RobotTrack::default(),
+        peer_timeouts: 0,
+        republished: 0,
+        keyframes_late: 0,
+        wall_seconds: 0.0,
+    };
+    let delay = c.communication.delay_steps;
+    let mut silent = vec![false; setup.robots];
+    silent[args.robot] = true;
+    let t0 = times.first().copied().unwrap_or(0.0);
+    let mut last = Vec::new();
+    let first = if args.rejoin {
+        let k0 = join_running_team(&mut node, &mut net, args.start_timeout)?;
+        node.restart(k0)?;
+        k0
+    } else {
+        0
+    };
+    for k in first..node.keyframes() {
+        if args.clock == Clock::Realtime {
+            let due = start + Duration::from_secs_f64((times[k] - t0) / args.speed);
+            let now = Instant::now();
+            if now > due + Duration::from_secs_f64(0.5 * frame(&times, k) / args.speed) {
+                out.keyframes_late += 1;
+            }
+            std::thread::sleep(due.saturating_duration_since(now));
+        }
+        let bytes = node.publish(k);
+        net.publish(k, &bytes).map_err(transport)?;
+        last = bytes.clone();
+        if args.clock == Clock::Lockstep {
+            let timeout = if k == first {
+                args.start_timeout
+            } else {
+                args.peer_timeout
+            };
+            let need = k.checked_sub(delay);
+            wait_for_team(&mut node, &mut net, need, timeout, &mut silent, &mut out)?;
+        } else {
+            let got = net.receive(Duration::ZERO).map_err(transport)?;
+            node.take(&got);
+        }
+        node.step(k)?;
+    }
+    finish_with_team(&mut net, &silent, args.peer_timeout, &last)?;
+    out.track = node.finish();
+    out.wall_seconds = start.elapsed().as_secs_f64();
+    net.close();
+    let json = serde_json::to_string(&out).map_err(|e| field("output", e.to_string()))?;
+    let path = args.out.join(format!("robot{}.json", args.robot));
+    std::fs::write(&path, json).map_err(|e| io(&path, e))?;
+    let tum = args.out.join(format!("robot{}_estimate.tum", args.robot));
+    let own_times = times.get(out.track.first_keyframe..).unwrap_or(&[]);
+    std::fs::write(&tum, crate::outputs::tum(own_times, &out.track.estimate))
+        .map_err(|e| io(&tum, e))?;
+    Ok(())
+}
+
+/// Listens until a team mate's message arrives; the keyframe after the newest one heard is
+/// where a restarted node starts.
+fn join_running_team(
+    node: &mut Node,
+    net: &mut ZenohTransport,
+    timeout: f64,
+) -> Result<usize, ConfigError> {
+    let start = Instant::now();
+    loop {
+        let got = net.receive(Duration::from_millis(50)).map_err(transport)?;
+        node.take(&got);
+        if let Some(s) = node.inbox.newest() {
+            return Ok((s + 1).min(node.keyframes()));
+        }
+        if start.elapsed().as_secs_f64() > timeout {
+            return Err(field(
+                "--rejoin",
+                format!("no team mate heard within {timeout} s"),
+            ));
+        }
+    }
+}
+
+/// The recorded time between keyframes `k` and `k + 1` (or `k − 1` and `k` at the end).
+fn frame(times: &[f64], k: usize) -> f64 {
+    match (times.get(k), times.get(k + 1), k.checked_sub(1)) {
+        (Some(a), Some(b), _) => b - a,
+        (Some(b), None, Some(p)) => b - times[p],
+        _ => 0.0,
+    }
+}
+
+fn io(p: &std::path::Path, e: std::io::Error) -> ConfigError {
+    ConfigError::Io {
+        file: p.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
+fn transport(e: crate::team::TransportError) -> ConfigError {
+    field("transport", e.to_string())
+}
+
+/// Lockstep: receives until every team mate that is not silent has sent its message of
+/// keyframe `need`, re-sending every 100 ms the own messages a team mate has not
+/// acknowledged (it may have started after they went out); a team mate still missing after
+/// `timeout` seconds becomes silent.
+fn wait_for_team(
+    node: &mut Node,
+    net: &mut ZenohTransport,
+    need: Option<usize>,
+    timeout: f64,
+    silent: &mut [bool],
+    out: &mut NodeOutput,
+) -> Result<(), ConfigError> {
+    let start = Instant::now();
+    let mut last_sent = start;
+    loop {
+        let got = net.receive(Duration::from_millis(20)).map_err(transport)?;
+        node.take(&got);
+        let Some(s) = need else {
+            // Nothing is due yet (delay); take what came.
+            return Ok(());
+        };
+        for (j, q) in silent.iter_mut().enumerate() {
+            if *q && j != node.id() && node.inbox.has_exactly(j, s) {
+                *q = false;
+            }
+        }
+        let missing: Vec<usize> = (0..silent.len())
+            .filter(|&j| !silent[j] && !node.inbox.has_exactly(j, s))
+            .collect();
+        if missing.is_empty() {
+            return Ok(());
+        }
+        if start.elapsed().as_secs_f64() > timeout {
+            for j in missing {
+                silent[j] = true;
+            }
+            out.peer_timeouts += 1;
+            return Ok(());
+        }
+        if last_sent.elapsed() > Duration::from_millis(100) {
+            for b in node.unacknowledged(silent) {
+                net.publish(s, b).map_err(transport)?;
+                out.republished += 1;
+            }
+            last_sent = Instant::now();
+        }
+    }
+}
+
+/// After the last keyframe: announces it and waits (at most `timeout` seconds) until every
+/// team mate that is not silent has too, so that no one waits for a message that was still
+/// in flight when this process ended.
+fn finish_with_team(
+    net: &mut ZenohTransport,
+    silent: &[bool],
+    timeout: f64,
+    last: &[u8],
+) -> Result<(), ConfigError> {
+    let start = Instant::now();
+    loop {
+        if !last.is_empty() {
+            net.publish(0, last).map_err(transport)?;
+        }
+        net.announce_done().map_err(transport)?;
+        let done = net.peers_done();
+        if (0..silent.len()).all(|j| silent[j] || done.contains(&j)) {
+            // Once more, for a team mate that got here just before us.
+            net.announce_done().map_err(transport)?;
+            std::thread::sleep(Duration::from_millis(50));
+            return Ok(());
+        }
+        if start.elapsed().as_secs_f64() > timeout {
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}

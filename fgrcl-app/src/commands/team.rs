@@ -1,0 +1,257 @@
+//! `fgrcl team`: one `fgrcl node` OS process per robot on this machine over Zenoh
+//! (robot `R` listens on `tcp/127.0.0.1:<base-port + R>` and connects to the others), then
+//! their outputs gathered into the `summary.json`, `summary.csv`, TUM files, plots and report
+//! of `fgrcl run`.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitCode, Stdio};
+use std::time::{Duration, Instant};
+
+use clap::Args;
+
+use super::node::{Clock, NodeOutput, TransportKind};
+use crate::ablation::{Ablation, Case};
+use crate::config::{field, Config, ConfigError};
+use crate::outputs::{table, write_all};
+use crate::pipeline::RunResult;
+use crate::team::message::Encoding;
+use crate::EXIT_BAD_INPUT;
+
+#[derive(Args, Debug, Clone)]
+pub struct TeamArgs {
+    /// TOML configuration (default: the built-in paper simulation).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override a field (repeatable); passed to every node.
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    pub sets: Vec<String>,
+    #[arg(long, value_enum, default_value_t = TransportKind::Zenoh)]
+    pub transport: TransportKind,
+    #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
+    pub clock: Clock,
+    /// Realtime clock: replay speed.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Robot R listens on tcp/127.0.0.1:<base-port + R>.
+    #[arg(long, default_value_t = 7447)]
+    pub base_port: u16,
+    #[arg(long, default_value_t = 5.0)]
+    pub peer_timeout: f64,
+    #[arg(long, value_enum, default_value_t = Encoding::Postcard)]
+    pub encoding: Encoding,
+    /// Output folder (default: the config's output.dir); the nodes' own outputs and logs go
+    /// to its `nodes/`.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print the summary as JSON instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// A fault: SIGKILL robot R's process SECONDS after the start (`R@SECONDS`).
+    #[arg(long, value_name = "R@SECONDS")]
+    pub kill: Vec<String>,
+    /// A fault: start robot R's node again SECONDS after the start, with `--rejoin`.
+    #[arg(long, value_name = "R@SECONDS")]
+    pub restart: Vec<String>,
+}
+
+/// A scheduled fault on one node's process.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Action {
+    Kill,
+    Restart,
+}
+
+fn schedule(args: &TeamArgs, robots: usize) -> Result<Vec<(f64, usize, Action)>, ConfigError> {
+    let mut out = Vec::new();
+    for (flag, list, action) in [
+        ("--kill", &args.kill, Action::Kill),
+        ("--restart", &args.restart, Action::Restart),
+    ] {
+        for s in list {
+            let bad = || field(flag, format!("expected R@SECONDS, got `{s}`"));
+            let (r, t) = s.split_once('@').ok_or_else(bad)?;
+            let r: usize = r.trim().parse().map_err(|_| bad())?;
+            let t: f64 = t.trim().parse().map_err(|_| bad())?;
+            if r >= robots || !(t.is_finite() && t >= 0.0) {
+                return Err(field(
+                    flag,
+                    format!("robot {r} of {robots}, at {t} s: needs a robot of the team and seconds >= 0"),
+                ));
+            }
+            out.push((t, r, action));
+        }
+    }
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Ok(out)
+}
+
+pub fn team(args: &TeamArgs) -> ExitCode {
+    match team_inner(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_BAD_INPUT)
+        }
+    }
+}
+
+fn io(p: &Path, e: impl std::fmt::Display) -> ConfigError {
+    ConfigError::Io {
+        file: p.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
+/// The `fgrcl node` command line of robot `r`.
+fn node_command(args: &TeamArgs, r: usize, robots: usize, nodes: &Path, rejoin: bool) -> Command {
+    let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("fgrcl"));
+    let mut cmd = Command::new(exe);
+    cmd.arg("node").arg("--robot").arg(r.to_string());
+    if let Some(c) = &args.config {
+        cmd.arg("--config").arg(c);
+    }
+    for s in &args.sets {
+        cmd.arg("--set").arg(s);
+    }
+    let port = |j: usize| args.base_port as usize + j;
+    cmd.arg("--listen")
+        .arg(format!("tcp/127.0.0.1:{}", port(r)));
+    for j in (0..robots).filter(|&j| j != r) {
+        cmd.arg("--connect")
+            .arg(format!("tcp/127.0.0.1:{}", port(j)));
+    }
+    cmd.arg("--clock")
+        .arg(format!("{:?}", args.clock).to_lowercase())
+        .arg("--speed")
+        .arg(args.speed.to_string())
+        .arg("--peer-timeout")
+        .arg(args.peer_timeout.to_string())
+        .arg("--encoding")
+        .arg(format!("{:?}", args.encoding).to_lowercase())
+        .arg("--out")
+        .arg(nodes);
+    if rejoin {
+        cmd.arg("--rejoin");
+    }
+    cmd
+}
+
+fn spawn(
+    args: &TeamArgs,
+    r: usize,
+    robots: usize,
+    nodes: &Path,
+    rejoin: bool,
+) -> Result<Child, ConfigError> {
+    let log = nodes.join(format!(
+        "robot{r}{}.log",
+        if rejoin { "_rejoin" } else { "" }
+    ));
+    let f = std::fs::File::create(&log).map_err(|e| io(&log, e))?;
+    node_command(args, r, robots, nodes, rejoin)
+        .stdout(Stdio::null())
+        .stderr(f)
+        .spawn()
+        .map_err(|e| io(Path::new("fgrcl node"), e))
+}
+
+fn team_inner(args: &TeamArgs) -> Result<(), ConfigError> {
+    let c = Config::load(args.config.as_deref(), &args.sets)?;
+    let (inputs, _) = crate::pipeline::team_inputs(&c)?;
+    let robots = inputs.robots;
+    if args.base_port as usize + robots > u16::MAX as usize {
+        return Err(field("--base-port", "the robots' ports pass 65535"));
+    }
+    let out = args.out.clone().unwrap_or_else(|| c.output.dir.clone());
+    let nodes = out.join("nodes");
+    std::fs::create_dir_all(&nodes).map_err(|e| io(&nodes, e))?;
+    let start = Instant::now();
+    let plan = schedule(args, robots)?;
+    let mut children: Vec<Option<Child>> = (0..robots)
+        .map(|r| spawn(args, r, robots, &nodes, false).map(Some))
+        .collect::<Result<_, _>>()?;
+    let mut killed = vec![false; robots];
+    for &(t, r, action) in &plan {
+        let wait = Duration::from_secs_f64(t).saturating_sub(start.elapsed());
+        std::thread::sleep(wait);
+        match action {
+            Action::Kill => {
+                if let Some(mut ch) = children[r].take() {
+                    // SIGKILL: the process ends at once, its state with it.
+                    let _ = ch.kill();
+                    let _ = ch.wait();
+                    killed[r] = true;
+                    let _ = std::fs::remove_file(nodes.join(format!("robot{r}.json")));
+                }
+            }
+            Action::Restart => {
+                if children[r].is_none() {
+                    children[r] = Some(spawn(args, r, robots, &nodes, true)?);
+                    killed[r] = false;
+                }
+            }
+        }
+    }
+    let mut failed = Vec::new();
+    for (r, ch) in children.iter_mut().enumerate() {
+        if let Some(ch) = ch {
+            match ch.wait() {
+                Ok(s) if s.success() => {}
+                Ok(s) => failed.push(format!("robot {r} ({s})")),
+                Err(e) => failed.push(format!("robot {r} ({e})")),
+            }
+        }
+    }
+    if !failed.is_empty() {
+        return Err(field(
+            "team",
+            format!(
+                "node failed: {}; see {}",
+                failed.join(", "),
+                nodes.join("robot<R>.log").display()
+            ),
+        ));
+    }
+    let mut tracks = Vec::new();
+    for (r, &gone) in killed.iter().enumerate() {
+        if gone {
+            // Killed and not restarted: no estimates.
+            eprintln!("robot {r}: killed, no output");
+            tracks.push(crate::estimator::RobotTrack {
+                first_keyframe: inputs.keyframes(),
+                ..Default::default()
+            });
+            continue;
+        }
+        let p = nodes.join(format!("robot{r}.json"));
+        let text = std::fs::read_to_string(&p).map_err(|e| io(&p, e))?;
+        let o: NodeOutput = serde_json::from_str(&text).map_err(|e| io(&p, e))?;
+        tracks.push(o.track);
+    }
+    let run = RunResult::of(c.seed(), inputs.times.clone(), inputs.truth.clone(), tracks);
+    let a = Ablation::of(
+        &c,
+        vec![Case {
+            label: "run".into(),
+            sets: Vec::new(),
+        }],
+        vec![c.seed()],
+        vec![vec![run]],
+        start.elapsed().as_secs_f64(),
+    );
+    write_all(&a, &out)?;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&a.rows).unwrap_or_default()
+        );
+    } else {
+        print!("{}", table(&a));
+        println!(
+            "\n{robots} node processes in {:.1} s; summary.json, summary.csv, report.md, plots/ and runs/ in {}",
+            a.wall_seconds,
+            out.display()
+        );
+    }
+    Ok(())
+}

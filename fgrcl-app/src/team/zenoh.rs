@@ -1,0 +1,167 @@
+//! The Zenoh transport (feature `zenoh`): a peer-mode session (no router), one key expression
+//! per team and robot:
+//! - `fgrcl/<team>/robot/<R>/team`: robot `R`'s team messages ([`super::message`]),
+//! - `fgrcl/<team>/robot/<R>/done`: robot `R` finished its last keyframe (empty payload).
+//!
+//! A node subscribes to `fgrcl/<team>/robot/*/team` and `.../done`; its own samples are
+//! skipped. Endpoints are explicit (`--listen`, `--connect`); multicast scouting is off
+//! unless asked for, so a node talks only to the endpoints it is given and the peers they
+//! gossip.
+
+use std::collections::BTreeSet;
+use std::time::{Duration, Instant};
+
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::sample::Sample;
+use zenoh::{Session, Wait};
+
+use super::{Transport, TransportError};
+
+/// Where a node listens and whom it connects to.
+#[derive(Clone, Debug, Default)]
+pub struct ZenohOptions {
+    pub listen: Vec<String>,
+    pub connect: Vec<String>,
+    /// Zenoh's multicast scouting (off: explicit endpoints only).
+    pub multicast_scouting: bool,
+    /// A Zenoh configuration file (JSON5) to start from, e.g. with TLS or authentication.
+    pub config_file: Option<std::path::PathBuf>,
+}
+
+pub struct ZenohTransport {
+    session: Session,
+    publisher: Publisher<'static>,
+    done_publisher: Publisher<'static>,
+    messages: Subscriber<FifoChannelHandler<Sample>>,
+    done_marks: Subscriber<FifoChannelHandler<Sample>>,
+    prefix: String,
+    me: usize,
+    done: BTreeSet<usize>,
+}
+
+fn failed(what: &str, e: impl std::fmt::Display) -> TransportError {
+    TransportError::Failed(format!("zenoh {what}: {e}"))
+}
+
+/// `fgrcl/<team>/robot/<R>/<what>`.
+pub fn key(team: &str, robot: usize, what: &str) -> String {
+    format!("fgrcl/{team}/robot/{robot}/{what}")
+}
+
+impl ZenohTransport {
+    pub fn open(team: &str, me: usize, o: &ZenohOptions) -> Result<Self, TransportError> {
+        let mut config = match &o.config_file {
+            Some(p) => zenoh::Config::from_file(p).map_err(|e| failed("config file", e))?,
+            None => zenoh::Config::default(),
+        };
+        let set = |c: &mut zenoh::Config, k: &str, v: String| {
+            c.insert_json5(k, &v)
+                .map_err(|e| failed(&format!("config {k}"), e))
+        };
+        set(&mut config, "mode", "\"peer\"".into())?;
+        let list = |v: &[String]| serde_json::to_string(v).unwrap_or_else(|_| "[]".into());
+        if !o.listen.is_empty() {
+            set(&mut config, "listen/endpoints", list(&o.listen))?;
+        }
+        if !o.connect.is_empty() {
+            set(&mut config, "connect/endpoints", list(&o.connect))?;
+        }
+        set(
+            &mut config,
+            "scouting/multicast/enabled",
+            o.multicast_scouting.to_string(),
+        )?;
+        let session = zenoh::open(config).wait().map_err(|e| failed("open", e))?;
+        let publisher = session
+            .declare_publisher(key(team, me, "team"))
+            .wait()
+            .map_err(|e| failed("publisher", e))?;
+        let done_publisher = session
+            .declare_publisher(key(team, me, "done"))
+            .wait()
+            .map_err(|e| failed("publisher", e))?;
+        let messages = session
+            .declare_subscriber(format!("fgrcl/{team}/robot/*/team"))
+            .wait()
+            .map_err(|e| failed("subscriber", e))?;
+        let done_marks = session
+            .declare_subscriber(format!("fgrcl/{team}/robot/*/done"))
+            .wait()
+            .map_err(|e| failed("subscriber", e))?;
+        Ok(Self {
+            session,
+            publisher,
+            done_publisher,
+            messages,
+            done_marks,
+            prefix: format!("fgrcl/{team}/robot/"),
+            me,
+            done: BTreeSet::new(),
+        })
+    }
+
+    /// The robot id in a sample's key, when it is one of the team's.
+    fn sender(&self, s: &Sample) -> Option<usize> {
+        let k = s.key_expr().as_str().strip_prefix(&self.prefix)?;
+        k.split('/').next()?.parse().ok()
+    }
+
+    /// Announces that this node finished its last keyframe.
+    pub fn announce_done(&mut self) -> Result<(), TransportError> {
+        self.done_publisher
+            .put(Vec::<u8>::new())
+            .wait()
+            .map_err(|e| failed("put", e))
+    }
+
+    /// The team mates that announced they are done.
+    pub fn peers_done(&mut self) -> &BTreeSet<usize> {
+        while let Ok(Some(s)) = self.done_marks.try_recv() {
+            if let Some(j) = self.sender(&s).filter(|&j| j != self.me) {
+                self.done.insert(j);
+            }
+        }
+        &self.done
+    }
+
+    pub fn close(self) {
+        let _ = self.session.close().wait();
+    }
+}
+
+impl Transport for ZenohTransport {
+    fn publish(&mut self, _step: usize, bytes: &[u8]) -> Result<(), TransportError> {
+        self.publisher
+            .put(bytes.to_vec())
+            .wait()
+            .map_err(|e| failed("put", e))
+    }
+
+    fn receive(&mut self, timeout: Duration) -> Result<Vec<Vec<u8>>, TransportError> {
+        let mut out = Vec::new();
+        let deadline = Instant::now() + timeout;
+        loop {
+            let s = match self.messages.try_recv() {
+                Ok(Some(s)) => s,
+                Ok(None) if out.is_empty() && Instant::now() < deadline => {
+                    match self
+                        .messages
+                        .recv_timeout(deadline.saturating_duration_since(Instant::now()))
+                    {
+                        Ok(Some(s)) => s,
+                        Ok(None) => break,
+                        Err(e) => return Err(failed("receive", e)),
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => return Err(failed("receive", e)),
+            };
+            if self.sender(&s) == Some(self.me) {
+                continue;
+            }
+            out.push(s.payload().to_bytes().into_owned());
+        }
+        Ok(out)
+    }
+}
