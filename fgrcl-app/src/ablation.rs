@@ -170,6 +170,40 @@ pub struct Row {
     /// Own odometry scale `[forward, yaw]` at the end, mean over seeds (self-calibrating
     /// odometry only).
     pub odometry_scale: Option<[f64; 2]>,
+    /// The team messages this robot sent, over all seeds.
+    pub messages: MessageSummary,
+}
+
+/// What a robot sent over its runs.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct MessageSummary {
+    pub sent: usize,
+    pub mean_bytes: f64,
+    pub max_bytes: usize,
+    pub slots_per_message: f64,
+    /// Bytes sent per second of the runs.
+    pub bytes_per_second: f64,
+}
+
+impl MessageSummary {
+    fn of<'a>(stats: impl Iterator<Item = &'a crate::team::MessageStats>) -> Self {
+        let (mut sent, mut bytes, mut max, mut slots, mut secs) = (0, 0, 0, 0, 0.0);
+        for s in stats {
+            sent += s.sent;
+            bytes += s.bytes_sent;
+            max = max.max(s.max_bytes);
+            slots += s.slots_sent;
+            secs += s.duration;
+        }
+        let per = |x: usize| x as f64 / sent.max(1) as f64;
+        Self {
+            sent,
+            mean_bytes: per(bytes),
+            max_bytes: max,
+            slots_per_message: per(slots),
+            bytes_per_second: if secs > 0.0 { bytes as f64 / secs } else { 0.0 },
+        }
+    }
 }
 
 pub struct Ablation {
@@ -331,6 +365,7 @@ fn summarise(cases: &[Case], runs: &[Vec<RunResult>]) -> Vec<Row> {
                 all_finite: per.iter().all(|r| r.errors[robot].finite),
                 counts,
                 odometry_scale: mean_scale(per.iter().map(|r| r.robots[robot].odometry_scale)),
+                messages: MessageSummary::of(per.iter().map(|r| &r.robots[robot].messages)),
             });
         }
     }

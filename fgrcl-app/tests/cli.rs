@@ -226,4 +226,89 @@ mod team {
         let set = format!("source.mrclam.path=\"{fixture}\"");
         equivalent("team-mrclam", Some(cfg), &[&set], port(5));
     }
+
+    /// A node SIGKILLed in the middle of a realtime run and started again: its team mates
+    /// go on, drop it after the timeout and count what they reject; it rebuilds its pose from
+    /// their messages and rejoins; nothing goes NaN and every measurement is counted.
+    #[test]
+    fn a_killed_node_restarts_and_rejoins() {
+        fg_factors::link();
+        fg_solvers::link();
+        fg_assoc::link();
+        let fixture = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mrclam6_60s");
+        let cfg = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/mrclam.toml");
+        let set = format!("source.mrclam.path=\"{fixture}\"");
+        let c = Config::load(Some(Path::new(cfg)), std::slice::from_ref(&set)).unwrap();
+        let reference = fgrcl_app::pipeline::run(&c, 1).unwrap();
+        let out = tmp("team-kill");
+        let o_s = out.to_string_lossy().to_string();
+        let base = port(10);
+        // 60 s at 20x: 3 s; the run starts 2 s after the team.
+        let o = fgrcl(&[
+            "team",
+            "--config",
+            cfg,
+            "--set",
+            &set,
+            "--clock",
+            "realtime",
+            "--speed",
+            "20",
+            "--base-port",
+            &base,
+            "--kill",
+            "2@3.0",
+            "--restart",
+            "2@3.6",
+            "--out",
+            &o_s,
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let node = |r: usize| -> NodeOutput {
+            let t = std::fs::read_to_string(out.join(format!("nodes/robot{r}.json"))).unwrap();
+            serde_json::from_str(&t).unwrap()
+        };
+        let back = node(2);
+        let t = &back.track;
+        let k0 = t.first_keyframe;
+        assert!((40..250).contains(&k0), "rejoined at keyframe {k0}");
+        assert_eq!(t.counts.get("estimator.relocalized"), 1, "{:?}", t.counts);
+        assert!(t.counts.get("odometry.rejected.node_down") > 0);
+        for sensor in ["odometry", "uwb", "detection"] {
+            assert_eq!(
+                t.counts.get(&format!("{sensor}.input")),
+                t.counts.outcomes(sensor)
+            );
+        }
+        // After rejoining: within 0.3 m of the uninterrupted run's error on those keyframes.
+        let truth = &reference.truth[2][k0..];
+        let rms = |e: &[fg_core::Pose2]| {
+            let s: f64 = e
+                .iter()
+                .zip(truth)
+                .map(|(a, b)| (a.t - b.t).norm_squared())
+                .sum();
+            (s / e.len() as f64).sqrt()
+        };
+        assert!(t.estimate.iter().all(|p| p.t.iter().all(|v| v.is_finite())));
+        let (after, plain) = (rms(&t.estimate), rms(&reference.robots[2].estimate[k0..]));
+        assert!(
+            after < plain + 0.3,
+            "after rejoining {after} m, uninterrupted {plain} m"
+        );
+        for r in [0, 1, 3, 4] {
+            let o = node(r);
+            let c = &o.track.counts;
+            assert_eq!(o.track.estimate.len(), reference.truth[r].len());
+            assert!(c.get("uwb.rejected.unavailable") > 0, "robot {r}: {c:?}");
+            assert!(c.get("received.rejoin") >= 1, "robot {r}: {c:?}");
+            assert_eq!(
+                c.get("message.input"),
+                c.outcomes("message"),
+                "robot {r}: {c:?}"
+            );
+        }
+        let s = std::fs::read_to_string(out.join("summary.json")).unwrap();
+        assert!(!s.contains("NaN"));
+    }
 }

@@ -74,6 +74,10 @@ pub struct NodeArgs {
     pub start_timeout: f64,
     #[arg(long, value_enum, default_value_t = Encoding::Postcard)]
     pub encoding: Encoding,
+    /// Realtime clock: keyframe 0 at this wall-clock time (ms since the Unix epoch; the same
+    /// for every node of a team, on clocks kept in sync), else at the node's start.
+    #[arg(long)]
+    pub start_unix_ms: Option<u64>,
     /// Rejoin a running team after a restart: start at the team's current keyframe without
     /// state, and take the own pose back from the team mates' messages.
     #[arg(long)]
@@ -170,38 +174,49 @@ fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
     silent[args.robot] = true;
     let t0 = times.first().copied().unwrap_or(0.0);
     let mut last = Vec::new();
+    let epoch = epoch_of(args.start_unix_ms);
+    let due = |k: usize| epoch + Duration::from_secs_f64((times[k] - t0).max(0.0) / args.speed);
     let first = if args.rejoin {
-        let k0 = join_running_team(&mut node, &mut net, args.start_timeout)?;
+        let mut k0 = join_running_team(&mut node, &mut net, args.start_timeout)?;
+        if args.clock == Clock::Realtime {
+            // The keyframe that is due next on the team's clock.
+            k0 = (0..times.len())
+                .find(|&k| due(k) >= Instant::now())
+                .unwrap_or(times.len());
+        }
         node.restart(k0)?;
         k0
     } else {
         0
     };
     for k in first..node.keyframes() {
-        if args.clock == Clock::Realtime {
-            let due = start + Duration::from_secs_f64((times[k] - t0) / args.speed);
-            let now = Instant::now();
-            if now > due + Duration::from_secs_f64(0.5 * frame(&times, k) / args.speed) {
-                out.keyframes_late += 1;
-            }
-            std::thread::sleep(due.saturating_duration_since(now));
-        }
-        let bytes = node.publish(k);
-        net.publish(k, &bytes).map_err(transport)?;
-        last = bytes.clone();
-        if args.clock == Clock::Lockstep {
+        let need = k.checked_sub(delay);
+        let bytes = if args.clock == Clock::Lockstep {
+            let bytes = node.publish(k);
+            net.publish(k, &bytes).map_err(transport)?;
             let timeout = if k == first {
                 args.start_timeout
             } else {
                 args.peer_timeout
             };
-            let need = k.checked_sub(delay);
-            wait_for_team(&mut node, &mut net, need, timeout, &mut silent, &mut out)?;
+            let wait = Wait::Lockstep(timeout);
+            wait_for_team(&mut node, &mut net, need, wait, &mut silent, &mut out)?;
+            bytes
         } else {
-            let got = net.receive(Duration::ZERO).map_err(transport)?;
-            node.take(&got);
-        }
+            std::thread::sleep(due(k).saturating_duration_since(Instant::now()));
+            let bytes = node.publish(k);
+            net.publish(k, &bytes).map_err(transport)?;
+            // What arrives within half a frame is on time; the rest is late.
+            let half = Duration::from_secs_f64(0.5 * frame(&times, k) / args.speed);
+            let wait = Wait::Until(due(k) + half);
+            wait_for_team(&mut node, &mut net, need, wait, &mut silent, &mut out)?;
+            bytes
+        };
+        last = bytes;
         node.step(k)?;
+        if args.clock == Clock::Realtime && k + 1 < times.len() && Instant::now() > due(k + 1) {
+            out.keyframes_late += 1;
+        }
     }
     finish_with_team(&mut net, &silent, args.peer_timeout, &last)?;
     out.track = node.finish();
@@ -260,15 +275,40 @@ fn transport(e: crate::team::TransportError) -> ConfigError {
     field("transport", e.to_string())
 }
 
-/// Lockstep: receives until every team mate that is not silent has sent its message of
-/// keyframe `need`, re-sending every 100 ms the own messages a team mate has not
-/// acknowledged (it may have started after they went out); a team mate still missing after
-/// `timeout` seconds becomes silent.
+/// How long a node waits for its team mates' messages.
+#[derive(Clone, Copy, Debug)]
+enum Wait {
+    /// At most these seconds; then the missing team mates become silent.
+    Lockstep(f64),
+    /// Until this instant (realtime clock).
+    Until(Instant),
+}
+
+/// The realtime clock's start: `start_unix_ms` on this machine's clock, else now.
+fn epoch_of(start_unix_ms: Option<u64>) -> Instant {
+    let now = Instant::now();
+    let Some(ms) = start_unix_ms else {
+        return now;
+    };
+    let target = ms as i128 * 1_000_000;
+    let offset = target - crate::team::message::unix_ns() as i128;
+    let d = Duration::from_nanos(offset.unsigned_abs().min(u64::MAX as u128) as u64);
+    if offset >= 0 {
+        now + d
+    } else {
+        now.checked_sub(d).unwrap_or(now)
+    }
+}
+
+/// Receives until every team mate that is not silent has sent its message of keyframe
+/// `need`. Lockstep: re-sends every 100 ms the own messages a team mate has not
+/// acknowledged (it may have started after they went out), and a team mate still missing
+/// after the timeout becomes silent. Realtime: stops at the deadline.
 fn wait_for_team(
     node: &mut Node,
     net: &mut ZenohTransport,
     need: Option<usize>,
-    timeout: f64,
+    wait: Wait,
     silent: &mut [bool],
     out: &mut NodeOutput,
 ) -> Result<(), ConfigError> {
@@ -292,12 +332,17 @@ fn wait_for_team(
         if missing.is_empty() {
             return Ok(());
         }
-        if start.elapsed().as_secs_f64() > timeout {
-            for j in missing {
-                silent[j] = true;
+        match wait {
+            Wait::Until(t) if Instant::now() >= t => return Ok(()),
+            Wait::Until(_) => continue,
+            Wait::Lockstep(timeout) if start.elapsed().as_secs_f64() > timeout => {
+                for j in missing {
+                    silent[j] = true;
+                }
+                out.peer_timeouts += 1;
+                return Ok(());
             }
-            out.peer_timeouts += 1;
-            return Ok(());
+            Wait::Lockstep(_) => {}
         }
         if last_sent.elapsed() > Duration::from_millis(100) {
             for b in node.unacknowledged(silent) {

@@ -103,7 +103,14 @@ fn io(p: &Path, e: impl std::fmt::Display) -> ConfigError {
 }
 
 /// The `fgrcl node` command line of robot `r`.
-fn node_command(args: &TeamArgs, r: usize, robots: usize, nodes: &Path, rejoin: bool) -> Command {
+fn node_command(
+    args: &TeamArgs,
+    r: usize,
+    robots: usize,
+    nodes: &Path,
+    rejoin: bool,
+    start_unix_ms: u64,
+) -> Command {
     let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("fgrcl"));
     let mut cmd = Command::new(exe);
     cmd.arg("node").arg("--robot").arg(r.to_string());
@@ -133,6 +140,9 @@ fn node_command(args: &TeamArgs, r: usize, robots: usize, nodes: &Path, rejoin: 
     if rejoin {
         cmd.arg("--rejoin");
     }
+    if args.clock == Clock::Realtime {
+        cmd.arg("--start-unix-ms").arg(start_unix_ms.to_string());
+    }
     cmd
 }
 
@@ -142,13 +152,14 @@ fn spawn(
     robots: usize,
     nodes: &Path,
     rejoin: bool,
+    start_unix_ms: u64,
 ) -> Result<Child, ConfigError> {
     let log = nodes.join(format!(
         "robot{r}{}.log",
         if rejoin { "_rejoin" } else { "" }
     ));
     let f = std::fs::File::create(&log).map_err(|e| io(&log, e))?;
-    node_command(args, r, robots, nodes, rejoin)
+    node_command(args, r, robots, nodes, rejoin, start_unix_ms)
         .stdout(Stdio::null())
         .stderr(f)
         .spawn()
@@ -167,8 +178,10 @@ fn team_inner(args: &TeamArgs) -> Result<(), ConfigError> {
     std::fs::create_dir_all(&nodes).map_err(|e| io(&nodes, e))?;
     let start = Instant::now();
     let plan = schedule(args, robots)?;
+    // Realtime: keyframe 0 two seconds from now, for every node.
+    let t0 = crate::team::message::unix_ns() / 1_000_000 + 2000;
     let mut children: Vec<Option<Child>> = (0..robots)
-        .map(|r| spawn(args, r, robots, &nodes, false).map(Some))
+        .map(|r| spawn(args, r, robots, &nodes, false, t0).map(Some))
         .collect::<Result<_, _>>()?;
     let mut killed = vec![false; robots];
     for &(t, r, action) in &plan {
@@ -186,7 +199,7 @@ fn team_inner(args: &TeamArgs) -> Result<(), ConfigError> {
             }
             Action::Restart => {
                 if children[r].is_none() {
-                    children[r] = Some(spawn(args, r, robots, &nodes, true)?);
+                    children[r] = Some(spawn(args, r, robots, &nodes, true, t0)?);
                     killed[r] = false;
                 }
             }

@@ -70,6 +70,7 @@ impl RobotEstimator {
                 robot: me as u16,
                 step: k as u32,
                 stamp: own.times[k],
+                sent_unix_ns: crate::team::message::unix_ns(),
             },
             detection_kind: self.detection_kind.clone(),
             acks: self.received.iter().map(|r| r.map(|s| s as u32)).collect(),

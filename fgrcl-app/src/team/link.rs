@@ -81,6 +81,8 @@ pub struct Inbox {
     pub bytes_received: usize,
     /// Messages handed over after their keyframe `k − delay` (realtime clock).
     pub late: usize,
+    /// Wall-clock delay from writing to receiving of each message taken (µs; first copies).
+    pub latency_us: Vec<f64>,
     /// Per sender: its newest message's step and what it acknowledged of ours.
     newest: Vec<Option<(usize, Option<usize>)>>,
 }
@@ -98,6 +100,7 @@ impl Inbox {
             bytes_received: 0,
             late: 0,
             newest: vec![None; n],
+            latency_us: Vec::new(),
         }
     }
 
@@ -116,10 +119,14 @@ impl Inbox {
                     let ack = m.acks[self.rx.me].map(|a| a as usize);
                     self.newest[j] = Some((s, ack));
                 }
+                let sent = m.header.sent_unix_ns;
                 if self.done[j].is_some_and(|d| s <= d) {
                     self.counts.add("message.rejected.old", 1);
                 } else if self.waiting[j].insert(s, m).is_some() {
                     self.counts.add("message.duplicate", 1);
+                } else {
+                    let dt = super::message::unix_ns().saturating_sub(sent);
+                    self.latency_us.push(dt as f64 * 1e-3);
                 }
             }
         }

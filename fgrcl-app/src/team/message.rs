@@ -39,6 +39,9 @@ pub struct Header {
     pub step: u32,
     /// Time of keyframe `s` on the sender's clock (s since the run's start).
     pub stamp: f64,
+    /// Wall-clock time the message was written (ns since the Unix epoch), for latency and
+    /// clock-offset diagnostics.
+    pub sent_unix_ns: u64,
 }
 
 /// `T_{u−1}⁻¹ T_u` as `[x, y, θ]` and its covariance's upper triangle
@@ -357,6 +360,13 @@ impl TeamMessage {
     }
 }
 
+/// Now, in ns since the Unix epoch (0 if the clock is before it).
+pub fn unix_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos().min(u64::MAX as u128) as u64)
+}
+
 /// A foreign string cut for an error message.
 fn cut(s: &str) -> String {
     if s.chars().count() <= 40 {
@@ -410,6 +420,7 @@ mod tests {
                 robot: 0,
                 step: 7,
                 stamp: 0.35,
+                sent_unix_ns: 1,
             },
             detection_kind: "bearing_world_pose2".into(),
             acks: vec![None, Some(6), Some(5)],

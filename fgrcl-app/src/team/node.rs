@@ -23,6 +23,9 @@ pub struct MessageStats {
     pub late: usize,
     /// Seconds of the run (keyframe times), for rates.
     pub duration: f64,
+    /// Wall-clock delay from writing to receiving a message (µs): median and 99th percentile.
+    pub latency_us_median: f64,
+    pub latency_us_p99: f64,
 }
 
 impl MessageStats {
@@ -136,6 +139,14 @@ impl Node {
         stats.received = self.inbox.counts.get("message.input");
         stats.bytes_received = self.inbox.bytes_received;
         stats.late = self.inbox.late;
+        let mut l = std::mem::take(&mut self.inbox.latency_us);
+        l.sort_by(f64::total_cmp);
+        let q = |p: f64| {
+            l.get(((l.len() as f64 - 1.0) * p).round() as usize)
+                .copied()
+        };
+        stats.latency_us_median = q(0.5).unwrap_or(0.0);
+        stats.latency_us_p99 = q(0.99).unwrap_or(0.0);
         let t = &self.stream.times;
         stats.duration = match (t.first(), t.last()) {
             (Some(a), Some(b)) => b - a,
