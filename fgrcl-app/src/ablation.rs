@@ -159,6 +159,9 @@ pub struct Row {
     pub heading_rmse_deg: Stats,
     pub max_position_error: f64,
     pub step_ms_median: f64,
+    /// The update's thread CPU time, median and 99th percentile (ms).
+    pub step_cpu_ms_median: f64,
+    pub step_cpu_ms_p99: f64,
     pub step_ms_p99: f64,
     /// Summed over seeds.
     pub detections_total: usize,
@@ -324,6 +327,11 @@ fn summarise(cases: &[Case], runs: &[Vec<RunResult>]) -> Vec<Row> {
                 .flat_map(|r| r.robots[robot].step_seconds.iter().map(|s| s * 1e3))
                 .collect();
             times.sort_by(f64::total_cmp);
+            let mut cpu: Vec<f64> = per
+                .iter()
+                .flat_map(|r| r.robots[robot].step_cpu_seconds.iter().map(|s| s * 1e3))
+                .collect();
+            cpu.sort_by(f64::total_cmp);
             let mut identity = IdentityMetrics::default();
             let mut counts = Counts::default();
             for r in per {
@@ -351,6 +359,8 @@ fn summarise(cases: &[Case], runs: &[Vec<RunResult>]) -> Vec<Row> {
                     .map(|r| r.errors[robot].max_position_error)
                     .fold(0.0, f64::max),
                 step_ms_median: quantile(&times, 0.5),
+                step_cpu_ms_median: quantile(&cpu, 0.5),
+                step_cpu_ms_p99: quantile(&cpu, 0.99),
                 step_ms_p99: quantile(&times, 0.99),
                 detections_total: per
                     .iter()

@@ -265,6 +265,15 @@ impl Default for BackEndConfig {
     }
 }
 
+/// The team split into groups over `[start, end)` seconds (a robot in no group is alone).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Partition {
+    pub groups: Vec<Vec<usize>>,
+    pub start: f64,
+    pub end: f64,
+}
+
 /// A robot's broadcast lost over `[start, end)` seconds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -285,6 +294,8 @@ pub struct CommunicationConfig {
     /// available set; it returns when its messages resume.
     pub timeout_steps: usize,
     pub outages: Vec<Outage>,
+    /// The team split: no message crosses between the groups over `[start, end)` seconds.
+    pub partitions: Vec<Partition>,
     /// Added to the source's seed for the loss draws.
     pub seed_offset: u64,
 }
@@ -296,6 +307,7 @@ impl Default for CommunicationConfig {
             delay_steps: 0,
             timeout_steps: 5,
             outages: Vec::new(),
+            partitions: Vec::new(),
             seed_offset: 1000,
         }
     }
@@ -549,6 +561,19 @@ impl Config {
         for (i, o) in c.outages.iter().enumerate() {
             check_robot(format!("communication.outages[{i}].robot"), o.robot)?;
             check_interval(format!("communication.outages[{i}]"), o.start, o.end)?;
+        }
+        for (i, p) in c.partitions.iter().enumerate() {
+            let mut seen = vec![false; robots];
+            for (g, group) in p.groups.iter().enumerate() {
+                for (j, &r) in group.iter().enumerate() {
+                    let path = format!("communication.partitions[{i}].groups[{g}][{j}]");
+                    check_robot(path.clone(), r)?;
+                    if std::mem::replace(&mut seen[r], true) {
+                        return Err(field(path, format!("robot {r} is in two groups")));
+                    }
+                }
+            }
+            check_interval(format!("communication.partitions[{i}]"), p.start, p.end)?;
         }
         for (i, f) in self.faults.iter().enumerate() {
             let p = format!("faults[{i}]");

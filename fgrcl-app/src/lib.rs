@@ -86,6 +86,9 @@ pub enum Command {
     /// outputs like `fgrcl run`.
     #[cfg(feature = "zenoh")]
     Team(commands::team::TeamArgs),
+    /// Publish-to-receive latency of Zenoh on loopback (median, p99, max).
+    #[cfg(feature = "zenoh")]
+    BenchTransport(commands::team::BenchTransportArgs),
     /// `node` and `team` need a build with the `zenoh` feature.
     #[cfg(not(feature = "zenoh"))]
     #[command(name = "node", alias = "team", disable_help_flag = true)]
@@ -121,6 +124,8 @@ pub fn main() -> ExitCode {
         Some(Command::Node(args)) => commands::node::node(&args),
         #[cfg(feature = "zenoh")]
         Some(Command::Team(args)) => commands::team::team(&args),
+        #[cfg(feature = "zenoh")]
+        Some(Command::BenchTransport(args)) => commands::team::bench_transport(&args),
         #[cfg(not(feature = "zenoh"))]
         Some(Command::NeedsZenoh { .. }) => {
             eprintln!(

@@ -430,6 +430,33 @@ mod tests {
         );
     }
 
+    /// The team split in two groups for 10 s and healed: no message crosses meanwhile, every
+    /// message and measurement is counted, the groups rejoin each other afterwards.
+    #[test]
+    fn a_split_team_heals() {
+        let split = "communication.partitions=[{groups=[[0,1],[2,3,4]],start=20.0,end=30.0}]";
+        let r = run(&mrclam(&[split]), 2).unwrap();
+        balanced(&r);
+        for (i, t) in r.robots.iter().enumerate() {
+            let c = &t.counts;
+            // 50 keyframes from each robot of the other group.
+            let other = if i < 2 { 3 } else { 2 };
+            assert_eq!(
+                c.get("message.dropped.partition"),
+                50 * other,
+                "robot {i}: {c:?}"
+            );
+            assert_eq!(c.get("message.input"), c.outcomes("message"), "robot {i}");
+            assert!(c.get("received.rejoin") >= other, "robot {i}: {c:?}");
+            assert!(r.errors[i].finite && r.errors[i].position_rmse < 0.5);
+        }
+        let bad = "communication.partitions=[{groups=[[0,1],[1,2]],start=0.0,end=1.0}]";
+        let msg = Config::from_toml("x", "", &[bad.into()])
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("partitions[0].groups[1][0]"), "{msg}");
+    }
+
     #[test]
     fn mrclam_malformed_lines_name_file_line_and_token() {
         let src = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mrclam6_60s");

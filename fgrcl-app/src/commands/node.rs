@@ -102,6 +102,10 @@ pub struct NodeOutput {
     pub republished: usize,
     /// Realtime clock: keyframes whose update ended after the next keyframe's time.
     pub keyframes_late: usize,
+    /// Realtime clock: from a keyframe's time to the start of its update (the own message
+    /// sent and the team mates' awaited), median and 99th percentile (ms).
+    pub wait_ms_median: f64,
+    pub wait_ms_p99: f64,
     pub wall_seconds: f64,
 }
 
@@ -167,6 +171,8 @@ fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
         peer_timeouts: 0,
         republished: 0,
         keyframes_late: 0,
+        wait_ms_median: 0.0,
+        wait_ms_p99: 0.0,
         wall_seconds: 0.0,
     };
     let delay = c.communication.delay_steps;
@@ -174,6 +180,7 @@ fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
     silent[args.robot] = true;
     let t0 = times.first().copied().unwrap_or(0.0);
     let mut last = Vec::new();
+    let mut waits = Vec::new();
     let epoch = epoch_of(args.start_unix_ms);
     let due = |k: usize| epoch + Duration::from_secs_f64((times[k] - t0).max(0.0) / args.speed);
     let first = if args.rejoin {
@@ -207,19 +214,31 @@ fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
             let bytes = node.publish(k);
             net.publish(k, &bytes).map_err(transport)?;
             // What arrives within half a frame is on time; the rest is late.
-            let half = Duration::from_secs_f64(0.5 * frame(&times, k) / args.speed);
-            let wait = Wait::Until(due(k) + half);
+            let window = Duration::from_secs_f64(0.5 * frame(&times, k) / args.speed);
+            let wait = Wait::Until(due(k) + window);
             wait_for_team(&mut node, &mut net, need, wait, &mut silent, &mut out)?;
             bytes
         };
         last = bytes;
+        let ready = Instant::now();
         node.step(k)?;
+        if args.clock == Clock::Realtime {
+            waits.push(ready.saturating_duration_since(due(k)).as_secs_f64() * 1e3);
+        }
         if args.clock == Clock::Realtime && k + 1 < times.len() && Instant::now() > due(k + 1) {
             out.keyframes_late += 1;
         }
     }
     finish_with_team(&mut net, &silent, args.peer_timeout, &last)?;
     out.track = node.finish();
+    waits.sort_by(f64::total_cmp);
+    let q = |p: f64| {
+        waits
+            .get(((waits.len() as f64 - 1.0) * p).round() as usize)
+            .copied()
+    };
+    out.wait_ms_median = q(0.5).unwrap_or(0.0);
+    out.wait_ms_p99 = q(0.99).unwrap_or(0.0);
     out.wall_seconds = start.elapsed().as_secs_f64();
     net.close();
     let json = serde_json::to_string(&out).map_err(|e| field("output", e.to_string()))?;

@@ -268,3 +268,64 @@ fn team_inner(args: &TeamArgs) -> Result<(), ConfigError> {
     }
     Ok(())
 }
+
+#[derive(Args, Debug, Clone)]
+pub struct BenchTransportArgs {
+    /// Messages to time.
+    #[arg(long, default_value_t = 2000)]
+    pub messages: usize,
+    /// Payload size (bytes; MRCLAM's team messages average about 400).
+    #[arg(long, default_value_t = 400)]
+    pub bytes: usize,
+    /// Between two messages (ms).
+    #[arg(long, default_value_t = 2.0)]
+    pub interval_ms: f64,
+    #[arg(long, default_value_t = 17400)]
+    pub port: u16,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn bench_transport(args: &BenchTransportArgs) -> ExitCode {
+    if !(args.interval_ms.is_finite() && (0.0..=1000.0).contains(&args.interval_ms))
+        || !(1..=1_000_000).contains(&args.messages)
+        || !(8..=1 << 20).contains(&args.bytes)
+    {
+        eprintln!("error: --messages 1..=1e6, --bytes 8..=1 MiB, --interval-ms 0..=1000");
+        return ExitCode::from(EXIT_BAD_INPUT);
+    }
+    let interval = Duration::from_secs_f64(args.interval_ms * 1e-3);
+    let mut l = match crate::team::zenoh::loopback_latency(
+        args.port,
+        args.messages,
+        args.bytes,
+        interval,
+    ) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    l.sort_by(f64::total_cmp);
+    let q = |p: f64| {
+        l.get(((l.len() as f64 - 1.0) * p).round() as usize)
+            .copied()
+            .unwrap_or(0.0)
+    };
+    let (median, p99, max) = (q(0.5), q(0.99), q(1.0));
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({"messages": l.len(), "bytes": args.bytes,
+                "median_us": median, "p99_us": p99, "max_us": max})
+        );
+    } else {
+        println!(
+            "zenoh loopback, {} messages of {} bytes: median {median:.1} µs, p99 {p99:.1} µs, max {max:.1} µs",
+            l.len(),
+            args.bytes
+        );
+    }
+    ExitCode::SUCCESS
+}

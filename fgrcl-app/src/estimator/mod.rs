@@ -92,6 +92,10 @@ pub struct RobotTrack {
     pub estimate: Vec<Pose2>,
     /// Wall time of each keyframe's update (s).
     pub step_seconds: Vec<f64>,
+    /// CPU time of the updating thread in each keyframe's update (s): the update's own work,
+    /// without the time the thread waited for a core.
+    #[serde(default)]
+    pub step_cpu_seconds: Vec<f64>,
     pub detections_total: Vec<usize>,
     pub detections_validated: Vec<usize>,
     pub identity: IdentityMetrics,
@@ -393,7 +397,7 @@ impl RobotEstimator {
         own: &RobotStream,
         delivered: &[TeamMessage],
     ) -> Result<(), ConfigError> {
-        let start = Instant::now();
+        let start = (Instant::now(), thread_cpu_seconds());
         if self.relocalizing {
             // The messages first: the own pose comes back through them.
             if !self.relocalize(k, own, delivered)? {
@@ -471,7 +475,7 @@ impl RobotEstimator {
         &mut self,
         k: usize,
         own: &RobotStream,
-        start: Instant,
+        (start, cpu): (Instant, f64),
     ) -> Result<(), ConfigError> {
         let me = self.id;
         // Own ranges.
@@ -575,6 +579,7 @@ impl RobotEstimator {
             .then(|| self.scale_estimate(me))
             .flatten();
         self.track.step_seconds.push(start.elapsed().as_secs_f64());
+        self.track.step_cpu_seconds.push(thread_cpu_seconds() - cpu);
         Ok(())
     }
 
@@ -777,6 +782,22 @@ impl RobotEstimator {
         }
         Ok(added)
     }
+}
+
+/// The calling thread's CPU time (s; 0 where the platform has no such clock).
+pub fn thread_cpu_seconds() -> f64 {
+    #[cfg(unix)]
+    {
+        let mut t = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: `t` is a valid timespec for the call to write.
+        if unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) } == 0 {
+            return t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9;
+        }
+    }
+    0.0
 }
 
 pub(crate) fn warn(msg: &str) {

@@ -17,6 +17,8 @@ pub struct Faults {
     pub delay_steps: usize,
     /// Per robot, `[start, end)` seconds in which its messages are lost.
     pub outages: Vec<Vec<(f64, f64)>>,
+    /// `[start, end)` seconds and each robot's group (`None`: alone) while the team is split.
+    pub partitions: Vec<(f64, f64, Vec<Option<usize>>)>,
 }
 
 impl Faults {
@@ -31,7 +33,21 @@ impl Faults {
                 outages[*robot].push((*start, *end));
             }
         }
+        let partitions = comm
+            .partitions
+            .iter()
+            .map(|p| {
+                let mut group = vec![None; robots];
+                for (g, members) in p.groups.iter().enumerate() {
+                    for &r in members.iter().filter(|&&r| r < robots) {
+                        group[r] = Some(g);
+                    }
+                }
+                (p.start, p.end, group)
+            })
+            .collect();
         Self {
+            partitions,
             seed: c.seed().wrapping_add(comm.seed_offset),
             loss_probability: comm.loss_probability,
             delay_steps: comm.delay_steps,
@@ -47,6 +63,12 @@ impl Faults {
             .any(|&(a, b)| stamp >= a && stamp < b)
         {
             Some("message.dropped.outage")
+        } else if self
+            .partitions
+            .iter()
+            .any(|(a, b, g)| stamp >= *a && stamp < *b && (g[from].is_none() || g[from] != g[to]))
+        {
+            Some("message.dropped.partition")
         } else if loss_draw(self.seed, from, to, step) < self.loss_probability {
             Some("message.dropped.loss")
         } else {

@@ -165,3 +165,85 @@ impl Transport for ZenohTransport {
         Ok(out)
     }
 }
+
+/// Publish-to-receive latency on loopback: `messages` payloads of `bytes` bytes, one every
+/// `interval`, from one peer-mode session to another over `tcp/127.0.0.1:port`; the one-way
+/// delay of each (µs), measured on one clock.
+pub fn loopback_latency(
+    port: u16,
+    messages: usize,
+    bytes: usize,
+    interval: Duration,
+) -> Result<Vec<f64>, TransportError> {
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let open = |listen: bool| {
+        let mut c = zenoh::Config::default();
+        let list = format!("[\"{endpoint}\"]");
+        let key = if listen {
+            "listen/endpoints"
+        } else {
+            "connect/endpoints"
+        };
+        for (k, v) in [
+            ("mode", "\"peer\""),
+            (key, list.as_str()),
+            ("scouting/multicast/enabled", "false"),
+        ] {
+            c.insert_json5(k, v).map_err(|e| failed("config", e))?;
+        }
+        zenoh::open(c).wait().map_err(|e| failed("open", e))
+    };
+    let a = open(true)?;
+    let b = open(false)?;
+    let base = Instant::now();
+    let (tx, rx) = std::sync::mpsc::channel::<f64>();
+    let _sub = b
+        .declare_subscriber("fgrcl/bench/latency")
+        .callback(move |s: Sample| {
+            let now = base.elapsed().as_nanos() as u64;
+            let p = s.payload().to_bytes();
+            if let Some(t) = p.get(..8).and_then(|x| <[u8; 8]>::try_from(x).ok()) {
+                let sent = u64::from_le_bytes(t);
+                let _ = tx.send(now.saturating_sub(sent) as f64 * 1e-3);
+            }
+        })
+        .wait()
+        .map_err(|e| failed("subscriber", e))?;
+    let publisher = a
+        .declare_publisher("fgrcl/bench/latency")
+        .wait()
+        .map_err(|e| failed("publisher", e))?;
+    let mut payload = vec![0u8; bytes.max(8)];
+    let send = |payload: &mut Vec<u8>| {
+        let t = base.elapsed().as_nanos() as u64;
+        payload[..8].copy_from_slice(&t.to_le_bytes());
+        publisher
+            .put(payload.clone())
+            .wait()
+            .map_err(|e| failed("put", e))
+    };
+    // Until the route stands.
+    let warm = Instant::now();
+    loop {
+        send(&mut payload)?;
+        if rx.recv_timeout(Duration::from_millis(50)).is_ok() {
+            break;
+        }
+        if warm.elapsed() > Duration::from_secs(10) {
+            return Err(failed("bench", "no route between the two sessions in 10 s"));
+        }
+    }
+    while rx.try_recv().is_ok() {}
+    let mut out = Vec::with_capacity(messages);
+    for _ in 0..messages {
+        send(&mut payload)?;
+        if let Ok(l) = rx.recv_timeout(Duration::from_secs(1)) {
+            out.push(l);
+        }
+        std::thread::sleep(interval);
+    }
+    drop(publisher);
+    let _ = a.close().wait();
+    let _ = b.close().wait();
+    Ok(out)
+}
