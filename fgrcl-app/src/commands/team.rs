@@ -287,10 +287,11 @@ pub struct BenchTransportArgs {
 }
 
 pub fn bench_transport(args: &BenchTransportArgs) -> ExitCode {
-    if !(args.interval_ms.is_finite() && (0.0..=1000.0).contains(&args.interval_ms))
-        || !(1..=1_000_000).contains(&args.messages)
-        || !(8..=1 << 20).contains(&args.bytes)
-    {
+    let ok = args.interval_ms.is_finite()
+        && (0.0..=1000.0).contains(&args.interval_ms)
+        && (1..=1_000_000).contains(&args.messages)
+        && (8..=1 << 20).contains(&args.bytes);
+    if !ok {
         eprintln!("error: --messages 1..=1e6, --bytes 8..=1 MiB, --interval-ms 0..=1000");
         return ExitCode::from(EXIT_BAD_INPUT);
     }

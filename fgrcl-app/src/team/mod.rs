@@ -31,10 +31,13 @@ pub trait Transport {
     fn receive(&mut self, timeout: Duration) -> Result<Vec<Vec<u8>>, TransportError>;
 }
 
+/// Encoded messages by `(keyframe, sender)`.
+type Messages = BTreeMap<(usize, usize), Arc<Vec<u8>>>;
+
 /// The in-process transport: the messages of every robot of one process, by keyframe.
 #[derive(Default)]
 pub struct Bus {
-    messages: Mutex<BTreeMap<(usize, usize), Arc<Vec<u8>>>>,
+    messages: Mutex<Messages>,
 }
 
 /// One robot's end of a [`Bus`]. With the lockstep of [`crate::pipeline::run`] (every robot
