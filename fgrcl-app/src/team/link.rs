@@ -174,14 +174,6 @@ impl Inbox {
         self.newest[j].and_then(|(_, a)| a)
     }
 
-    /// Whether sender `j`'s message of keyframe `step` (or a later one) has arrived.
-    pub fn has(&self, j: usize, step: usize) -> bool {
-        self.done[j].is_some_and(|d| d >= step)
-            || self.waiting[j]
-                .last_key_value()
-                .is_some_and(|(s, _)| *s >= step)
-    }
-
     /// The messages due at keyframe `k`, in sender order: of each sender the messages of
     /// keyframes up to `k − delay` not yet handed over, each passed or dropped by the
     /// injected faults (the lockstep clock delivers exactly the one of `k − delay`).

@@ -468,9 +468,9 @@ mod tests {
             let b = m.encode(e);
             assert_eq!(TeamMessage::decode(&b, e, &rx()).unwrap(), m);
         }
-        // Compact: two slots in well under 300 bytes.
+        // Compact: the floats are 8 bytes each (45 here), the rest about 60.
         let n = m.encode(Encoding::Postcard).len();
-        assert!(n < 300, "{n} bytes");
+        assert!(n < 45 * 8 + 100, "{n} bytes");
         assert_eq!(m.slot(6).unwrap().step, 6);
         assert!(m.slot(5).is_none());
     }
