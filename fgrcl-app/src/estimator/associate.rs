@@ -1,0 +1,208 @@
+//! Step 4 of a keyframe: the own scan associated to the team mates in view, and its weighted
+//! detection factors added.
+
+use fg_assoc::gating::chi2_quantile;
+use fg_assoc::metrics::{decisions, identity_metrics};
+use fg_assoc::problem::{Scan, Space, Target};
+use fg_assoc::weights::factor_weights;
+use fg_assoc::Hypotheses;
+use fg_core::Key;
+use nalgebra::{DMatrix, DVector};
+
+use super::inputs::RobotStream;
+use super::window::Covariances;
+use super::{pose, warn, RobotEstimator};
+use crate::config::ConfigError;
+use crate::team::message::DetectionFactor;
+
+/// The validation gate `γ` for gate probability `p_g` on a `dim`-dimensional measurement: the
+/// χ² quantile with `dim` degrees of freedom (range and bearing: 2); none for `p_g = 1`.
+fn gate(p_g: f64, dim: usize) -> f64 {
+    if p_g < 1.0 {
+        chi2_quantile(p_g, dim as f64)
+    } else {
+        f64::INFINITY
+    }
+}
+
+impl RobotEstimator {
+    /// Associates the own scan of keyframe `u`; adds its detection factors. Returns whether
+    /// any was added.
+    pub(super) fn associate(
+        &mut self,
+        u: usize,
+        k: usize,
+        own: &RobotStream,
+        marginals: &mut Covariances,
+    ) -> Result<bool, ConfigError> {
+        let me = self.id;
+        let dets = &own.detections[u];
+        let a = self.assoc.clone();
+        let mut targets = Vec::new();
+        let mut ids = Vec::new();
+        let ki = pose(me, u);
+        let candidates: Vec<usize> = (0..self.n)
+            .filter(|&j| j != me && self.available(j, k) && self.estimate(j, u).is_some())
+            .collect();
+        // One joint covariance of the observer and every candidate (one multi-column solve).
+        let keys: Vec<Key> = std::iter::once(ki)
+            .chain(candidates.iter().map(|&j| pose(j, u)))
+            .collect();
+        let joint = self.smoother.joint_covariance(marginals, &keys).ok();
+        for (c, &j) in candidates.iter().enumerate() {
+            let kj = pose(j, u);
+            let (Some(xi), Some(xj)) = (self.estimate(me, u), self.estimate(j, u)) else {
+                continue;
+            };
+            let p = match &joint {
+                Some(m) => {
+                    let dim = m.nrows() / keys.len();
+                    let idx: Vec<usize> = (0..dim).chain((c + 1) * dim..(c + 2) * dim).collect();
+                    DMatrix::from_fn(2 * dim, 2 * dim, |a, b| m[(idx[a], idx[b])])
+                }
+                None => match self.smoother.joint_covariance(marginals, &[ki, kj]) {
+                    Ok(m) => m,
+                    Err(_) => continue,
+                },
+            };
+            let p = self.planar(p, 2);
+            let probe = self.front.body_probe(ki, kj)?;
+            let d = probe.dim();
+            let mut r = vec![0.0; d];
+            let mut jac = vec![0.0; d * 6];
+            // The planar prediction, on the poses as Pose2.
+            let mut planar = fg_core::Values::new();
+            planar.set(ki, xi);
+            planar.set(kj, xj);
+            if probe.evaluate(&planar, &mut r, Some(&mut jac)).is_err() {
+                continue;
+            }
+            let h = DMatrix::from_column_slice(d, 6, &jac);
+            let noise_cov = probe
+                .noise()
+                .information_matrix()
+                .try_inverse()
+                .unwrap_or_else(|| DMatrix::identity(d, d));
+            let s = &h * &p * h.transpose() + noise_cov;
+            // The bearing is the last component.
+            let sd = s[(d - 1, d - 1)].max(0.0).sqrt();
+            let dist = (xj.t - xi.t).norm();
+            if r[d - 1].abs() > self.half_fov + a.fov_margin_sigmas * sd
+                || dist > self.detection_range + a.fov_margin_sigmas * sd * dist.max(1.0)
+            {
+                continue;
+            }
+            targets.push(Target {
+                id: None,
+                zhat: DVector::from_vec(r),
+                s,
+            });
+            ids.push(j);
+        }
+        if targets.is_empty() {
+            self.track
+                .counts
+                .add("detection.rejected.no_target_in_view", dets.len());
+            return Ok(false);
+        }
+        let truth: Vec<Option<usize>> = dets
+            .iter()
+            .map(|d| d.truth.and_then(|t| ids.iter().position(|&j| j == t)))
+            .collect();
+        let ranged = self.front.detection_range;
+        let d = if ranged { 2 } else { 1 };
+        let scan = Scan {
+            d,
+            targets,
+            detections: dets
+                .iter()
+                .map(|d| {
+                    if ranged {
+                        DVector::from_vec(vec![d.range.unwrap_or(0.0), d.bearing])
+                    } else {
+                        DVector::from_element(1, d.bearing)
+                    }
+                })
+                .collect(),
+            p_d: a.p_d,
+            p_g: a.p_g,
+            gate: gate(a.p_g, d),
+            clutter_density: a.clutter_density,
+            space: if ranged {
+                Space::RangeBearing
+            } else {
+                Space::Bearing
+            },
+            truth: Some(truth.clone()),
+        };
+        let assoc = match self.associator.associate(&scan) {
+            Ok(x) => x,
+            Err(e) => {
+                self.track
+                    .counts
+                    .add("detection.rejected.association_failed", dets.len());
+                warn(&format!("robot {me} keyframe {u}: {e}"));
+                return Ok(false);
+            }
+        };
+        let hyp = Hypotheses::new(&scan);
+        let decided = decisions(&assoc);
+        for (jd, d) in decided.iter().enumerate() {
+            let gated = (0..ids.len()).any(|t| hyp.gated(jd, t));
+            let why = match (d, gated) {
+                (Some(_), _) => "detection.validated",
+                (None, false) => "detection.gated_out",
+                (None, true) => "detection.rejected.as_clutter",
+            };
+            self.track.counts.add(why, 1);
+        }
+        let validated = decided.iter().filter(|d| d.is_some()).count();
+        if let Some(v) = self.track.detections_validated.get_mut(u) {
+            *v = validated;
+        }
+        self.track.identity.add(&identity_metrics(&assoc, &truth));
+        let weighted = factor_weights(&scan, &assoc, a.weight_rule, a.min_weight);
+        let mut added = false;
+        let heading = self.estimate(me, u).map_or(0.0, |x| x.theta);
+        for w in weighted {
+            let target = ids[w.target];
+            let (range, body) = if ranged {
+                (Some(w.z[0]), w.z[1])
+            } else {
+                (None, w.z[0])
+            };
+            let bearing = if self.front.detection_world {
+                fg_core::manifold::wrap_angle(heading + body)
+            } else {
+                body
+            };
+            let f = self
+                .front
+                .detection(pose(me, u), pose(target, u), bearing, range, w.weight)?;
+            self.smoother
+                .insert(u, Vec::new(), vec![f])
+                .map_err(|e| crate::config::field("estimator", e.to_string()))?;
+            self.track.counts.add("detection_factors.added", 1);
+            self.logged.push(DetectionFactor {
+                step: u as u32,
+                target: target as u16,
+                bearing,
+                range,
+                weight: w.weight,
+            });
+            added = true;
+        }
+        Ok(added)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_gate_has_the_measurements_dimension() {
+        // χ² quantiles at 0.99: 6.635 (1 dof, a bearing), 9.210 (2 dof, range and bearing).
+        assert!((super::gate(0.99, 1) - 6.635).abs() < 1e-3);
+        assert!((super::gate(0.99, 2) - 9.210).abs() < 1e-3);
+        assert!(super::gate(1.0, 2).is_infinite());
+    }
+}
