@@ -127,21 +127,8 @@ fn ablate_inner(args: &AblateArgs) -> Result<(), ConfigError> {
         c.robot_threads.unwrap_or(1),
         progress,
     )?;
-    write_all(&a, &out)?;
-    if c.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&a.rows).unwrap_or_default()
-        );
-    } else {
-        print!("{}", table(&a));
-        println!(
-            "\n{} runs in {:.1} s; summary.json, summary.csv, report.md, plots/ and runs/ in {}",
-            a.cases.len() * a.seeds.len(),
-            a.wall_seconds,
-            out.display()
-        );
-    }
+    let what = format!("{} runs", a.cases.len() * a.seeds.len());
+    write_and_print(&a, &out, c.json, &what)?;
     let bad: Vec<String> = a
         .rows
         .iter()
@@ -150,6 +137,31 @@ fn ablate_inner(args: &AblateArgs) -> Result<(), ConfigError> {
         .collect();
     if !bad.is_empty() {
         eprintln!("warning: non-finite estimates in {}", bad.join(", "));
+    }
+    Ok(())
+}
+
+/// Writes an ablation's outputs to `out` and prints its table (or its rows as JSON), with a
+/// closing line naming `what` ran.
+pub fn write_and_print(
+    a: &crate::ablation::Ablation,
+    out: &std::path::Path,
+    json: bool,
+    what: &str,
+) -> Result<(), ConfigError> {
+    write_all(a, out)?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&a.rows).unwrap_or_default()
+        );
+    } else {
+        print!("{}", table(a));
+        println!(
+            "\n{what} in {:.1} s; summary.json, summary.csv, report.md, plots/ and runs/ in {}",
+            a.wall_seconds,
+            out.display()
+        );
     }
     Ok(())
 }

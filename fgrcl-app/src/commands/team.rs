@@ -12,7 +12,6 @@ use clap::Args;
 use super::node::{Clock, NodeOutput, TransportKind};
 use crate::ablation::{Ablation, Case};
 use crate::config::{field, Config, ConfigError};
-use crate::outputs::{table, write_all};
 use crate::pipeline::RunResult;
 use crate::team::message::Encoding;
 use crate::EXIT_BAD_INPUT;
@@ -252,20 +251,8 @@ fn team_inner(args: &TeamArgs) -> Result<(), ConfigError> {
         vec![vec![run]],
         start.elapsed().as_secs_f64(),
     );
-    write_all(&a, &out)?;
-    if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&a.rows).unwrap_or_default()
-        );
-    } else {
-        print!("{}", table(&a));
-        println!(
-            "\n{robots} node processes in {:.1} s; summary.json, summary.csv, report.md, plots/ and runs/ in {}",
-            a.wall_seconds,
-            out.display()
-        );
-    }
+    let what = format!("{robots} node processes");
+    super::run::write_and_print(&a, &out, args.json, &what)?;
     Ok(())
 }
 

@@ -72,6 +72,17 @@ impl ZenohTransport {
             "scouting/multicast/enabled",
             o.multicast_scouting.to_string(),
         )?;
+        // Open at once and keep trying the team mates' endpoints in the background: a peer's
+        // default is to wait for every one of them, forever, and a team mate may be down.
+        set(&mut config, "connect/timeout_ms", "0".into())?;
+        set(&mut config, "connect/exit_on_failure", "false".into())?;
+        // Zenoh reassembles fragmented messages up to 1 GiB by default; ours are at most
+        // MAX_MESSAGE_BYTES, so a peer cannot make a node allocate more than this.
+        set(
+            &mut config,
+            "transport/link/rx/max_message_size",
+            (4 * super::message::MAX_MESSAGE_BYTES).to_string(),
+        )?;
         let session = zenoh::open(config).wait().map_err(|e| failed("open", e))?;
         let publisher = session
             .declare_publisher(key(team, me, "team"))
