@@ -20,12 +20,13 @@
 //! their keyframe leaves the window. Every measurement ends in [`Counts`].
 
 mod associate;
+mod counts;
 pub mod frontend;
 pub mod inputs;
 mod messages;
 mod window;
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::VecDeque;
 use std::time::Instant;
 
 use fg_assoc::metrics::IdentityMetrics;
@@ -43,45 +44,7 @@ use frontend::FrontEnd;
 use inputs::{RobotStream, TeamSetup};
 use window::{Covariances, Window};
 
-/// Measurements by outcome (`uwb.used`, `detection.rejected.late`, ...).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
-pub struct Counts(pub BTreeMap<String, usize>);
-
-impl Counts {
-    pub fn add(&mut self, what: &str, n: usize) {
-        if n == 0 {
-            return;
-        }
-        match self.0.get_mut(what) {
-            Some(v) => *v += n,
-            None => {
-                self.0.insert(what.to_string(), n);
-            }
-        }
-    }
-
-    pub fn get(&self, what: &str) -> usize {
-        self.0.get(what).copied().unwrap_or(0)
-    }
-
-    pub fn merge(&mut self, o: &Counts) {
-        for (k, v) in &o.0 {
-            self.add(k, *v);
-        }
-    }
-
-    /// Sum over the outcomes under `prefix.` (not `prefix.input`).
-    pub fn outcomes(&self, prefix: &str) -> usize {
-        self.0
-            .iter()
-            .filter(|(k, _)| {
-                k.strip_prefix(prefix)
-                    .is_some_and(|r| r.starts_with('.') && r != ".input")
-            })
-            .map(|(_, v)| v)
-            .sum()
-    }
-}
+pub use counts::Counts;
 
 /// What one robot recorded over a run.
 #[derive(Clone, Debug, Default, Serialize, serde::Deserialize)]
