@@ -155,7 +155,10 @@ pub struct Row {
     pub seeds: usize,
     pub position_rmse: Stats,
     pub aligned_position_rmse: Stats,
+    /// Per-keyframe aligned formation RMSE.
     pub formation_rmse: Stats,
+    /// Relative positions in the world frame.
+    pub relative_position_rmse: Stats,
     pub heading_rmse_deg: Stats,
     pub max_position_error: f64,
     pub step_ms_median: f64,
@@ -351,6 +354,11 @@ fn summarise(cases: &[Case], runs: &[Vec<RunResult>]) -> Vec<Row> {
                 formation_rmse: Stats::of(
                     &per.iter()
                         .map(|r| r.errors[robot].formation_rmse)
+                        .collect::<Vec<_>>(),
+                ),
+                relative_position_rmse: Stats::of(
+                    &per.iter()
+                        .map(|r| r.errors[robot].relative_position_rmse)
                         .collect::<Vec<_>>(),
                 ),
                 heading_rmse_deg: Stats::of(&head),

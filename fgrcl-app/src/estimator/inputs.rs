@@ -50,6 +50,19 @@ pub struct RobotStream {
 }
 
 impl RobotStream {
+    /// A stream without keyframes yet (live input).
+    pub fn empty(robot: usize) -> Self {
+        Self {
+            robot,
+            times: Vec::new(),
+            odometry: Vec::new(),
+            ranges: Vec::new(),
+            detections: Vec::new(),
+            landmark_observations: Vec::new(),
+            counts: Counts::default(),
+        }
+    }
+
     pub fn keyframes(&self) -> usize {
         self.times.len()
     }
@@ -90,6 +103,84 @@ pub struct KeyframeInputs {
     pub outages: Vec<Vec<(f64, f64)>>,
 }
 
+/// Whether `sensor` of robot `r` is off at `t` (a `sensor_off` fault).
+pub fn sensor_off(c: &Config, sensor: Sensor, r: usize, t: f64) -> bool {
+    c.faults.iter().any(|f| match f {
+        Fault::SensorOff {
+            sensor: s,
+            robots,
+            start,
+            end,
+        } => *s == sensor && applies(robots, r) && active(t, *start, *end),
+        _ => false,
+    })
+}
+
+/// The keyframe nearest to `t` (times ascending, not empty); within 1 ns of a tie, the later.
+pub fn nearest_keyframe(times: &[f64], t: f64) -> usize {
+    let after = times.partition_point(|&x| x < t);
+    match (after.checked_sub(1), times.get(after)) {
+        (Some(b), Some(&a)) if (t - times[b]) + 1e-9 < a - t => b,
+        (Some(b), None) => b,
+        _ => after,
+    }
+}
+
+/// Whether `t` is more than half a keyframe spacing (plus 1 ns) before the first keyframe or
+/// after the last one.
+pub fn beyond_ends(times: &[f64], t: f64) -> bool {
+    let (Some(&first), Some(&last)) = (times.first(), times.last()) else {
+        return true;
+    };
+    let n = times.len();
+    let (head, tail) = if n > 1 {
+        (times[1] - times[0], times[n - 1] - times[n - 2])
+    } else {
+        (0.0, 0.0)
+    };
+    t < first - 0.5 * head - 1e-9 || t > last + 0.5 * tail + 1e-9
+}
+
+/// Every robot's camera frames by source step, clutter bursts added (drawn from the
+/// recording's seed, robot after robot).
+pub fn camera_frames(rec: &Recording, c: &Config) -> Vec<Vec<Vec<Detection>>> {
+    let half_fov = rec.half_fov;
+    let ranged = rec
+        .detections
+        .iter()
+        .flatten()
+        .flatten()
+        .any(|d| d.range.is_some());
+    let mut rng = StdRng::seed_from_u64(rec.seed ^ 0x005e_edc1_u64);
+    let mut out = vec![Vec::with_capacity(rec.times.len()); rec.truth.len()];
+    for (r, frames) in out.iter_mut().enumerate() {
+        for (step, &t) in rec.times.iter().enumerate() {
+            let mut d = rec.detections[r][step].clone();
+            for f in &c.faults {
+                if let Fault::ClutterBurst {
+                    robots,
+                    start,
+                    end,
+                    extra,
+                } = f
+                {
+                    if applies(robots, r) && active(t, *start, *end) {
+                        for _ in 0..*extra {
+                            d.push(Detection {
+                                bearing: rng.random_range(-half_fov..=half_fov),
+                                range: ranged.then(|| rng.random_range(0.0..rec.detection_range)),
+                                truth: None,
+                            });
+                        }
+                    }
+                }
+            }
+            frames.push(d);
+        }
+    }
+    out
+}
+
 fn active(t: f64, start: f64, end: f64) -> bool {
     t >= start && t < end
 }
@@ -106,17 +197,7 @@ impl KeyframeInputs {
         let kf: Vec<usize> = (0..steps).step_by(every).collect();
         let mut counts = rec.counts.clone();
         counts.resize(n, Counts::default());
-        let sensor_off = |sensor: Sensor, r: usize, t: f64| {
-            c.faults.iter().any(|f| match f {
-                Fault::SensorOff {
-                    sensor: s,
-                    robots,
-                    start,
-                    end,
-                } => *s == sensor && applies(robots, r) && active(t, *start, *end),
-                _ => false,
-            })
-        };
+        let sensor_off = |sensor: Sensor, r: usize, t: f64| sensor_off(c, sensor, r, t);
         // Odometry composed between keyframes: z = z1 z2, Σ = Ad(z2⁻¹) Σ1 Ad(z2⁻¹)ᵀ + Σ2.
         let odometry = (0..n)
             .map(|r| {
@@ -153,8 +234,7 @@ impl KeyframeInputs {
             for who in [r.a, r.b] {
                 counts[who].add("uwb.input", 1);
             }
-            let k = ((r.nearest_step as f64) / every as f64).round() as usize;
-            let k = k.min(kf.len() - 1);
+            let k = nearest_keyframe(&times, r.time);
             let off = sensor_off(Sensor::Uwb, r.a, r.time) || sensor_off(Sensor::Uwb, r.b, r.time);
             let sync = (r.time - times[k]).abs() < 1e-9;
             let reason = if off {
@@ -163,7 +243,7 @@ impl KeyframeInputs {
                 Some("uwb.rejected.not_synchronous")
             } else if !c.front_end.uwb.enabled {
                 Some("uwb.rejected.disabled")
-            } else if (r.time - times[k]).abs() > 0.5 * every as f64 / rec.rate_hz + 1e-9 {
+            } else if beyond_ends(&times, r.time) {
                 Some("uwb.rejected.after_last_keyframe")
             } else {
                 None
@@ -181,41 +261,13 @@ impl KeyframeInputs {
             }
         }
         // Detections at keyframes, clutter bursts added.
-        let half_fov = rec.half_fov;
-        let ranged = rec
-            .detections
-            .iter()
-            .flatten()
-            .flatten()
-            .any(|d| d.range.is_some());
-        let mut rng = StdRng::seed_from_u64(rec.seed ^ 0x005e_edc1_u64);
+        let frames = camera_frames(rec, c);
         let mut detections = vec![Vec::with_capacity(kf.len()); n];
         let mut landmark_observations = vec![Vec::with_capacity(kf.len()); n];
         for (r, dets) in detections.iter_mut().enumerate() {
-            for step in 0..steps {
+            for (step, mut d) in frames[r].iter().cloned().enumerate() {
                 let t = rec.times[step];
-                let mut d = rec.detections[r][step].clone();
                 let mut l = rec.landmark_observations[r][step].clone();
-                for f in &c.faults {
-                    if let Fault::ClutterBurst {
-                        robots,
-                        start,
-                        end,
-                        extra,
-                    } = f
-                    {
-                        if applies(robots, r) && active(t, *start, *end) {
-                            for _ in 0..*extra {
-                                d.push(Detection {
-                                    bearing: rng.random_range(-half_fov..=half_fov),
-                                    range: ranged
-                                        .then(|| rng.random_range(0.0..rec.detection_range)),
-                                    truth: None,
-                                });
-                            }
-                        }
-                    }
-                }
                 counts[r].add("detection.input", d.len());
                 counts[r].add("landmark.input", l.len());
                 let why = if step % every != 0 {
@@ -265,7 +317,7 @@ impl KeyframeInputs {
             landmarks: rec.landmarks.clone(),
             noise: rec.noise,
             counts,
-            half_fov,
+            half_fov: rec.half_fov,
             detection_range: rec.detection_range,
             outages,
         }

@@ -23,6 +23,7 @@ mod associate;
 mod counts;
 pub mod frontend;
 pub mod inputs;
+pub mod live;
 mod messages;
 mod window;
 

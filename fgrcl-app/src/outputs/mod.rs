@@ -65,12 +65,12 @@ pub fn read_tum(text: &str) -> Vec<(f64, f64, f64, f64)> {
         .collect()
 }
 
-const CSV_HEADER: &str = "case,robot,seeds,position_rmse_mean,position_rmse_std,position_rmse_min,position_rmse_max,aligned_position_rmse_mean,formation_rmse_mean,heading_rmse_deg_mean,heading_rmse_deg_std,heading_rmse_deg_min,heading_rmse_deg_max,max_position_error,step_ms_median,step_ms_p99,detections_total,detections_validated,correct,wrong_target,clutter_accepted,missed,clutter_rejected,solve_failures,all_finite";
+const CSV_HEADER: &str = "case,robot,seeds,position_rmse_mean,position_rmse_std,position_rmse_min,position_rmse_max,aligned_position_rmse_mean,formation_rmse_mean,relative_position_rmse_mean,heading_rmse_deg_mean,heading_rmse_deg_std,heading_rmse_deg_min,heading_rmse_deg_max,max_position_error,step_ms_median,step_ms_p99,detections_total,detections_validated,correct,wrong_target,clutter_accepted,missed,clutter_rejected,solve_failures,all_finite";
 
 fn csv_row(r: &Row) -> String {
     let i = &r.identity;
     format!(
-        "{},{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{},{},{},{},{},{},{},{}",
+        "{},{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{},{},{},{},{},{},{},{}",
         r.case,
         r.robot,
         r.seeds,
@@ -80,6 +80,7 @@ fn csv_row(r: &Row) -> String {
         r.position_rmse.max,
         r.aligned_position_rmse.mean,
         r.formation_rmse.mean,
+        r.relative_position_rmse.mean,
         r.heading_rmse_deg.mean,
         r.heading_rmse_deg.std,
         r.heading_rmse_deg.min,
@@ -104,13 +105,13 @@ pub fn table(a: &Ablation) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "| case | robot | position RMSE (m) mean ± std [min, max] | aligned / formation RMSE (m) | heading RMSE (deg) | step ms median / p99 | detections validated / total | correct / wrong / clutter accepted |"
+        "| case | robot | position RMSE (m) mean ± std [min, max] | aligned / formation / relative RMSE (m) | heading RMSE (deg) | step ms median / p99 | detections validated / total | correct / wrong / clutter accepted |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
     for r in &a.rows {
         let _ = writeln!(
             s,
-            "| {} | {} | {:.3} ± {:.3} [{:.3}, {:.3}] | {:.3} / {:.3} | {:.2} ± {:.2} | {:.3} / {:.3} | {} / {} | {} / {} / {} |",
+            "| {} | {} | {:.3} ± {:.3} [{:.3}, {:.3}] | {:.3} / {:.3} / {:.3} | {:.2} ± {:.2} | {:.3} / {:.3} | {} / {} | {} / {} / {} |",
             r.case,
             r.robot,
             r.position_rmse.mean,
@@ -119,6 +120,7 @@ pub fn table(a: &Ablation) -> String {
             r.position_rmse.max,
             r.aligned_position_rmse.mean,
             r.formation_rmse.mean,
+            r.relative_position_rmse.mean,
             r.heading_rmse_deg.mean,
             r.heading_rmse_deg.std,
             r.step_ms_median,

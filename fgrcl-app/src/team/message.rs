@@ -192,37 +192,7 @@ impl TeamMessage {
 
     /// Decodes and validates a message for `rx`.
     pub fn decode(bytes: &[u8], encoding: Encoding, rx: &Receiver) -> Result<Self, MessageError> {
-        if bytes.len() > MAX_MESSAGE_BYTES {
-            return Err(MessageError::TooLarge(bytes.len()));
-        }
-        let m: TeamMessage = match encoding {
-            Encoding::Postcard => {
-                let (schema, _) = postcard::take_from_bytes::<u16>(bytes)
-                    .map_err(|e| MessageError::Decode(e.to_string()))?;
-                if schema != SCHEMA {
-                    return Err(MessageError::Schema { found: schema });
-                }
-                let (m, rest) = postcard::take_from_bytes(bytes)
-                    .map_err(|e| MessageError::Decode(e.to_string()))?;
-                if !rest.is_empty() {
-                    return Err(MessageError::Decode(format!(
-                        "{} bytes after the message",
-                        rest.len()
-                    )));
-                }
-                m
-            }
-            Encoding::Json => {
-                let v: serde_json::Value = serde_json::from_slice(bytes)
-                    .map_err(|e| MessageError::Decode(e.to_string()))?;
-                let schema = v["header"]["schema"].as_u64();
-                if schema != Some(SCHEMA as u64) {
-                    let found = schema.map_or(u16::MAX, |s| s.min(u16::MAX as u64) as u16);
-                    return Err(MessageError::Schema { found });
-                }
-                serde_json::from_value(v).map_err(|e| MessageError::Decode(e.to_string()))?
-            }
-        };
+        let m: TeamMessage = decode_versioned(bytes, encoding, SCHEMA, &["header", "schema"])?;
         m.validate(rx)?;
         Ok(m)
     }
@@ -367,8 +337,49 @@ pub fn unix_ns() -> u64 {
         .map_or(0, |d| d.as_nanos().min(u64::MAX as u128) as u64)
 }
 
+/// Decodes a message whose first field is its schema version (in JSON, at `json_schema`):
+/// another version is rejected before the rest is decoded; at most [`MAX_MESSAGE_BYTES`].
+pub(crate) fn decode_versioned<T: serde::de::DeserializeOwned>(
+    bytes: &[u8],
+    encoding: Encoding,
+    schema: u16,
+    json_schema: &[&str],
+) -> Result<T, MessageError> {
+    if bytes.len() > MAX_MESSAGE_BYTES {
+        return Err(MessageError::TooLarge(bytes.len()));
+    }
+    match encoding {
+        Encoding::Postcard => {
+            let (found, _) = postcard::take_from_bytes::<u16>(bytes)
+                .map_err(|e| MessageError::Decode(e.to_string()))?;
+            if found != schema {
+                return Err(MessageError::Schema { found });
+            }
+            let (m, rest) = postcard::take_from_bytes(bytes)
+                .map_err(|e| MessageError::Decode(e.to_string()))?;
+            if !rest.is_empty() {
+                return Err(MessageError::Decode(format!(
+                    "{} bytes after the message",
+                    rest.len()
+                )));
+            }
+            Ok(m)
+        }
+        Encoding::Json => {
+            let v: serde_json::Value =
+                serde_json::from_slice(bytes).map_err(|e| MessageError::Decode(e.to_string()))?;
+            let found = json_schema.iter().fold(&v, |v, k| &v[*k]).as_u64();
+            if found != Some(schema as u64) {
+                let found = found.map_or(u16::MAX, |s| s.min(u16::MAX as u64) as u16);
+                return Err(MessageError::Schema { found });
+            }
+            serde_json::from_value(v).map_err(|e| MessageError::Decode(e.to_string()))
+        }
+    }
+}
+
 /// A foreign string cut for an error message.
-fn cut(s: &str) -> String {
+pub(crate) fn cut(s: &str) -> String {
     if s.chars().count() <= 40 {
         s.to_string()
     } else {
