@@ -86,12 +86,16 @@ pub enum Command {
     /// outputs like `fgrcl run`.
     #[cfg(feature = "zenoh")]
     Team(commands::team::TeamArgs),
+    /// Publish a source's recorded sensor streams on the live sensor keys, for nodes run
+    /// with `--sensors transport`.
+    #[cfg(feature = "zenoh")]
+    Replay(commands::replay::ReplayArgs),
     /// Publish-to-receive latency of Zenoh on loopback (median, p99, max).
     #[cfg(feature = "zenoh")]
     BenchTransport(commands::team::BenchTransportArgs),
     /// `node` and `team` need a build with the `zenoh` feature.
     #[cfg(not(feature = "zenoh"))]
-    #[command(name = "node", alias = "team", disable_help_flag = true)]
+    #[command(name = "node", aliases = ["team", "replay"], disable_help_flag = true)]
     NeedsZenoh {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
         rest: Vec<String>,
@@ -125,11 +129,13 @@ pub fn main() -> ExitCode {
         #[cfg(feature = "zenoh")]
         Some(Command::Team(args)) => commands::team::team(&args),
         #[cfg(feature = "zenoh")]
+        Some(Command::Replay(args)) => commands::replay::replay(&args),
+        #[cfg(feature = "zenoh")]
         Some(Command::BenchTransport(args)) => commands::team::bench_transport(&args),
         #[cfg(not(feature = "zenoh"))]
         Some(Command::NeedsZenoh { .. }) => {
             eprintln!(
-                "error: `fgrcl node` and `fgrcl team` need the zenoh feature: \
+                "error: `fgrcl node`, `fgrcl team` and `fgrcl replay` need the zenoh feature: \
                  cargo build --release -p fgrcl-app --features zenoh"
             );
             ExitCode::from(EXIT_BAD_INPUT)

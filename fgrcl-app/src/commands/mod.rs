@@ -6,6 +6,8 @@ pub mod check_jacobians;
 #[cfg(feature = "zenoh")]
 pub mod node;
 pub mod plugins;
+#[cfg(feature = "zenoh")]
+pub mod replay;
 pub mod run;
 pub mod solve;
 #[cfg(feature = "zenoh")]

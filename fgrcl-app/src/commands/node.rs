@@ -15,8 +15,11 @@ use clap::{Args, ValueEnum};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{field, Config, ConfigError};
+use crate::estimator::inputs::RobotStream;
+use crate::estimator::live::Cutter;
 use crate::estimator::RobotTrack;
 use crate::team::message::Encoding;
+use crate::team::sensors::{SensorMessage, SensorReceiver};
 use crate::team::zenoh::{ZenohOptions, ZenohTransport};
 use crate::team::{Node, Transport};
 use crate::EXIT_BAD_INPUT;
@@ -26,6 +29,16 @@ pub enum Clock {
     #[default]
     Lockstep,
     Realtime,
+}
+
+/// Where a node's own sensor streams come from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
+pub enum Sensors {
+    /// The configured source's recording, read by the node itself.
+    #[default]
+    Recorded,
+    /// The live sensor keys on the transport (`fgrcl replay`, or a robot's drivers).
+    Transport,
 }
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
@@ -60,6 +73,10 @@ pub struct NodeArgs {
     /// --listen, --connect and peer mode are applied on top.
     #[arg(long)]
     pub zenoh_config: Option<PathBuf>,
+    /// Own sensor streams: read from the source's recording, or received on the live sensor
+    /// keys (`fgrcl/<team>/robot/<R>/sensor/{odometry,uwb,camera}`).
+    #[arg(long, value_enum, default_value_t = Sensors::Recorded)]
+    pub sensors: Sensors,
     #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
     pub clock: Clock,
     /// Realtime clock: the recording replayed this many times faster than recorded.
@@ -138,7 +155,15 @@ fn check(args: &NodeArgs) -> Result<(), ConfigError> {
 
 fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
     check(args)?;
+    let live = args.sensors == Sensors::Transport;
+    if live && args.rejoin {
+        return Err(field(
+            "--rejoin",
+            "not with --sensors transport (the drivers' streams cannot be asked again for what a restarted node missed)",
+        ));
+    }
     let c = Config::load(args.config.as_deref(), &args.sets)?;
+    // With live sensors, only the team's setup (start poses, map, nominal noise) is taken.
     let (inputs, setup) = crate::pipeline::team_inputs(&c)?;
     if args.robot >= setup.robots {
         return Err(field(
@@ -149,9 +174,18 @@ fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
             ),
         ));
     }
-    let stream = inputs.stream(args.robot);
+    let stream = match live {
+        false => inputs.stream(args.robot),
+        true => RobotStream::empty(args.robot),
+    };
     drop(inputs);
-    let times = stream.times.clone();
+    let mut cutter = live.then(|| Cutter::new(args.robot, &c));
+    let sensor_rx = SensorReceiver {
+        team: c.team.name.clone(),
+        robots: setup.robots,
+        me: args.robot,
+        landmarks: setup.landmarks.len(),
+    };
     let mut node = Node::new(&c, &setup, stream, args.encoding)?;
     std::fs::create_dir_all(&args.out).map_err(|e| io(&args.out, e))?;
     let opts = ZenohOptions {
@@ -162,11 +196,14 @@ fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
     };
     let mut net = ZenohTransport::open(&c.team.name, args.robot, &opts)
         .map_err(|e| field("--listen/--connect", e.to_string()))?;
+    if live {
+        net.subscribe_sensors().map_err(transport)?;
+    }
     let start = Instant::now();
     let mut out = NodeOutput {
         robot: args.robot,
         clock: args.clock,
-        times: times.clone(),
+        times: Vec::new(),
         track: RobotTrack::default(),
         peer_timeouts: 0,
         republished: 0,
@@ -178,17 +215,20 @@ fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
     let delay = c.communication.delay_steps;
     let mut silent = vec![false; setup.robots];
     silent[args.robot] = true;
-    let t0 = times.first().copied().unwrap_or(0.0);
     let mut last = Vec::new();
     let mut waits = Vec::new();
     let epoch = epoch_of(args.start_unix_ms);
-    let due = |k: usize| epoch + Duration::from_secs_f64((times[k] - t0).max(0.0) / args.speed);
+    let due = |times: &[f64], k: usize| {
+        let t0 = times.first().copied().unwrap_or(0.0);
+        epoch + Duration::from_secs_f64((times[k] - t0).max(0.0) / args.speed)
+    };
     let first = if args.rejoin {
         let mut k0 = join_running_team(&mut node, &mut net, args.start_timeout)?;
         if args.clock == Clock::Realtime {
             // The keyframe that is due next on the team's clock.
+            let times = &node.stream.times;
             k0 = (0..times.len())
-                .find(|&k| due(k) >= Instant::now())
+                .find(|&k| due(times, k) >= Instant::now())
                 .unwrap_or(times.len());
         }
         node.restart(k0)?;
@@ -196,41 +236,56 @@ fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
     } else {
         0
     };
-    for k in first..node.keyframes() {
-        let need = k.checked_sub(delay);
-        let bytes = if args.clock == Clock::Lockstep {
-            let bytes = node.publish(k);
-            net.publish(k, &bytes).map_err(transport)?;
-            let timeout = if k == first {
-                args.start_timeout
-            } else {
-                args.peer_timeout
-            };
-            let wait = Wait::Lockstep(timeout);
-            wait_for_team(&mut node, &mut net, need, wait, &mut silent, &mut out)?;
-            bytes
+    let mut k = first;
+    loop {
+        let timeout = if k == first {
+            args.start_timeout
         } else {
-            std::thread::sleep(due(k).saturating_duration_since(Instant::now()));
-            let bytes = node.publish(k);
-            net.publish(k, &bytes).map_err(transport)?;
-            // What arrives within half a frame is on time; the rest is late.
-            let window = Duration::from_secs_f64(0.5 * frame(&times, k) / args.speed);
-            let wait = Wait::Until(due(k) + window);
-            wait_for_team(&mut node, &mut net, need, wait, &mut silent, &mut out)?;
-            bytes
+            args.peer_timeout
         };
+        if let Some(cut) = &mut cutter {
+            if !next_keyframe(cut, &mut node, &mut net, k, timeout, &sensor_rx)? {
+                break;
+            }
+        } else if k >= node.keyframes() {
+            break;
+        }
+        let recorded_realtime = args.clock == Clock::Realtime && !live;
+        let ready_at = match recorded_realtime {
+            true => due(&node.stream.times, k),
+            false => Instant::now(),
+        };
+        std::thread::sleep(ready_at.saturating_duration_since(Instant::now()));
+        let bytes = node.publish(k);
+        net.publish(k, &bytes).map_err(transport)?;
+        let wait = match args.clock {
+            Clock::Lockstep => Wait::Lockstep(timeout),
+            // What arrives within half a frame is on time; the rest is late.
+            Clock::Realtime => Wait::Until(
+                ready_at + Duration::from_secs_f64(0.5 * frame(&node.stream.times, k) / args.speed),
+            ),
+        };
+        let need = k.checked_sub(delay);
+        wait_for_team(&mut node, &mut net, need, wait, &mut silent, &mut out)?;
         last = bytes;
         let ready = Instant::now();
         node.step(k)?;
         if args.clock == Clock::Realtime {
-            waits.push(ready.saturating_duration_since(due(k)).as_secs_f64() * 1e3);
+            waits.push(ready.saturating_duration_since(ready_at).as_secs_f64() * 1e3);
+            let behind = match &cutter {
+                Some(cut) => cut.ready(k + 1),
+                None => k + 1 < node.keyframes() && Instant::now() > due(&node.stream.times, k + 1),
+            };
+            out.keyframes_late += behind as usize;
         }
-        if args.clock == Clock::Realtime && k + 1 < times.len() && Instant::now() > due(k + 1) {
-            out.keyframes_late += 1;
-        }
+        k += 1;
     }
     finish_with_team(&mut net, &silent, args.peer_timeout, &last)?;
+    out.times = node.stream.times.clone();
     out.track = node.finish();
+    if let Some(cut) = &mut cutter {
+        out.track.counts.merge(&cut.finish());
+    }
     waits.sort_by(f64::total_cmp);
     let q = |p: f64| {
         waits
@@ -241,14 +296,66 @@ fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
     out.wait_ms_p99 = q(0.99).unwrap_or(0.0);
     out.wall_seconds = start.elapsed().as_secs_f64();
     net.close();
-    let json = serde_json::to_string(&out).map_err(|e| field("output", e.to_string()))?;
+    write_output(args, &out)
+}
+
+fn write_output(args: &NodeArgs, out: &NodeOutput) -> Result<(), ConfigError> {
+    let json = serde_json::to_string(out).map_err(|e| field("output", e.to_string()))?;
     let path = args.out.join(format!("robot{}.json", args.robot));
     std::fs::write(&path, json).map_err(|e| io(&path, e))?;
     let tum = args.out.join(format!("robot{}_estimate.tum", args.robot));
-    let own_times = times.get(out.track.first_keyframe..).unwrap_or(&[]);
+    let own_times = out.times.get(out.track.first_keyframe..).unwrap_or(&[]);
     std::fs::write(&tum, crate::outputs::tum(own_times, &out.track.estimate))
-        .map_err(|e| io(&tum, e))?;
-    Ok(())
+        .map_err(|e| io(&tum, e))
+}
+
+/// Live sensors: receives until keyframe `k` is complete and appends it to the node's
+/// stream; false once the streams ended before it (or stayed silent for `timeout` s).
+fn next_keyframe(
+    cut: &mut Cutter,
+    node: &mut Node,
+    net: &mut ZenohTransport,
+    k: usize,
+    timeout: f64,
+    rx: &SensorReceiver,
+) -> Result<bool, ConfigError> {
+    let start = Instant::now();
+    loop {
+        if cut.ready(k) {
+            cut.release(&mut node.stream);
+            return Ok(true);
+        }
+        if cut.ended_before(k) {
+            return Ok(false);
+        }
+        if start.elapsed().as_secs_f64() > timeout {
+            eprintln!(
+                "robot {}: no sensor data for keyframe {k} within {timeout} s; the run ends",
+                rx.me
+            );
+            cut.counts.add("sensor.stream_timeout", 1);
+            return Ok(false);
+        }
+        for (stream, bytes) in net
+            .receive_sensors(Duration::from_millis(20))
+            .map_err(transport)?
+        {
+            cut.counts.add("sensor.input", 1);
+            let Some(on) = stream else {
+                cut.counts.add("sensor.rejected.unknown_key", 1);
+                continue;
+            };
+            match SensorMessage::decode(&bytes, node.inbox.encoding, on, rx) {
+                Ok(m) => {
+                    cut.counts.add("sensor.accepted", 1);
+                    cut.push(on, m);
+                }
+                Err(e) => cut
+                    .counts
+                    .add(&e.reason().replacen("message.", "sensor.", 1), 1),
+            }
+        }
+    }
 }
 
 /// Listens until a team mate's message arrives; the keyframe after the newest one heard is
@@ -304,7 +411,7 @@ enum Wait {
 }
 
 /// The realtime clock's start: `start_unix_ms` on this machine's clock, else now.
-fn epoch_of(start_unix_ms: Option<u64>) -> Instant {
+pub(crate) fn epoch_of(start_unix_ms: Option<u64>) -> Instant {
     let now = Instant::now();
     let Some(ms) = start_unix_ms else {
         return now;

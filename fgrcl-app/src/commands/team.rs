@@ -9,7 +9,8 @@ use std::time::{Duration, Instant};
 
 use clap::Args;
 
-use super::node::{Clock, NodeOutput, TransportKind};
+use super::node::{Clock, NodeOutput, Sensors, TransportKind};
+use super::replay::ReplayOutput;
 use crate::ablation::{Ablation, Case};
 use crate::config::{field, Config, ConfigError};
 use crate::pipeline::RunResult;
@@ -28,6 +29,10 @@ pub struct TeamArgs {
     pub transport: TransportKind,
     #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
     pub clock: Clock,
+    /// `transport`: the nodes read their sensors from the live sensor keys, published by an
+    /// `fgrcl replay` process started with them.
+    #[arg(long, value_enum, default_value_t = Sensors::Recorded)]
+    pub sensors: Sensors,
     /// Realtime clock: replay speed.
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
@@ -139,6 +144,9 @@ fn node_command(
     if rejoin {
         cmd.arg("--rejoin");
     }
+    if args.sensors == Sensors::Transport {
+        cmd.arg("--sensors").arg("transport");
+    }
     if args.clock == Clock::Realtime {
         cmd.arg("--start-unix-ms").arg(start_unix_ms.to_string());
     }
@@ -165,6 +173,46 @@ fn spawn(
         .map_err(|e| io(Path::new("fgrcl node"), e))
 }
 
+/// The `fgrcl replay` process of a team with live sensors: it connects to every node.
+fn spawn_replay(
+    args: &TeamArgs,
+    robots: usize,
+    nodes: &Path,
+    start_unix_ms: u64,
+) -> Result<Child, ConfigError> {
+    let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("fgrcl"));
+    let mut cmd = Command::new(exe);
+    cmd.arg("replay");
+    if let Some(c) = &args.config {
+        cmd.arg("--config").arg(c);
+    }
+    for s in &args.sets {
+        cmd.arg("--set").arg(s);
+    }
+    for j in 0..robots {
+        cmd.arg("--connect")
+            .arg(format!("tcp/127.0.0.1:{}", args.base_port as usize + j));
+    }
+    cmd.arg("--clock")
+        .arg(format!("{:?}", args.clock).to_lowercase())
+        .arg("--speed")
+        .arg(args.speed.to_string())
+        .arg("--peer-timeout")
+        .arg(args.peer_timeout.to_string())
+        .arg("--encoding")
+        .arg(format!("{:?}", args.encoding).to_lowercase())
+        .arg("--start-unix-ms")
+        .arg(start_unix_ms.to_string())
+        .arg("--out")
+        .arg(nodes);
+    let log = nodes.join("replay.log");
+    let f = std::fs::File::create(&log).map_err(|e| io(&log, e))?;
+    cmd.stdout(Stdio::null())
+        .stderr(f)
+        .spawn()
+        .map_err(|e| io(Path::new("fgrcl replay"), e))
+}
+
 fn team_inner(args: &TeamArgs) -> Result<(), ConfigError> {
     let c = Config::load(args.config.as_deref(), &args.sets)?;
     let (inputs, _) = crate::pipeline::team_inputs(&c)?;
@@ -182,6 +230,10 @@ fn team_inner(args: &TeamArgs) -> Result<(), ConfigError> {
     let mut children: Vec<Option<Child>> = (0..robots)
         .map(|r| spawn(args, r, robots, &nodes, false, t0).map(Some))
         .collect::<Result<_, _>>()?;
+    let mut replay = match args.sensors {
+        Sensors::Transport => Some(spawn_replay(args, robots, &nodes, t0)?),
+        Sensors::Recorded => None,
+    };
     let mut killed = vec![false; robots];
     for &(t, r, action) in &plan {
         let wait = Duration::from_secs_f64(t).saturating_sub(start.elapsed());
@@ -214,6 +266,13 @@ fn team_inner(args: &TeamArgs) -> Result<(), ConfigError> {
             }
         }
     }
+    if let Some(ch) = &mut replay {
+        match ch.wait() {
+            Ok(s) if s.success() => {}
+            Ok(s) => failed.push(format!("replay ({s})")),
+            Err(e) => failed.push(format!("replay ({e})")),
+        }
+    }
     if !failed.is_empty() {
         return Err(field(
             "team",
@@ -239,6 +298,15 @@ fn team_inner(args: &TeamArgs) -> Result<(), ConfigError> {
         let text = std::fs::read_to_string(&p).map_err(|e| io(&p, e))?;
         let o: NodeOutput = serde_json::from_str(&text).map_err(|e| io(&p, e))?;
         tracks.push(o.track);
+    }
+    if replay.is_some() {
+        // What the sensors dropped before publishing belongs to each robot's counts.
+        let p = nodes.join("replay.json");
+        let text = std::fs::read_to_string(&p).map_err(|e| io(&p, e))?;
+        let o: ReplayOutput = serde_json::from_str(&text).map_err(|e| io(&p, e))?;
+        for (t, c) in tracks.iter_mut().zip(&o.counts) {
+            t.counts.merge(c);
+        }
     }
     let run = RunResult::of(c.seed(), inputs.times.clone(), inputs.truth.clone(), tracks);
     let a = Ablation::of(

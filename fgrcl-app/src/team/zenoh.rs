@@ -16,6 +16,9 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
+use zenoh::qos::CongestionControl;
+
+use super::sensors::{sensor_key, Stream};
 use super::{Transport, TransportError};
 
 /// Where a node listens and whom it connects to.
@@ -38,10 +41,50 @@ pub struct ZenohTransport {
     prefix: String,
     me: usize,
     done: BTreeSet<usize>,
+    /// The own sensor streams (live input), once subscribed.
+    sensors: Option<Subscriber<FifoChannelHandler<Sample>>>,
+    team: String,
 }
 
 fn failed(what: &str, e: impl std::fmt::Display) -> TransportError {
     TransportError::Failed(format!("zenoh {what}: {e}"))
+}
+
+/// A peer-mode session on `o`'s endpoints.
+fn open_session(o: &ZenohOptions) -> Result<Session, TransportError> {
+    let mut config = match &o.config_file {
+        Some(p) => zenoh::Config::from_file(p).map_err(|e| failed("config file", e))?,
+        None => zenoh::Config::default(),
+    };
+    let set = |c: &mut zenoh::Config, k: &str, v: String| {
+        c.insert_json5(k, &v)
+            .map_err(|e| failed(&format!("config {k}"), e))
+    };
+    set(&mut config, "mode", "\"peer\"".into())?;
+    let list = |v: &[String]| serde_json::to_string(v).unwrap_or_else(|_| "[]".into());
+    if !o.listen.is_empty() {
+        set(&mut config, "listen/endpoints", list(&o.listen))?;
+    }
+    if !o.connect.is_empty() {
+        set(&mut config, "connect/endpoints", list(&o.connect))?;
+    }
+    set(
+        &mut config,
+        "scouting/multicast/enabled",
+        o.multicast_scouting.to_string(),
+    )?;
+    // Open at once and keep trying the team mates' endpoints in the background: a peer's
+    // default is to wait for every one of them, forever, and a team mate may be down.
+    set(&mut config, "connect/timeout_ms", "0".into())?;
+    set(&mut config, "connect/exit_on_failure", "false".into())?;
+    // Zenoh reassembles fragmented messages up to 1 GiB by default; ours are at most
+    // MAX_MESSAGE_BYTES, so a peer cannot make a node allocate more than this.
+    set(
+        &mut config,
+        "transport/link/rx/max_message_size",
+        (4 * super::message::MAX_MESSAGE_BYTES).to_string(),
+    )?;
+    zenoh::open(config).wait().map_err(|e| failed("open", e))
 }
 
 /// `fgrcl/<team>/robot/<R>/<what>`.
@@ -51,39 +94,7 @@ pub fn key(team: &str, robot: usize, what: &str) -> String {
 
 impl ZenohTransport {
     pub fn open(team: &str, me: usize, o: &ZenohOptions) -> Result<Self, TransportError> {
-        let mut config = match &o.config_file {
-            Some(p) => zenoh::Config::from_file(p).map_err(|e| failed("config file", e))?,
-            None => zenoh::Config::default(),
-        };
-        let set = |c: &mut zenoh::Config, k: &str, v: String| {
-            c.insert_json5(k, &v)
-                .map_err(|e| failed(&format!("config {k}"), e))
-        };
-        set(&mut config, "mode", "\"peer\"".into())?;
-        let list = |v: &[String]| serde_json::to_string(v).unwrap_or_else(|_| "[]".into());
-        if !o.listen.is_empty() {
-            set(&mut config, "listen/endpoints", list(&o.listen))?;
-        }
-        if !o.connect.is_empty() {
-            set(&mut config, "connect/endpoints", list(&o.connect))?;
-        }
-        set(
-            &mut config,
-            "scouting/multicast/enabled",
-            o.multicast_scouting.to_string(),
-        )?;
-        // Open at once and keep trying the team mates' endpoints in the background: a peer's
-        // default is to wait for every one of them, forever, and a team mate may be down.
-        set(&mut config, "connect/timeout_ms", "0".into())?;
-        set(&mut config, "connect/exit_on_failure", "false".into())?;
-        // Zenoh reassembles fragmented messages up to 1 GiB by default; ours are at most
-        // MAX_MESSAGE_BYTES, so a peer cannot make a node allocate more than this.
-        set(
-            &mut config,
-            "transport/link/rx/max_message_size",
-            (4 * super::message::MAX_MESSAGE_BYTES).to_string(),
-        )?;
-        let session = zenoh::open(config).wait().map_err(|e| failed("open", e))?;
+        let session = open_session(o)?;
         let publisher = session
             .declare_publisher(key(team, me, "team"))
             .wait()
@@ -109,7 +120,48 @@ impl ZenohTransport {
             prefix: format!("fgrcl/{team}/robot/"),
             me,
             done: BTreeSet::new(),
+            sensors: None,
+            team: team.to_string(),
         })
+    }
+
+    /// Subscribes to the own sensor streams, `fgrcl/<team>/robot/<me>/sensor/*`.
+    pub fn subscribe_sensors(&mut self) -> Result<(), TransportError> {
+        let k = format!("fgrcl/{}/robot/{}/sensor/*", self.team, self.me);
+        let sub = self
+            .session
+            .declare_subscriber(k)
+            .wait()
+            .map_err(|e| failed("subscriber", e))?;
+        self.sensors = Some(sub);
+        Ok(())
+    }
+
+    /// The sensor payloads received since the last call, with their stream (`None`: an
+    /// unknown key), waiting at most `timeout` for the first.
+    pub fn receive_sensors(
+        &mut self,
+        timeout: Duration,
+    ) -> Result<Vec<(Option<Stream>, Vec<u8>)>, TransportError> {
+        let Some(sub) = &self.sensors else {
+            return Ok(Vec::new());
+        };
+        let mut out = Vec::new();
+        let first = sub
+            .recv_timeout(timeout)
+            .map_err(|e| failed("receive", e))?;
+        let mut next = first;
+        while let Some(s) = next {
+            let stream = s
+                .key_expr()
+                .as_str()
+                .rsplit('/')
+                .next()
+                .and_then(Stream::of_name);
+            out.push((stream, s.payload().to_bytes().into_owned()));
+            next = sub.try_recv().map_err(|e| failed("receive", e))?;
+        }
+        Ok(out)
     }
 
     /// The robot id in a sample's key, when it is one of the team's.
@@ -257,4 +309,111 @@ pub fn loopback_latency(
     let _ = a.close().wait();
     let _ = b.close().wait();
     Ok(out)
+}
+
+/// The replay's side of live sensor input: per robot one publisher per stream (reliable,
+/// blocking when a node's queue is full rather than dropping), and the team's messages and
+/// done marks, to pace the replay in lockstep.
+pub struct SensorPublishers {
+    session: Session,
+    publishers: Vec<Vec<Publisher<'static>>>,
+    team_messages: Subscriber<FifoChannelHandler<Sample>>,
+    done_marks: Subscriber<FifoChannelHandler<Sample>>,
+    prefix: String,
+}
+
+impl SensorPublishers {
+    pub fn open(team: &str, robots: usize, o: &ZenohOptions) -> Result<Self, TransportError> {
+        let session = open_session(o)?;
+        let mut publishers = Vec::with_capacity(robots);
+        for r in 0..robots {
+            let mut per = Vec::new();
+            for s in Stream::ALL {
+                let p = session
+                    .declare_publisher(sensor_key(team, r, s))
+                    .congestion_control(CongestionControl::Block)
+                    .wait()
+                    .map_err(|e| failed("publisher", e))?;
+                per.push(p);
+            }
+            publishers.push(per);
+        }
+        let sub = |what: &str| {
+            session
+                .declare_subscriber(format!("fgrcl/{team}/robot/*/{what}"))
+                .wait()
+                .map_err(|e| failed("subscriber", e))
+        };
+        Ok(Self {
+            team_messages: sub("team")?,
+            done_marks: sub("done")?,
+            session,
+            publishers,
+            prefix: format!("fgrcl/{team}/robot/"),
+        })
+    }
+
+    /// Whether robot `r`'s node subscribes to every one of its streams.
+    pub fn matched(&self, r: usize) -> Result<bool, TransportError> {
+        for p in &self.publishers[r] {
+            let m = p
+                .matching_status()
+                .wait()
+                .map_err(|e| failed("matching", e))?;
+            if !m.matching() {
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    }
+
+    pub fn publish(&self, r: usize, s: Stream, bytes: Vec<u8>) -> Result<(), TransportError> {
+        let i = Stream::ALL.iter().position(|&x| x == s).unwrap_or(0);
+        self.publishers[r][i]
+            .put(bytes)
+            .wait()
+            .map_err(|e| failed("put", e))
+    }
+
+    fn sender(&self, s: &Sample) -> Option<usize> {
+        let k = s.key_expr().as_str().strip_prefix(&self.prefix)?;
+        k.split('/').next()?.parse().ok()
+    }
+
+    /// The team messages heard since the last call (sender by key, payload), waiting at most
+    /// `timeout` for the first.
+    pub fn team_messages(
+        &mut self,
+        timeout: Duration,
+    ) -> Result<Vec<(usize, Vec<u8>)>, TransportError> {
+        let mut out = Vec::new();
+        let mut next = self
+            .team_messages
+            .recv_timeout(timeout)
+            .map_err(|e| failed("receive", e))?;
+        while let Some(s) = next {
+            if let Some(j) = self.sender(&s) {
+                out.push((j, s.payload().to_bytes().into_owned()));
+            }
+            next = self
+                .team_messages
+                .try_recv()
+                .map_err(|e| failed("receive", e))?;
+        }
+        Ok(out)
+    }
+
+    /// The robots whose nodes announced they are done, since the last call.
+    pub fn done(&mut self) -> Vec<usize> {
+        let mut out = Vec::new();
+        while let Ok(Some(s)) = self.done_marks.try_recv() {
+            out.extend(self.sender(&s));
+        }
+        out
+    }
+
+    pub fn close(self) {
+        drop(self.publishers);
+        let _ = self.session.close().wait();
+    }
 }
