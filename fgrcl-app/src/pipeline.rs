@@ -85,6 +85,9 @@ pub struct RunResult {
     pub errors: Vec<RobotErrors>,
 }
 
+/// An estimated position and its ground truth.
+type Pair = (Vector2<f64>, Vector2<f64>);
+
 /// The SE(2) transform `(R, t)` minimising `Σ ‖R p̂ + t − p‖²` (2-D Umeyama, no scale).
 fn align(pairs: &[(Vector2<f64>, Vector2<f64>)]) -> (Matrix2<f64>, Vector2<f64>) {
     let n = pairs.len().max(1) as f64;
@@ -163,7 +166,7 @@ fn formation_errors(tracks: &[RobotTrack], truth: &[Vec<Pose2>]) -> Vec<(f64, us
             .map(|(e, g)| (e.t, g.t))
     };
     for k in 0..keyframes {
-        let present: Vec<(usize, (Vector2<f64>, Vector2<f64>))> = (0..tracks.len())
+        let present: Vec<(usize, Pair)> = (0..tracks.len())
             .filter_map(|i| at(i, k).map(|p| (i, p)))
             .collect();
         if present.len() < 2 {

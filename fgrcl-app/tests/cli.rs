@@ -157,11 +157,17 @@ mod team {
     use fgrcl_app::config::Config;
 
     fn port(offset: u16) -> String {
-        (20000 + (std::process::id() % 2000) as u16 * 10 + offset).to_string()
+        (20000 + (std::process::id() % 2000) as u16 * 20 + offset).to_string()
     }
 
     /// The team of processes in lockstep gives the in-process run's estimates.
-    fn equivalent(name: &str, config: Option<&str>, sets: &[&str], base_port: String) {
+    fn equivalent(
+        name: &str,
+        config: Option<&str>,
+        sets: &[&str],
+        extra: &[&str],
+        base_port: String,
+    ) {
         fg_factors::link();
         fg_solvers::link();
         fg_assoc::link();
@@ -178,11 +184,20 @@ mod team {
         }
         let o_s = out.to_string_lossy().to_string();
         args.extend(["--out", &o_s]);
+        args.extend(extra);
         let o = fgrcl(&args);
         assert!(o.status.success(), "{}", stderr(&o));
+        // With live sensors, what the sensors dropped is counted by the replay.
+        let replayed: Option<fgrcl_app::commands::replay::ReplayOutput> =
+            std::fs::read_to_string(out.join("nodes/replay.json"))
+                .ok()
+                .map(|t| serde_json::from_str(&t).unwrap());
         for (r, want) in reference.robots.iter().enumerate() {
             let text = std::fs::read_to_string(out.join(format!("nodes/robot{r}.json"))).unwrap();
-            let got: NodeOutput = serde_json::from_str(&text).unwrap();
+            let mut got: NodeOutput = serde_json::from_str(&text).unwrap();
+            if let Some(p) = &replayed {
+                got.track.counts.merge(&p.counts[r]);
+            }
             assert_eq!(got.track.estimate.len(), want.estimate.len());
             for (a, b) in got.track.estimate.iter().zip(&want.estimate) {
                 assert!(
@@ -192,7 +207,7 @@ mod team {
             }
             let plain = |t: &fgrcl_app::estimator::RobotTrack| {
                 let mut c = t.counts.clone();
-                c.0.retain(|k, _| !k.starts_with("message."));
+                c.0.retain(|k, _| !k.starts_with("message.") && !k.starts_with("sensor."));
                 c
             };
             assert_eq!(plain(&got.track), plain(want), "robot {r}");
@@ -215,7 +230,35 @@ mod team {
                 "communication.loss_probability=0.2",
                 "communication.delay_steps=1",
             ],
+            &[],
             port(0),
+        );
+    }
+
+    /// The same with the nodes reading their sensors from the transport (`fgrcl replay`), with
+    /// sensor faults on the replay's side: the counts add up to the in-process run's.
+    #[test]
+    fn live_sensor_input_equals_the_in_process_run() {
+        equivalent(
+            "team-live-sim",
+            None,
+            &[
+                "source.simulation.steps=60",
+                "communication.delay_steps=1",
+                r#"faults=[{type="sensor_off",sensor="uwb",robots=[1],start=0.5,end=1.5},{type="sensor_off",sensor="camera",start=2.0,end=2.6},{type="clutter_burst",start=1.0,end=2.0,extra=3}]"#,
+            ],
+            &["--sensors", "transport"],
+            port(15),
+        );
+        let fixture = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mrclam6_60s");
+        let cfg = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/mrclam.toml");
+        let set = format!("source.mrclam.path=\"{fixture}\"");
+        equivalent(
+            "team-live-mrclam",
+            Some(cfg),
+            &[&set],
+            &["--sensors", "transport"],
+            port(15),
         );
     }
 
@@ -224,7 +267,7 @@ mod team {
         let fixture = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mrclam6_60s");
         let cfg = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/mrclam.toml");
         let set = format!("source.mrclam.path=\"{fixture}\"");
-        equivalent("team-mrclam", Some(cfg), &[&set], port(5));
+        equivalent("team-mrclam", Some(cfg), &[&set], &[], port(5));
     }
 
     /// A node SIGKILLed in the middle of a realtime run and started again: its team mates
@@ -310,5 +353,176 @@ mod team {
         }
         let s = std::fs::read_to_string(out.join("summary.json")).unwrap();
         assert!(!s.contains("NaN"));
+    }
+
+    /// Foreign and broken traffic injected into a running team (another team, a robot not in
+    /// the roster, another schema, truncated, non-finite; bad sensor messages) is rejected and
+    /// counted and never reaches an estimate.
+    #[test]
+    fn foreign_traffic_is_rejected_and_counted() {
+        use fgrcl_app::team::message::{Encoding, Header, RangeMeasurement, Slot, TeamMessage};
+        use fgrcl_app::team::sensors::{SensedDetection, SensorBody, SensorMessage};
+        use zenoh::Wait;
+        fg_factors::link();
+        let c = Config::load(None, &[]).unwrap();
+        let base = port(20);
+        let out = tmp("team-foreign");
+        let o_s = out.to_string_lossy().to_string();
+        let exe = env!("CARGO_BIN_EXE_fgrcl");
+        // 80 steps at 20 Hz in real time: 4 s, after a 2 s start.
+        let mut team = std::process::Command::new(exe)
+            .args([
+                "team",
+                "--set",
+                "source.simulation.steps=80",
+                "--clock",
+                "realtime",
+                "--sensors",
+                "transport",
+                "--base-port",
+                &base,
+                "--out",
+                &o_s,
+            ])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let good = TeamMessage {
+            header: Header {
+                schema: fgrcl_app::team::message::SCHEMA,
+                team: c.team.name.clone(),
+                robot: 1,
+                step: 3,
+                stamp: 0.1,
+                sent_unix_ns: 0,
+            },
+            detection_kind: c.front_end.detection.kind.clone(),
+            acks: vec![None; 3],
+            slots: vec![Slot {
+                step: 3,
+                odometry: None,
+                ranges: vec![RangeMeasurement { to: 2, range: 1.0 }],
+                detections: Vec::new(),
+            }],
+            estimate: None,
+            odometry_scale: None,
+            rejoining: false,
+            recall: Vec::new(),
+        };
+        let mut variants = Vec::new();
+        let mut m = good.clone();
+        m.header.team = "other".into();
+        variants.push(m.encode(Encoding::Postcard));
+        let mut m = good.clone();
+        m.header.robot = 9;
+        variants.push(m.encode(Encoding::Postcard));
+        let mut m = good.clone();
+        m.header.schema = 2;
+        variants.push(m.encode(Encoding::Postcard));
+        let bytes = good.encode(Encoding::Postcard);
+        variants.push(bytes[..bytes.len() / 2].to_vec());
+        let mut m = good.clone();
+        m.slots[0].ranges[0].range = f64::NAN;
+        variants.push(m.encode(Encoding::Postcard));
+        let frame = |robot: u16, bearing: f64| SensorMessage {
+            schema: fgrcl_app::team::sensors::SENSOR_SCHEMA,
+            team: c.team.name.clone(),
+            robot,
+            time: 100.0,
+            body: SensorBody::Frame {
+                seq: 10_000,
+                detections: vec![SensedDetection {
+                    bearing,
+                    range: None,
+                    truth: None,
+                }],
+                landmarks: Vec::new(),
+            },
+        };
+        let sensor_variants = [
+            frame(0, f64::NAN).encode(Encoding::Postcard),
+            frame(2, 0.1).encode(Encoding::Postcard),
+            vec![1, 0, 0xff, 0xff, 0xff],
+        ];
+        let mut zc = zenoh::Config::default();
+        for (k, v) in [
+            ("mode", "\"peer\"".to_string()),
+            ("connect/endpoints", format!("[\"tcp/127.0.0.1:{base}\"]")),
+            ("scouting/multicast/enabled", "false".into()),
+        ] {
+            zc.insert_json5(k, &v).unwrap();
+        }
+        let session = zenoh::open(zc).wait().unwrap();
+        let team_pub = session
+            .declare_publisher(format!("fgrcl/{}/robot/1/team", c.team.name))
+            .wait()
+            .unwrap();
+        let sensor_pub = session
+            .declare_publisher(format!("fgrcl/{}/robot/0/sensor/camera", c.team.name))
+            .wait()
+            .unwrap();
+        let start = std::time::Instant::now();
+        let mut sent = 0;
+        while team.try_wait().unwrap().is_none() && start.elapsed().as_secs() < 60 {
+            let matched =
+                |p: &zenoh::pubsub::Publisher| p.matching_status().wait().unwrap().matching();
+            if matched(&team_pub) && matched(&sensor_pub) {
+                for v in &variants {
+                    team_pub.put(v.clone()).wait().unwrap();
+                }
+                for v in &sensor_variants {
+                    sensor_pub.put(v.clone()).wait().unwrap();
+                }
+                sent += 1;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(200));
+        }
+        let status = team.wait_with_output().unwrap();
+        assert!(
+            status.status.success(),
+            "{}",
+            String::from_utf8_lossy(&status.stderr)
+        );
+        drop((team_pub, sensor_pub));
+        let _ = session.close().wait();
+        assert!(sent >= 3, "injected {sent} times");
+        let t = std::fs::read_to_string(out.join("nodes/robot0.json")).unwrap();
+        let got: NodeOutput = serde_json::from_str(&t).unwrap();
+        let counts = &got.track.counts;
+        for why in [
+            "other_team",
+            "not_in_roster",
+            "schema",
+            "malformed",
+            "non_finite",
+        ] {
+            assert!(
+                counts.get(&format!("message.rejected.{why}")) > 0,
+                "{why}: {counts:?}"
+            );
+        }
+        for why in ["non_finite", "inconsistent", "malformed"] {
+            assert!(
+                counts.get(&format!("sensor.rejected.{why}")) > 0,
+                "{why}: {counts:?}"
+            );
+        }
+        assert_eq!(
+            counts.get("message.input"),
+            counts.outcomes("message"),
+            "{counts:?}"
+        );
+        assert_eq!(
+            counts.get("sensor.input"),
+            counts.outcomes("sensor"),
+            "{counts:?}"
+        );
+        assert_eq!(got.track.estimate.len(), 80);
+        assert!(got
+            .track
+            .estimate
+            .iter()
+            .all(|p| p.t.iter().all(|v| v.is_finite())));
     }
 }

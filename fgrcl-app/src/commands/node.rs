@@ -333,7 +333,7 @@ fn next_keyframe(
                 "robot {}: no sensor data for keyframe {k} within {timeout} s; the run ends",
                 rx.me
             );
-            cut.counts.add("sensor.stream_timeout", 1);
+            cut.counts.add("estimator.sensor_timeout", 1);
             return Ok(false);
         }
         for (stream, bytes) in net

@@ -252,7 +252,7 @@ impl Cutter {
             *steps += 1;
             *ex |= explicit;
         }
-        if seq as usize % self.every != 0 {
+        if !(seq as usize).is_multiple_of(self.every) {
             return;
         }
         let odometry = (seq > 0).then(|| {
@@ -280,7 +280,7 @@ impl Cutter {
         let k = seq as usize / self.every;
         let why = if self.newest_frame.is_some_and(|f| seq <= f) {
             Some("rejected.out_of_order")
-        } else if seq as usize % self.every != 0 {
+        } else if !(seq as usize).is_multiple_of(self.every) {
             Some("rejected.between_keyframes")
         } else if k < self.released {
             Some("rejected.late")

@@ -50,6 +50,9 @@ fn failed(what: &str, e: impl std::fmt::Display) -> TransportError {
     TransportError::Failed(format!("zenoh {what}: {e}"))
 }
 
+/// A received sensor payload and its stream (`None`: an unknown key).
+pub type SensorPayload = (Option<Stream>, Vec<u8>);
+
 /// A peer-mode session on `o`'s endpoints.
 fn open_session(o: &ZenohOptions) -> Result<Session, TransportError> {
     let mut config = match &o.config_file {
@@ -142,7 +145,7 @@ impl ZenohTransport {
     pub fn receive_sensors(
         &mut self,
         timeout: Duration,
-    ) -> Result<Vec<(Option<Stream>, Vec<u8>)>, TransportError> {
+    ) -> Result<Vec<SensorPayload>, TransportError> {
         let Some(sub) = &self.sensors else {
             return Ok(Vec::new());
         };
