@@ -4,7 +4,8 @@
 # (defaults: configs/mrclam.toml, 20, 10, 15; the kill and restart times are seconds after the
 # team starts). Needs `cargo build --release -p fgrcl-app --features zenoh` first. Prints Zenoh's
 # loopback latency, bytes per robot, step times, the lockstep team against the in-process run,
-# the realtime team's late keyframes, and a node killed (SIGKILL) and restarted.
+# the realtime team's late keyframes, a node killed (SIGKILL) and restarted, and the nodes
+# reading their sensors live from `fgrcl replay` (lockstep and realtime).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cfg=${1:-configs/mrclam.toml}
@@ -23,7 +24,12 @@ $F team --config "$cfg" --clock realtime --speed "$speed" --out "$out/realtime" 
     --base-port 17610 > /dev/null
 $F team --config "$cfg" --clock realtime --speed "$speed" --out "$out/restart" \
     --base-port 17620 --kill "2@$kill_at" --restart "2@$restart_at" > /dev/null
-python3 - "$out" "$inproc" "$lockstep" "$speed" <<'PY'
+t=$(date +%s%N); $F team --config "$cfg" --sensors transport --out "$out/live" \
+    --base-port 17630 > /dev/null
+live=$(( ($(date +%s%N) - t) / 1000000 ))
+$F team --config "$cfg" --sensors transport --clock realtime --speed "$speed" \
+    --out "$out/live_realtime" --base-port 17640 > /dev/null
+python3 - "$out" "$inproc" "$lockstep" "$speed" "$live" <<'PY'
 import json, math, sys
 d, speed = sys.argv[1], sys.argv[4]
 inproc, lockstep = float(sys.argv[2]) / 1e3, float(sys.argv[3]) / 1e3
@@ -67,4 +73,16 @@ for r in range(n):
           f"received.rejoin {c.get('received.rejoin', 0)}, peer timeouts {rsn[r]['peer_timeouts']}")
 fin = all(all(math.isfinite(v) for p in o["track"]["estimate"] for v in p["t"]) for o in rsn)
 print(f"every estimate finite: {fin}")
+live = float(sys.argv[5]) / 1e3
+same = all(open(f"{d}/inproc/runs/run/seed1/robot{r}_estimate.tum").read()
+           == open(f"{d}/live/runs/run/seed1/robot{r}_estimate.tum").read() for r in range(n))
+rp = json.load(open(f"{d}/live/nodes/replay.json"))
+lrt = nodes("live_realtime")
+print(f"live sensors from fgrcl replay, lockstep: {live:.1f} s ({span/live:.0f}x real time), estimates "
+      f"{'identical to' if same else 'DIFFERENT from'} the in-process run; sensor traffic per robot "
+      f"{min(rp['bytes'])/span/1e3:.2f}-{max(rp['bytes'])/span/1e3:.2f} kB/s "
+      f"({min(rp['messages'])}-{max(rp['messages'])} messages)")
+print(f"live sensors, realtime x{speed}: late keyframes " + " / ".join(str(o['keyframes_late']) for o in lrt)
+      + f" of {len(lrt[0]['times'])}; wait from a keyframe's data to its update, median / p99 ms: "
+      + ", ".join(f"{o['wait_ms_median']:.1f} / {o['wait_ms_p99']:.1f}" for o in lrt))
 PY
