@@ -91,6 +91,11 @@ pub struct NodeArgs {
     pub start_timeout: f64,
     #[arg(long, value_enum, default_value_t = Encoding::Postcard)]
     pub encoding: Encoding,
+    /// Milliseconds a node polls (yielding the core between polls) for what it waits for
+    /// before it blocks: the step after a short wait then starts on a warm core instead of
+    /// one woken from idle (measured: that costs 35-50% per step). 0 blocks at once.
+    #[arg(long, default_value_t = 2.0)]
+    pub spin_ms: f64,
     /// Realtime clock: keyframe 0 at this wall-clock time (ms since the Unix epoch; the same
     /// for every node of a team, on clocks kept in sync), else at the node's start.
     #[arg(long)]
@@ -141,6 +146,9 @@ pub fn node(args: &NodeArgs) -> ExitCode {
 fn check(args: &NodeArgs) -> Result<(), ConfigError> {
     if !(args.speed.is_finite() && args.speed > 0.0) {
         return Err(field("--speed", "must be finite and positive"));
+    }
+    if !(args.spin_ms.is_finite() && (0.0..=1000.0).contains(&args.spin_ms)) {
+        return Err(field("--spin-ms", "must be 0 to 1000 ms"));
     }
     for (name, v) in [
         ("--peer-timeout", args.peer_timeout),
@@ -236,6 +244,7 @@ fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
     } else {
         0
     };
+    let spin = Duration::from_secs_f64(args.spin_ms * 1e-3);
     let mut k = first;
     loop {
         let timeout = if k == first {
@@ -244,7 +253,7 @@ fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
             args.peer_timeout
         };
         if let Some(cut) = &mut cutter {
-            if !next_keyframe(cut, &mut node, &mut net, k, timeout, &sensor_rx)? {
+            if !next_keyframe(cut, &mut node, &mut net, (k, timeout, spin), &sensor_rx)? {
                 break;
             }
         } else if k >= node.keyframes() {
@@ -255,7 +264,7 @@ fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
             true => due(&node.stream.times, k),
             false => Instant::now(),
         };
-        std::thread::sleep(ready_at.saturating_duration_since(Instant::now()));
+        sleep_until(ready_at, spin);
         let bytes = node.publish(k);
         net.publish(k, &bytes).map_err(transport)?;
         let wait = match args.clock {
@@ -266,7 +275,7 @@ fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
             ),
         };
         let need = k.checked_sub(delay);
-        wait_for_team(&mut node, &mut net, need, wait, &mut silent, &mut out)?;
+        wait_for_team(&mut node, &mut net, (need, spin), wait, &mut silent, &mut out)?;
         last = bytes;
         let ready = Instant::now();
         node.step(k)?;
@@ -315,8 +324,7 @@ fn next_keyframe(
     cut: &mut Cutter,
     node: &mut Node,
     net: &mut ZenohTransport,
-    k: usize,
-    timeout: f64,
+    (k, timeout, spin): (usize, f64, Duration),
     rx: &SensorReceiver,
 ) -> Result<bool, ConfigError> {
     let start = Instant::now();
@@ -337,7 +345,7 @@ fn next_keyframe(
             return Ok(false);
         }
         for (stream, bytes) in net
-            .receive_sensors(Duration::from_millis(20))
+            .receive_sensors(poll(start + spin))
             .map_err(transport)?
         {
             cut.counts.add("sensor.input", 1);
@@ -401,6 +409,25 @@ fn transport(e: crate::team::TransportError) -> ConfigError {
     field("transport", e.to_string())
 }
 
+/// How long the next receive may block: not at all until `spin_until` (the thread yields
+/// its core and polls again), then 20 ms.
+fn poll(spin_until: Instant) -> Duration {
+    if Instant::now() < spin_until {
+        std::thread::yield_now();
+        Duration::ZERO
+    } else {
+        Duration::from_millis(20)
+    }
+}
+
+/// Sleeps until `spin` before `t`, then polls the clock (yielding) until `t`.
+fn sleep_until(t: Instant, spin: Duration) {
+    std::thread::sleep(t.saturating_duration_since(Instant::now() + spin));
+    while Instant::now() < t {
+        std::thread::yield_now();
+    }
+}
+
 /// How long a node waits for its team mates' messages.
 #[derive(Clone, Copy, Debug)]
 enum Wait {
@@ -433,7 +460,7 @@ pub(crate) fn epoch_of(start_unix_ms: Option<u64>) -> Instant {
 fn wait_for_team(
     node: &mut Node,
     net: &mut ZenohTransport,
-    need: Option<usize>,
+    (need, spin): (Option<usize>, Duration),
     wait: Wait,
     silent: &mut [bool],
     out: &mut NodeOutput,
@@ -441,7 +468,7 @@ fn wait_for_team(
     let start = Instant::now();
     let mut last_sent = start;
     loop {
-        let got = net.receive(Duration::from_millis(20)).map_err(transport)?;
+        let got = net.receive(poll(start + spin)).map_err(transport)?;
         node.take(&got);
         let Some(s) = need else {
             // Nothing is due yet (delay); take what came.

@@ -43,6 +43,9 @@ pub struct TeamArgs {
     pub peer_timeout: f64,
     #[arg(long, value_enum, default_value_t = Encoding::Postcard)]
     pub encoding: Encoding,
+    /// Passed to every node (`fgrcl node --spin-ms`).
+    #[arg(long, default_value_t = 2.0)]
+    pub spin_ms: f64,
     /// Output folder (default: the config's output.dir); the nodes' own outputs and logs go
     /// to its `nodes/`.
     #[arg(long)]
@@ -139,6 +142,8 @@ fn node_command(
         .arg(args.peer_timeout.to_string())
         .arg("--encoding")
         .arg(format!("{:?}", args.encoding).to_lowercase())
+        .arg("--spin-ms")
+        .arg(args.spin_ms.to_string())
         .arg("--out")
         .arg(nodes);
     if rejoin {
