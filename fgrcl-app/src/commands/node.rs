@@ -161,8 +161,67 @@ fn check(args: &NodeArgs) -> Result<(), ConfigError> {
     Ok(())
 }
 
+/// A node process once its configuration is read and its session open.
+struct Running {
+    node: Node,
+    net: ZenohTransport,
+    /// Live sensors: the keyframe cutter and what its messages are checked against.
+    cutter: Option<(Cutter, SensorReceiver)>,
+    /// Team mates gone silent (and the own id).
+    silent: Vec<bool>,
+    delay: usize,
+    out: NodeOutput,
+}
+
 fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
     check(args)?;
+    let start = Instant::now();
+    let mut run = open(args)?;
+    let epoch = epoch_of(args.start_unix_ms);
+    let first = if args.rejoin {
+        let mut k0 = join_running_team(&mut run.node, &mut run.net, args.start_timeout)?;
+        if args.clock == Clock::Realtime {
+            // The keyframe that is due next on the team's clock.
+            let times = &run.node.stream.times;
+            k0 = (0..times.len())
+                .find(|&k| due(args, epoch, times, k) >= Instant::now())
+                .unwrap_or(times.len());
+        }
+        run.node.restart(k0)?;
+        k0
+    } else {
+        0
+    };
+    let (last, mut waits) = keyframes(args, &mut run, first, epoch)?;
+    let Running {
+        node,
+        mut net,
+        cutter,
+        silent,
+        mut out,
+        ..
+    } = run;
+    finish_with_team(&mut net, &silent, args.peer_timeout, &last)?;
+    out.times = node.stream.times.clone();
+    out.track = node.finish();
+    if let Some((mut cut, _)) = cutter {
+        out.track.counts.merge(&cut.finish());
+    }
+    waits.sort_by(f64::total_cmp);
+    let q = |p: f64| {
+        waits
+            .get(((waits.len() as f64 - 1.0) * p).round() as usize)
+            .copied()
+    };
+    out.wait_ms_median = q(0.5).unwrap_or(0.0);
+    out.wait_ms_p99 = q(0.99).unwrap_or(0.0);
+    out.wall_seconds = start.elapsed().as_secs_f64();
+    net.close();
+    write_output(args, &out)
+}
+
+/// Reads the configuration, builds the robot's node and opens its Zenoh session.
+fn open(args: &NodeArgs) -> Result<Running, ConfigError> {
     let live = args.sensors == Sensors::Transport;
     if live && args.rejoin {
         return Err(field(
@@ -187,14 +246,16 @@ fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
         true => RobotStream::empty(args.robot),
     };
     drop(inputs);
-    let mut cutter = live.then(|| Cutter::new(args.robot, &c));
-    let sensor_rx = SensorReceiver {
-        team: c.team.name.clone(),
-        robots: setup.robots,
-        me: args.robot,
-        landmarks: setup.landmarks.len(),
-    };
-    let mut node = Node::new(&c, &setup, stream, args.encoding)?;
+    let cutter = live.then(|| {
+        let rx = SensorReceiver {
+            team: c.team.name.clone(),
+            robots: setup.robots,
+            me: args.robot,
+            landmarks: setup.landmarks.len(),
+        };
+        (Cutter::new(args.robot, &c), rx)
+    });
+    let node = Node::new(&c, &setup, stream, args.encoding)?;
     std::fs::create_dir_all(&args.out).map_err(|e| io(&args.out, e))?;
     let opts = ZenohOptions {
         listen: args.listen.clone(),
@@ -207,44 +268,53 @@ fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
     if live {
         net.subscribe_sensors().map_err(transport)?;
     }
-    let start = Instant::now();
-    let mut out = NodeOutput {
-        robot: args.robot,
-        clock: args.clock,
-        times: Vec::new(),
-        track: RobotTrack::default(),
-        peer_timeouts: 0,
-        republished: 0,
-        keyframes_late: 0,
-        wait_ms_median: 0.0,
-        wait_ms_p99: 0.0,
-        wall_seconds: 0.0,
-    };
-    let delay = c.communication.delay_steps;
     let mut silent = vec![false; setup.robots];
     silent[args.robot] = true;
-    let mut last = Vec::new();
-    let mut waits = Vec::new();
-    let epoch = epoch_of(args.start_unix_ms);
-    let due = |times: &[f64], k: usize| {
-        let t0 = times.first().copied().unwrap_or(0.0);
-        epoch + Duration::from_secs_f64((times[k] - t0).max(0.0) / args.speed)
-    };
-    let first = if args.rejoin {
-        let mut k0 = join_running_team(&mut node, &mut net, args.start_timeout)?;
-        if args.clock == Clock::Realtime {
-            // The keyframe that is due next on the team's clock.
-            let times = &node.stream.times;
-            k0 = (0..times.len())
-                .find(|&k| due(times, k) >= Instant::now())
-                .unwrap_or(times.len());
-        }
-        node.restart(k0)?;
-        k0
-    } else {
-        0
-    };
+    Ok(Running {
+        node,
+        net,
+        cutter,
+        silent,
+        delay: c.communication.delay_steps,
+        out: NodeOutput {
+            robot: args.robot,
+            clock: args.clock,
+            times: Vec::new(),
+            track: RobotTrack::default(),
+            peer_timeouts: 0,
+            republished: 0,
+            keyframes_late: 0,
+            wait_ms_median: 0.0,
+            wait_ms_p99: 0.0,
+            wall_seconds: 0.0,
+        },
+    })
+}
+
+/// Keyframe `k`'s recorded time on the realtime clock.
+fn due(args: &NodeArgs, epoch: Instant, times: &[f64], k: usize) -> Instant {
+    let t0 = times.first().copied().unwrap_or(0.0);
+    epoch + Duration::from_secs_f64((times[k] - t0).max(0.0) / args.speed)
+}
+
+/// Every keyframe from `first`: the own message out, the team mates' in, the update. Returns
+/// the last message sent and, on the realtime clock, the waits before each update (ms).
+fn keyframes(
+    args: &NodeArgs,
+    run: &mut Running,
+    first: usize,
+    epoch: Instant,
+) -> Result<(Vec<u8>, Vec<f64>), ConfigError> {
     let spin = Duration::from_secs_f64(args.spin_ms * 1e-3);
+    let (mut last, mut waits) = (Vec::new(), Vec::new());
+    let Running {
+        node,
+        net,
+        cutter,
+        silent,
+        out,
+        ..
+    } = run;
     let mut k = first;
     loop {
         let timeout = if k == first {
@@ -252,16 +322,15 @@ fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
         } else {
             args.peer_timeout
         };
-        if let Some(cut) = &mut cutter {
-            if !next_keyframe(cut, &mut node, &mut net, (k, timeout, spin), &sensor_rx)? {
+        if let Some((cut, rx)) = cutter {
+            if !next_keyframe(cut, node, net, (k, timeout, spin), rx)? {
                 break;
             }
         } else if k >= node.keyframes() {
             break;
         }
-        let recorded_realtime = args.clock == Clock::Realtime && !live;
-        let ready_at = match recorded_realtime {
-            true => due(&node.stream.times, k),
+        let ready_at = match args.clock == Clock::Realtime && cutter.is_none() {
+            true => due(args, epoch, &node.stream.times, k),
             false => Instant::now(),
         };
         sleep_until(ready_at, spin);
@@ -271,41 +340,29 @@ fn node_inner(args: &NodeArgs) -> Result<(), ConfigError> {
             Clock::Lockstep => Wait::Lockstep(timeout),
             // What arrives within half a frame is on time; the rest is late.
             Clock::Realtime => Wait::Until(
-                ready_at + Duration::from_secs_f64(0.5 * frame(&node.stream.times, k) / args.speed),
+                ready_at
+                    + Duration::from_secs_f64(0.5 * frame(&node.stream.times, k) / args.speed),
             ),
         };
-        let need = k.checked_sub(delay);
-        wait_for_team(&mut node, &mut net, (need, spin), wait, &mut silent, &mut out)?;
+        let need = k.checked_sub(run.delay);
+        wait_for_team(node, net, (need, spin), wait, silent, out)?;
         last = bytes;
         let ready = Instant::now();
         node.step(k)?;
         if args.clock == Clock::Realtime {
             waits.push(ready.saturating_duration_since(ready_at).as_secs_f64() * 1e3);
-            let behind = match &cutter {
-                Some(cut) => cut.ready(k + 1),
-                None => k + 1 < node.keyframes() && Instant::now() > due(&node.stream.times, k + 1),
+            let behind = match cutter {
+                Some((cut, _)) => cut.ready(k + 1),
+                None => {
+                    k + 1 < node.keyframes()
+                        && Instant::now() > due(args, epoch, &node.stream.times, k + 1)
+                }
             };
             out.keyframes_late += behind as usize;
         }
         k += 1;
     }
-    finish_with_team(&mut net, &silent, args.peer_timeout, &last)?;
-    out.times = node.stream.times.clone();
-    out.track = node.finish();
-    if let Some(cut) = &mut cutter {
-        out.track.counts.merge(&cut.finish());
-    }
-    waits.sort_by(f64::total_cmp);
-    let q = |p: f64| {
-        waits
-            .get(((waits.len() as f64 - 1.0) * p).round() as usize)
-            .copied()
-    };
-    out.wait_ms_median = q(0.5).unwrap_or(0.0);
-    out.wait_ms_p99 = q(0.99).unwrap_or(0.0);
-    out.wall_seconds = start.elapsed().as_secs_f64();
-    net.close();
-    write_output(args, &out)
+    Ok((last, waits))
 }
 
 fn write_output(args: &NodeArgs, out: &NodeOutput) -> Result<(), ConfigError> {
