@@ -5,6 +5,7 @@ pub mod ablation;
 pub mod commands;
 pub mod config;
 pub mod estimator;
+pub mod metrics;
 pub mod outputs;
 pub mod pipeline;
 pub mod scenario;

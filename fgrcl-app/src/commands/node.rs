@@ -340,8 +340,7 @@ fn keyframes(
             Clock::Lockstep => Wait::Lockstep(timeout),
             // What arrives within half a frame is on time; the rest is late.
             Clock::Realtime => Wait::Until(
-                ready_at
-                    + Duration::from_secs_f64(0.5 * frame(&node.stream.times, k) / args.speed),
+                ready_at + Duration::from_secs_f64(0.5 * frame(&node.stream.times, k) / args.speed),
             ),
         };
         let need = k.checked_sub(run.delay);
@@ -401,10 +400,7 @@ fn next_keyframe(
             cut.counts.add("estimator.sensor_timeout", 1);
             return Ok(false);
         }
-        for (stream, bytes) in net
-            .receive_sensors(poll(start + spin))
-            .map_err(transport)?
-        {
+        for (stream, bytes) in net.receive_sensors(poll(start + spin)).map_err(transport)? {
             cut.counts.add("sensor.input", 1);
             let Some(on) = stream else {
                 cut.counts.add("sensor.rejected.unknown_key", 1);
