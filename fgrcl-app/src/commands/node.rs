@@ -47,19 +47,9 @@ pub enum TransportKind {
     Zenoh,
 }
 
-#[derive(Args, Debug, Clone)]
-pub struct NodeArgs {
-    /// TOML configuration (default: the built-in paper simulation); the same for every node.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Override a field: `--set association.method=gnn` (repeatable).
-    #[arg(long = "set", value_name = "PATH=VALUE")]
-    pub sets: Vec<String>,
-    /// This node's robot (0-based).
-    #[arg(long)]
-    pub robot: usize,
-    #[arg(long, value_enum, default_value_t = TransportKind::Zenoh)]
-    pub transport: TransportKind,
+/// Where a process's Zenoh session listens and whom it connects to.
+#[derive(Args, Debug, Clone, Default)]
+pub struct ZenohArgs {
     /// Zenoh endpoint to listen on, e.g. `tcp/0.0.0.0:7447` (repeatable).
     #[arg(long)]
     pub listen: Vec<String>,
@@ -73,6 +63,34 @@ pub struct NodeArgs {
     /// --listen, --connect and peer mode are applied on top.
     #[arg(long)]
     pub zenoh_config: Option<PathBuf>,
+}
+
+impl ZenohArgs {
+    pub fn options(&self) -> ZenohOptions {
+        ZenohOptions {
+            listen: self.listen.clone(),
+            connect: self.connect.clone(),
+            multicast_scouting: self.multicast_scouting,
+            config_file: self.zenoh_config.clone(),
+        }
+    }
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct NodeArgs {
+    /// TOML configuration (default: the built-in paper simulation); the same for every node.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override a field: `--set association.method=gnn` (repeatable).
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    pub sets: Vec<String>,
+    /// This node's robot (0-based).
+    #[arg(long)]
+    pub robot: usize,
+    #[arg(long, value_enum, default_value_t = TransportKind::Zenoh)]
+    pub transport: TransportKind,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
     /// Own sensor streams: read from the source's recording, or received on the live sensor
     /// keys (`fgrcl/<team>/robot/<R>/sensor/{odometry,uwb,camera}`).
     #[arg(long, value_enum, default_value_t = Sensors::Recorded)]
@@ -257,12 +275,7 @@ fn open(args: &NodeArgs) -> Result<Running, ConfigError> {
     });
     let node = Node::new(&c, &setup, stream, args.encoding)?;
     std::fs::create_dir_all(&args.out).map_err(|e| io(&args.out, e))?;
-    let opts = ZenohOptions {
-        listen: args.listen.clone(),
-        connect: args.connect.clone(),
-        multicast_scouting: args.multicast_scouting,
-        config_file: args.zenoh_config.clone(),
-    };
+    let opts = args.zenoh.options();
     let mut net = ZenohTransport::open(&c.team.name, args.robot, &opts)
         .map_err(|e| field("--listen/--connect", e.to_string()))?;
     if live {

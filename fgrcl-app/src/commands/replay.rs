@@ -11,12 +11,12 @@ use std::time::{Duration, Instant};
 use clap::Args;
 use serde::{Deserialize, Serialize};
 
-use super::node::{epoch_of, Clock};
+use super::node::{epoch_of, Clock, ZenohArgs};
 use crate::config::{field, Config, ConfigError};
 use crate::estimator::live::{recorded_streams, Timed};
 use crate::estimator::Counts;
 use crate::team::message::{Encoding, Receiver, TeamMessage};
-use crate::team::zenoh::{SensorPublishers, ZenohOptions};
+use crate::team::zenoh::SensorPublishers;
 use crate::EXIT_BAD_INPUT;
 
 #[derive(Args, Debug, Clone)]
@@ -27,16 +27,8 @@ pub struct ReplayArgs {
     /// Override a field (repeatable).
     #[arg(long = "set", value_name = "PATH=VALUE")]
     pub sets: Vec<String>,
-    /// Zenoh endpoint to listen on (repeatable).
-    #[arg(long)]
-    pub listen: Vec<String>,
-    /// Zenoh endpoint of a node (repeatable).
-    #[arg(long)]
-    pub connect: Vec<String>,
-    #[arg(long)]
-    pub multicast_scouting: bool,
-    #[arg(long)]
-    pub zenoh_config: Option<PathBuf>,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
     #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
     pub clock: Clock,
     #[arg(long, default_value_t = 1.0)]
@@ -110,12 +102,7 @@ fn replay_inner(args: &ReplayArgs) -> Result<(), ConfigError> {
         .flat_map(|(r, v)| v.into_iter().map(move |m| (r, m)))
         .collect();
     all.sort_by(|a, b| a.1.message.time.total_cmp(&b.1.message.time));
-    let opts = ZenohOptions {
-        listen: args.listen.clone(),
-        connect: args.connect.clone(),
-        multicast_scouting: args.multicast_scouting,
-        config_file: args.zenoh_config.clone(),
-    };
+    let opts = args.zenoh.options();
     let mut net = SensorPublishers::open(&c.team.name, robots, &opts).map_err(transport)?;
     let start = Instant::now();
     wait_for_nodes(&net, robots, args.start_timeout)?;

@@ -109,24 +109,45 @@ fn io(p: &Path, e: impl std::fmt::Display) -> ConfigError {
     }
 }
 
-/// The `fgrcl node` command line of robot `r`.
-fn node_command(
-    args: &TeamArgs,
-    r: usize,
-    robots: usize,
-    nodes: &Path,
-    rejoin: bool,
-    start_unix_ms: u64,
-) -> Command {
+/// `fgrcl <sub>` with the team's configuration, clock, timeouts, encoding and output folder.
+fn command(args: &TeamArgs, sub: &str, out: &Path) -> Command {
     let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("fgrcl"));
     let mut cmd = Command::new(exe);
-    cmd.arg("node").arg("--robot").arg(r.to_string());
+    cmd.arg(sub);
     if let Some(c) = &args.config {
         cmd.arg("--config").arg(c);
     }
     for s in &args.sets {
         cmd.arg("--set").arg(s);
     }
+    cmd.arg("--clock")
+        .arg(format!("{:?}", args.clock).to_lowercase())
+        .arg("--speed")
+        .arg(args.speed.to_string())
+        .arg("--peer-timeout")
+        .arg(args.peer_timeout.to_string())
+        .arg("--encoding")
+        .arg(format!("{:?}", args.encoding).to_lowercase())
+        .arg("--out")
+        .arg(out);
+    cmd
+}
+
+/// The `fgrcl node` command line of robot `r`.
+/// What every process of one team shares.
+struct Launch<'a> {
+    args: &'a TeamArgs,
+    robots: usize,
+    /// The nodes' output folder.
+    nodes: PathBuf,
+    /// Realtime clock: keyframe 0's wall-clock time.
+    start_unix_ms: u64,
+}
+
+fn node_command(l: &Launch, r: usize, rejoin: bool) -> Command {
+    let (args, robots) = (l.args, l.robots);
+    let mut cmd = command(args, "node", &l.nodes);
+    cmd.arg("--robot").arg(r.to_string());
     let port = |j: usize| args.base_port as usize + j;
     cmd.arg("--listen")
         .arg(format!("tcp/127.0.0.1:{}", port(r)));
@@ -134,18 +155,7 @@ fn node_command(
         cmd.arg("--connect")
             .arg(format!("tcp/127.0.0.1:{}", port(j)));
     }
-    cmd.arg("--clock")
-        .arg(format!("{:?}", args.clock).to_lowercase())
-        .arg("--speed")
-        .arg(args.speed.to_string())
-        .arg("--peer-timeout")
-        .arg(args.peer_timeout.to_string())
-        .arg("--encoding")
-        .arg(format!("{:?}", args.encoding).to_lowercase())
-        .arg("--spin-ms")
-        .arg(args.spin_ms.to_string())
-        .arg("--out")
-        .arg(nodes);
+    cmd.arg("--spin-ms").arg(args.spin_ms.to_string());
     if rejoin {
         cmd.arg("--rejoin");
     }
@@ -153,25 +163,18 @@ fn node_command(
         cmd.arg("--sensors").arg("transport");
     }
     if args.clock == Clock::Realtime {
-        cmd.arg("--start-unix-ms").arg(start_unix_ms.to_string());
+        cmd.arg("--start-unix-ms").arg(l.start_unix_ms.to_string());
     }
     cmd
 }
 
-fn spawn(
-    args: &TeamArgs,
-    r: usize,
-    robots: usize,
-    nodes: &Path,
-    rejoin: bool,
-    start_unix_ms: u64,
-) -> Result<Child, ConfigError> {
-    let log = nodes.join(format!(
+fn spawn(l: &Launch, r: usize, rejoin: bool) -> Result<Child, ConfigError> {
+    let log = l.nodes.join(format!(
         "robot{r}{}.log",
         if rejoin { "_rejoin" } else { "" }
     ));
     let f = std::fs::File::create(&log).map_err(|e| io(&log, e))?;
-    node_command(args, r, robots, nodes, rejoin, start_unix_ms)
+    node_command(l, r, rejoin)
         .stdout(Stdio::null())
         .stderr(f)
         .spawn()
@@ -179,38 +182,14 @@ fn spawn(
 }
 
 /// The `fgrcl replay` process of a team with live sensors: it connects to every node.
-fn spawn_replay(
-    args: &TeamArgs,
-    robots: usize,
-    nodes: &Path,
-    start_unix_ms: u64,
-) -> Result<Child, ConfigError> {
-    let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("fgrcl"));
-    let mut cmd = Command::new(exe);
-    cmd.arg("replay");
-    if let Some(c) = &args.config {
-        cmd.arg("--config").arg(c);
-    }
-    for s in &args.sets {
-        cmd.arg("--set").arg(s);
-    }
-    for j in 0..robots {
+fn spawn_replay(l: &Launch) -> Result<Child, ConfigError> {
+    let mut cmd = command(l.args, "replay", &l.nodes);
+    for j in 0..l.robots {
         cmd.arg("--connect")
-            .arg(format!("tcp/127.0.0.1:{}", args.base_port as usize + j));
+            .arg(format!("tcp/127.0.0.1:{}", l.args.base_port as usize + j));
     }
-    cmd.arg("--clock")
-        .arg(format!("{:?}", args.clock).to_lowercase())
-        .arg("--speed")
-        .arg(args.speed.to_string())
-        .arg("--peer-timeout")
-        .arg(args.peer_timeout.to_string())
-        .arg("--encoding")
-        .arg(format!("{:?}", args.encoding).to_lowercase())
-        .arg("--start-unix-ms")
-        .arg(start_unix_ms.to_string())
-        .arg("--out")
-        .arg(nodes);
-    let log = nodes.join("replay.log");
+    cmd.arg("--start-unix-ms").arg(l.start_unix_ms.to_string());
+    let log = l.nodes.join("replay.log");
     let f = std::fs::File::create(&log).map_err(|e| io(&log, e))?;
     cmd.stdout(Stdio::null())
         .stderr(f)
@@ -232,11 +211,17 @@ fn team_inner(args: &TeamArgs) -> Result<(), ConfigError> {
     let plan = schedule(args, robots)?;
     // Realtime: keyframe 0 two seconds from now, for every node.
     let t0 = crate::team::message::unix_ns() / 1_000_000 + 2000;
+    let launch = Launch {
+        args,
+        robots,
+        nodes: nodes.clone(),
+        start_unix_ms: t0,
+    };
     let mut children: Vec<Option<Child>> = (0..robots)
-        .map(|r| spawn(args, r, robots, &nodes, false, t0).map(Some))
+        .map(|r| spawn(&launch, r, false).map(Some))
         .collect::<Result<_, _>>()?;
     let mut replay = match args.sensors {
-        Sensors::Transport => Some(spawn_replay(args, robots, &nodes, t0)?),
+        Sensors::Transport => Some(spawn_replay(&launch)?),
         Sensors::Recorded => None,
     };
     let mut killed = vec![false; robots];
@@ -255,7 +240,7 @@ fn team_inner(args: &TeamArgs) -> Result<(), ConfigError> {
             }
             Action::Restart => {
                 if children[r].is_none() {
-                    children[r] = Some(spawn(args, r, robots, &nodes, true, t0)?);
+                    children[r] = Some(spawn(&launch, r, true)?);
                     killed[r] = false;
                 }
             }

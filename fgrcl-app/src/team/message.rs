@@ -183,11 +183,7 @@ pub struct Receiver {
 
 impl TeamMessage {
     pub fn encode(&self, encoding: Encoding) -> Vec<u8> {
-        match encoding {
-            // Writing plain data to a Vec cannot fail.
-            Encoding::Postcard => postcard::to_allocvec(self).unwrap_or_default(),
-            Encoding::Json => serde_json::to_vec(self).unwrap_or_default(),
-        }
+        encode(self, encoding)
     }
 
     /// Decodes and validates a message for `rx`.
@@ -335,6 +331,15 @@ pub fn unix_ns() -> u64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_nanos().min(u64::MAX as u128) as u64)
+}
+
+/// Writes a message on the wire.
+pub(crate) fn encode<T: Serialize>(m: &T, encoding: Encoding) -> Vec<u8> {
+    match encoding {
+        // Writing plain data to a Vec cannot fail.
+        Encoding::Postcard => postcard::to_allocvec(m).unwrap_or_default(),
+        Encoding::Json => serde_json::to_vec(m).unwrap_or_default(),
+    }
 }
 
 /// Decodes a message whose first field is its schema version (in JSON, at `json_schema`):

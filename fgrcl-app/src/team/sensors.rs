@@ -17,7 +17,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::message::{cut, decode_versioned, Encoding, MessageError};
+use super::message::{cut, decode_versioned, encode, Encoding, MessageError};
 
 /// The sensor schema this build writes and reads.
 pub const SENSOR_SCHEMA: u16 = 1;
@@ -119,11 +119,7 @@ pub struct SensorReceiver {
 
 impl SensorMessage {
     pub fn encode(&self, encoding: Encoding) -> Vec<u8> {
-        match encoding {
-            // Writing plain data to a Vec cannot fail.
-            Encoding::Postcard => postcard::to_allocvec(self).unwrap_or_default(),
-            Encoding::Json => serde_json::to_vec(self).unwrap_or_default(),
-        }
+        encode(self, encoding)
     }
 
     /// Decodes and validates a message on stream `on` for `rx`.
