@@ -9,6 +9,7 @@ use serde::Serialize;
 
 use crate::config::{field, Config, ConfigError};
 use crate::estimator::Counts;
+use crate::metrics::RobotErrors;
 use crate::pipeline::{run, RunResult};
 
 /// One case of an ablation.
@@ -159,6 +160,10 @@ pub struct Row {
     pub formation_rmse: Stats,
     /// Relative positions in the world frame.
     pub relative_position_rmse: Stats,
+    /// Of the fixed-lag estimates (each keyframe as it left the window).
+    pub smoothed_position_rmse: Stats,
+    pub smoothed_heading_rmse_deg: Stats,
+    pub smoothed_formation_rmse: Stats,
     pub heading_rmse_deg: Stats,
     pub max_position_error: f64,
     pub step_ms_median: f64,
@@ -341,26 +346,20 @@ fn summarise(cases: &[Case], runs: &[Vec<RunResult>]) -> Vec<Row> {
                 identity.add(&r.robots[robot].identity);
                 counts.merge(&r.robots[robot].counts);
             }
+            let of = |f: &dyn Fn(&RobotErrors) -> f64| {
+                Stats::of(&per.iter().map(|r| f(&r.errors[robot])).collect::<Vec<_>>())
+            };
             rows.push(Row {
                 case: case.label.clone(),
                 robot,
                 seeds: per.len(),
                 position_rmse: Stats::of(&pos),
-                aligned_position_rmse: Stats::of(
-                    &per.iter()
-                        .map(|r| r.errors[robot].aligned_position_rmse)
-                        .collect::<Vec<_>>(),
-                ),
-                formation_rmse: Stats::of(
-                    &per.iter()
-                        .map(|r| r.errors[robot].formation_rmse)
-                        .collect::<Vec<_>>(),
-                ),
-                relative_position_rmse: Stats::of(
-                    &per.iter()
-                        .map(|r| r.errors[robot].relative_position_rmse)
-                        .collect::<Vec<_>>(),
-                ),
+                aligned_position_rmse: of(&|e| e.aligned_position_rmse),
+                formation_rmse: of(&|e| e.formation_rmse),
+                relative_position_rmse: of(&|e| e.relative_position_rmse),
+                smoothed_position_rmse: of(&|e| e.smoothed_position_rmse),
+                smoothed_heading_rmse_deg: of(&|e| e.smoothed_heading_rmse_deg),
+                smoothed_formation_rmse: of(&|e| e.smoothed_formation_rmse),
                 heading_rmse_deg: Stats::of(&head),
                 max_position_error: per
                     .iter()

@@ -77,6 +77,9 @@ pub enum Command {
     Solve(commands::solve::SolveArgs),
     /// Associate detections to targets for one scan or an array of scans (JSON).
     Assoc(commands::assoc::AssocArgs),
+    /// Write the centralized batch problem of a run (identities known) as JSON, for an
+    /// offline reference (`bench/offline_gtsam.py`).
+    Graph(commands::graph::GraphArgs),
     /// Time sliding-window steps on a synthetic team problem (median and p99 per step).
     BenchWindow(commands::bench::BenchWindowArgs),
     /// Run one robot's estimator as its own process, exchanging messages with its team
@@ -124,6 +127,7 @@ pub fn main() -> ExitCode {
         }) => commands::check_jacobians::run(json, cases, seed, tolerance, kind.as_deref()),
         Some(Command::Solve(args)) => commands::solve::run(&args),
         Some(Command::BenchWindow(args)) => commands::bench::run(&args),
+        Some(Command::Graph(args)) => commands::graph::run(&args),
         Some(Command::Assoc(args)) => commands::assoc::run(&args),
         #[cfg(feature = "zenoh")]
         Some(Command::Node(args)) => commands::node::node(&args),

@@ -22,6 +22,10 @@ pub struct RobotErrors {
     /// team's common heading drift).
     pub relative_position_rmse: f64,
     pub heading_rmse_deg: f64,
+    /// Of the fixed-lag estimates ([`RobotTrack::smoothed`]).
+    pub smoothed_position_rmse: f64,
+    pub smoothed_heading_rmse_deg: f64,
+    pub smoothed_formation_rmse: f64,
     pub max_position_error: f64,
     /// Position error per keyframe (m).
     pub position_error: Vec<f64>,
@@ -44,23 +48,24 @@ impl RobotErrors {
                 formation_rmse: f64::NAN,
                 relative_position_rmse: f64::NAN,
                 heading_rmse_deg: f64::NAN,
+                smoothed_position_rmse: f64::NAN,
+                smoothed_heading_rmse_deg: f64::NAN,
+                smoothed_formation_rmse: f64::NAN,
                 max_position_error: f64::NAN,
                 position_error,
                 finite: false,
             };
         }
-        let n = position_error.len() as f64;
-        let heading: f64 = estimate
-            .iter()
-            .zip(truth)
-            .map(|(e, t)| wrap_angle(e.theta - t.theta).powi(2))
-            .sum();
+        let (position_rmse, heading_rmse_deg) = rmse(estimate, truth);
         Self {
-            position_rmse: (position_error.iter().map(|e| e * e).sum::<f64>() / n).sqrt(),
+            position_rmse,
             aligned_position_rmse: f64::NAN,
             formation_rmse: f64::NAN,
             relative_position_rmse: f64::NAN,
-            heading_rmse_deg: (heading / n).sqrt().to_degrees(),
+            heading_rmse_deg,
+            smoothed_position_rmse: f64::NAN,
+            smoothed_heading_rmse_deg: f64::NAN,
+            smoothed_formation_rmse: f64::NAN,
             max_position_error: position_error.iter().fold(0.0, |a, &b| a.max(b)),
             finite: estimate
                 .iter()
@@ -68,6 +73,21 @@ impl RobotErrors {
             position_error,
         }
     }
+}
+
+/// Position RMSE (m) and heading RMSE (deg) of `estimate` against `truth`, keyframe by keyframe.
+fn rmse(estimate: &[Pose2], truth: &[Pose2]) -> (f64, f64) {
+    let n = estimate.len().min(truth.len()).max(1) as f64;
+    let (p, h) = estimate
+        .iter()
+        .zip(truth)
+        .fold((0.0, 0.0), |(p, h), (e, t)| {
+            (
+                p + (e.t - t.t).norm_squared(),
+                h + wrap_angle(e.theta - t.theta).powi(2),
+            )
+        });
+    ((p / n).sqrt(), (h / n).sqrt().to_degrees())
 }
 
 /// An estimated position and its ground truth.
@@ -102,7 +122,8 @@ pub fn team_errors(tracks: &[RobotTrack], truth: &[Vec<Pose2>], errors: &mut [Ro
         })
         .collect();
     let (r, t) = align(&pairs);
-    let formation = formation_errors(tracks, truth);
+    let formation = formation_errors(tracks, truth, |t| &t.estimate);
+    let smoothed = formation_errors(tracks, truth, |t| &t.smoothed);
     for (i, e) in errors.iter_mut().enumerate() {
         let est = &tracks[i].estimate;
         if est.is_empty() {
@@ -115,12 +136,19 @@ pub fn team_errors(tracks: &[RobotTrack], truth: &[Vec<Pose2>], errors: &mut [Ro
             .map(|(x, g)| (r * x.t + t - g.t).norm_squared())
             .sum();
         e.aligned_position_rmse = (sq / k).sqrt();
-        let (sq, m) = formation[i];
-        e.formation_rmse = if m == 0 {
-            f64::NAN
-        } else {
-            (sq / m as f64).sqrt()
+        let of = |(sq, m): (f64, usize)| {
+            if m == 0 {
+                f64::NAN
+            } else {
+                (sq / m as f64).sqrt()
+            }
         };
+        e.formation_rmse = of(formation[i]);
+        if tracks[i].smoothed.len() == est.len() {
+            (e.smoothed_position_rmse, e.smoothed_heading_rmse_deg) =
+                rmse(&tracks[i].smoothed, own(i));
+            e.smoothed_formation_rmse = of(smoothed[i]);
+        }
         let (mut f, mut m) = (0.0, 0usize);
         let fi = tracks[i].first_keyframe;
         for j in (0..tracks.len()).filter(|&j| j != i) {
@@ -140,13 +168,17 @@ pub fn team_errors(tracks: &[RobotTrack], truth: &[Vec<Pose2>], errors: &mut [Ro
 /// Per robot, the sum of `‖R_k x̂_ik + t_k − x_ik‖²` and its count over the keyframes `k`
 /// with at least two robots' estimates, `(R_k, t_k)` aligning that keyframe's team to its
 /// ground truth.
-fn formation_errors(tracks: &[RobotTrack], truth: &[Vec<Pose2>]) -> Vec<(f64, usize)> {
+fn formation_errors(
+    tracks: &[RobotTrack],
+    truth: &[Vec<Pose2>],
+    poses: impl Fn(&RobotTrack) -> &Vec<Pose2>,
+) -> Vec<(f64, usize)> {
     let mut out = vec![(0.0, 0usize); tracks.len()];
     let keyframes = truth.iter().map(Vec::len).max().unwrap_or(0);
     let at = |i: usize, k: usize| {
         let tr = &tracks[i];
         k.checked_sub(tr.first_keyframe)
-            .and_then(|s| tr.estimate.get(s))
+            .and_then(|s| poses(tr).get(s))
             .zip(truth[i].get(k))
             .map(|(e, g)| (e.t, g.t))
     };
@@ -232,7 +264,7 @@ mod tests {
             ),
             track(1, vec![Pose2::new(2.2, 0.0, 0.0)]),
         ];
-        let f = formation_errors(&tracks, &truth);
+        let f = formation_errors(&tracks, &truth, |t| &t.estimate);
         assert_eq!(f[0].1, 1);
         assert!(
             (f[0].0 - 0.01).abs() < 1e-12 && (f[1].0 - 0.01).abs() < 1e-12,

@@ -299,6 +299,20 @@ mod tests {
             // Cooperation keeps the formation far better than odometry alone.
             assert!(e.formation_rmse < a.formation_rmse, "robot {i}");
         }
+        // The fixed-lag estimates: one per keyframe, the newest equal to the online one, and
+        // with odometry and UWB alone a tighter formation than the online estimates.
+        let uwb = run1(&mrclam(&["front_end.detection.enabled=false"])).unwrap();
+        for (i, (t, e)) in uwb.robots.iter().zip(&uwb.errors).enumerate() {
+            assert_eq!(t.smoothed.len(), t.estimate.len());
+            assert_eq!(t.smoothed.last(), t.estimate.last());
+            assert!(t.smoothed[..10] != t.estimate[..10], "robot {i}");
+            assert!(
+                e.smoothed_formation_rmse < e.formation_rmse,
+                "robot {i}: {} vs {}",
+                e.smoothed_formation_rmse,
+                e.formation_rmse
+            );
+        }
         // The same run on one thread, or on more threads than fit, gives the same estimates.
         for threads in [1, 4] {
             let other = run(&mrclam(&[]), threads).unwrap();

@@ -149,6 +149,50 @@ fn ablate_runs_the_product_over_seeds() {
     assert!(table.contains("| jpda | 2 |"), "{table}");
 }
 
+/// `fgrcl graph`: the centralized problem of a run, every measurement the online estimators
+/// use with its noise, detections of team mates only.
+#[test]
+fn graph_writes_the_centralized_problem() {
+    let out = tmp("graph").join("g.json");
+    std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+    let o_s = out.to_string_lossy().to_string();
+    let o = fgrcl(&[
+        "graph",
+        "--set",
+        "source.simulation.steps=40",
+        "--out",
+        &o_s,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let g: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(g["format"], "fgrcl-graph");
+    let (n, k) = (
+        g["robots"].as_u64().unwrap() as usize,
+        g["times"].as_array().unwrap().len(),
+    );
+    assert_eq!((n, k), (3, 40));
+    assert_eq!(g["odometry"].as_array().unwrap().len(), n * (k - 1));
+    assert_eq!(g["truth"].as_array().unwrap().len(), n);
+    // 80 Hz UWB between 3 pairs: 4 per VO step over 39 steps, and at the last one.
+    assert_eq!(g["ranges"].as_array().unwrap().len(), 3 * (4 * 39 + 1));
+    let dets = g["detections"].as_array().unwrap();
+    assert!(!dets.is_empty());
+    assert!(dets
+        .iter()
+        .all(|d| d["observer"] != d["target"] && d["bearing"].is_f64()));
+    assert_eq!(g["detection_sigmas"].as_array().unwrap().len(), 1);
+    // A config the export cannot express is refused with its path.
+    let o = fgrcl(&[
+        "graph",
+        "--set",
+        r#"front_end.uwb.config={noise={type="isotropic",sigma=0.1,dim=1}}"#,
+        "--out",
+        &o_s,
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}
+
 /// `fgrcl team` over Zenoh on loopback: one process per robot.
 #[cfg(feature = "zenoh")]
 mod team {

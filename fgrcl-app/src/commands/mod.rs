@@ -3,6 +3,7 @@
 pub mod assoc;
 pub mod bench;
 pub mod check_jacobians;
+pub mod graph;
 #[cfg(feature = "zenoh")]
 pub mod node;
 pub mod plugins;

@@ -52,6 +52,10 @@ pub use counts::Counts;
 pub struct RobotTrack {
     /// Own pose as estimated at each keyframe (online).
     pub estimate: Vec<Pose2>,
+    /// Own pose of each keyframe as the fixed-lag window last had it, when it left the window
+    /// (the newest ones: at the end of the run).
+    #[serde(default)]
+    pub smoothed: Vec<Pose2>,
     /// Wall time of each keyframe's update (s).
     pub step_seconds: Vec<f64>,
     /// CPU time of the updating thread in each keyframe's update (s): the update's own work,
@@ -532,6 +536,14 @@ impl RobotEstimator {
             .flatten();
         self.track.step_seconds.push(start.elapsed().as_secs_f64());
         self.track.step_cpu_seconds.push(thread_cpu_seconds() - cpu);
+        // The fixed-lag estimates of the keyframes still in the window.
+        self.track.smoothed.push(x);
+        let f = self.track.first_keyframe;
+        for u in self.first_kept(k).max(f)..k {
+            if let Some(p) = self.estimate(me, u) {
+                self.track.smoothed[u - f] = p;
+            }
+        }
         Ok(())
     }
 

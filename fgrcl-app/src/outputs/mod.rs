@@ -65,12 +65,12 @@ pub fn read_tum(text: &str) -> Vec<(f64, f64, f64, f64)> {
         .collect()
 }
 
-const CSV_HEADER: &str = "case,robot,seeds,position_rmse_mean,position_rmse_std,position_rmse_min,position_rmse_max,aligned_position_rmse_mean,formation_rmse_mean,relative_position_rmse_mean,heading_rmse_deg_mean,heading_rmse_deg_std,heading_rmse_deg_min,heading_rmse_deg_max,max_position_error,step_ms_median,step_ms_p99,detections_total,detections_validated,correct,wrong_target,clutter_accepted,missed,clutter_rejected,solve_failures,all_finite";
+const CSV_HEADER: &str = "case,robot,seeds,position_rmse_mean,position_rmse_std,position_rmse_min,position_rmse_max,aligned_position_rmse_mean,formation_rmse_mean,relative_position_rmse_mean,smoothed_position_rmse_mean,smoothed_heading_rmse_deg_mean,smoothed_formation_rmse_mean,heading_rmse_deg_mean,heading_rmse_deg_std,heading_rmse_deg_min,heading_rmse_deg_max,max_position_error,step_ms_median,step_ms_p99,detections_total,detections_validated,correct,wrong_target,clutter_accepted,missed,clutter_rejected,solve_failures,all_finite";
 
 fn csv_row(r: &Row) -> String {
     let i = &r.identity;
     format!(
-        "{},{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{},{},{},{},{},{},{},{}",
+        "{},{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.6},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{},{},{},{},{},{},{},{}",
         r.case,
         r.robot,
         r.seeds,
@@ -81,6 +81,9 @@ fn csv_row(r: &Row) -> String {
         r.aligned_position_rmse.mean,
         r.formation_rmse.mean,
         r.relative_position_rmse.mean,
+        r.smoothed_position_rmse.mean,
+        r.smoothed_heading_rmse_deg.mean,
+        r.smoothed_formation_rmse.mean,
         r.heading_rmse_deg.mean,
         r.heading_rmse_deg.std,
         r.heading_rmse_deg.min,
@@ -173,6 +176,13 @@ pub fn write_all(a: &Ablation, dir: &Path) -> Result<Vec<PathBuf>, ConfigError> 
                         &tum(
                             run.times.get(track.first_keyframe..).unwrap_or(&[]),
                             &track.estimate,
+                        ),
+                    )?;
+                    write(
+                        &d.join(format!("robot{r}_smoothed.tum")),
+                        &tum(
+                            run.times.get(track.first_keyframe..).unwrap_or(&[]),
+                            &track.smoothed,
                         ),
                     )?;
                     write(
