@@ -29,6 +29,8 @@ t=$(date +%s%N); $F team --config "$cfg" --sensors transport --out "$out/live" \
 live=$(( ($(date +%s%N) - t) / 1000000 ))
 $F team --config "$cfg" --sensors transport --clock realtime --speed "$speed" \
     --out "$out/live_realtime" --base-port 17640 > /dev/null
+split='communication.partitions=[{groups=[[0,1],[2,3,4]],start=300.0,end=310.0}]'
+$F team --config "$cfg" --set "$split" --out "$out/split" --base-port 17650 > /dev/null
 python3 - "$out" "$inproc" "$lockstep" "$speed" "$live" <<'PY'
 import json, math, sys
 d, speed = sys.argv[1], sys.argv[4]
@@ -85,4 +87,20 @@ print(f"live sensors from fgrcl replay, lockstep: {live:.1f} s ({span/live:.0f}x
 print(f"live sensors, realtime x{speed}: late keyframes " + " / ".join(str(o['keyframes_late']) for o in lrt)
       + f" of {len(lrt[0]['times'])}; wait from a keyframe's data to its update, median / p99 ms: "
       + ", ".join(f"{o['wait_ms_median']:.1f} / {o['wait_ms_p99']:.1f}" for o in lrt))
+spl = nodes("split")
+times = lsn[0]["times"]
+def err(est, r, a, b):
+    tr = [[float(x) for x in l.split()[1:3]] for l in open(f"{d}/inproc/runs/run/seed1/robot{r}_truth.tum")]
+    ks = [k for k, t in enumerate(times) if a <= t < b]
+    s = [(est[k]["t"][0] - tr[k][0]) ** 2 + (est[k]["t"][1] - tr[k][1]) ** 2 for k in ks]
+    return math.sqrt(sum(s) / max(len(s), 1))
+print("team split {0,1} | {2,3,4} for 10 s at 300 s (lockstep), position RMSE (m) split / uninterrupted:")
+for r in range(n):
+    c = spl[r]["track"]["counts"]
+    a, b = spl[r]["track"]["estimate"], lsn[r]["track"]["estimate"]
+    print(f"  robot {r}: during {err(a, r, 300, 310):.3f} / {err(b, r, 300, 310):.3f}, "
+          f"the 30 s after {err(a, r, 310, 340):.3f} / {err(b, r, 310, 340):.3f}; "
+          f"message.dropped.partition {c.get('message.dropped.partition', 0)}, peer timeouts {spl[r]['peer_timeouts']}")
+fin = all(all(math.isfinite(v) for p in o["track"]["estimate"] for v in p["t"]) for o in spl)
+print(f"  every estimate finite: {fin}")
 PY

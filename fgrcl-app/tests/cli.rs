@@ -312,6 +312,9 @@ mod team {
         let cfg = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/mrclam.toml");
         let set = format!("source.mrclam.path=\"{fixture}\"");
         equivalent("team-mrclam", Some(cfg), &[&set], &[], port(5));
+        // The team split in two groups for 10 s and healed: the same over Zenoh.
+        let split = "communication.partitions=[{groups=[[0,1],[2,3,4]],start=20.0,end=30.0}]";
+        equivalent("team-split", Some(cfg), &[&set, split], &[], port(5));
     }
 
     /// A node SIGKILLed in the middle of a realtime run and started again: its team mates
