@@ -89,7 +89,7 @@ pub fn check_unique<P: Plugin + inventory::Collect>() -> Result<(), RegistryErro
 /// Why a plugin could not be built from its configuration.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum BuildError {
-    #[error("{section}.{path}: {message}")]
+    #[error("{}: {message}", if path.is_empty() { section.to_string() } else { format!("{section}.{path}") })]
     Field {
         section: &'static str,
         path: String,

@@ -98,12 +98,14 @@ pub fn product(varies: &[String]) -> Result<Vec<Case>, ConfigError> {
         .collect())
 }
 
-#[derive(Clone, Copy, Debug, Default, Serialize)]
+#[derive(Clone, Debug, Default, Serialize)]
 pub struct Stats {
     pub mean: f64,
     pub std: f64,
     pub min: f64,
     pub max: f64,
+    /// Per seed, in the order of the summary's `seeds`.
+    pub values: Vec<f64>,
 }
 
 impl Stats {
@@ -114,6 +116,7 @@ impl Stats {
                 std: f64::NAN,
                 min: f64::NAN,
                 max: f64::NAN,
+                values: Vec::new(),
             };
         }
         let n = xs.len() as f64;
@@ -124,6 +127,7 @@ impl Stats {
             std: var.sqrt(),
             min: xs.iter().copied().fold(f64::INFINITY, f64::min),
             max: xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            values: xs.to_vec(),
         }
     }
 }

@@ -388,6 +388,17 @@ mod tests {
             msg.contains("Robot3_Measurement.dat:1") && msg.contains("expected 4 columns"),
             "{msg}"
         );
+        // An empty odometry file is named as itself (not the ground truth read after it).
+        std::fs::copy(format!("{src}/Robot3_Measurement.dat"), &f).unwrap();
+        std::fs::write(dir.join("Robot2_Odometry.dat"), "# header only\n").unwrap();
+        let msg = crate::scenario::mrclam::MrclamData::read(&dir, &[1, 2])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("Robot2_Odometry.dat") && msg.contains("no odometry rows"),
+            "{msg}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -62,6 +62,23 @@ fn default_config_prints_and_bad_configs_exit_2_naming_the_field() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("association.method"), "{}", stderr(&o));
+    // Two cases with one label (or labels with one folder) are refused before anything runs.
+    for (a, b) in [
+        ("x:association.p_d=0.5", "x:association.p_d=0.6"),
+        ("a b:", "a_b:"),
+    ] {
+        let o = fgrcl(&[
+            "ablate",
+            "--case",
+            a,
+            "--case",
+            b,
+            "--out",
+            "/nonexistent/never",
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{a} {b}");
+        assert!(stderr(&o).contains("name the same case"), "{}", stderr(&o));
+    }
 }
 
 fn rmse_from_tum(est: &Path, gt: &Path) -> f64 {
@@ -147,6 +164,41 @@ fn ablate_runs_the_product_over_seeds() {
     assert!(d.join("runs/jpda/seed2/robot1_estimate.tum").exists());
     let table = String::from_utf8_lossy(&o.stdout);
     assert!(table.contains("| jpda | 2 |"), "{table}");
+}
+
+/// A misspelt solver setting is refused with the solver's valid settings.
+#[test]
+fn solve_settings_errors_list_the_valid_fields() {
+    let d = tmp("solve-settings");
+    std::fs::create_dir_all(&d).unwrap();
+    let f = d.join("two.g2o");
+    std::fs::write(
+        &f,
+        "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n",
+    )
+    .unwrap();
+    let input = f.to_string_lossy().to_string();
+    let o = fgrcl(&[
+        "solve",
+        "--input",
+        &input,
+        "--settings",
+        r#"{"max_iter": 3}"#,
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(
+        e.contains("max_iter") && e.contains("max_iterations (usize, default 100)"),
+        "{e}"
+    );
+    let o = fgrcl(&[
+        "solve",
+        "--input",
+        &input,
+        "--settings",
+        r#"{"max_iterations": 3}"#,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
 }
 
 /// `fgrcl graph`: the centralized problem of a run, every measurement the online estimators

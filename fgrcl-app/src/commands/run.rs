@@ -117,6 +117,20 @@ fn ablate_inner(args: &AblateArgs) -> Result<(), ConfigError> {
     if cases.is_empty() || args.paper_cases {
         cases.extend(paper_cases());
     }
+    // Each case has its own row and its own `runs/` folder.
+    let mut seen = std::collections::BTreeMap::new();
+    for c in &cases {
+        if let Some(other) = seen.insert(crate::outputs::slug(&c.label), &c.label) {
+            return Err(crate::config::field(
+                "--case",
+                format!(
+                    "the labels `{other}` and `{}` name the same case (folder runs/{}); give each case its own label",
+                    c.label,
+                    crate::outputs::slug(&c.label)
+                ),
+            ));
+        }
+    }
     let out = c.out.clone().unwrap_or_else(|| base.output.dir.clone());
     let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let a = ablate(

@@ -88,7 +88,22 @@ pub fn run(a: &SolveArgs) -> ExitCode {
     };
     let mut solver = match fg_solvers::build_solver(&a.solver, &settings) {
         Ok(s) => s,
-        Err(e) => return bad(format!("--solver {}: {e}", a.solver)),
+        Err(e) => {
+            let fields = fg_solvers::solver_plugin(&a.solver)
+                .map(|p| {
+                    p.config_fields
+                        .iter()
+                        .map(|f| format!("{} ({}, default {})", f.name, f.ty, f.default))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                })
+                .unwrap_or_default();
+            let valid = match fields.is_empty() {
+                true => String::new(),
+                false => format!("; the settings of `{}`: {fields}", a.solver),
+            };
+            return bad(format!("--solver {} --settings: {e}{valid}", a.solver));
+        }
     };
     let t = Instant::now();
     let pg = match read_pose_graph(Path::new(&a.input), &ReadOptions { chart, toro3_info }) {

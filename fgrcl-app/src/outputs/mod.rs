@@ -105,27 +105,38 @@ fn csv_row(r: &Row) -> String {
 
 /// The table printed and put in the report.
 pub fn table(a: &Ablation) -> String {
+    // One seed: the values alone (a spread over one seed says nothing).
+    let single = a.seeds.len() == 1;
+    let (pos_head, head_head) = match single {
+        true => ("position RMSE (m)", "heading RMSE (deg)"),
+        false => (
+            "position RMSE (m) mean ± std [min, max]",
+            "heading RMSE (deg) mean ± std",
+        ),
+    };
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "| case | robot | position RMSE (m) mean ± std [min, max] | aligned / formation / relative RMSE (m) | heading RMSE (deg) | step ms median / p99 | detections validated / total | correct / wrong / clutter accepted |"
+        "| case | robot | {pos_head} | aligned / formation / relative RMSE (m) | {head_head} | step ms median / p99 | detections validated / total | correct / wrong / clutter accepted |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
     for r in &a.rows {
+        let (p, h) = (&r.position_rmse, &r.heading_rmse_deg);
+        let (pos, head) = match single {
+            true => (format!("{:.3}", p.mean), format!("{:.2}", h.mean)),
+            false => (
+                format!("{:.3} ± {:.3} [{:.3}, {:.3}]", p.mean, p.std, p.min, p.max),
+                format!("{:.2} ± {:.2}", h.mean, h.std),
+            ),
+        };
         let _ = writeln!(
             s,
-            "| {} | {} | {:.3} ± {:.3} [{:.3}, {:.3}] | {:.3} / {:.3} / {:.3} | {:.2} ± {:.2} | {:.3} / {:.3} | {} / {} | {} / {} / {} |",
+            "| {} | {} | {pos} | {:.3} / {:.3} / {:.3} | {head} | {:.3} / {:.3} | {} / {} | {} / {} / {} |",
             r.case,
             r.robot,
-            r.position_rmse.mean,
-            r.position_rmse.std,
-            r.position_rmse.min,
-            r.position_rmse.max,
             r.aligned_position_rmse.mean,
             r.formation_rmse.mean,
             r.relative_position_rmse.mean,
-            r.heading_rmse_deg.mean,
-            r.heading_rmse_deg.std,
             r.step_ms_median,
             r.step_ms_p99,
             r.detections_validated,

@@ -60,6 +60,17 @@ fn err(file: &Path, line: usize, message: String) -> ConfigError {
     }
 }
 
+/// An error naming `f` when it holds no rows of `what`.
+fn no_rows(f: &Path, empty: bool, what: &str) -> Result<(), ConfigError> {
+    match empty {
+        true => Err(ConfigError::Io {
+            file: f.display().to_string(),
+            message: format!("no {what} rows"),
+        }),
+        false => Ok(()),
+    }
+}
+
 /// The numeric columns of every data line of `file`, checked for count and finiteness.
 fn read_table(file: &Path, columns: usize) -> Result<Vec<(usize, Vec<f64>)>, ConfigError> {
     let text = std::fs::read_to_string(file).map_err(|e| ConfigError::Io {
@@ -147,6 +158,7 @@ impl MrclamData {
         for &s in subjects {
             let f = dir.join(format!("Robot{s}_Odometry.dat"));
             let odometry = in_time_order(&f, read_table(&f, 3)?, |v| (v[0], v[1], v[2]))?;
+            no_rows(&f, odometry.is_empty(), "odometry")?;
             let f = dir.join(format!("Robot{s}_Measurement.dat"));
             let rows = read_table(&f, 4)?;
             for (line, v) in &rows {
@@ -155,12 +167,7 @@ impl MrclamData {
             let measurements = in_time_order(&f, rows, |v| (v[0], v[1] as u32, v[2], v[3]))?;
             let f = dir.join(format!("Robot{s}_Groundtruth.dat"));
             let groundtruth = in_time_order(&f, read_table(&f, 4)?, |v| (v[0], v[1], v[2], v[3]))?;
-            if odometry.is_empty() || groundtruth.is_empty() {
-                return Err(ConfigError::Io {
-                    file: f.display().to_string(),
-                    message: "no odometry or ground truth".into(),
-                });
-            }
+            no_rows(&f, groundtruth.is_empty(), "ground truth")?;
             robots.push(RobotData {
                 odometry,
                 measurements,
