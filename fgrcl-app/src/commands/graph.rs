@@ -15,19 +15,15 @@ use clap::Args;
 use serde::Serialize;
 use serde_json::Value as Json;
 
-use crate::config::{field, Config, ConfigError};
+use crate::config::{field, ConfigError};
 use crate::estimator::frontend::FrontEnd;
 use crate::team::message::upper;
 use crate::EXIT_BAD_INPUT;
 
 #[derive(Args, Debug, Clone)]
 pub struct GraphArgs {
-    /// TOML configuration (default: the built-in paper simulation).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Override a field (repeatable).
-    #[arg(long = "set", value_name = "PATH=VALUE")]
-    pub sets: Vec<String>,
+    #[command(flatten)]
+    pub file: super::ConfigFile,
     /// The JSON file to write.
     #[arg(long)]
     pub out: PathBuf,
@@ -97,7 +93,7 @@ fn sigmas(config: &Json, path: &str) -> Result<Vec<f64>, ConfigError> {
 }
 
 fn graph(args: &GraphArgs) -> Result<(), ConfigError> {
-    let c = Config::load(args.config.as_deref(), &args.sets)?;
+    let c = args.file.load()?;
     let (inputs, setup) = crate::pipeline::team_inputs(&c)?;
     let fe = FrontEnd::new(&c, &inputs.noise)?;
     let odo = sigmas(&fe.odometry.config, "front_end.odometry.config.noise")?;

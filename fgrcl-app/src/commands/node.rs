@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use clap::{Args, ValueEnum};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{field, Config, ConfigError};
+use crate::config::{field, ConfigError};
 use crate::estimator::inputs::RobotStream;
 use crate::estimator::live::Cutter;
 use crate::estimator::RobotTrack;
@@ -78,12 +78,9 @@ impl ZenohArgs {
 
 #[derive(Args, Debug, Clone)]
 pub struct NodeArgs {
-    /// TOML configuration (default: the built-in paper simulation); the same for every node.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Override a field: `--set association.method=gnn` (repeatable).
-    #[arg(long = "set", value_name = "PATH=VALUE")]
-    pub sets: Vec<String>,
+    /// The configuration (the same for every process of a team).
+    #[command(flatten)]
+    pub file: super::ConfigFile,
     /// This node's robot (0-based).
     #[arg(long)]
     pub robot: usize,
@@ -247,7 +244,7 @@ fn open(args: &NodeArgs) -> Result<Running, ConfigError> {
             "not with --sensors transport (the drivers' streams cannot be asked again for what a restarted node missed)",
         ));
     }
-    let c = Config::load(args.config.as_deref(), &args.sets)?;
+    let c = args.file.load()?;
     // With live sensors, only the team's setup (start poses, map, nominal noise) is taken.
     let (inputs, setup) = crate::pipeline::team_inputs(&c)?;
     if args.robot >= setup.robots {

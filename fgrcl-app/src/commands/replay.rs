@@ -12,7 +12,7 @@ use clap::Args;
 use serde::{Deserialize, Serialize};
 
 use super::node::{epoch_of, Clock, ZenohArgs};
-use crate::config::{field, Config, ConfigError};
+use crate::config::{field, ConfigError};
 use crate::estimator::live::{recorded_streams, Timed};
 use crate::estimator::Counts;
 use crate::team::message::{Encoding, Receiver, TeamMessage};
@@ -21,12 +21,9 @@ use crate::EXIT_BAD_INPUT;
 
 #[derive(Args, Debug, Clone)]
 pub struct ReplayArgs {
-    /// TOML configuration (default: the built-in paper simulation); the team's.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Override a field (repeatable).
-    #[arg(long = "set", value_name = "PATH=VALUE")]
-    pub sets: Vec<String>,
+    /// The configuration (the same for every process of a team).
+    #[command(flatten)]
+    pub file: super::ConfigFile,
     #[command(flatten)]
     pub zenoh: ZenohArgs,
     #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
@@ -88,7 +85,7 @@ fn replay_inner(args: &ReplayArgs) -> Result<(), ConfigError> {
             "at least 2 (a keyframe needs the next one's time)",
         ));
     }
-    let c = Config::load(args.config.as_deref(), &args.sets)?;
+    let c = args.file.load()?;
     let rec = crate::scenario::recording_of(&c)?;
     let robots = rec.truth.len();
     let every = c.front_end.keyframe_every.max(1);

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use clap::Args;
 
 use crate::ablation::{ablate, paper_cases, product, Case};
-use crate::config::{Config, ConfigError, DEFAULT_TOML};
+use crate::config::{ConfigError, DEFAULT_TOML};
 use crate::outputs::{table, write_all};
 use crate::EXIT_BAD_INPUT;
 
@@ -16,12 +16,8 @@ pub const DEFAULT_SEEDS: usize = 20;
 
 #[derive(Args, Debug, Clone, Default)]
 pub struct ConfigArgs {
-    /// TOML configuration (default: the built-in paper simulation).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Override a field: `--set association.method=gnn` (repeatable).
-    #[arg(long = "set", value_name = "PATH=VALUE")]
-    pub sets: Vec<String>,
+    #[command(flatten)]
+    pub file: super::ConfigFile,
     /// Output folder (default: the config's output.dir).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -92,7 +88,7 @@ pub fn ablate_cmd(args: &AblateArgs) -> ExitCode {
 
 fn ablate_inner(args: &AblateArgs) -> Result<(), ConfigError> {
     let c = &args.common;
-    let base = Config::load(c.config.as_deref(), &c.sets)?;
+    let base = c.file.load()?;
     if args.seeds == 0 {
         return Err(crate::config::field("--seeds", "must be at least 1"));
     }

@@ -12,19 +12,16 @@ use clap::Args;
 use super::node::{Clock, NodeOutput, Sensors, TransportKind};
 use super::replay::ReplayOutput;
 use crate::ablation::{Ablation, Case};
-use crate::config::{field, Config, ConfigError};
+use crate::config::{field, ConfigError};
 use crate::pipeline::RunResult;
 use crate::team::message::Encoding;
 use crate::EXIT_BAD_INPUT;
 
 #[derive(Args, Debug, Clone)]
 pub struct TeamArgs {
-    /// TOML configuration (default: the built-in paper simulation).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Override a field (repeatable); passed to every node.
-    #[arg(long = "set", value_name = "PATH=VALUE")]
-    pub sets: Vec<String>,
+    /// The configuration (the same for every process of a team).
+    #[command(flatten)]
+    pub file: super::ConfigFile,
     #[arg(long, value_enum, default_value_t = TransportKind::Zenoh)]
     pub transport: TransportKind,
     #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
@@ -114,10 +111,10 @@ fn command(args: &TeamArgs, sub: &str, out: &Path) -> Command {
     let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("fgrcl"));
     let mut cmd = Command::new(exe);
     cmd.arg(sub);
-    if let Some(c) = &args.config {
+    if let Some(c) = &args.file.config {
         cmd.arg("--config").arg(c);
     }
-    for s in &args.sets {
+    for s in &args.file.sets {
         cmd.arg("--set").arg(s);
     }
     cmd.arg("--clock")
@@ -198,7 +195,7 @@ fn spawn_replay(l: &Launch) -> Result<Child, ConfigError> {
 }
 
 fn team_inner(args: &TeamArgs) -> Result<(), ConfigError> {
-    let c = Config::load(args.config.as_deref(), &args.sets)?;
+    let c = args.file.load()?;
     let (inputs, _) = crate::pipeline::team_inputs(&c)?;
     let robots = inputs.robots;
     if args.base_port as usize + robots > u16::MAX as usize {
