@@ -261,6 +261,7 @@ pub fn ablate(
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let next = AtomicUsize::new(0);
+    let finished = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<Result<RunResult, ConfigError>>>> =
         Mutex::new((0..jobs.len()).map(|_| None).collect());
     std::thread::scope(|scope| {
@@ -270,7 +271,20 @@ pub fn ablate(
                 let Some(&(c, s)) = jobs.get(i) else { break };
                 let mut cfg = configs[c].clone();
                 cfg.set_seed(seeds[s]);
+                let t = std::time::Instant::now();
                 let r = run(&cfg, robot_threads);
+                if !progress {
+                    // Without a terminal: one status line per run.
+                    let done = finished.fetch_add(1, Ordering::Relaxed) + 1;
+                    eprintln!(
+                        "run {done}/{}: case `{}` seed {} {} in {:.1} s",
+                        jobs.len(),
+                        cases[c].label,
+                        seeds[s],
+                        if r.is_ok() { "done" } else { "failed" },
+                        t.elapsed().as_secs_f64()
+                    );
+                }
                 if let Ok(mut v) = results.lock() {
                     v[i] = Some(r);
                 }

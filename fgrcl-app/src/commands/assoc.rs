@@ -1,8 +1,10 @@
 //! `fgrcl assoc --input FILE.json [--method jpda|gnn|pda|none|oracle]`: associates one scan
-//! (an object) or several (an array) and prints, per scan, `beta` (one row per detection, one
-//! number per target; `[]` without detections), `beta0` (per target) and, for GNN,
-//! `assignment` (per target the detection index or null) and `cost`. The output is an array
-//! when the input is. Bad input names the field and the scan's index, with exit code 2.
+//! (an object) or several (an array) and prints, per scan, the `method`, the `targets` (their
+//! `id`s, or their index where the input gives none), `beta` (one row per detection, one
+//! number per target in that order; `[]` without detections), `beta0` (per target: the
+//! probability that no detection is its) and, for GNN, `assignment` (per target the detection
+//! index or null) and `cost`. The output is an array when the input is. Bad input names the
+//! field and the scan's index, with exit code 2.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -14,8 +16,15 @@ use crate::EXIT_BAD_INPUT;
 
 #[derive(clap::Args, Debug)]
 pub struct AssocArgs {
+    /// A scan (a JSON object) or an array of scans: `{"d": 1, "targets": [{"id": 2, "zhat":
+    /// [0.1], "S": [[0.01]]}], "detections": [[0.12], [0.5]], "p_d": 0.9, "p_g": 0.99,
+    /// "clutter_density": 0.05}`, optionally `"gate"` (χ² on the squared Mahalanobis
+    /// distance, else from `p_g`), `"space"` (`euclidean`, `bearing`, `direction`,
+    /// `range_bearing`) and `"truth"` (per detection the true target `id` or null; `oracle`
+    /// needs it).
     #[arg(long)]
     pub input: PathBuf,
+    /// A registered associator (`fgrcl plugins`).
     #[arg(long, default_value = "jpda")]
     pub method: String,
     /// Method settings as JSON.
@@ -72,7 +81,14 @@ pub fn run(a: &AssocArgs) -> ExitCode {
             Ok(r) => r,
             Err(e) => return bad(format!("{where_}: {e}")),
         };
-        let mut o = json!({ "beta": r.beta, "beta0": r.beta0 });
+        let targets: Vec<Value> = scan
+            .targets
+            .iter()
+            .enumerate()
+            .map(|(j, t)| t.id.clone().unwrap_or_else(|| json!(j)))
+            .collect();
+        let mut o =
+            json!({ "method": a.method, "targets": targets, "beta": r.beta, "beta0": r.beta0 });
         if let Some(asg) = &r.assignment {
             o["assignment"] = json!(asg);
             o["cost"] = json!(r.cost);
