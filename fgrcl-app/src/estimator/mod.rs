@@ -21,6 +21,7 @@
 
 mod associate;
 mod counts;
+mod cpu;
 pub mod frontend;
 pub mod inputs;
 pub mod live;
@@ -46,6 +47,7 @@ use inputs::{RobotStream, TeamSetup};
 use window::{Covariances, Window};
 
 pub use counts::Counts;
+pub use cpu::thread_cpu_seconds;
 
 /// What one robot recorded over a run.
 #[derive(Clone, Debug, Default, Serialize, serde::Deserialize)]
@@ -577,22 +579,6 @@ impl RobotEstimator {
             self.track.solve_failures += 1;
         }
     }
-}
-
-/// The calling thread's CPU time (s; 0 where the platform has no such clock).
-pub fn thread_cpu_seconds() -> f64 {
-    #[cfg(unix)]
-    {
-        let mut t = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: `t` is a valid timespec for the call to write.
-        if unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) } == 0 {
-            return t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9;
-        }
-    }
-    0.0
 }
 
 pub(crate) fn warn(msg: &str) {

@@ -182,20 +182,12 @@ pub fn write_all(a: &Ablation, dir: &Path) -> Result<Vec<PathBuf>, ConfigError> 
                     .join(format!("seed{}", run.seed));
                 std::fs::create_dir_all(&d).map_err(|e| io(&d, e))?;
                 for (r, track) in run.robots.iter().enumerate() {
-                    write(
-                        &d.join(format!("robot{r}_estimate.tum")),
-                        &tum(
-                            run.times.get(track.first_keyframe..).unwrap_or(&[]),
-                            &track.estimate,
-                        ),
-                    )?;
-                    write(
-                        &d.join(format!("robot{r}_smoothed.tum")),
-                        &tum(
-                            run.times.get(track.first_keyframe..).unwrap_or(&[]),
-                            &track.smoothed,
-                        ),
-                    )?;
+                    let own = run.times.get(track.first_keyframe..).unwrap_or(&[]);
+                    for (what, poses) in
+                        [("estimate", &track.estimate), ("smoothed", &track.smoothed)]
+                    {
+                        write(&d.join(format!("robot{r}_{what}.tum")), &tum(own, poses))?;
+                    }
                     write(
                         &d.join(format!("robot{r}_truth.tum")),
                         &tum(&run.times, &run.truth[r]),
