@@ -2,11 +2,9 @@
 //! iteration of the batch window when it relinearises everything, incremental otherwise, and
 //! clear errors.
 
-mod common;
-
 use std::path::Path;
 
-use common::{batch_solution, linear_stream, PointDifference};
+use crate::common::{batch_solution, linear_stream, PointDifference};
 use fg_core::{Key, NoiseModel, Point2, Pose3, Value};
 use fg_factors::io::{read_pose_graph, ReadOptions};
 use fg_solvers::window::split_by_step;

@@ -1,9 +1,7 @@
 //! Sliding-window marginalisation: on a linear-Gaussian problem the window's estimate equals
 //! the batch solution; the prior it leaves is a registered, serialisable factor.
 
-mod common;
-
-use common::{batch_solution, linear_stream};
+use crate::common::{batch_solution, linear_stream};
 use fg_core::{FactorGraph, Key, Point2, Values};
 use fg_solvers::{build_solver, marginalize};
 

@@ -4,9 +4,7 @@
 
 use std::path::Path;
 
-mod common;
-
-use common::{dense_system, linear_problem};
+use crate::common::{dense_system, linear_problem};
 use fg_core::{random, FactorGraph, Key, NoiseModel, Point2, Pose2, PoseChart, Values};
 use fg_factors::between::BetweenPose2;
 use fg_factors::io::{read_pose_graph, ReadOptions};

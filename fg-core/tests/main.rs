@@ -1,0 +1,4 @@
+//! The integration tests, one module per concern, in one test binary.
+
+mod core_types;
+mod manifold_laws;

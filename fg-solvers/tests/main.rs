@@ -1,0 +1,8 @@
+//! The integration tests, one module per concern, in one test binary.
+
+mod common;
+mod constrained;
+mod incremental;
+mod io;
+mod marginalization;
+mod solvers;
