@@ -1,7 +1,7 @@
 //! Ablations: cases (sets of `path=value` overrides, from `--vary` products or named
 //! `--case`s) crossed with seeds, run on both cores, summarised per case and robot.
 
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use fg_assoc::metrics::IdentityMetrics;
@@ -10,7 +10,7 @@ use serde::Serialize;
 use crate::config::{field, Config, ConfigError};
 use crate::estimator::Counts;
 use crate::metrics::RobotErrors;
-use crate::pipeline::{run, RunResult};
+use crate::pipeline::{run_with_progress, RunResult};
 
 /// One case of an ablation.
 #[derive(Clone, Debug, Serialize)]
@@ -251,15 +251,18 @@ pub fn ablate(
     let jobs: Vec<(usize, usize)> = (0..cases.len())
         .flat_map(|c| (0..seeds.len()).map(move |s| (c, s)))
         .collect();
+    // The bar moves by keyframes: PER_RUN steps per run.
+    const PER_RUN: u64 = 1000;
     let bar = if progress {
-        indicatif::ProgressBar::new(jobs.len() as u64)
+        indicatif::ProgressBar::new(jobs.len() as u64 * PER_RUN)
     } else {
         indicatif::ProgressBar::hidden()
     };
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs {elapsed} {msg}")
+        indicatif::ProgressStyle::with_template("{bar:40} {msg} {elapsed} (eta {eta})")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
+    bar.set_message(format!("0/{} runs", jobs.len()));
     let next = AtomicUsize::new(0);
     let finished = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<Result<RunResult, ConfigError>>>> =
@@ -272,10 +275,22 @@ pub fn ablate(
                 let mut cfg = configs[c].clone();
                 cfg.set_seed(seeds[s]);
                 let t = std::time::Instant::now();
-                let r = run(&cfg, robot_threads);
+                let shown = AtomicU64::new(0);
+                let report = |k: usize, total: usize| {
+                    let now = PER_RUN * k as u64 / total.max(1) as u64;
+                    bar.inc(now.saturating_sub(shown.swap(now, Ordering::Relaxed)));
+                    if jobs.len() == 1 {
+                        bar.set_message(format!("keyframe {k}/{total}"));
+                    }
+                };
+                let r = run_with_progress(&cfg, robot_threads, &report);
+                bar.inc(PER_RUN.saturating_sub(shown.load(Ordering::Relaxed)));
+                let done = finished.fetch_add(1, Ordering::Relaxed) + 1;
+                if jobs.len() > 1 {
+                    bar.set_message(format!("{done}/{} runs", jobs.len()));
+                }
                 if !progress {
                     // Without a terminal: one status line per run.
-                    let done = finished.fetch_add(1, Ordering::Relaxed) + 1;
                     eprintln!(
                         "run {done}/{}: case `{}` seed {} {} in {:.1} s",
                         jobs.len(),
@@ -288,7 +303,6 @@ pub fn ablate(
                 if let Ok(mut v) = results.lock() {
                     v[i] = Some(r);
                 }
-                bar.inc(1);
             });
         }
     });

@@ -365,6 +365,27 @@ impl Default for OutputConfig {
     }
 }
 
+/// The configuration's file-valued fields, relative to the config file that sets them.
+const PATH_FIELDS: [&[&str]; 1] = [&["source", "mrclam", "path"]];
+
+fn resolve_paths(table: &mut toml::Table, base: &Path) {
+    fn field<'a>(t: &'a mut toml::Table, path: &[&str]) -> Option<&'a mut toml::Value> {
+        let (last, parents) = path.split_last()?;
+        let mut t = t;
+        for p in parents {
+            t = t.get_mut(*p)?.as_table_mut()?;
+        }
+        t.get_mut(*last)
+    }
+    for path in PATH_FIELDS {
+        if let Some(toml::Value::String(v)) = field(table, path) {
+            if Path::new(v.as_str()).is_relative() && !base.as_os_str().is_empty() {
+                *v = base.join(v.as_str()).display().to_string();
+            }
+        }
+    }
+}
+
 /// The complete default configuration, with the documentation of every field.
 pub const DEFAULT_TOML: &str = include_str!("default_config.toml");
 
@@ -390,14 +411,30 @@ impl Config {
             ),
             None => ("<default>".into(), DEFAULT_TOML.to_string()),
         };
-        Self::from_toml(&name, &text, sets)
+        let base = file.and_then(Path::parent);
+        Self::from_toml_in(&name, &text, base, sets)
     }
 
     pub fn from_toml(name: &str, text: &str, sets: &[String]) -> Result<Self, ConfigError> {
+        Self::from_toml_in(name, text, None, sets)
+    }
+
+    /// As [`Config::from_toml`], with the file's relative dataset paths resolved against
+    /// `base` (the file's folder) before the `--set` overrides, whose paths stay relative to
+    /// the working directory.
+    fn from_toml_in(
+        name: &str,
+        text: &str,
+        base: Option<&Path>,
+        sets: &[String],
+    ) -> Result<Self, ConfigError> {
         let mut table: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Syntax {
             file: name.into(),
             message: e.to_string(),
         })?;
+        if let Some(base) = base {
+            resolve_paths(&mut table, base);
+        }
         for s in sets {
             apply_set(&mut table, s)?;
         }

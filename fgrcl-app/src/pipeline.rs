@@ -31,6 +31,7 @@ fn drive(
     chunk: &mut [(Node, InProcess)],
     barrier: &Barrier,
     failed: &AtomicBool,
+    progress: Option<&Progress<'_>>,
 ) -> Result<(), ConfigError> {
     let mut result = Ok(());
     let keyframes = chunk.first().map_or(0, |(n, _)| n.keyframes());
@@ -54,9 +55,15 @@ fn drive(
         if result.is_err() {
             failed.store(true, Ordering::Relaxed);
         }
+        if let Some(p) = progress {
+            p(k + 1, keyframes);
+        }
     }
     result
 }
+
+/// Told `(keyframes done, keyframes)` after every keyframe of a run.
+pub type Progress<'a> = dyn Fn(usize, usize) + Sync + 'a;
 
 /// The recording of a configuration cut to keyframes, and the team's setup.
 pub fn team_inputs(c: &Config) -> Result<(KeyframeInputs, TeamSetup), ConfigError> {
@@ -79,6 +86,15 @@ pub fn team_inputs(c: &Config) -> Result<(KeyframeInputs, TeamSetup), ConfigErro
 /// Runs one configuration in this process, the robots of each keyframe on up to
 /// `robot_threads` threads, exchanging their messages over the in-process transport.
 pub fn run(c: &Config, robot_threads: usize) -> Result<RunResult, ConfigError> {
+    run_with_progress(c, robot_threads, &|_, _| ())
+}
+
+/// [`run`], reporting each keyframe to `progress`.
+pub fn run_with_progress(
+    c: &Config,
+    robot_threads: usize,
+    progress: &Progress<'_>,
+) -> Result<RunResult, ConfigError> {
     let (inputs, setup) = team_inputs(c)?;
     let n = inputs.robots;
     let bus = Arc::new(Bus::default());
@@ -95,14 +111,17 @@ pub fn run(c: &Config, robot_threads: usize) -> Result<RunResult, ConfigError> {
     let barrier = Barrier::new(workers);
     let failed = AtomicBool::new(false);
     let results: Vec<Result<(), ConfigError>> = if workers == 1 {
-        vec![drive(&mut nodes, &barrier, &failed)]
+        vec![drive(&mut nodes, &barrier, &failed, Some(progress))]
     } else {
         std::thread::scope(|scope| {
             let handles: Vec<_> = nodes
                 .chunks_mut(per)
-                .map(|chunk| {
+                .enumerate()
+                .map(|(i, chunk)| {
                     let (barrier, failed) = (&barrier, &failed);
-                    scope.spawn(move || drive(chunk, barrier, failed))
+                    // The first worker speaks for all: they move in lockstep.
+                    let progress = (i == 0).then_some(progress);
+                    scope.spawn(move || drive(chunk, barrier, failed, progress))
                 })
                 .collect();
             handles

@@ -81,6 +81,50 @@ fn default_config_prints_and_bad_configs_exit_2_naming_the_field() {
     }
 }
 
+#[test]
+fn dataset_paths_resolve_against_the_config_file() {
+    let d = tmp("relative-dataset");
+    let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/mrclam6_60s");
+    std::os::unix::fs::symlink(&fixture, d.join("fixture")).unwrap();
+    let cfg = |name: &str, folder: &str| {
+        let f = d.join(name);
+        std::fs::write(
+            &f,
+            format!(
+                "[source]\nkind = \"mrclam\"\n[source.mrclam]\npath = \"{folder}\"\nduration = 2.0\n\
+                 [output]\nplots = false\n"
+            ),
+        )
+        .unwrap();
+        f
+    };
+    let run = |f: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_fgrcl"))
+            .args(["run", "--config", f.to_str().unwrap(), "--out"])
+            .arg(d.join("out"))
+            .current_dir("/")
+            .output()
+            .unwrap()
+    };
+    let o = run(&cfg("good.toml", "fixture"));
+    assert!(o.status.success(), "{}", stderr(&o));
+    // A missing folder fails before the run, naming the path, the folder and what to do.
+    let o = run(&cfg("missing.toml", "no-such-folder"));
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(
+        e.contains("source.mrclam.path")
+            && e.contains("relative-dataset/no-such-folder")
+            && e.contains("MRCLAM_Dataset6.zip"),
+        "{e}"
+    );
+    // A folder without the files names the missing ones.
+    std::fs::create_dir_all(d.join("empty")).unwrap();
+    let o = run(&cfg("empty.toml", "empty"));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("lacks Barcodes.dat"), "{}", stderr(&o));
+}
+
 fn rmse_from_tum(est: &Path, gt: &Path) -> f64 {
     let e = fgrcl_app::outputs::read_tum(&std::fs::read_to_string(est).unwrap());
     let g = fgrcl_app::outputs::read_tum(&std::fs::read_to_string(gt).unwrap());

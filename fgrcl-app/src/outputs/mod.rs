@@ -1,6 +1,7 @@
 //! What a run or an ablation writes: `summary.json`, `summary.csv`, TUM trajectories per run
 //! and robot, the plots (SVG and PNG) and `report.md`.
 
+mod figures;
 pub mod plots;
 
 use std::fmt::Write as _;
@@ -10,7 +11,6 @@ use fg_core::Pose2;
 
 use crate::ablation::{Ablation, Row};
 use crate::config::ConfigError;
-use plots::{color, BarChart, LineChart, Series};
 
 fn io(path: &Path, e: impl std::fmt::Display) -> ConfigError {
     ConfigError::Io {
@@ -197,163 +197,12 @@ pub fn write_all(a: &Ablation, dir: &Path) -> Result<Vec<PathBuf>, ConfigError> 
         }
     }
     let plots = if a.base.output.plots {
-        write_plots(a, dir)?
+        figures::write(a, dir)?
     } else {
         Vec::new()
     };
     write(&dir.join("report.md"), &report(a, &plots, dir))?;
     Ok(plots)
-}
-
-fn write_plots(a: &Ablation, dir: &Path) -> Result<Vec<PathBuf>, ConfigError> {
-    let pd = dir.join("plots");
-    std::fs::create_dir_all(&pd).map_err(|e| io(&pd, e))?;
-    let mut out = Vec::new();
-    let Some(first) = a.runs.first().and_then(|r| r.first()) else {
-        return Ok(out);
-    };
-    let n = first.robots.len();
-    let plot_err = |p: &Path, e: String| io(p, e);
-    let line = |out: &mut Vec<PathBuf>, name: String, chart: &LineChart| {
-        let stem = pd.join(name);
-        plots::line_chart(&stem, chart).map_err(|e| plot_err(&stem, e))?;
-        out.push(stem);
-        Ok::<(), ConfigError>(())
-    };
-    for r in 0..n {
-        // Fig. 3: trajectories of the first seed against ground truth.
-        let mut series = vec![Series {
-            name: "ground truth (case 1)".into(),
-            points: first.truth[r].iter().map(|p| (p.t.x, p.t.y)).collect(),
-            color: color(0),
-            dashed: true,
-        }];
-        for (c, case) in a.cases.iter().enumerate() {
-            series.push(Series {
-                name: case.label.clone(),
-                points: a.runs[c][0].robots[r]
-                    .estimate
-                    .iter()
-                    .map(|p| (p.t.x, p.t.y))
-                    .collect(),
-                color: color(c + 1),
-                dashed: false,
-            });
-        }
-        line(
-            &mut out,
-            format!("trajectories_robot{r}"),
-            &LineChart {
-                title: format!("Robot {r}: trajectories (seed {})", first.seed),
-                x_label: "x (m)".into(),
-                y_label: "y (m)".into(),
-                series,
-                equal_axes: true,
-            },
-        )?;
-        // Fig. 4: RMSE over time, over seeds.
-        let series = a
-            .cases
-            .iter()
-            .enumerate()
-            .map(|(c, case)| {
-                let per = &a.runs[c];
-                let steps = per[0].times.len();
-                Series {
-                    name: case.label.clone(),
-                    points: (0..steps)
-                        .filter_map(|k| {
-                            // A restarted node's errors begin at its first keyframe.
-                            let mut sq = 0.0;
-                            for run in per {
-                                let i = k.checked_sub(run.robots[r].first_keyframe)?;
-                                sq += run.errors[r].position_error.get(i)?.powi(2);
-                            }
-                            Some((per[0].times[k], (sq / per.len() as f64).sqrt()))
-                        })
-                        .collect(),
-                    color: color(c + 1),
-                    dashed: false,
-                }
-            })
-            .collect();
-        line(
-            &mut out,
-            format!("rmse_robot{r}"),
-            &LineChart {
-                title: format!("Robot {r}: position RMSE over {} seeds", a.seeds.len()),
-                x_label: "time (s)".into(),
-                y_label: "RMSE (m)".into(),
-                series,
-                equal_axes: false,
-            },
-        )?;
-        // Fig. 5: detections per epoch, total and validated, first seed.
-        let mut series = vec![Series {
-            name: "total".into(),
-            points: first.robots[r]
-                .detections_total
-                .iter()
-                .enumerate()
-                .map(|(k, &v)| (first.times[k], v as f64))
-                .collect(),
-            color: color(0),
-            dashed: true,
-        }];
-        for (c, case) in a.cases.iter().enumerate() {
-            let run = &a.runs[c][0];
-            series.push(Series {
-                name: format!("validated: {}", case.label),
-                points: run.robots[r]
-                    .detections_validated
-                    .iter()
-                    .enumerate()
-                    .map(|(k, &v)| (run.times[k], v as f64))
-                    .collect(),
-                color: color(c + 1),
-                dashed: false,
-            });
-        }
-        line(
-            &mut out,
-            format!("detections_robot{r}"),
-            &LineChart {
-                title: format!("Robot {r}: detections per keyframe (seed {})", first.seed),
-                x_label: "time (s)".into(),
-                y_label: "detections".into(),
-                series,
-                equal_axes: false,
-            },
-        )?;
-    }
-    let stem = pd.join("ablation");
-    plots::bar_chart(
-        &stem,
-        &BarChart {
-            title: format!("Position RMSE, mean over {} seeds", a.seeds.len()),
-            y_label: "RMSE (m)".into(),
-            groups: a.cases.iter().map(|c| c.label.clone()).collect(),
-            bars: (0..n)
-                .map(|r| {
-                    (
-                        format!("robot {r}"),
-                        a.cases
-                            .iter()
-                            .map(|c| {
-                                a.rows
-                                    .iter()
-                                    .find(|row| row.case == c.label && row.robot == r)
-                                    .map_or(f64::NAN, |row| row.position_rmse.mean)
-                            })
-                            .collect(),
-                    )
-                })
-                .collect(),
-        },
-    )
-    .map_err(|e| plot_err(&stem, e))?;
-    out.push(stem);
-    Ok(out)
 }
 
 fn report(a: &Ablation, plots: &[PathBuf], dir: &Path) -> String {

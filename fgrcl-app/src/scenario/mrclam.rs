@@ -257,7 +257,7 @@ pub enum LandmarkUse {
 impl Default for MrclamConfig {
     fn default() -> Self {
         Self {
-            path: PathBuf::from("../shared/datasets/mrclam/MRCLAM_Dataset6"),
+            path: PathBuf::from("data/MRCLAM_Dataset6"),
             robots: vec![1, 2, 3, 4, 5],
             start: 0.0,
             duration: 0.0,
@@ -289,7 +289,39 @@ impl MrclamConfig {
         }
     }
 
+    /// The dataset folder exists and holds the files of the configured robots.
+    fn check_folder(&self) -> Result<(), String> {
+        let mut files = vec![
+            "Barcodes.dat".to_string(),
+            "Landmark_Groundtruth.dat".to_string(),
+        ];
+        for r in &self.robots {
+            for f in ["Odometry", "Measurement", "Groundtruth"] {
+                files.push(format!("Robot{r}_{f}.dat"));
+            }
+        }
+        let missing: Vec<&str> = files
+            .iter()
+            .filter(|f| !self.path.join(f).is_file())
+            .map(String::as_str)
+            .collect();
+        if missing.is_empty() {
+            return Ok(());
+        }
+        let what = if self.path.is_dir() {
+            format!("`{}` lacks {}", self.path.display(), missing.join(", "))
+        } else {
+            format!("no folder `{}`", self.path.display())
+        };
+        Err(format!(
+            "path: {what}; download MRCLAM_Dataset6.zip from the UTIAS MRCLAM page \
+             (http://asrl.utias.utoronto.ca/datasets/mrclam/), unpack it and set \
+             source.mrclam.path to its folder (in a config file, relative to the file's folder)"
+        ))
+    }
+
     pub fn validate(&self) -> Result<(), String> {
+        self.check_folder()?;
         if self.robots.len() < 2 || self.robots.iter().any(|r| !(1..=5).contains(r)) {
             return Err(format!(
                 "robots: at least 2 subjects in 1..=5 are needed, got {:?}",
