@@ -8,6 +8,7 @@ use super::io;
 use super::plots::{self, color, Bar, BarChart, Figure, Panel, Series, Style, GREY};
 use crate::ablation::Ablation;
 use crate::config::ConfigError;
+use crate::pipeline::RunResult;
 
 /// "over N seeds" or "seed S".
 fn seeds_phrase(a: &Ablation) -> String {
@@ -21,38 +22,41 @@ fn first_seed(a: &Ablation) -> u64 {
     a.seeds.first().copied().unwrap_or(0)
 }
 
-fn trajectories(a: &Ablation, r: usize) -> Figure {
-    let panels = a
-        .cases
+/// A panel per case, drawn from the case's first run.
+fn per_case(a: &Ablation, series: impl Fn(usize, &RunResult) -> Vec<Series>) -> Vec<Panel> {
+    a.cases
         .iter()
         .enumerate()
-        .map(|(c, case)| {
-            let run = &a.runs[c][0];
-            Panel {
-                title: case.label.clone(),
-                series: vec![
-                    Series {
-                        name: "ground truth".into(),
-                        points: run.truth[r].iter().map(|p| (p.t.x, p.t.y)).collect(),
-                        color: GREY,
-                        style: Style::Dashed,
-                        ends: true,
-                    },
-                    Series {
-                        name: "estimate".into(),
-                        points: run.robots[r]
-                            .estimate
-                            .iter()
-                            .map(|p| (p.t.x, p.t.y))
-                            .collect(),
-                        color: color(c + 1),
-                        style: Style::Solid,
-                        ends: true,
-                    },
-                ],
-            }
+        .map(|(c, case)| Panel {
+            title: case.label.clone(),
+            series: series(c, &a.runs[c][0]),
         })
-        .collect();
+        .collect()
+}
+
+fn trajectories(a: &Ablation, r: usize) -> Figure {
+    let panels = per_case(a, |c, run| {
+        vec![
+            Series {
+                name: "ground truth".into(),
+                points: run.truth[r].iter().map(|p| (p.t.x, p.t.y)).collect(),
+                color: GREY,
+                style: Style::Dashed,
+                ends: true,
+            },
+            Series {
+                name: "estimate".into(),
+                points: run.robots[r]
+                    .estimate
+                    .iter()
+                    .map(|p| (p.t.x, p.t.y))
+                    .collect(),
+                color: color(c + 1),
+                style: Style::Solid,
+                ends: true,
+            },
+        ]
+    });
     Figure {
         title: format!(
             "Robot {r}: online estimate and ground truth, seed {} (circle: start, cross: end)",
@@ -135,36 +139,27 @@ fn detections(a: &Ablation, r: usize) -> Figure {
     } else {
         0.0
     };
-    let panels = a
-        .cases
-        .iter()
-        .enumerate()
-        .map(|(c, case)| {
-            let run = &a.runs[c][0];
-            let track = &run.robots[r];
-            // A restarted node's counts begin at its first keyframe.
-            let times = run.times.get(track.first_keyframe..).unwrap_or(&[]);
-            Panel {
-                title: case.label.clone(),
-                series: vec![
-                    Series {
-                        name: "total".into(),
-                        points: binned(times, &track.detections_total, bin),
-                        color: GREY,
-                        style: Style::Area,
-                        ends: false,
-                    },
-                    Series {
-                        name: "validated".into(),
-                        points: binned(times, &track.detections_validated, bin),
-                        color: color(c + 1),
-                        style: Style::Solid,
-                        ends: false,
-                    },
-                ],
-            }
-        })
-        .collect();
+    let panels = per_case(a, |c, run| {
+        let track = &run.robots[r];
+        // A restarted node's counts begin at its first keyframe.
+        let times = run.times.get(track.first_keyframe..).unwrap_or(&[]);
+        vec![
+            Series {
+                name: "total".into(),
+                points: binned(times, &track.detections_total, bin),
+                color: GREY,
+                style: Style::Area,
+                ends: false,
+            },
+            Series {
+                name: "validated".into(),
+                points: binned(times, &track.detections_validated, bin),
+                color: color(c + 1),
+                style: Style::Solid,
+                ends: false,
+            },
+        ]
+    });
     Figure {
         title: format!(
             "Robot {r}: detections, total and validated by the association, per {span:.2} s \
