@@ -2,8 +2,8 @@
 """Side-by-side: GTSAM 4.3 (Python wheel) against `fgrcl solve`, same files, same machine.
 
 Usage (from the repository root, after `cargo build --release -p fgrcl-app`):
-    python3 -m venv /tmp/gtsam-venv && /tmp/gtsam-venv/bin/pip install gtsam==4.3.0
-    /tmp/gtsam-venv/bin/python bench/compare_gtsam.py [--repeats 5] [--problems a,b,...]
+    python3 -m venv .venv-gtsam && .venv-gtsam/bin/pip install gtsam==4.3.0
+    .venv-gtsam/bin/python bench/compare_gtsam.py [--repeats 5] [--problems a,b,...]
 
 Times are the optimize call alone (GTSAM: LevenbergMarquardtOptimizer.optimize(); fgrcl: the
 report's solve_seconds, which excludes file parsing), median and minimum of the repeats, run
@@ -23,7 +23,7 @@ import numpy as np
 import gtsam
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-PROBLEMS = os.path.join(ROOT, "..", "shared", "benchmarks", "problems")
+PROBLEMS = os.environ.get("FG_PROBLEMS", os.path.join(ROOT, "data", "problems"))
 FGRCL = os.path.join(ROOT, "target", "release", "fgrcl")
 
 DEFAULT = [

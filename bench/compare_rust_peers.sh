@@ -9,7 +9,7 @@
 # FACTRS_TARGET / APEX_TARGET reuse existing build directories (the peers build for minutes).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-P=${PROBLEMS:-../shared/benchmarks/problems}
+P=${FG_PROBLEMS:-data/problems}
 FT=${FACTRS_TARGET:-bench/peers/target}
 AT=${APEX_TARGET:-bench/peers-apex/target}
 cargo build --release -q -p fgrcl-app

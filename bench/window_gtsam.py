@@ -3,8 +3,8 @@
 `fgrcl bench-window`, on the synthetic team problems, same machine, run alternately.
 
 Usage (from the repository root, after `cargo build --release -p fgrcl-app`):
-    python3 -m venv /tmp/gtsam-venv && /tmp/gtsam-venv/bin/pip install gtsam==4.3.0
-    /tmp/gtsam-venv/bin/python bench/window_gtsam.py [--rounds 3] [--problems N3_K200,N10_K200]
+    python3 -m venv .venv-gtsam && .venv-gtsam/bin/pip install gtsam==4.3.0
+    .venv-gtsam/bin/python bench/window_gtsam.py [--rounds 3] [--problems N3_K200,N10_K200]
 
 One update per time step with every robot's new pose and the step's factors (priors,
 odometry, ranges); new poses start at the previous estimate composed with the odometry.

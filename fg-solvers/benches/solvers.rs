@@ -1,4 +1,4 @@
-//! criterion benchmarks on the exact inputs of ../shared/benchmarks/problems (ANCHORS.md):
+//! criterion benchmarks on the standard problems in `data/problems` (or `FG_PROBLEMS`; see docs/data.md):
 //! one Gauss-Newton iteration (linearise, factorise, solve) on sphere2500 and w20000, full
 //! Levenberg-Marquardt solves of the team problems, and one sliding-window step, batch and
 //! incremental (window of 10 keyframes, 3 and 10 robots: add a keyframe, marginalise the
@@ -22,9 +22,7 @@ use fg_solvers::{build_solver, FixedLagSmoother, IncrementalSettings, Incrementa
 fn problems() -> PathBuf {
     std::env::var_os("FG_PROBLEMS")
         .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/benchmarks/problems")
-        })
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../data/problems"))
 }
 
 fn load(name: &str) -> Option<(FactorGraph, Values)> {

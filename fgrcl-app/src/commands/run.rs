@@ -137,7 +137,8 @@ fn ablate_inner(args: &AblateArgs) -> Result<(), ConfigError> {
         c.robot_threads.unwrap_or(1),
         progress,
     )?;
-    let what = format!("{} runs", a.cases.len() * a.seeds.len());
+    let n = a.cases.len() * a.seeds.len();
+    let what = format!("{n} run{}", if n == 1 { "" } else { "s" });
     write_and_print(&a, &out, c.json, &what)?;
     let bad: Vec<String> = a
         .rows
