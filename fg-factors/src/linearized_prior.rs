@@ -7,7 +7,8 @@
 //! so `½‖r‖² = ½ δᵀ(RᵀR)δ + (Rᵀe)ᵀδ + ½‖e‖²` reproduces the marginal's information `RᵀR` and
 //! gradient `Rᵀe` at the linearisation point `x̄`. Block `k` of the Jacobian is
 //! `R_{:,k} · ∂local(x̄_k, x_k ⊕ d)/∂d` (`Jr⁻¹` of the offset for poses and rotations, `I` for
-//! points). `R` and `e` are already whitened: the noise model is the identity.
+//! points), or, with [`PriorJacobian::Transported`], `R_{:,k} · Ad(x̄_k⁻¹ x_k)` for poses and
+//! rotations. `R` and `e` are already whitened: the noise model is the identity.
 
 use fg_core::factor::{check_finite, Factor, FactorError};
 use fg_core::registry::FieldDoc;
@@ -15,6 +16,32 @@ use fg_core::{random, FactorKind, Key, NoiseModel, RobustKernel, Value, Values};
 use nalgebra::{DMatrix, DVector};
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
+
+/// How the Jacobian blocks of pose and rotation keys are formed.
+///
+/// A rigid transform `g = Exp(ξ)` of the whole estimate (the gauge of relative measurements)
+/// moves key `k` by the tangent `Ad(x_k⁻¹) ξ`. Relative factors linearised at `x` give it zero
+/// information. `Exact` blocks, `R_k Jr⁻¹(d_k)` with `d_k = local(x̄_k, x_k)`, give it
+/// `R_k Jl⁻¹(d_k) Ad(x̄_k⁻¹) ξ`, which for `d_k ≠ 0` is more than the marginal had on it at
+/// `x̄`: relinearising the factors around the prior invents information on the gauge (the
+/// inconsistency first-estimate Jacobians also cure). `Transported` blocks, `R_k Ad(x̄_k⁻¹ x_k)`
+/// (the exact block with `Jl⁻¹(d_k)` taken as `I`, equal to it at `x = x̄`), give it
+/// `R_k Ad(x̄_k⁻¹) ξ` exactly, whatever the offset: what the marginal had.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PriorJacobian {
+    /// The derivative of the residual.
+    #[default]
+    Exact,
+    /// The gauge-consistent block `R_k Ad(x̄_k⁻¹ x_k)`; points and vectors as `Exact`.
+    Transported,
+}
+
+impl PriorJacobian {
+    fn is_exact(&self) -> bool {
+        *self == Self::Exact
+    }
+}
 
 /// The prior as it is written: keys, linearisation point, `R` (rows) and `e`.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -27,6 +54,9 @@ pub struct LinearizedPriorMeasurement {
     pub r: Vec<Vec<f64>>,
     /// `e`, `m` entries.
     pub e: Vec<f64>,
+    /// How the Jacobian is formed (`exact` when absent).
+    #[serde(default, skip_serializing_if = "PriorJacobian::is_exact")]
+    pub jacobian: PriorJacobian,
 }
 
 /// No settings: `R` and `e` are whitened already.
@@ -44,6 +74,7 @@ pub struct LinearizedPrior {
     pub linearization: Vec<Value>,
     pub r: DMatrix<f64>,
     pub e: DVector<f64>,
+    pub jacobian: PriorJacobian,
     offsets: Vec<usize>,
     noise: NoiseModel,
     robust: Option<RobustKernel>,
@@ -59,6 +90,7 @@ impl From<LinearizedPrior> for LinearizedPriorMeasurement {
             linearization: p.linearization,
             r: rows,
             e: p.e.as_slice().to_vec(),
+            jacobian: p.jacobian,
         }
     }
 }
@@ -84,6 +116,7 @@ impl TryFrom<LinearizedPriorMeasurement> for LinearizedPrior {
         }
         let r = DMatrix::from_fn(rows, n, |i, j| m.r[i][j]);
         Self::new(m.keys, m.linearization, r, DVector::from_vec(m.e))
+            .map(|p| p.with_jacobian(m.jacobian))
     }
 }
 
@@ -142,10 +175,43 @@ impl LinearizedPrior {
             linearization,
             r,
             e,
+            jacobian: PriorJacobian::Exact,
             offsets,
             noise,
             robust: None,
         })
+    }
+
+    pub fn with_jacobian(mut self, jacobian: PriorJacobian) -> Self {
+        self.jacobian = jacobian;
+        self
+    }
+
+    /// `∂r_k/∂x_k` without `R`: the chart's derivative, or the transport `Ad(x̄⁻¹x)`.
+    fn block(&self, key: Key, xbar: &Value, x: &Value) -> Result<DMatrix<f64>, FactorError> {
+        use fg_core::manifold::{adjoint, adjoint2};
+        let dense = |m: &[f64], n: usize| DMatrix::from_column_slice(n, n, m);
+        if self.jacobian == PriorJacobian::Transported {
+            match (xbar, x) {
+                (Value::Pose2(a), Value::Pose2(b)) => {
+                    return Ok(dense(adjoint2(&a.between(b)).as_slice(), 3))
+                }
+                (Value::Pose3(a), Value::Pose3(b)) => {
+                    return Ok(dense(adjoint(&a.between(b)).as_slice(), 6))
+                }
+                (Value::Rot3(a), Value::Rot3(b)) => {
+                    return Ok(dense(a.between(b).matrix().as_slice(), 3))
+                }
+                _ => {}
+            }
+        }
+        Ok(xbar
+            .local_jacobian(x)
+            .ok_or(fg_core::ValuesError::WrongType {
+                key,
+                expected: xbar.kind(),
+                found: x.kind(),
+            })?)
     }
 }
 
@@ -192,14 +258,7 @@ impl Factor for LinearizedPrior {
         if let Some(jac) = jac {
             let m = self.e.len();
             for (k, (&key, xbar)) in self.keys.iter().zip(&self.linearization).enumerate() {
-                let x = values.value(key)?;
-                let dl = xbar
-                    .local_jacobian(x)
-                    .ok_or(fg_core::ValuesError::WrongType {
-                        key,
-                        expected: xbar.kind(),
-                        found: x.kind(),
-                    })?;
+                let dl = self.block(key, xbar, values.value(key)?)?;
                 let (o, d) = (self.offsets[k], dl.nrows());
                 let block = self.r.columns(o, d) * dl;
                 jac[o * m..(o + d) * m].copy_from_slice(block.as_slice());
@@ -243,6 +302,13 @@ impl FactorKind for LinearizedPrior {
             default: "required",
             doc: "whitened residual at the linearisation point",
         },
+        FieldDoc {
+            name: "jacobian",
+            ty: "\"exact\" | \"transported\"",
+            default: "\"exact\"",
+            doc:
+                "pose and rotation blocks: R Jr⁻¹(local(x̄, x)), or the gauge-consistent R Ad(x̄⁻¹x)",
+        },
     ];
     type Config = LinearizedPriorConfig;
     type Measurement = LinearizedPriorMeasurement;
@@ -277,6 +343,7 @@ impl FactorKind for LinearizedPrior {
                 linearization: xbar,
                 r,
                 e,
+                jacobian: PriorJacobian::Exact,
             },
             values,
         )

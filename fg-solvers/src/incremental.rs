@@ -42,6 +42,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{SolveError, Unconstrained};
 use crate::marginalization::{prior_from_information, Marginalized};
 use crate::system::dot;
+use fg_factors::linearized_prior::PriorJacobian;
 
 /// Settings of the incremental smoother.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -64,6 +65,10 @@ pub struct IncrementalSettings {
     /// A pivot `L_pp² ≤ rank_tolerance · H_pp` marks an undetermined direction; marginal priors
     /// keep the eigen-directions above `rank_tolerance · λ_max`.
     pub rank_tolerance: f64,
+    /// The Jacobian of the marginal priors (`exact` or the gauge-consistent `transported`); set
+    /// by the caller, not read from the settings' text.
+    #[serde(skip)]
+    pub prior_jacobian: PriorJacobian,
 }
 
 impl Default for IncrementalSettings {
@@ -74,6 +79,7 @@ impl Default for IncrementalSettings {
             max_iterations: 1,
             reject_cost_increase: false,
             rank_tolerance: 1e-12,
+            prior_jacobian: PriorJacobian::Exact,
         }
     }
 }
@@ -1077,7 +1083,8 @@ impl IncrementalSmoother {
         match prior {
             Some((prior, rank, exact)) => {
                 let cost = 0.5 * prior.e.norm_squared();
-                let id = self.add_factor(Box::new(prior))?;
+                let id =
+                    self.add_factor(Box::new(prior.with_jacobian(self.settings.prior_jacobian)))?;
                 if exact {
                     // H_f = RᵀR = Λ and g_f = Rᵀe = γ at x̄: L and y are those of the new
                     // system.

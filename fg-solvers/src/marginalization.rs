@@ -20,7 +20,7 @@ use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::{Accum, Mat, MatMut, Par};
 use fg_core::factor::{format_keys, linearize};
 use fg_core::{FactorGraph, FactorId, Key, Values};
-use fg_factors::linearized_prior::LinearizedPrior;
+use fg_factors::linearized_prior::{LinearizedPrior, PriorJacobian};
 use nalgebra::{DMatrix, DVector};
 
 use crate::error::{SolveError, Unconstrained};
@@ -39,12 +39,14 @@ pub struct Marginalized {
     pub rank: usize,
 }
 
-/// Removes `leaving` from `graph` and `values`, adding their marginal as a prior.
+/// Removes `leaving` from `graph` and `values`, adding their marginal as a prior whose
+/// Jacobian follows `jacobian`.
 pub fn marginalize(
     graph: &mut FactorGraph,
     values: &mut Values,
     leaving: &[Key],
     rank_tolerance: f64,
+    jacobian: PriorJacobian,
 ) -> Result<Marginalized, SolveError> {
     let touching: Vec<FactorId> = graph
         .iter()
@@ -175,7 +177,7 @@ pub fn marginalize(
         prior_from_information(blanket, blanket_values, &lambda, &gamma, rank_tolerance)?
     {
         out.rank = rank;
-        out.prior = Some(graph.add(Box::new(prior))?);
+        out.prior = Some(graph.add(Box::new(prior.with_jacobian(jacobian)))?);
     }
     Ok(out)
 }

@@ -8,6 +8,7 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use fg_core::{Factor, FactorGraph, Key, Value, Values};
+use fg_factors::linearized_prior::PriorJacobian;
 
 use crate::error::SolveError;
 use crate::marginalization::{marginalize, Marginalized};
@@ -34,6 +35,8 @@ pub struct FixedLagSmoother {
     /// Marginalise leaving variables (true) or drop them with their factors (false).
     pub marginalize: bool,
     pub rank_tolerance: f64,
+    /// The Jacobian of the marginal priors ([`PriorJacobian`]).
+    pub prior_jacobian: PriorJacobian,
 }
 
 impl FixedLagSmoother {
@@ -46,6 +49,7 @@ impl FixedLagSmoother {
             lag: lag.max(1),
             marginalize,
             rank_tolerance: 1e-12,
+            prior_jacobian: PriorJacobian::Exact,
         }
     }
 
@@ -118,6 +122,7 @@ impl FixedLagSmoother {
                     &mut self.values,
                     &old,
                     self.rank_tolerance,
+                    self.prior_jacobian,
                 )?);
             } else {
                 let ids: Vec<_> = self

@@ -3,6 +3,7 @@
 
 use crate::common::{batch_solution, linear_stream};
 use fg_core::{FactorGraph, Key, Point2, Values};
+use fg_factors::linearized_prior::PriorJacobian;
 use fg_solvers::{build_solver, marginalize};
 
 #[test]
@@ -27,7 +28,7 @@ fn windowed_solution_equals_batch_on_a_linear_gaussian_problem() {
         }
         gn.optimize(&g, &mut v).unwrap();
         if i + 1 - oldest > window {
-            let m = marginalize(&mut g, &mut v, &[k(oldest)], 1e-12).unwrap();
+            let m = marginalize(&mut g, &mut v, &[k(oldest)], 1e-12, PriorJacobian::Exact).unwrap();
             assert!(m.prior.is_some() && !m.removed.is_empty());
             oldest += 1;
             marginalised += 1;
@@ -56,6 +57,13 @@ fn marginalising_an_unknown_key_is_an_error_naming_it() {
         g.add(f.clone()).unwrap();
     }
     let mut v = initial.clone();
-    let e = marginalize(&mut g, &mut v, &[Key::landmark(5)], 1e-12).unwrap_err();
+    let e = marginalize(
+        &mut g,
+        &mut v,
+        &[Key::landmark(5)],
+        1e-12,
+        PriorJacobian::Exact,
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("l5"), "{e}");
 }

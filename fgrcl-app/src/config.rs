@@ -237,6 +237,8 @@ pub struct BackEndConfig {
     pub smoother: SmootherKind,
     /// Settings of the incremental smoother.
     pub incremental: fg_solvers::IncrementalSettings,
+    /// The marginal priors' Jacobian, in both smoothers.
+    pub prior_jacobian: fg_factors::linearized_prior::PriorJacobian,
 }
 
 /// Which sliding window the estimators run.
@@ -261,6 +263,7 @@ impl Default for BackEndConfig {
             marginalize: true,
             smoother: SmootherKind::Batch,
             incremental: fg_solvers::IncrementalSettings::default(),
+            prior_jacobian: fg_factors::linearized_prior::PriorJacobian::Transported,
         }
     }
 }

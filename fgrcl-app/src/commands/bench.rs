@@ -11,6 +11,7 @@ use std::process::ExitCode;
 
 use fg_core::{Key, Pose3, Values};
 use fg_factors::io::{read_pose_graph, ReadOptions};
+use fg_factors::linearized_prior::PriorJacobian;
 use fg_solvers::window::split_by_step;
 use fg_solvers::{FixedLagSmoother, IncrementalSettings, IncrementalSmoother};
 use serde_json::json;
@@ -40,6 +41,9 @@ pub struct BenchWindowArgs {
     /// Solver (or incremental smoother) settings as JSON.
     #[arg(long, default_value = "{}")]
     pub settings: String,
+    /// The marginal priors' Jacobian: `exact` or `transported` (see `back_end.prior_jacobian`).
+    #[arg(long, default_value = "exact")]
+    pub prior_jacobian: String,
     /// Drop leaving variables instead of marginalising them.
     #[arg(long)]
     pub no_marginalize: bool,
@@ -116,19 +120,33 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
     let mut refactored = 0;
     let mut phases = fg_solvers::report::PhaseTimes::default();
     let (mut filtered, mut smoothed) = (Vec::new(), Values::new());
+    let prior_jacobian = match a.prior_jacobian.as_str() {
+        "exact" => PriorJacobian::Exact,
+        "transported" => PriorJacobian::Transported,
+        other => {
+            return bad(format!(
+                "--prior-jacobian {other}: known: exact, transported"
+            ))
+        }
+    };
     for rep in 0..a.repeats.max(1) {
         let mut sm = if a.smoother == "batch" {
             let solver = match fg_solvers::build_solver(&a.solver, &settings) {
                 Ok(s) => s,
                 Err(e) => return bad(format!("--solver {}: {e}", a.solver)),
             };
-            Smoother::Batch(FixedLagSmoother::new(solver, a.window, !a.no_marginalize))
+            let mut w = FixedLagSmoother::new(solver, a.window, !a.no_marginalize);
+            w.prior_jacobian = prior_jacobian;
+            Smoother::Batch(w)
         } else {
             if a.no_marginalize {
                 return bad("--no-marginalize is for the batch smoother".into());
             }
             let st: IncrementalSettings = match serde_json::from_value(settings.clone()) {
-                Ok(s) => s,
+                Ok(s) => IncrementalSettings {
+                    prior_jacobian,
+                    ..s
+                },
                 Err(e) => return bad(format!("--settings (incremental smoother): {e}")),
             };
             match IncrementalSmoother::new(st, a.window) {

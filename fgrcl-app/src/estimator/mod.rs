@@ -169,15 +169,22 @@ impl RobotEstimator {
         let solver = fg_solvers::build_solver(&c.back_end.solver, &c.back_end.settings)
             .map_err(|e| crate::config::plugin_error("back_end", "settings", e))?;
         let smoother = match c.back_end.smoother {
-            SmootherKind::Batch => Window::Batch(FixedLagSmoother::new(
-                solver,
-                c.back_end.window,
-                c.back_end.marginalize,
-            )),
+            SmootherKind::Batch => {
+                let mut w =
+                    FixedLagSmoother::new(solver, c.back_end.window, c.back_end.marginalize);
+                w.prior_jacobian = c.back_end.prior_jacobian;
+                Window::Batch(w)
+            }
             SmootherKind::Incremental => Window::Incremental {
                 smoother: Box::new(
-                    IncrementalSmoother::new(c.back_end.incremental.clone(), c.back_end.window)
-                        .map_err(|e| crate::config::field("back_end.incremental", e.to_string()))?,
+                    IncrementalSmoother::new(
+                        fg_solvers::IncrementalSettings {
+                            prior_jacobian: c.back_end.prior_jacobian,
+                            ..c.back_end.incremental.clone()
+                        },
+                        c.back_end.window,
+                    )
+                    .map_err(|e| crate::config::field("back_end.incremental", e.to_string()))?,
                 ),
                 changed: false,
             },
