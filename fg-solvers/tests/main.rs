@@ -2,6 +2,7 @@
 
 mod common;
 mod constrained;
+mod gauge;
 mod incremental;
 mod io;
 mod marginalization;
