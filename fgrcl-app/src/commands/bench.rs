@@ -41,8 +41,8 @@ pub struct BenchWindowArgs {
     /// Solver (or incremental smoother) settings as JSON.
     #[arg(long, default_value = "{}")]
     pub settings: String,
-    /// The marginal priors' Jacobian: `exact` or `transported` (see `back_end.prior_jacobian`).
-    #[arg(long, default_value = "exact")]
+    /// The marginal priors' Jacobian: `transported` or `exact` (see `back_end.prior_jacobian`).
+    #[arg(long, default_value = "transported")]
     pub prior_jacobian: String,
     /// Drop leaving variables instead of marginalising them.
     #[arg(long)]
