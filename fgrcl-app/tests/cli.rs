@@ -37,6 +37,28 @@ fn default_config_prints_and_bad_configs_exit_2_naming_the_field() {
             "source.simulation.bearing_sigma",
         ),
         ("association.typo=1", "typo"),
+        // Sizes checked before anything is allocated.
+        (
+            "source.simulation.steps=9223372036854775807",
+            "source.simulation.steps",
+        ),
+        (
+            "source.simulation.robots=4294967296",
+            "source.simulation.robots",
+        ),
+        (
+            "source.simulation.uwb_rate_hz=1e12",
+            "source.simulation.uwb_rate_hz",
+        ),
+        (
+            "source.simulation.detections_max=1000000",
+            "source.simulation.detections_max",
+        ),
+        ("source.simulation.speed=1e308", "source.simulation.speed"),
+        (
+            "source.simulation.spacing=1e308",
+            "source.simulation.spacing",
+        ),
     ] {
         let o = fgrcl(&["run", "--set", set, "--out", "/nonexistent/never"]);
         assert_eq!(o.status.code(), Some(2), "{set}");
@@ -108,6 +130,20 @@ fn dataset_paths_resolve_against_the_config_file() {
     };
     let o = run(&cfg("good.toml", "fixture"));
     assert!(o.status.success(), "{}", stderr(&o));
+    // Duplicate robots and rates beyond what the data can give are refused, naming the path.
+    for (set, want) in [
+        ("source.mrclam.robots=[1,1]", "listed twice"),
+        (
+            "source.mrclam.keyframe_rate_hz=1e9",
+            "source.mrclam.keyframe_rate_hz",
+        ),
+        ("source.mrclam.uwb_rate_hz=1e9", "source.mrclam.uwb_rate_hz"),
+    ] {
+        let f = d.join("good.toml");
+        let o = fgrcl(&["run", "--config", f.to_str().unwrap(), "--set", set]);
+        assert_eq!(o.status.code(), Some(2), "{set}");
+        assert!(stderr(&o).contains(want), "{set}: {}", stderr(&o));
+    }
     // A missing folder fails before the run, naming the path, the folder and what to do.
     let o = run(&cfg("missing.toml", "no-such-folder"));
     assert_eq!(o.status.code(), Some(2));

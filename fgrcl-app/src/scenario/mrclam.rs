@@ -321,6 +321,32 @@ impl MrclamConfig {
     }
 
     pub fn validate(&self) -> Result<(), String> {
+        let mut seen = self.robots.clone();
+        seen.sort_unstable();
+        if let Some(w) = seen.windows(2).find(|w| w[0] == w[1]) {
+            return Err(format!(
+                "robots: subject {} is listed twice in {:?}; each robot once",
+                w[0], self.robots
+            ));
+        }
+        for (name, rate, bound, why) in [
+            (
+                "keyframe_rate_hz",
+                self.keyframe_rate_hz,
+                MAX_KEYFRAME_RATE_HZ,
+                "keyframes cannot come faster than the odometry (about 65 Hz)",
+            ),
+            (
+                "uwb_rate_hz",
+                self.uwb_rate_hz,
+                MAX_UWB_RATE_HZ,
+                "synthetic ranges between every pair over the whole dataset are kept in memory",
+            ),
+        ] {
+            if rate > bound {
+                return Err(format!("{name}: at most {bound} Hz ({why}), got {rate}"));
+            }
+        }
         self.check_folder()?;
         if self.robots.len() < 2 || self.robots.iter().any(|r| !(1..=5).contains(r)) {
             return Err(format!(
@@ -436,6 +462,11 @@ fn fit_scales(odo: &[Pose2], gt: &[Pose2]) -> (f64, f64) {
         if fww > 0.0 { fw / fww } else { 1.0 },
     )
 }
+
+/// Keyframes cannot come faster than the odometry (about 65 Hz).
+pub const MAX_KEYFRAME_RATE_HZ: f64 = 100.0;
+/// Synthetic UWB: 1 kHz between every pair over the dataset is 1.5·10^7 ranges.
+pub const MAX_UWB_RATE_HZ: f64 = 1000.0;
 
 /// The dataset as a recording at the keyframe rate.
 pub fn recording(c: &MrclamConfig) -> Result<Recording, ConfigError> {

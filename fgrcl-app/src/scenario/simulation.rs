@@ -25,6 +25,12 @@ use super::recording::{Recording, SensorNoise};
 use crate::estimator::Counts;
 use nalgebra::Matrix3;
 
+/// The most measurements a simulated run may hold (about 4 GB with the keyframe inputs).
+pub const MAX_MEASUREMENTS: f64 = 2e7;
+/// The farthest a simulated robot may go from the origin (m): beyond it positions lose the
+/// precision the estimator's millimetre-level increments need.
+pub const MAX_EXTENT: f64 = 1e6;
+
 /// Settings of the simulation, with the paper's values where it gives them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -130,6 +136,54 @@ impl SimulationConfig {
                 "detections_min: must not exceed detections_max ({}), got {}",
                 self.detections_max, self.detections_min
             ));
+        }
+        self.check_size()
+    }
+
+    /// The run's size before anything is allocated: at most [`MAX_MEASUREMENTS`] measurements
+    /// (about 100 bytes each in the recording and again in the keyframe inputs) and positions
+    /// within [`MAX_EXTENT`] of the origin.
+    fn check_size(&self) -> Result<(), String> {
+        let uwb_per_step = (self.uwb_rate_hz / self.vo_rate_hz).round().max(1.0);
+        let (n, k) = (self.robots as f64, self.steps as f64);
+        let per_step = 1.0 + uwb_per_step * (n - 1.0) + self.detections_max as f64;
+        let total = n * k * per_step;
+        if total > MAX_MEASUREMENTS {
+            // Name the setting that makes the run this large.
+            let (path, got) = if n * k > MAX_MEASUREMENTS / 8.0 {
+                if n > k {
+                    ("robots", self.robots.to_string())
+                } else {
+                    ("steps", self.steps.to_string())
+                }
+            } else if uwb_per_step * (n - 1.0) >= self.detections_max as f64 {
+                (
+                    "uwb_rate_hz",
+                    format!("{} (vo_rate_hz {})", self.uwb_rate_hz, self.vo_rate_hz),
+                )
+            } else {
+                ("detections_max", self.detections_max.to_string())
+            };
+            return Err(format!(
+                "{path}: the run would hold {total:.3e} measurements (robots × steps × (1 + UWB \
+                 ranges per step × (robots − 1) + detections_max)), above the bound of \
+                 {MAX_MEASUREMENTS:e} (about 100 bytes each, held twice); got {got}"
+            ));
+        }
+        for (path, extent, what) in [
+            (
+                "speed",
+                self.speed * k / self.vo_rate_hz,
+                "speed × steps / vo_rate_hz",
+            ),
+            ("spacing", self.spacing * n, "spacing × robots"),
+        ] {
+            if !extent.is_finite() || extent > MAX_EXTENT {
+                return Err(format!(
+                    "{path}: the robots would be up to {extent:.3e} m ({what}) from the origin, \
+                     above the bound of {MAX_EXTENT:e} m"
+                ));
+            }
         }
         Ok(())
     }
