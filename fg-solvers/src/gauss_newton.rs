@@ -164,7 +164,7 @@ impl Optimizer for GaussNewton {
                 gradient_max: gmax,
                 step_norm: step,
                 lambda: 0.0,
-                gain_ratio: f64::NAN,
+                gain_ratio: None,
                 accepted,
                 linear_solves: 1,
                 seconds: it_start.elapsed().as_secs_f64(),

@@ -45,8 +45,10 @@ pub struct Iteration {
     pub step_norm: f64,
     /// LM damping used by the accepted (or last) trial; 0 for Gauss-Newton.
     pub lambda: f64,
-    /// Gain ratio of the accepted trial (actual / predicted decrease), LM only.
-    pub gain_ratio: f64,
+    /// Gain ratio of the accepted trial (actual / predicted decrease); absent for Gauss-Newton
+    /// and for a trial that predicted no decrease.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gain_ratio: Option<f64>,
     pub accepted: bool,
     pub linear_solves: usize,
     pub seconds: f64,
@@ -105,15 +107,16 @@ impl std::fmt::Display for Report {
             "iter", "cost", "|grad|max", "|step|", "lambda", "rho", "acc", "time(s)"
         )?;
         for it in &self.history {
+            let rho = it.gain_ratio.map_or("-".to_string(), |r| format!("{r:.3}"));
             writeln!(
                 f,
-                "  {:>4} {:>16.9e} {:>11.3e} {:>11.3e} {:>10.2e} {:>8.3} {:>5} {:>9.4}",
+                "  {:>4} {:>16.9e} {:>11.3e} {:>11.3e} {:>10.2e} {:>8} {:>5} {:>9.4}",
                 it.iteration,
                 it.cost,
                 it.gradient_max,
                 it.step_norm,
                 it.lambda,
-                it.gain_ratio,
+                rho,
                 if it.accepted { "yes" } else { "no" },
                 it.seconds
             )?;

@@ -284,6 +284,29 @@ fn solve_settings_errors_list_the_valid_fields() {
 /// `fgrcl graph`: the centralized problem of a run, every measurement the online estimators
 /// use with its noise, detections of team mates only.
 #[test]
+fn reports_carry_no_placeholders_and_empty_checks_are_refused() {
+    let g2o = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../fg-solvers/tests/fixtures/pose3example_prior.g2o"
+    );
+    for solver in ["gauss-newton", "levenberg-marquardt"] {
+        let o = fgrcl(&["solve", "--input", g2o, "--solver", solver, "--json"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let d: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        for it in d["history"].as_array().unwrap() {
+            // A gain ratio is a number when there is one, and absent otherwise: never null.
+            assert!(
+                it.get("gain_ratio").is_none_or(|r| r.is_f64()),
+                "{solver}: {it}"
+            );
+        }
+    }
+    let o = fgrcl(&["check-jacobians", "--cases", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--cases"), "{}", stderr(&o));
+}
+
+#[test]
 fn graph_writes_the_centralized_problem() {
     let out = tmp("graph").join("g.json");
     std::fs::create_dir_all(out.parent().unwrap()).unwrap();

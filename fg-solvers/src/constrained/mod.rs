@@ -381,7 +381,7 @@ impl Optimizer for Constrained {
                 gradient_max: gmax,
                 step_norm: step,
                 lambda: radius,
-                gain_ratio: rho,
+                gain_ratio: Some(rho).filter(|r| r.is_finite()),
                 accepted,
                 linear_solves: 1,
                 seconds: it_start.elapsed().as_secs_f64(),

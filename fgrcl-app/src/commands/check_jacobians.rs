@@ -19,6 +19,10 @@ pub fn run(as_json: bool, cases: usize, seed: u64, tolerance: f64, kind: Option<
             }
         },
     };
+    if cases == 0 {
+        eprintln!("error: --cases must be at least 1 (no case checks nothing)");
+        return ExitCode::from(EXIT_BAD_INPUT);
+    }
     if !(tolerance.is_finite() && tolerance > 0.0) {
         eprintln!("error: --tolerance must be finite and positive, got {tolerance}");
         return ExitCode::from(EXIT_BAD_INPUT);
