@@ -1,6 +1,7 @@
 //! criterion benchmarks of one scan (gating, likelihoods, clustering and joint probabilities):
 //! 5 targets × 20 detections and 10 × 40 with heavily overlapping gates, GNN on the same, and
-//! how exact JPDA grows with the cluster size (n targets, 2n detections, one cluster).
+//! how exact JPDA grows with the cluster size (n targets, 2n detections, one cluster), and the
+//! k-best approximation on crowded scans up to 100 targets × 200 detections.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use fg_assoc::{build_associator, Scan};
@@ -56,5 +57,22 @@ fn growth(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, scans, growth);
+/// The default JPDA on crowded scans too large for the exact sum (one cluster of n targets
+/// and 2n detections): Murty's 200 best events.
+fn crowded(c: &mut Criterion) {
+    let mut g = c.benchmark_group("jpda_kbest_growth");
+    g.sample_size(10);
+    let a = build_associator("jpda", &json!({})).unwrap();
+    for n in [25usize, 50, 100] {
+        let s = crowded_scan(n, 2 * n);
+        g.bench_with_input(
+            BenchmarkId::from_parameter(format!("{n}x{}", 2 * n)),
+            &s,
+            |b, s| b.iter(|| a.associate(s).unwrap()),
+        );
+    }
+    g.finish();
+}
+
+criterion_group!(benches, scans, growth, crowded);
 criterion_main!(benches);

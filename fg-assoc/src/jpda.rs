@@ -24,9 +24,10 @@ use crate::{AssocError, Association};
 #[serde(default, deny_unknown_fields)]
 pub struct JpdaSettings {
     /// Clusters with more targets use Murty's k-best approximation (exact cost grows as
-    /// `2ⁿ`: 0.13 ms at 8 targets and 16 detections, 1.8 ms at 10 and 20).
+    /// `2ⁿ`: 0.13 ms at 8 targets and 16 detections, 1.8 ms at 10 and 20); at most
+    /// [`MAX_EXACT_TARGETS`].
     pub max_exact_targets: usize,
-    /// Joint events kept by the approximation.
+    /// Joint events kept by the approximation, 1 to [`MAX_K_BEST`].
     pub k_best: usize,
 }
 
@@ -39,6 +40,20 @@ impl Default for JpdaSettings {
     }
 }
 
+/// The largest `max_exact_targets`: the exact sum visits `2ⁿ` target sets per detection.
+pub const MAX_EXACT_TARGETS: usize = 20;
+/// The largest `k_best`: each event keeps its matching and duals (`3(m + n)` numbers).
+pub const MAX_K_BEST: usize = 10_000;
+/// The exact sum's tables hold `(m + 1) 2ⁿ` numbers each (two tables): a cluster above this
+/// many states (64 MiB) uses the k-best approximation whatever `max_exact_targets` says.
+pub const MAX_EXACT_STATES: usize = 1 << 22;
+
+/// Whether a cluster of `n` targets and `m` detections is summed exactly.
+fn exact_fits(n: usize, m: usize, settings: &JpdaSettings) -> bool {
+    n <= settings.max_exact_targets.min(MAX_EXACT_TARGETS)
+        && (m + 1).saturating_mul(1 << n) <= MAX_EXACT_STATES
+}
+
 /// JPDA over the clusters of `h`.
 pub fn jpda(h: &Hypotheses, settings: &JpdaSettings) -> Result<Association, AssocError> {
     let mut a = Association::empty(h.n_detections, h.n_targets);
@@ -46,14 +61,14 @@ pub fn jpda(h: &Hypotheses, settings: &JpdaSettings) -> Result<Association, Asso
     let cl = clusters(h);
     a.clusters = cl.len();
     for (targets, dets) in &cl {
-        if targets.len() <= settings.max_exact_targets {
+        if exact_fits(targets.len(), dets.len(), settings) {
             exact_cluster(h, targets, dets, &mut a)?;
         } else {
             covered = covered.min(approximate_cluster(
                 h,
                 targets,
                 dets,
-                settings.k_best,
+                settings.k_best.min(MAX_K_BEST),
                 &mut a,
             )?);
         }

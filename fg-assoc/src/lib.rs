@@ -169,12 +169,31 @@ simple!(build_oracle, Oracle);
 
 fn build_jpda(v: &serde_json::Value) -> Result<Box<dyn Associator>, BuildError> {
     let s: JpdaSettings = deserialize_section("config", v)?;
-    if s.k_best == 0 {
-        return Err(BuildError::Field {
-            section: "config",
-            path: "k_best".into(),
-            message: "must be at least 1".into(),
-        });
+    let field = |path: &str, message: String| BuildError::Field {
+        section: "config",
+        path: path.into(),
+        message,
+    };
+    if s.k_best == 0 || s.k_best > jpda::MAX_K_BEST {
+        return Err(field(
+            "k_best",
+            format!(
+                "must be 1 to {} (each kept event is one more assignment solve and holds its \
+                 matching), found {}",
+                jpda::MAX_K_BEST,
+                s.k_best
+            ),
+        ));
+    }
+    if s.max_exact_targets > jpda::MAX_EXACT_TARGETS {
+        return Err(field(
+            "max_exact_targets",
+            format!(
+                "must be at most {} (the exact sum visits 2^n target sets per detection), found {}",
+                jpda::MAX_EXACT_TARGETS,
+                s.max_exact_targets
+            ),
+        ));
     }
     Ok(Box::new(Jpda(s)))
 }
@@ -188,8 +207,8 @@ inventory::submit! {
         name: "jpda",
         description: "Joint probabilistic data association, exact per cluster (Murty k-best above max_exact_targets)",
         config_fields: &[
-            FieldDoc { name: "max_exact_targets", ty: "usize", default: "8", doc: "larger clusters use the k-best approximation" },
-            FieldDoc { name: "k_best", ty: "usize", default: "50", doc: "joint events kept by the approximation" },
+            FieldDoc { name: "max_exact_targets", ty: "usize", default: "12", doc: "larger clusters (or any above 4M exact states) use the k-best approximation; at most 20" },
+            FieldDoc { name: "k_best", ty: "usize", default: "200", doc: "joint events kept by the approximation, 1 to 10000" },
         ],
         default_config: jpda_default,
         build: build_jpda,

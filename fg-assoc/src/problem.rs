@@ -97,6 +97,18 @@ fn finite(path: &str, xs: &[f64]) -> Result<(), AssocError> {
     }
 }
 
+/// Directions are unit vectors (to 1e-3: typed ones carry a few digits).
+fn unit(path: &str, xs: &[f64]) -> Result<(), AssocError> {
+    let norm = xs.iter().map(|x| x * x).sum::<f64>().sqrt();
+    match (norm - 1.0).abs() <= 1e-3 {
+        true => Ok(()),
+        false => Err(field(
+            path,
+            format!("a direction must be a unit vector, its norm is {norm}"),
+        )),
+    }
+}
+
 impl TryFrom<ScanInput> for Scan {
     type Error = AssocError;
     fn try_from(i: ScanInput) -> Result<Self, AssocError> {
@@ -176,6 +188,20 @@ impl TryFrom<ScanInput> for Scan {
             if i.space != Space::Direction && s.clone().cholesky().is_none() {
                 return Err(field(format!("{p}.S"), "is not positive definite"));
             }
+            if i.space == Space::Direction {
+                unit(&format!("{p}.zhat"), &ti.zhat)?;
+            }
+            if let Some(id) = &ti.id {
+                if let Some(t0) = targets
+                    .iter()
+                    .position(|o: &Target| o.id.as_ref() == Some(id))
+                {
+                    return Err(field(
+                        format!("{p}.id"),
+                        format!("{id} is also the id of targets[{t0}]"),
+                    ));
+                }
+            }
             targets.push(Target {
                 id: ti.id,
                 zhat: DVector::from_vec(ti.zhat),
@@ -191,6 +217,9 @@ impl TryFrom<ScanInput> for Scan {
                 ));
             }
             finite(&format!("detections[{j}]"), &z)?;
+            if i.space == Space::Direction {
+                unit(&format!("detections[{j}]"), &z)?;
+            }
             detections.push(DVector::from_vec(z));
         }
         let truth = match i.truth {

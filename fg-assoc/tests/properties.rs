@@ -1,7 +1,7 @@
 //! JPDA against brute-force enumeration, the probability laws, invariances, gating, PDA, GNN
 //! against brute force, Murty's convergence, and bad input.
 
-use fg_assoc::assignment::murty;
+use fg_assoc::assignment::{murty, FORBIDDEN};
 use fg_assoc::gating::Hypotheses;
 use fg_assoc::{build_associator, jpda, Association, JpdaSettings, Scan};
 use proptest::prelude::*;
@@ -329,6 +329,30 @@ fn bad_input_names_the_field() {
         "detections[0]: has 1 entries, d is 2",
     );
     check(&|v| v["p_d"] = json!(1.5), "p_d: must be in (0, 1]");
+    check(
+        &|v| {
+            let t = v["targets"][0].clone();
+            v["targets"].as_array_mut().unwrap().push(t);
+        },
+        "targets[1].id: 1 is also the id of targets[0]",
+    );
+    let direction = |v: &mut serde_json::Value| {
+        v["d"] = json!(3);
+        v["space"] = json!("direction");
+        v["targets"][0]["zhat"] = json!([1.0, 0.0, 0.0]);
+        v["targets"][0]["S"] = json!([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
+        v["detections"] = json!([[0.0, 1.0, 0.0]]);
+    };
+    let mut v = good.clone();
+    direction(&mut v);
+    assert!(Scan::from_json(&v).is_ok());
+    check(
+        &|v| {
+            direction(v);
+            v["detections"] = json!([[0.0, 0.0, 0.0]]);
+        },
+        "detections[0]: a direction must be a unit vector, its norm is 0",
+    );
     check(&|v| v["p_g"] = json!(0.0), "p_g");
     check(
         &|v| {
@@ -488,4 +512,95 @@ fn range_bearing_wraps_the_bearing_only() {
         "the bearing mean is near ±π, not 0: {}",
         w[0].z[1]
     );
+}
+
+/// Every assignment of rows to distinct allowed columns, by brute force: their costs.
+fn all_assignment_costs(cost: &[f64], n: usize, m: usize) -> Vec<f64> {
+    fn rec(
+        cost: &[f64],
+        n: usize,
+        m: usize,
+        i: usize,
+        used: &mut [bool],
+        c: f64,
+        out: &mut Vec<f64>,
+    ) {
+        if i == n {
+            out.push(c);
+            return;
+        }
+        for j in 0..m {
+            if !used[j] && cost[i * m + j] < FORBIDDEN * 0.5 {
+                used[j] = true;
+                rec(cost, n, m, i + 1, used, c + cost[i * m + j], out);
+                used[j] = false;
+            }
+        }
+    }
+    let mut out = Vec::new();
+    rec(cost, n, m, 0, &mut vec![false; m], 0.0, &mut out);
+    out.sort_by(f64::total_cmp);
+    out
+}
+
+#[test]
+fn murty_lists_every_assignment_once_in_cost_order() {
+    for seed in 0..300u64 {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let n = rng.random_range(1..=4);
+        let m = rng.random_range(n..=6);
+        let cost: Vec<f64> = (0..n * m)
+            .map(|_| match rng.random_bool(0.25) {
+                true => FORBIDDEN,
+                false => rng.random_range(-3.0..3.0),
+            })
+            .collect();
+        let want = all_assignment_costs(&cost, n, m);
+        let got = murty(&cost, n, m, usize::MAX);
+        assert_eq!(got.len(), want.len(), "seed {seed}: {n}×{m}");
+        for ((a, c), w) in got.iter().zip(&want) {
+            assert!((c - w).abs() < 1e-9, "seed {seed}: {c} vs {w}");
+            let direct: f64 = a.iter().enumerate().map(|(i, &j)| cost[i * m + j]).sum();
+            assert!(
+                (direct - c).abs() < 1e-9,
+                "seed {seed}: cost of the assignment"
+            );
+        }
+        // A prefix for smaller k.
+        let k = want.len().div_ceil(2);
+        assert_eq!(murty(&cost, n, m, k).len(), k.min(want.len()));
+    }
+}
+
+#[test]
+fn jpda_settings_beyond_their_cost_bounds_are_refused() {
+    for (settings, want) in [
+        (json!({"k_best": 0}), "k_best: must be 1 to 10000"),
+        (json!({"k_best": 1_000_000}), "k_best: must be 1 to 10000"),
+        (
+            json!({"max_exact_targets": 30}),
+            "max_exact_targets: must be at most 20",
+        ),
+    ] {
+        let e = build_associator("jpda", &settings)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains(want), "{e} lacks {want}");
+    }
+    assert!(build_associator("jpda", &json!({"k_best": 10_000, "max_exact_targets": 20})).is_ok());
+}
+
+#[test]
+fn a_cluster_too_large_for_the_exact_sum_is_approximated() {
+    // 20 targets may be summed exactly, but not with 400 detections ((400 + 1) 2^20 states):
+    // the k-best approximation takes it and says so.
+    let a = build_associator("jpda", &json!({"max_exact_targets": 20, "k_best": 5})).unwrap();
+    let targets: Vec<_> = (0..20)
+        .map(|i| json!({"id": i, "zhat": [0.5 * i as f64], "S": [[1.0]]}))
+        .collect();
+    let detections: Vec<_> = (0..400).map(|j| json!([0.025 * j as f64])).collect();
+    let v = json!({"d": 1, "targets": targets, "detections": detections, "p_d": 0.9, "p_g": 0.999, "clutter_density": 0.05});
+    let r = a.associate(&Scan::from_json(&v).unwrap()).unwrap();
+    assert!(r.covered_mass.is_some_and(|m| m < 1.0));
 }

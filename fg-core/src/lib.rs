@@ -22,6 +22,7 @@ pub mod registry;
 pub mod robust;
 #[cfg(feature = "proptest")]
 pub mod strategies;
+pub mod text;
 pub mod values;
 
 pub use factor::{Factor, FactorError};

@@ -2,3 +2,4 @@
 
 mod core_types;
 mod manifold_laws;
+mod text;

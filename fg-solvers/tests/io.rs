@@ -77,6 +77,12 @@ fn missing_vertices_are_composed_along_a_spanning_tree() {
     };
     assert!(get(1).local(&x1).norm() < 1e-12 && get(2).local(&x2).norm() < 1e-12);
     assert_eq!(pg.summary.initialized_from_edges, 2);
+    // Counted and said, with the first line naming such a pose.
+    let note = pg.summary.notes.join("\n");
+    assert!(
+        note.contains("warning: 2 poses have no vertex line") && note.contains("line 2"),
+        "{note}"
+    );
     assert!(pg.graph.error(&pg.values).unwrap() < 1e-20);
 }
 
@@ -167,4 +173,28 @@ fn a_prior_before_its_vertex_and_a_prior_alone_both_work() {
     );
     assert_eq!(pg.summary.initialized_from_priors, 1);
     assert!(pg.values.contains(Key::plain(7).unwrap()));
+}
+
+#[test]
+fn self_loops_name_their_line_and_a_byte_order_mark_is_skipped() {
+    let e = read("VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 0 0 0\nEDGE_SE2 1 1 1 0 0 1 0 0 1 0 1\n")
+        .err()
+        .unwrap();
+    assert!(
+        e.starts_with("test.g2o:3:") && e.contains("joins vertex 1 to itself"),
+        "{e}"
+    );
+    let e = read("EDGE_RANGE 4 4 1.0 0.1\n").err().unwrap();
+    assert!(e.starts_with("test.g2o:1:"), "{e}");
+    let pg = read("\u{feff}VERTEX_SE2 0 0 0 0\n").unwrap();
+    assert_eq!(pg.summary.vertices, 1);
+}
+
+#[test]
+fn long_bad_values_are_cut_in_messages() {
+    let long = "9".repeat(3000) + "x";
+    let e = read(&format!("VERTEX_SE2 {long} 0 0 0\n")).err().unwrap();
+    assert!(e.contains("(3001 characters)") && e.len() < 200, "{e}");
+    let e = read(&format!("{long}\n")).err().unwrap();
+    assert!(e.contains("(3001 characters)") && e.len() < 200, "{e}");
 }

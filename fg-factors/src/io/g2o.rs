@@ -4,6 +4,7 @@ use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::fmt::Write as _;
 use std::path::Path;
 
+use fg_core::text::{clip, strip_bom};
 use fg_core::{Factor, FactorGraph, Key, NoiseModel, Pose2, Pose3, PoseChart, Rot3, Value, Values};
 use nalgebra::{DMatrix, Vector3};
 use serde::{Deserialize, Serialize};
@@ -105,8 +106,9 @@ impl Line<'_> {
         match t.parse::<f64>() {
             Ok(v) if v.is_finite() => Ok(v),
             _ => Err(self.err(format!(
-                "field {i} of {}: expected a finite number, found `{t}`",
-                self.toks[0]
+                "field {i} of {}: expected a finite number, found `{}`",
+                self.toks[0],
+                clip(t)
             ))),
         }
     }
@@ -118,10 +120,20 @@ impl Line<'_> {
             .and_then(|v| Key::plain(v).ok())
             .ok_or_else(|| {
                 self.err(format!(
-                    "field {i} of {}: expected a vertex id, found `{t}`",
-                    self.toks[0]
+                    "field {i} of {}: expected a vertex id, found `{}`",
+                    self.toks[0],
+                    clip(t)
                 ))
             })
+    }
+
+    /// The two vertex ids of an edge, which must differ.
+    fn pair(&self) -> Result<(Key, Key), IoError> {
+        let (a, b) = (self.id(1)?, self.id(2)?);
+        if a == b {
+            return Err(self.err(format!("{} joins vertex {a} to itself", self.toks[0])));
+        }
+        Ok((a, b))
     }
 
     fn fs(&self, from: usize, n: usize) -> Result<Vec<f64>, IoError> {
@@ -187,13 +199,13 @@ pub fn read_pose_graph_str(
     let mut s = LoadSummary::default();
     let mut values = Values::new();
     let mut factors: Vec<Box<dyn Factor>> = Vec::new();
-    let mut edges: Vec<Edge> = Vec::new();
+    let mut edges: Vec<(Edge, usize)> = Vec::new();
     let mut dims = (false, false);
     let mut ranges: Vec<(Key, Key, f64, f64, usize)> = Vec::new();
     // Priors seed their poses when no vertex line gives one (applied after reading).
     let mut seeds: Vec<(Key, Value)> = Vec::new();
     let chart = options.chart;
-    for (i, raw) in text.lines().enumerate() {
+    for (i, raw) in strip_bom(text).lines().enumerate() {
         let toks: Vec<&str> = raw.split_whitespace().collect();
         if toks.is_empty() || toks[0].starts_with('#') {
             continue;
@@ -237,7 +249,7 @@ pub fn read_pose_graph_str(
             }
             "EDGE_SE2" | "EDGE2" => {
                 l.need(12)?;
-                let (a, b) = (l.id(1)?, l.id(2)?);
+                let (a, b) = l.pair()?;
                 let z = Pose2::new(l.f(3)?, l.f(4)?, l.f(5)?);
                 let v = l.fs(6, 6)?;
                 let info = if tag == "EDGE_SE2" {
@@ -262,13 +274,13 @@ pub fn read_pose_graph_str(
                     chart,
                     robust: None,
                 }));
-                edges.push(Edge::Se2(a, b, z));
+                edges.push((Edge::Se2(a, b, z), l.no));
                 s.between += 1;
                 dims.0 = true;
             }
             "EDGE_SE3:QUAT" => {
                 l.need(31)?;
-                let (a, b) = (l.id(1)?, l.id(2)?);
+                let (a, b) = l.pair()?;
                 let z = Pose3::new(l.quat(6)?, Vector3::new(l.f(3)?, l.f(4)?, l.f(5)?));
                 let noise = l.info(swap_blocks(&upper(6, &l.fs(10, 21)?)))?;
                 factors.push(Box::new(BetweenPose3 {
@@ -278,13 +290,13 @@ pub fn read_pose_graph_str(
                     chart,
                     robust: None,
                 }));
-                edges.push(Edge::Se3(a, b, z));
+                edges.push((Edge::Se3(a, b, z), l.no));
                 s.between += 1;
                 dims.1 = true;
             }
             "EDGE3" => {
                 l.need(30)?;
-                let (a, b) = (l.id(1)?, l.id(2)?);
+                let (a, b) = l.pair()?;
                 let z = Pose3::new(
                     Rot3::from_rpy(l.f(6)?, l.f(7)?, l.f(8)?),
                     Vector3::new(l.f(3)?, l.f(4)?, l.f(5)?),
@@ -302,7 +314,7 @@ pub fn read_pose_graph_str(
                     chart,
                     robust: None,
                 }));
-                edges.push(Edge::Se3(a, b, z));
+                edges.push((Edge::Se3(a, b, z), l.no));
                 s.between += 1;
                 dims.1 = true;
             }
@@ -340,7 +352,7 @@ pub fn read_pose_graph_str(
             }
             "EDGE_RANGE" => {
                 l.need(5)?;
-                let (a, b) = (l.id(1)?, l.id(2)?);
+                let (a, b) = l.pair()?;
                 let (r, sigma) = (l.f(3)?, l.f(4)?);
                 if sigma <= 0.0 {
                     return Err(l.err(format!("sigma must be positive, found {sigma}")));
@@ -351,7 +363,7 @@ pub fn read_pose_graph_str(
             "EQUIV" => {
                 *s.ignored.entry(tag.into()).or_default() += 1;
             }
-            other => return Err(l.err(format!("unsupported line type `{other}`"))),
+            other => return Err(l.err(format!("unsupported line type `{}`", clip(other)))),
         }
     }
     if dims.0 && dims.1 {
@@ -410,12 +422,17 @@ pub fn read_pose_graph_str(
 }
 
 /// Breadth-first over the between edges from every pose that has a value.
-fn initialize_along_edges(values: &mut Values, edges: &[Edge], s: &mut LoadSummary) {
+/// Each pose composed so is counted, with the first line naming one, as a warning note.
+fn initialize_along_edges(values: &mut Values, edges: &[(Edge, usize)], s: &mut LoadSummary) {
+    // The first line naming each pose.
+    let mut first_line: HashMap<Key, usize> = HashMap::new();
     let mut adj: HashMap<Key, Vec<(usize, bool)>> = HashMap::new();
-    for (i, e) in edges.iter().enumerate() {
+    for (i, (e, line)) in edges.iter().enumerate() {
         let (a, b) = match e {
             Edge::Se2(a, b, _) | Edge::Se3(a, b, _) => (*a, *b),
         };
+        first_line.entry(a).or_insert(*line);
+        first_line.entry(b).or_insert(*line);
         adj.entry(a).or_default().push((i, true));
         adj.entry(b).or_default().push((i, false));
     }
@@ -428,6 +445,13 @@ fn initialize_along_edges(values: &mut Values, edges: &[Edge], s: &mut LoadSumma
         return;
     }
     missing.sort();
+    if let Some((line, k)) = missing.iter().map(|k| (first_line[k], *k)).min() {
+        s.notes.push(format!(
+            "warning: {} poses have no vertex line (the first, {k}, is named at line {line}); \
+             their initial values are composed along the edges",
+            missing.len()
+        ));
+    }
     let mut queue: VecDeque<Key> = values.keys().filter(|k| adj.contains_key(k)).collect();
     loop {
         if queue.is_empty() {
@@ -435,7 +459,7 @@ fn initialize_along_edges(values: &mut Values, edges: &[Edge], s: &mut LoadSumma
             match missing.iter().find(|k| !values.contains(**k)) {
                 Some(&k) => {
                     let v = match edges.first() {
-                        Some(Edge::Se3(..)) => Value::Pose3(Pose3::identity()),
+                        Some((Edge::Se3(..), _)) => Value::Pose3(Pose3::identity()),
                         _ => Value::Pose2(Pose2::identity()),
                     };
                     values.set_value(k, v);
@@ -447,7 +471,7 @@ fn initialize_along_edges(values: &mut Values, edges: &[Edge], s: &mut LoadSumma
         }
         while let Some(k) = queue.pop_front() {
             for &(i, forward) in adj.get(&k).map(Vec::as_slice).unwrap_or(&[]) {
-                let (other, v) = match (&edges[i], values.value(k)) {
+                let (other, v) = match (&edges[i].0, values.value(k)) {
                     (Edge::Se2(a, b, z), Ok(Value::Pose2(x))) => {
                         if forward {
                             (*b, Value::Pose2(x.compose(z)))

@@ -37,7 +37,7 @@ pub fn run(a: &AssocArgs) -> ExitCode {
         eprintln!("error: {m}");
         ExitCode::from(EXIT_BAD_INPUT)
     };
-    let settings: Value = match serde_json::from_str(&a.settings) {
+    let settings: Value = match fg_core::text::parse_json(&a.settings) {
         Ok(v) => v,
         Err(e) => return bad(format!("--settings: {e}")),
     };
@@ -49,7 +49,7 @@ pub fn run(a: &AssocArgs) -> ExitCode {
         Ok(t) => t,
         Err(e) => return bad(format!("{}: {e}", a.input.display())),
     };
-    let input: Value = match serde_json::from_str(&text) {
+    let input: Value = match fg_core::text::parse_json(&text) {
         Ok(v) => v,
         Err(e) => {
             return bad(format!(

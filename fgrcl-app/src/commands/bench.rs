@@ -84,7 +84,7 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
     if a.window == 0 {
         return bad("--window must be at least 1".into());
     }
-    let settings: serde_json::Value = match serde_json::from_str(&a.settings) {
+    let settings: serde_json::Value = match fg_core::text::parse_json(&a.settings) {
         Ok(v) => v,
         Err(e) => return bad(format!("--settings: {e}")),
     };

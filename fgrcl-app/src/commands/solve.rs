@@ -82,7 +82,7 @@ pub fn run(a: &SolveArgs) -> ExitCode {
             ))
         }
     };
-    let settings: serde_json::Value = match serde_json::from_str(&a.settings) {
+    let settings: serde_json::Value = match fg_core::text::parse_json(&a.settings) {
         Ok(v) => v,
         Err(e) => return bad(format!("--settings: not JSON: {e}")),
     };
