@@ -5,8 +5,7 @@
 //! 6-20. Lines starting with `#` are comments; a malformed line is an error naming the file,
 //! the line and the token.
 
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
@@ -20,183 +19,10 @@ use super::recording::{
     Detection, LandmarkObservation, MapLandmark, Recording, SensorNoise, UwbRange,
 };
 use crate::config::{field, ConfigError};
+
+mod files;
 use crate::estimator::Counts;
-
-/// One robot's streams, sorted by time.
-#[derive(Clone, Debug, Default)]
-pub struct RobotData {
-    /// `(t, v, ω)`.
-    pub odometry: Vec<(f64, f64, f64)>,
-    /// `(t, barcode, range, bearing)`.
-    pub measurements: Vec<(f64, u32, f64, f64)>,
-    /// `(t, x, y, θ)`.
-    pub groundtruth: Vec<(f64, f64, f64, f64)>,
-}
-
-#[derive(Clone, Debug)]
-pub struct Landmark {
-    pub subject: u32,
-    pub x: f64,
-    pub y: f64,
-    pub sx: f64,
-    pub sy: f64,
-}
-
-#[derive(Clone, Debug)]
-pub struct MrclamData {
-    pub dir: PathBuf,
-    /// Robot subjects as read (1-5), in order.
-    pub subjects: Vec<u32>,
-    pub robots: Vec<RobotData>,
-    /// Barcode → subject.
-    pub barcodes: BTreeMap<u32, u32>,
-    pub landmarks: Vec<Landmark>,
-}
-
-fn err(file: &Path, line: usize, message: String) -> ConfigError {
-    ConfigError::Io {
-        file: format!("{}:{line}", file.display()),
-        message,
-    }
-}
-
-/// An error naming `f` when it holds no rows of `what`.
-fn no_rows(f: &Path, empty: bool, what: &str) -> Result<(), ConfigError> {
-    match empty {
-        true => Err(ConfigError::Io {
-            file: f.display().to_string(),
-            message: format!("no {what} rows"),
-        }),
-        false => Ok(()),
-    }
-}
-
-/// The numeric columns of every data line of `file`, checked for count and finiteness.
-fn read_table(file: &Path, columns: usize) -> Result<Vec<(usize, Vec<f64>)>, ConfigError> {
-    let text = std::fs::read_to_string(file).map_err(|e| ConfigError::Io {
-        file: file.display().to_string(),
-        message: e.to_string(),
-    })?;
-    let mut rows = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let t = line.trim();
-        if t.is_empty() || t.starts_with('#') {
-            continue;
-        }
-        let mut v = Vec::with_capacity(columns);
-        for tok in t.split_whitespace() {
-            match tok.parse::<f64>() {
-                Ok(x) if x.is_finite() => v.push(x),
-                _ => return Err(err(file, i + 1, format!("`{tok}` is not a finite number"))),
-            }
-        }
-        if v.len() != columns {
-            return Err(err(
-                file,
-                i + 1,
-                format!("expected {columns} columns, got {}", v.len()),
-            ));
-        }
-        rows.push((i + 1, v));
-    }
-    Ok(rows)
-}
-
-/// The rows as records, checking that time (the first column) never goes backwards.
-fn in_time_order<T>(
-    file: &Path,
-    rows: Vec<(usize, Vec<f64>)>,
-    f: impl Fn(&[f64]) -> T,
-) -> Result<Vec<T>, ConfigError> {
-    for w in rows.windows(2) {
-        if w[1].1[0] < w[0].1[0] {
-            return Err(err(
-                file,
-                w[1].0,
-                format!(
-                    "time {} is before the previous line's {}",
-                    w[1].1[0], w[0].1[0]
-                ),
-            ));
-        }
-    }
-    Ok(rows.iter().map(|(_, v)| f(v)).collect())
-}
-
-fn as_id(file: &Path, line: usize, x: f64) -> Result<u32, ConfigError> {
-    if x >= 0.0 && x.fract() == 0.0 && x < u32::MAX as f64 {
-        Ok(x as u32)
-    } else {
-        Err(err(
-            file,
-            line,
-            format!("`{x}` is not a subject or barcode number"),
-        ))
-    }
-}
-
-impl MrclamData {
-    /// Reads the robots `subjects` (1-5) from the dataset folder `dir`.
-    pub fn read(dir: &Path, subjects: &[u32]) -> Result<Self, ConfigError> {
-        let f = dir.join("Barcodes.dat");
-        let mut barcodes = BTreeMap::new();
-        for (line, v) in read_table(&f, 2)? {
-            barcodes.insert(as_id(&f, line, v[1])?, as_id(&f, line, v[0])?);
-        }
-        let f = dir.join("Landmark_Groundtruth.dat");
-        let mut landmarks = Vec::new();
-        for (line, v) in read_table(&f, 5)? {
-            landmarks.push(Landmark {
-                subject: as_id(&f, line, v[0])?,
-                x: v[1],
-                y: v[2],
-                sx: v[3],
-                sy: v[4],
-            });
-        }
-        let mut robots = Vec::new();
-        for &s in subjects {
-            let f = dir.join(format!("Robot{s}_Odometry.dat"));
-            let odometry = in_time_order(&f, read_table(&f, 3)?, |v| (v[0], v[1], v[2]))?;
-            no_rows(&f, odometry.is_empty(), "odometry")?;
-            let f = dir.join(format!("Robot{s}_Measurement.dat"));
-            let rows = read_table(&f, 4)?;
-            for (line, v) in &rows {
-                as_id(&f, *line, v[1])?;
-            }
-            let measurements = in_time_order(&f, rows, |v| (v[0], v[1] as u32, v[2], v[3]))?;
-            let f = dir.join(format!("Robot{s}_Groundtruth.dat"));
-            let groundtruth = in_time_order(&f, read_table(&f, 4)?, |v| (v[0], v[1], v[2], v[3]))?;
-            no_rows(&f, groundtruth.is_empty(), "ground truth")?;
-            robots.push(RobotData {
-                odometry,
-                measurements,
-                groundtruth,
-            });
-        }
-        Ok(Self {
-            dir: dir.to_path_buf(),
-            subjects: subjects.to_vec(),
-            robots,
-            barcodes,
-            landmarks,
-        })
-    }
-
-    /// The interval in which every robot has odometry and ground truth.
-    pub fn common_span(&self) -> (f64, f64) {
-        let mut span = (f64::NEG_INFINITY, f64::INFINITY);
-        for r in &self.robots {
-            for (a, b) in [
-                (r.odometry[0].0, r.odometry[r.odometry.len() - 1].0),
-                (r.groundtruth[0].0, r.groundtruth[r.groundtruth.len() - 1].0),
-            ] {
-                span = (span.0.max(a), span.1.min(b));
-            }
-        }
-        span
-    }
-}
+pub use files::{Landmark, MrclamData, RobotData};
 
 /// Settings of the MRCLAM source.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -468,9 +294,48 @@ pub const MAX_KEYFRAME_RATE_HZ: f64 = 100.0;
 /// Synthetic UWB: 1 kHz between every pair over the dataset is 1.5·10^7 ranges.
 pub const MAX_UWB_RATE_HZ: f64 = 1000.0;
 
+/// Keyframes × robots held in memory (about 200 bytes each: 1 GB).
+pub const MAX_ROBOT_KEYFRAMES: f64 = 5e6;
+/// Synthetic UWB ranges held in memory (about 48 bytes each: 1 GB).
+pub const MAX_UWB_RANGES: f64 = 2e7;
+
+/// The span the files give is small enough to hold at the configured rates.
+fn check_size(c: &MrclamConfig, robots: usize, span: f64) -> Result<(), ConfigError> {
+    let keyframes = span * c.keyframe_rate_hz * robots as f64;
+    if keyframes > MAX_ROBOT_KEYFRAMES {
+        return Err(field(
+            "source.mrclam.keyframe_rate_hz",
+            format!(
+                "{span:.0} s of data at {} Hz for {robots} robots is {keyframes:.3e} keyframes, \
+                 more than {MAX_ROBOT_KEYFRAMES:e} (about 1 GB): lower the rate or set \
+                 source.mrclam.duration (the files' times may also be wrong)",
+                c.keyframe_rate_hz
+            ),
+        ));
+    }
+    let pairs = (robots * robots.saturating_sub(1) / 2) as f64;
+    let ranges = span * c.uwb_rate_hz * pairs;
+    if ranges > MAX_UWB_RANGES {
+        return Err(field(
+            "source.mrclam.uwb_rate_hz",
+            format!(
+                "{span:.0} s of data at {} Hz between {pairs} pairs is {ranges:.3e} ranges, more \
+                 than {MAX_UWB_RANGES:e} (about 1 GB): lower the rate or set \
+                 source.mrclam.duration",
+                c.uwb_rate_hz
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// The dataset as a recording at the keyframe rate.
 pub fn recording(c: &MrclamConfig) -> Result<Recording, ConfigError> {
-    let data = MrclamData::read(&c.path, &c.robots)?;
+    recording_of(c, &MrclamData::read(&c.path, &c.robots)?)
+}
+
+/// The recording of data already read.
+pub fn recording_of(c: &MrclamConfig, data: &MrclamData) -> Result<Recording, ConfigError> {
     let n = data.robots.len();
     let (s0, s1) = data.common_span();
     let t0 = s0 + c.start;
@@ -489,6 +354,7 @@ pub fn recording(c: &MrclamConfig) -> Result<Recording, ConfigError> {
         ));
     }
     let dt = 1.0 / c.keyframe_rate_hz;
+    check_size(c, n, t1 - t0)?;
     let k_count = ((t1 - t0) / dt).floor() as usize + 1;
     let abs: Vec<f64> = (0..k_count).map(|k| t0 + k as f64 * dt).collect();
     let truth: Vec<Vec<Pose2>> = data
