@@ -91,6 +91,11 @@ impl Key {
         self.0
     }
 
+    /// The key of packed bits (no checks: for names derived from valid keys).
+    pub(crate) fn from_raw(raw: u64) -> Self {
+        Self(raw)
+    }
+
     /// The kind letter, `None` for plain keys.
     pub fn kind(self) -> Option<char> {
         let c = (self.0 >> 56) as u8;

@@ -15,6 +15,7 @@ pub mod factor;
 pub mod graph;
 pub mod jacobian_check;
 pub mod key;
+mod key_index;
 pub mod manifold;
 pub mod noise;
 pub mod random;
@@ -33,6 +34,7 @@ pub use manifold::{Point2, Point3, Pose2, Pose3, PoseChart, Rot3, Variable, Vari
 pub use noise::{NoiseError, NoiseModel, NoiseSpec};
 pub use registry::{BuildError, FactorKind, FactorPlugin, FieldDoc, Plugin, RegistryError};
 pub use robust::RobustKernel;
+pub use key_index::KeyIndex;
 pub use values::{KeyMap, Value, Values, ValuesError};
 
 #[doc(hidden)]

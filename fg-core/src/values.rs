@@ -7,6 +7,7 @@ use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
 use crate::key::Key;
+use crate::key_index::KeyIndex;
 use crate::manifold::{Point2, Point3, Pose2, Pose3, Rot3, Variable, VariableKind};
 
 /// One variable of any supported type.
@@ -153,10 +154,16 @@ impl Hasher for KeyHasher {
 pub type KeyMap<V> = HashMap<Key, V, BuildHasherDefault<KeyHasher>>;
 
 /// Variables by key, in insertion order, with O(1) lookup.
-#[derive(Debug, Default, PartialEq)]
+#[derive(Debug, Default)]
 pub struct Values {
     entries: Vec<(Key, Value)>,
-    index: KeyMap<usize>,
+    index: KeyIndex,
+}
+
+impl PartialEq for Values {
+    fn eq(&self, o: &Self) -> bool {
+        self.entries == o.entries
+    }
 }
 
 impl Clone for Values {
@@ -212,7 +219,7 @@ impl Values {
 
     pub fn set_value(&mut self, key: Key, v: Value) {
         match self.index.get(&key) {
-            Some(&i) => self.entries[i].1 = v,
+            Some(i) => self.entries[i].1 = v,
             None => {
                 self.index.insert(key, self.entries.len());
                 self.entries.push((key, v));
@@ -232,7 +239,7 @@ impl Values {
     pub fn value(&self, key: Key) -> Result<&Value, ValuesError> {
         self.index
             .get(&key)
-            .map(|&i| &self.entries[i].1)
+            .map(|i| &self.entries[i].1)
             .ok_or(ValuesError::Missing(key))
     }
 
@@ -256,7 +263,7 @@ impl Values {
 
     /// Retracts one variable in place.
     pub fn retract_key(&mut self, key: Key, delta: &[f64]) -> Result<(), ValuesError> {
-        let i = *self.index.get(&key).ok_or(ValuesError::Missing(key))?;
+        let i = self.index.get(&key).ok_or(ValuesError::Missing(key))?;
         let v = &mut self.entries[i].1;
         if delta.len() != v.dim() {
             return Err(ValuesError::Dimension {

@@ -3,3 +3,4 @@
 mod core_types;
 mod manifold_laws;
 mod text;
+mod key_index;

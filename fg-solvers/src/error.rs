@@ -13,7 +13,7 @@ pub struct Unconstrained {
     pub factors: Vec<String>,
 }
 
-fn list(vars: &[Unconstrained]) -> String {
+pub(crate) fn list(vars: &[Unconstrained]) -> String {
     vars.iter()
         .take(10)
         .map(|u| {

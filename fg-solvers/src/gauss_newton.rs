@@ -4,10 +4,10 @@
 
 use std::time::Instant;
 
-use fg_core::{FactorGraph, FieldDoc, Values};
+use fg_core::{FactorGraph, FieldDoc, Key, KeyMap, Values};
 use serde::{Deserialize, Serialize};
 
-use crate::error::SolveError;
+use crate::error::{SolveError, Unconstrained};
 use crate::report::{Iteration, PhaseTimes, ProblemSize, Report, Termination};
 use crate::settings::{Stopping, STOPPING_FIELDS};
 use crate::system::{norm, Damping, LinearSystem};
@@ -70,7 +70,49 @@ pub(crate) fn finish_report(
         solve_seconds: start.elapsed().as_secs_f64(),
         termination,
         symbolic_reused: sys.symbolic_reused,
+        warnings: Vec::new(),
     }
+}
+
+/// Whether every variable in `vars` is linked, through the factors, to a unary factor (a
+/// prior or an absolute measurement). Relative factors leave a component without one free to
+/// move as a whole (a gauge freedom, an error for every solver); with one, a failed pivot may
+/// also be ill-conditioning (a long chain's far end known to less than double precision),
+/// which Levenberg-Marquardt's damping handles.
+pub(crate) fn anchored(graph: &FactorGraph, vars: &[Unconstrained]) -> bool {
+    let mut parent: KeyMap<Key> = KeyMap::default();
+    fn root(parent: &mut KeyMap<Key>, k: Key) -> Key {
+        let mut r = k;
+        while let Some(&p) = parent.get(&r).filter(|p| **p != r) {
+            r = p;
+        }
+        let mut c = k;
+        while let Some(&p) = parent.get(&c).filter(|p| **p != c) {
+            parent.insert(c, r);
+            c = p;
+        }
+        r
+    }
+    let mut unary = Vec::new();
+    for (_, f) in graph.iter() {
+        let ks = f.keys();
+        match ks {
+            [k] => unary.push(*k),
+            [first, rest @ ..] => {
+                let a = root(&mut parent, *first);
+                for k in rest {
+                    let b = root(&mut parent, *k);
+                    if a != b {
+                        parent.insert(b, a);
+                    }
+                }
+            }
+            [] => {}
+        }
+    }
+    let anchors: std::collections::HashSet<Key> =
+        unary.into_iter().map(|k| root(&mut parent, k)).collect();
+    vars.iter().all(|v| anchors.contains(&root(&mut parent, v.key)))
 }
 
 /// Factorises the undamped system and fails on undetermined directions.

@@ -13,7 +13,7 @@ use fg_core::{FactorGraph, FieldDoc, Values};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SolveError;
-use crate::gauss_newton::{factorize_checked, finish_report};
+use crate::gauss_newton::{anchored, factorize_checked, finish_report};
 use crate::report::{Iteration, PhaseTimes, Report, Termination};
 use crate::settings::{Stopping, STOPPING_FIELDS};
 use crate::system::{norm, Damping, LinearSystem};
@@ -136,8 +136,21 @@ impl Optimizer for LevenbergMarquardt {
         let mut cost = sys.linearize(graph, values)?;
         times.linearize += t.elapsed().as_secs_f64();
         sys.check_structural(graph)?;
+        let mut warnings = Vec::new();
         if cfg.rank_check {
-            factorize_checked(&mut sys, graph, st.rank_tolerance, &mut times)?;
+            match factorize_checked(&mut sys, graph, st.rank_tolerance, &mut times) {
+                // Damping determines what the undamped equations leave to round-off.
+                Err(SolveError::Unconstrained { variables }) if anchored(graph, &variables) => {
+                    warnings.push(format!(
+                        "the undamped normal equations are singular to working precision in \
+                         {}: no measurement determines these directions, or they are known to \
+                         less than double precision (the far end of a long chain); they stay \
+                         where the damped steps take them",
+                        crate::error::list(&variables)
+                    ))
+                }
+                r => r?,
+            }
         }
         let initial_cost = cost;
         let mut history = Vec::new();
@@ -260,7 +273,7 @@ impl Optimizer for LevenbergMarquardt {
                 }
             }
         }
-        let report = finish_report(
+        let mut report = finish_report(
             "levenberg-marquardt",
             &sys,
             initial_cost,
@@ -270,6 +283,7 @@ impl Optimizer for LevenbergMarquardt {
             start,
             termination,
         );
+        report.warnings = warnings;
         self.cache = Some(sys);
         Ok(report)
     }

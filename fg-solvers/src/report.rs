@@ -90,6 +90,9 @@ pub struct Report {
     pub termination: Termination,
     /// Whether a cached symbolic factorisation was reused.
     pub symbolic_reused: bool,
+    /// What the solver noticed and went on with (absent when nothing).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
 
 impl std::fmt::Display for Report {
@@ -134,6 +137,9 @@ impl std::fmt::Display for Report {
             t.evaluate,
             if self.symbolic_reused { ", symbolic reused" } else { "" }
         )?;
+        for w in &self.warnings {
+            writeln!(f, "  warning: {w}")?;
+        }
         write!(
             f,
             "  cost: initial {:.9e}, final {:.9e}; {} iterations; termination: {}",

@@ -259,13 +259,25 @@ impl Structure {
                 col_ptr.push(row_idx.len());
             }
         }
-        // Position of row block a (a <= b) inside the columns of block b.
+        // Position of row block a (a <= b) inside the columns of block b: a binary search in
+        // the sorted row blocks and their prefix sums (a scan would be quadratic in a dense
+        // column, such as the hub of a star).
+        let prefix: Vec<Vec<usize>> = upper
+            .iter()
+            .map(|u| {
+                let mut acc = 0;
+                u.iter()
+                    .map(|&x| {
+                        let p = acc;
+                        acc += dims[x];
+                        p
+                    })
+                    .collect()
+            })
+            .collect();
         let rel = |a: usize, b: usize| -> usize {
-            upper[b]
-                .iter()
-                .take_while(|&&x| x != a)
-                .map(|&x| dims[x])
-                .sum()
+            let i = upper[b].binary_search(&a).expect("the pattern holds every pair");
+            prefix[b][i]
         };
         let mut factors = Vec::with_capacity(factor_vars.len());
         let (mut res_off, mut jac_off, mut nnz) = (0, 0, 0);

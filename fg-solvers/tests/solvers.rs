@@ -353,3 +353,49 @@ fn dense_and_sparse_paths_agree_and_both_detect_rank_deficiency() {
         assert!(matches!(e, SolveError::Unconstrained { .. }), "{kind}: {e}");
     }
 }
+
+#[test]
+fn an_anchored_but_ill_conditioned_system_is_solved_by_lm_with_a_warning() {
+    // b and c are tied a billion times tighter than b is to the anchored a: c's pivot,
+    // relative to its diagonal, falls below the rank tolerance although every direction is
+    // determined (as at the far end of a 10^6-pose chain).
+    let k = |i| Key::pose(0, i);
+    let between = |a, b, z: Pose2, sigma: f64| {
+        Box::new(BetweenPose2 {
+            keys: [k(a), k(b)],
+            z,
+            noise: NoiseModel::diagonal(&[sigma; 3]).unwrap(),
+            chart: PoseChart::Lie,
+            robust: None,
+        })
+    };
+    let mut g = FactorGraph::new();
+    g.add(Box::new(PriorPose2 {
+        keys: [k(0)],
+        z: Pose2::identity(),
+        noise: NoiseModel::diagonal(&[1e-3; 3]).unwrap(),
+        chart: PoseChart::Lie,
+        robust: None,
+    }))
+    .unwrap();
+    g.add(between(0, 1, Pose2::new(1.0, 0.0, 0.1), 1e-3)).unwrap();
+    g.add(between(1, 2, Pose2::new(1.0, 0.0, 0.0), 1e-10)).unwrap();
+    let mut v = Values::new();
+    for (i, p) in [(0, Pose2::new(0.1, 0.0, 0.0)), (1, Pose2::new(1.2, 0.1, 0.0)), (2, Pose2::new(2.0, 0.3, 0.2))] {
+        v.set(k(i), p);
+    }
+    let gn = build_solver("gauss-newton", &serde_json::json!({}))
+        .unwrap()
+        .optimize(&g, &mut v.clone());
+    assert!(matches!(gn, Err(SolveError::Unconstrained { .. })), "{gn:?}");
+    let rep = build_solver("levenberg-marquardt", &serde_json::json!({}))
+        .unwrap()
+        .optimize(&g, &mut v)
+        .unwrap();
+    assert!(
+        rep.warnings.iter().any(|w| w.contains("singular to working precision")),
+        "{:?}",
+        rep.warnings
+    );
+    assert!(rep.final_cost < 1e-6 * rep.initial_cost, "{rep}");
+}
