@@ -89,7 +89,9 @@ def run_fgrcl(path, timeout):
     d = json.loads(r[0])
     return dict(solve_seconds=d["solve_seconds"], load_seconds=d["load_seconds"], wall_seconds=r[1],
                 peak_mb=r[2], iterations=d["iterations"], initial_cost=d["initial_cost"],
-                final_cost=d["final_cost"], termination=d.get("termination"))
+                final_cost=d["final_cost"], termination=d.get("termination"),
+                linear_solves=sum(h["linear_solves"] for h in d["history"]),
+                warnings=d.get("warnings", []))
 
 
 def run_gtsam(py, path, timeout):
@@ -156,8 +158,9 @@ def main():
     print(f"\nGTSAM baseline (python + import gtsam): {base_mb:.0f} MB peak RSS\n")
     print("| kind | poses | edges | fgrcl solve s | fgrcl peak MB | GTSAM optimize s | GTSAM peak MB "
           "| GTSAM/fgrcl | µs/edge fgrcl / GTSAM | µs/edge/iteration fgrcl / GTSAM "
-          "| iterations fgrcl / GTSAM | final cost fgrcl | final cost GTSAM |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "| iterations fgrcl / GTSAM | fgrcl linear solves, µs/edge/solve "
+          "| final cost fgrcl | final cost GTSAM |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     rows = []
     for (kind, poses), (path, edges) in zip(cases, files):
         fr, gr = [], []
@@ -175,9 +178,12 @@ def main():
             r["solve_seconds"] / edges * 1e6 / (r["iterations"] if it else 1))
         us = lambda it: f"{per(f, it)} / {per(g, it)}"
         its = f"{fmt(f, 'iterations', '%d')} / {fmt(g, 'iterations', '%d')}"
+        solves = "" if "error" in f else "%d, %.2f" % (
+            f["linear_solves"], f["solve_seconds"] / edges * 1e6 / max(f["linear_solves"], 1))
         print(f"| {kind} | {poses} | {edges} | {fmt(f, 'solve_seconds', '%.3f')} | {fmt(f, 'peak_mb', '%.0f')} "
               f"| {fmt(g, 'solve_seconds', '%.3f')} | {fmt(g, 'peak_mb', '%.0f')} | {ratio} | {us(0)} | {us(1)} "
-              f"| {its} | {fmt(f, 'final_cost', '%.9g')} | {fmt(g, 'final_cost', '%.9g')} |", flush=True)
+              f"| {its} | {solves} | {fmt(f, 'final_cost', '%.9g')} | {fmt(g, 'final_cost', '%.9g')} |",
+              flush=True)
         rows.append(dict(kind=kind, poses=poses, edges=edges, file=path, seed=a.seed, fgrcl=f, gtsam=g))
     print("\nLoad (parse) s, fgrcl / GTSAM: " + ", ".join(
         f"{r['kind']} {r['poses']}: {fmt(r['fgrcl'], 'load_seconds', '%.2f')} / {fmt(r['gtsam'], 'load_seconds', '%.2f')}"

@@ -30,11 +30,11 @@ pub use factor::{Factor, FactorError};
 pub use graph::{FactorGraph, FactorId, GraphError};
 pub use jacobian_check::{check_jacobians, CheckOptions, JacobianReport};
 pub use key::Key;
+pub use key_index::KeyIndex;
 pub use manifold::{Point2, Point3, Pose2, Pose3, PoseChart, Rot3, Variable, VariableKind};
 pub use noise::{NoiseError, NoiseModel, NoiseSpec};
 pub use registry::{BuildError, FactorKind, FactorPlugin, FieldDoc, Plugin, RegistryError};
 pub use robust::RobustKernel;
-pub use key_index::KeyIndex;
 pub use values::{KeyMap, Value, Values, ValuesError};
 
 #[doc(hidden)]

@@ -13,15 +13,33 @@ pub fn clip(s: &str) -> Cow<'_, str> {
     }
 }
 
+/// `message` with every word (a run without white space) longer than [`ECHO_MAX`] cut as
+/// [`clip`] does; the white space is kept.
+pub fn clip_words(message: &str) -> String {
+    let mut out = String::with_capacity(message.len().min(4 * ECHO_MAX));
+    let mut word = String::new();
+    for c in message.chars() {
+        if c.is_whitespace() {
+            out.push_str(&clip(&word));
+            word.clear();
+            out.push(c);
+        } else {
+            word.push(c);
+        }
+    }
+    out.push_str(&clip(&word));
+    out
+}
+
 /// `text` without a leading UTF-8 byte-order mark.
 pub fn strip_bom(text: &str) -> &str {
     text.strip_prefix('\u{feff}').unwrap_or(text)
 }
 
-/// JSON text as a [`serde_json::Value`], refusing an object that names a key twice (where
-/// `serde_json` keeps the last); the error has its line and column.
+/// JSON text (a byte-order mark skipped) as a [`serde_json::Value`], refusing an object that
+/// names a key twice (where `serde_json` keeps the last); the error has its line and column.
 pub fn parse_json(text: &str) -> Result<serde_json::Value, serde_json::Error> {
-    let mut de = serde_json::Deserializer::from_str(text);
+    let mut de = serde_json::Deserializer::from_str(strip_bom(text));
     let v = Strict::deserialize(&mut de)?.0;
     de.end()?;
     Ok(v)

@@ -15,7 +15,12 @@ fn key(kind: u8, robot: u16, step: u64) -> Key {
 }
 
 fn step() -> impl Strategy<Value = u64> {
-    prop_oneof![0u64..200, 0u64..5, (1u64 << 39)..(1u64 << 39) + 3, Just((1u64 << 40) - 1)]
+    prop_oneof![
+        0u64..200,
+        0u64..5,
+        (1u64 << 39)..(1u64 << 39) + 3,
+        Just((1u64 << 40) - 1)
+    ]
 }
 
 proptest! {

@@ -1,4 +1,4 @@
-use fg_core::text::{clip, strip_bom, ECHO_MAX};
+use fg_core::text::{clip, clip_words, strip_bom, ECHO_MAX};
 
 #[test]
 fn long_values_are_cut_and_short_ones_kept() {
@@ -27,4 +27,20 @@ fn json_with_a_key_twice_is_refused_with_its_place() {
     assert!(e.to_string().contains("key `c` appears twice"), "{e}");
     assert_eq!(e.line(), 2);
     assert!(parse_json("[1] 2").is_err());
+}
+
+#[test]
+fn long_words_of_a_message_are_cut_and_the_rest_kept() {
+    let m = format!(
+        "x.y: unknown variant `{}`, expected one of\n  `a`",
+        "q".repeat(500)
+    );
+    let c = clip_words(&m);
+    // The word is the backquoted value with its comma: 503 characters.
+    assert!(c.starts_with("x.y: unknown variant `qqq"), "{c}");
+    assert!(
+        c.ends_with("… (503 characters) expected one of\n  `a`"),
+        "{c}"
+    );
+    assert_eq!(clip_words("short words stay"), "short words stay");
 }

@@ -112,7 +112,8 @@ pub(crate) fn anchored(graph: &FactorGraph, vars: &[Unconstrained]) -> bool {
     }
     let anchors: std::collections::HashSet<Key> =
         unary.into_iter().map(|k| root(&mut parent, k)).collect();
-    vars.iter().all(|v| anchors.contains(&root(&mut parent, v.key)))
+    vars.iter()
+        .all(|v| anchors.contains(&root(&mut parent, v.key)))
 }
 
 /// Factorises the undamped system and fails on undetermined directions.

@@ -276,7 +276,9 @@ impl Structure {
             })
             .collect();
         let rel = |a: usize, b: usize| -> usize {
-            let i = upper[b].binary_search(&a).expect("the pattern holds every pair");
+            let i = upper[b]
+                .binary_search(&a)
+                .expect("the pattern holds every pair");
             prefix[b][i]
         };
         let mut factors = Vec::with_capacity(factor_vars.len());

@@ -378,22 +378,33 @@ fn an_anchored_but_ill_conditioned_system_is_solved_by_lm_with_a_warning() {
         robust: None,
     }))
     .unwrap();
-    g.add(between(0, 1, Pose2::new(1.0, 0.0, 0.1), 1e-3)).unwrap();
-    g.add(between(1, 2, Pose2::new(1.0, 0.0, 0.0), 1e-10)).unwrap();
+    g.add(between(0, 1, Pose2::new(1.0, 0.0, 0.1), 1e-3))
+        .unwrap();
+    g.add(between(1, 2, Pose2::new(1.0, 0.0, 0.0), 1e-10))
+        .unwrap();
     let mut v = Values::new();
-    for (i, p) in [(0, Pose2::new(0.1, 0.0, 0.0)), (1, Pose2::new(1.2, 0.1, 0.0)), (2, Pose2::new(2.0, 0.3, 0.2))] {
+    for (i, p) in [
+        (0, Pose2::new(0.1, 0.0, 0.0)),
+        (1, Pose2::new(1.2, 0.1, 0.0)),
+        (2, Pose2::new(2.0, 0.3, 0.2)),
+    ] {
         v.set(k(i), p);
     }
     let gn = build_solver("gauss-newton", &serde_json::json!({}))
         .unwrap()
         .optimize(&g, &mut v.clone());
-    assert!(matches!(gn, Err(SolveError::Unconstrained { .. })), "{gn:?}");
+    assert!(
+        matches!(gn, Err(SolveError::Unconstrained { .. })),
+        "{gn:?}"
+    );
     let rep = build_solver("levenberg-marquardt", &serde_json::json!({}))
         .unwrap()
         .optimize(&g, &mut v)
         .unwrap();
     assert!(
-        rep.warnings.iter().any(|w| w.contains("singular to working precision")),
+        rep.warnings
+            .iter()
+            .any(|w| w.contains("singular to working precision")),
         "{:?}",
         rep.warnings
     );

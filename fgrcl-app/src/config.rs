@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
+use fg_core::text::clip_words;
 use serde::{Deserialize, Serialize};
 
 use crate::scenario::mrclam::MrclamConfig;
@@ -22,10 +23,11 @@ pub enum ConfigError {
     Io { file: String, message: String },
 }
 
+/// A field error; long values in the path or message are cut.
 pub(crate) fn field(path: impl Into<String>, message: impl Into<String>) -> ConfigError {
     ConfigError::Field {
-        path: path.into(),
-        message: message.into(),
+        path: clip_words(&path.into()),
+        message: clip_words(&message.into()),
     }
 }
 
@@ -431,10 +433,11 @@ impl Config {
         base: Option<&Path>,
         sets: &[String],
     ) -> Result<Self, ConfigError> {
-        let mut table: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Syntax {
-            file: name.into(),
-            message: e.to_string(),
-        })?;
+        let mut table: toml::Table =
+            toml::from_str(fg_core::text::strip_bom(text)).map_err(|e| ConfigError::Syntax {
+                file: name.into(),
+                message: clip_words(&e.to_string()),
+            })?;
         if let Some(base) = base {
             resolve_paths(&mut table, base);
         }

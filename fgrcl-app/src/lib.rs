@@ -108,6 +108,13 @@ pub enum Command {
 
 /// Runs the command line; call from `main`.
 pub fn main() -> ExitCode {
+    // Rust ignores SIGPIPE, so printing into a closed pipe (`fgrcl solve --json | head`) would
+    // panic; the default action ends the process quietly, as other command-line tools do.
+    #[cfg(unix)]
+    // SAFETY: setting a signal's disposition to the default before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     fg_factors::link();
     fg_solvers::link();
     fg_assoc::link();

@@ -728,3 +728,26 @@ mod team {
             .all(|p| p.t.iter().all(|v| v.is_finite())));
     }
 }
+
+#[test]
+fn an_unusable_output_folder_fails_before_the_run_and_a_closed_pipe_is_no_panic() {
+    let o = fgrcl(&["run", "--out", "/proc/fgrcl-no-such/out"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("cannot create the output folder") && !e.contains("done"),
+        "{e}"
+    );
+    // The reader goes away before the output is written: the process ends by SIGPIPE (or
+    // exits), it does not panic (exit code 101).
+    let mut child = Command::new(env!("CARGO_BIN_EXE_fgrcl"))
+        .args(["plugins", "--json"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    assert_ne!(o.status.code(), Some(101), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
+}

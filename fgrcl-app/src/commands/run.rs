@@ -128,6 +128,11 @@ fn ablate_inner(args: &AblateArgs) -> Result<(), ConfigError> {
         }
     }
     let out = c.out.clone().unwrap_or_else(|| base.output.dir.clone());
+    // The output folder is made before anything runs: a path that cannot hold it fails now.
+    std::fs::create_dir_all(&out).map_err(|e| ConfigError::Io {
+        file: out.display().to_string(),
+        message: format!("cannot create the output folder: {e}"),
+    })?;
     let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let a = ablate(
         &base,
