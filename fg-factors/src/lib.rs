@@ -20,6 +20,7 @@ pub mod linearized_prior;
 pub mod prior;
 pub mod range;
 pub mod range_bearing;
+pub mod range_direction;
 
 pub use common::{PoseConfig2, PoseConfig3, MIN_DISTANCE};
 
@@ -39,6 +40,7 @@ pub const SHIPPED_KINDS: &[&str] = &[
     "prior_pose3",
     "range_bearing_landmark2",
     "range_bearing_pose2",
+    "range_direction_pose3",
     "range_pose2",
     "range_pose3",
 ];

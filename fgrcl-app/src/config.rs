@@ -216,8 +216,9 @@ pub enum StateKind {
     #[default]
     Pose2,
     /// Pose3 on the ground plane: the planar roles' kinds become their 3-D counterparts
-    /// (`between_pose3`, `range_pose3`, `direction_world`/`direction_body`; detections keep
-    /// their bearing only), with `front_end.out_of_plane_sigma` on roll, pitch and z; use the
+    /// (`between_pose3`, `range_pose3`, `direction_world`/`direction_body`, and
+    /// `range_direction_pose3` for `range_bearing_pose2`), with `front_end.out_of_plane_sigma`
+    /// on roll, pitch and z; use the
     /// `constrained` solver with the `planar` constraint to hold the plane exactly.
     Pose3,
 }

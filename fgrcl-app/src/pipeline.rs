@@ -499,6 +499,23 @@ mod tests {
             );
         }
         assert!(p3.robots.iter().all(|t| t.solve_failures == 0));
+        // On MRCLAM, the camera's range reaches the Pose3 pipeline (range_direction_pose3):
+        // the same association, and the estimates of the planar range-bearing pipeline.
+        let odo = "front_end.odometry.kind=\"between_pose2\"";
+        let m2 = run1(&mrclam(&[odo])).unwrap();
+        let m3 = run1(&mrclam(&[odo, "back_end.state=\"pose3\""])).unwrap();
+        balanced(&m3);
+        for (t2, t3) in m2.robots.iter().zip(&m3.robots) {
+            assert_eq!(t2.detections_validated, t3.detections_validated);
+        }
+        for (a, b) in m2.errors.iter().zip(&m3.errors) {
+            assert!(
+                (a.position_rmse - b.position_rmse).abs() < 0.02 * a.position_rmse,
+                "{} vs {}",
+                a.position_rmse,
+                b.position_rmse
+            );
+        }
         // The map needs Pose2.
         let mut c = mrclam(&["source.mrclam.landmarks=\"map\""]);
         c.back_end.state = crate::config::StateKind::Pose3;

@@ -16,7 +16,8 @@
 //! With the Pose3 state the planar kinds become their 3-D counterparts ([`lift_kind`]): poses
 //! are lifted to `(Rz(θ), [x, y, 0])`, planar covariances `[x, y, θ]` are embedded in the
 //! `[ω; v]` tangent (`θ → ω_z`, `x, y → v_x, v_y`) with `out_of_plane_sigma` on roll, pitch
-//! and z, and a bearing `b` becomes the unit direction `(cos b, sin b, 0)`.
+//! and z, and a bearing `b` becomes the unit direction `(cos b, sin b, 0)` (with its range for
+//! `range_direction_pose3`, the 3-D counterpart of `range_bearing_pose2`).
 
 use fg_core::factor::Factor;
 use fg_core::registry::{factor_plugin, BuildError};
@@ -49,7 +50,8 @@ pub fn lift_kind(kind: &str) -> &str {
         "between_pose2" => "between_pose3",
         "range_pose2" => "range_pose3",
         "bearing_world_pose2" => "direction_world",
-        "bearing_pose2" | "range_bearing_pose2" => "direction_body",
+        "bearing_pose2" => "direction_body",
+        "range_bearing_pose2" => "range_direction_pose3",
         "prior_pose2" => "prior_pose3",
         k => k,
     }
@@ -161,8 +163,10 @@ impl FrontEnd {
         } else {
             &fe.detection.kind
         };
-        let ranged = !pose3 && RANGE_KINDS.contains(&kind);
-        let sigmas: Vec<f64> = if pose3 {
+        let ranged = RANGE_KINDS.contains(&kind);
+        let sigmas: Vec<f64> = if pose3 && ranged {
+            vec![s.bearing, s.bearing, s.bearing, s.range]
+        } else if pose3 {
             vec![s.bearing; 3]
         } else if ranged {
             vec![s.range, s.bearing]
@@ -183,7 +187,9 @@ impl FrontEnd {
         };
         let world = WORLD_FRAME_KINDS.contains(&detection.kind.as_str())
             || WORLD_3D.contains(&detection.kind.as_str());
-        let probe_noise = if pose3 {
+        let probe_noise = if pose3 && ranged {
+            json!({"type": "diagonal", "sigmas": [s.range, s.bearing]})
+        } else if pose3 {
             json!({"type": "diagonal", "sigmas": [s.bearing]})
         } else {
             detection.config["noise"].clone()
@@ -302,10 +308,11 @@ impl FrontEnd {
     ) -> Result<Box<dyn Factor>, ConfigError> {
         if self.pose3 {
             let z = [bearing.cos(), bearing.sin(), 0.0];
-            return Self::build(
-                &self.detection,
-                json!({"keys": [observer, target], "z": z, "weight": weight}),
-            );
+            let mut m = json!({"keys": [observer, target], "z": z, "weight": weight});
+            if self.detection_range {
+                m["range"] = json!(range.unwrap_or(0.0));
+            }
+            return Self::build(&self.detection, m);
         }
         let mut m = json!({"keys": [observer, target], "bearing": bearing, "weight": weight});
         if self.detection_range {
