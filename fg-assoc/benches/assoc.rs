@@ -35,11 +35,13 @@ fn scans(c: &mut Criterion) {
                 b.iter(|| a.associate(&s).unwrap())
             });
         }
-        let approx =
-            build_associator("jpda", &json!({"max_exact_targets": 0, "k_best": 50})).unwrap();
-        g.bench_function(format!("jpda_murty50_{n}x{m}"), |b| {
-            b.iter(|| approx.associate(&s).unwrap())
-        });
+        for k in [50, 200] {
+            let approx =
+                build_associator("jpda", &json!({"max_exact_targets": 0, "k_best": k})).unwrap();
+            g.bench_function(format!("jpda_murty{k}_{n}x{m}"), |b| {
+                b.iter(|| approx.associate(&s).unwrap())
+            });
+        }
     }
     g.finish();
 }
@@ -58,18 +60,17 @@ fn growth(c: &mut Criterion) {
 }
 
 /// The default JPDA on crowded scans too large for the exact sum (one cluster of n targets
-/// and 2n detections): Murty's 200 best events.
+/// and 2n detections): Murty's 50 best events (the default), and 200.
 fn crowded(c: &mut Criterion) {
     let mut g = c.benchmark_group("jpda_kbest_growth");
     g.sample_size(10);
-    let a = build_associator("jpda", &json!({})).unwrap();
-    for n in [25usize, 50, 100] {
-        let s = crowded_scan(n, 2 * n);
-        g.bench_with_input(
-            BenchmarkId::from_parameter(format!("{n}x{}", 2 * n)),
-            &s,
-            |b, s| b.iter(|| a.associate(s).unwrap()),
-        );
+    for k in [50, 200] {
+        let a = build_associator("jpda", &json!({ "k_best": k })).unwrap();
+        for n in [25usize, 50, 100] {
+            let s = crowded_scan(n, 2 * n);
+            let id = BenchmarkId::new(format!("k{k}"), format!("{n}x{}", 2 * n));
+            g.bench_with_input(id, &s, |b, s| b.iter(|| a.associate(s).unwrap()));
+        }
     }
     g.finish();
 }

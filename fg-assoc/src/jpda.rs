@@ -34,8 +34,8 @@ pub struct JpdaSettings {
 impl Default for JpdaSettings {
     fn default() -> Self {
         Self {
-            max_exact_targets: 12,
-            k_best: 200,
+            max_exact_targets: 8,
+            k_best: 50,
         }
     }
 }
