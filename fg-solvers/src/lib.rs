@@ -23,6 +23,7 @@ pub mod marginalization;
 pub mod marginals;
 pub mod report;
 pub mod settings;
+pub mod smoother;
 pub mod structure;
 pub mod system;
 pub mod window;
@@ -38,6 +39,7 @@ pub use levenberg_marquardt::{LevenbergMarquardt, LevenbergMarquardtSettings};
 pub use marginalization::{marginalize, Marginalized};
 pub use marginals::Marginals;
 pub use report::{Report, Termination};
+pub use smoother::{Covariances, Smoother, UpdateSummary};
 pub use window::{FixedLagSmoother, StepReport};
 
 /// A nonlinear least-squares method. `optimize` updates `values` in place and keeps what it

@@ -301,3 +301,50 @@ fn covariances_from_the_factor_match_marginals() {
     .unwrap();
     assert!(inc.joint_covariance(&keys[..2]).is_err());
 }
+
+#[test]
+fn both_smoothers_through_one_interface() {
+    use fg_solvers::Smoother;
+    let (steps, window) = team_fixture();
+    let gn = build_solver("gauss-newton", &serde_json::json!({"max_iterations": 1})).unwrap();
+    let mut smoothers: Vec<Box<dyn Smoother>> = vec![
+        Box::new(FixedLagSmoother::new(gn, window, true)),
+        Box::new(IncrementalSmoother::new(settings(0.0), window).unwrap()),
+    ];
+    for st in &steps[..30] {
+        for s in smoothers.iter_mut() {
+            let r = s
+                .update(st.predicted_values(s.values()), st.factors())
+                .unwrap();
+            assert!(r.iterations >= 1 && r.seconds > 0.0);
+        }
+    }
+    // Nothing new: the incremental smoother's solve changes nothing.
+    let before = smoothers[1].values().clone();
+    smoothers[1].solve().unwrap();
+    assert_eq!(smoothers[1].values(), &before);
+    let newest = smoothers[0].newest().unwrap();
+    assert_eq!(smoothers[1].newest(), Some(newest));
+    assert_eq!(smoothers[0].first_kept(newest), newest + 1 - window);
+    let keys: Vec<Key> = smoothers[0].values().keys().step_by(11).collect();
+    let joint: Vec<_> = smoothers
+        .iter()
+        .map(|s| {
+            let mut c = s.covariances().unwrap();
+            s.joint_covariance(&mut c, &keys).unwrap()
+        })
+        .collect();
+    // The batch marginals are taken at the estimate, the incremental factor at its
+    // linearisation point one Gauss-Newton step before: close, not equal.
+    let scale = joint[0].abs().max();
+    assert_eq!(joint[0].shape(), (6 * keys.len(), 6 * keys.len()));
+    let diff = (&joint[0] - &joint[1]).abs().max();
+    assert!(diff < 1e-2 * scale, "{diff} of {scale}");
+    // The incremental smoother relinearised at threshold 0: the same estimates as one
+    // Gauss-Newton iteration of the batch window.
+    for k in &keys {
+        let a = smoothers[0].values().get::<Pose3>(*k).unwrap();
+        let b = smoothers[1].values().get::<Pose3>(*k).unwrap();
+        assert!(a.local(b).iter().all(|x| x.abs() < 1e-8), "{k}");
+    }
+}

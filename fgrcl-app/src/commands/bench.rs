@@ -13,7 +13,7 @@ use fg_core::{Key, Pose3, Values};
 use fg_factors::io::{read_pose_graph, ReadOptions};
 use fg_factors::linearized_prior::PriorJacobian;
 use fg_solvers::window::split_by_step;
-use fg_solvers::{FixedLagSmoother, IncrementalSettings, IncrementalSmoother};
+use fg_solvers::{FixedLagSmoother, IncrementalSettings, IncrementalSmoother, Smoother};
 use serde_json::json;
 
 use crate::EXIT_BAD_INPUT;
@@ -130,14 +130,14 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
         }
     };
     for rep in 0..a.repeats.max(1) {
-        let mut sm = if a.smoother == "batch" {
+        let mut sm: Box<dyn Smoother> = if a.smoother == "batch" {
             let solver = match fg_solvers::build_solver(&a.solver, &settings) {
                 Ok(s) => s,
                 Err(e) => return bad(format!("--solver {}: {e}", a.solver)),
             };
             let mut w = FixedLagSmoother::new(solver, a.window, !a.no_marginalize);
             w.prior_jacobian = prior_jacobian;
-            Smoother::Batch(w)
+            Box::new(w)
         } else {
             if a.no_marginalize {
                 return bad("--no-marginalize is for the batch smoother".into());
@@ -150,31 +150,26 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
                 Err(e) => return bad(format!("--settings (incremental smoother): {e}")),
             };
             match IncrementalSmoother::new(st, a.window) {
-                Ok(s) => Smoother::Incremental(Box::new(s)),
+                Ok(s) => Box::new(s),
                 Err(e) => return bad(format!("--settings: {e}")),
             }
         };
         for (i, step) in steps.iter().enumerate() {
             let (vals, fs) = (step.predicted_values(sm.values()), step.factors());
             let new_keys: Vec<Key> = vals.iter().map(|(k, _)| *k).collect();
-            let res = match &mut sm {
-                Smoother::Batch(b) => b.update(vals, fs).map(|r| {
-                    iterations += r.solve.iterations;
-                    let t = &r.solve.times;
-                    phases.structure += t.structure;
-                    phases.symbolic += t.symbolic;
-                    phases.linearize += t.linearize;
-                    phases.factorize += t.factorize;
-                    phases.solve += t.solve;
-                    phases.evaluate += t.evaluate;
-                    r.seconds
-                }),
-                Smoother::Incremental(s) => s.update(vals, fs).map(|r| {
-                    relinearized += r.relinearized;
-                    refactored += r.refactored;
-                    r.seconds
-                }),
-            };
+            let res = sm.update(vals, fs).map(|r| {
+                iterations += r.iterations;
+                let t = &r.times;
+                phases.structure += t.structure;
+                phases.symbolic += t.symbolic;
+                phases.linearize += t.linearize;
+                phases.factorize += t.factorize;
+                phases.solve += t.solve;
+                phases.evaluate += t.evaluate;
+                relinearized += r.relinearized;
+                refactored += r.refactored;
+                r.seconds
+            });
             match res {
                 Ok(sec) => {
                     times.push(sec);
@@ -265,20 +260,6 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
         }
     }
     ExitCode::SUCCESS
-}
-
-enum Smoother {
-    Batch(FixedLagSmoother),
-    Incremental(Box<IncrementalSmoother>),
-}
-
-impl Smoother {
-    fn values(&self) -> &Values {
-        match self {
-            Smoother::Batch(b) => &b.values,
-            Smoother::Incremental(s) => s.values(),
-        }
-    }
 }
 
 /// The `VERTEX_SE3:QUAT` poses of a ground-truth file.

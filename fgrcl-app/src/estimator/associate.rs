@@ -10,10 +10,10 @@ use fg_core::Key;
 use nalgebra::{DMatrix, DVector};
 
 use super::inputs::RobotStream;
-use super::window::Covariances;
 use super::{pose, warn, RobotEstimator};
 use crate::config::ConfigError;
 use crate::team::message::DetectionFactor;
+use fg_solvers::Covariances;
 
 /// The validation gate `γ` for gate probability `p_g` on a `dim`-dimensional measurement: the
 /// χ² quantile with `dim` degrees of freedom (range and bearing: 2); none for `p_g = 1`.

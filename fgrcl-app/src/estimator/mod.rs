@@ -26,7 +26,6 @@ pub mod frontend;
 pub mod inputs;
 pub mod live;
 mod messages;
-mod window;
 
 use std::collections::VecDeque;
 use std::time::Instant;
@@ -36,7 +35,7 @@ use fg_assoc::Associator;
 use fg_core::factor::Factor;
 use fg_core::manifold::se2::adjoint2;
 use fg_core::{Key, Pose2, Value};
-use fg_solvers::{FixedLagSmoother, IncrementalSmoother};
+use fg_solvers::{Covariances, FixedLagSmoother, IncrementalSmoother, Smoother};
 use nalgebra::{DMatrix, Matrix3};
 use serde::Serialize;
 
@@ -44,7 +43,6 @@ use crate::config::{AssociationConfig, Config, ConfigError, Initialization, Smoo
 use crate::team::message::{DetectionFactor, Slot, TeamMessage};
 use frontend::FrontEnd;
 use inputs::{RobotStream, TeamSetup};
-use window::{Covariances, Window};
 
 pub use counts::Counts;
 pub use cpu::thread_cpu_seconds;
@@ -112,7 +110,9 @@ struct Pending {
 pub struct RobotEstimator {
     pub id: usize,
     n: usize,
-    smoother: Window,
+    /// The sliding window (`back_end.smoother`): the batch fixed-lag smoother, re-solved by
+    /// the configured solver at every keyframe, or the incremental one (`back_end.incremental`).
+    smoother: Box<dyn Smoother>,
     front: FrontEnd,
     associator: Box<dyn Associator>,
     assoc: AssociationConfig,
@@ -168,26 +168,23 @@ impl RobotEstimator {
     ) -> Result<Self, ConfigError> {
         let solver = fg_solvers::build_solver(&c.back_end.solver, &c.back_end.settings)
             .map_err(|e| crate::config::plugin_error("back_end", "settings", e))?;
-        let smoother = match c.back_end.smoother {
+        let smoother: Box<dyn Smoother> = match c.back_end.smoother {
             SmootherKind::Batch => {
                 let mut w =
                     FixedLagSmoother::new(solver, c.back_end.window, c.back_end.marginalize);
                 w.prior_jacobian = c.back_end.prior_jacobian;
-                Window::Batch(w)
+                Box::new(w)
             }
-            SmootherKind::Incremental => Window::Incremental {
-                smoother: Box::new(
-                    IncrementalSmoother::new(
-                        fg_solvers::IncrementalSettings {
-                            prior_jacobian: c.back_end.prior_jacobian,
-                            ..c.back_end.incremental.clone()
-                        },
-                        c.back_end.window,
-                    )
-                    .map_err(|e| crate::config::field("back_end.incremental", e.to_string()))?,
-                ),
-                changed: false,
-            },
+            SmootherKind::Incremental => Box::new(
+                IncrementalSmoother::new(
+                    fg_solvers::IncrementalSettings {
+                        prior_jacobian: c.back_end.prior_jacobian,
+                        ..c.back_end.incremental.clone()
+                    },
+                    c.back_end.window,
+                )
+                .map_err(|e| crate::config::field("back_end.incremental", e.to_string()))?,
+            ),
         };
         let associator = fg_assoc::build_associator(&c.association.method, &c.association.settings)
             .map_err(|e| crate::config::plugin_error("association", "settings", e))?;
@@ -505,7 +502,7 @@ impl RobotEstimator {
                 continue;
             }
             if marginals.is_none() {
-                marginals = self.smoother.covariances();
+                marginals = self.smoother.covariances().ok();
             }
             match marginals.as_mut() {
                 Some(m) => added |= self.associate(u, k, own, m)?,
@@ -523,7 +520,7 @@ impl RobotEstimator {
         // else the last one propagated through the odometry (`Ad P Adᵀ + Q`, conservative).
         let x = self.estimate(me, k).unwrap_or_else(Pose2::identity);
         if marginals.is_none() && k.is_multiple_of(self.smoother.lag()) {
-            marginals = self.smoother.covariances();
+            marginals = self.smoother.covariances().ok();
         }
         match marginals
             .as_mut()
