@@ -143,18 +143,28 @@ noise_config!(
     [0.1, 0.1, 0.1]
 );
 
-const POINT_FIELDS: &[FieldDoc] = &[
+const POINT_FIELDS2: &[FieldDoc] = &[
     FieldDoc {
         name: "noise",
         ty: "noise model",
-        default: "{\"type\": \"diagonal\", \"sigmas\": [0.1, ...]} (m)",
-        doc: "noise per axis",
+        default: "{\"type\": \"diagonal\", \"sigmas\": [0.1, 0.1]}",
+        doc: "noise per axis (m)",
+    },
+    docs::ROBUST,
+];
+
+const POINT_FIELDS3: &[FieldDoc] = &[
+    FieldDoc {
+        name: "noise",
+        ty: "noise model",
+        default: "{\"type\": \"diagonal\", \"sigmas\": [0.1, 0.1, 0.1]}",
+        doc: "noise per axis (m)",
     },
     docs::ROBUST,
 ];
 
 macro_rules! point_prior {
-    ($name:ident, $tag:literal, $pt:ty, $d:literal, $cfg:ty, $ident:ty, $desc:literal, $rand:path) => {
+    ($name:ident, $tag:literal, $pt:ty, $d:literal, $cfg:ty, $fields:ident, $ident:ty, $desc:literal, $rand:path) => {
         #[doc = $desc]
         #[derive(Clone, Debug, Serialize, Deserialize)]
         #[serde(deny_unknown_fields)]
@@ -191,7 +201,7 @@ macro_rules! point_prior {
         impl FactorKind for $name {
             const NAME: &'static str = $tag;
             const DESCRIPTION: &'static str = $desc;
-            const CONFIG_FIELDS: &'static [FieldDoc] = POINT_FIELDS;
+            const CONFIG_FIELDS: &'static [FieldDoc] = $fields;
             const MEASUREMENT_FIELDS: &'static [FieldDoc] = MEASUREMENT_FIELDS;
             type Config = $cfg;
             type Measurement = PriorMeasurement<$pt>;
@@ -230,6 +240,7 @@ point_prior!(
     Point2,
     2,
     PointConfig2,
+    POINT_FIELDS2,
     Matrix2<f64>,
     "Prior on a Point2: p - z",
     random::point2
@@ -240,6 +251,7 @@ point_prior!(
     Point3,
     3,
     PointConfig3,
+    POINT_FIELDS3,
     Matrix3<f64>,
     "Prior on a Point3: p - z",
     random::point3

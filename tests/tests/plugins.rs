@@ -81,3 +81,62 @@ fn every_registered_kind_round_trips_through_json_in_a_graph() {
         );
     }
 }
+
+/// `doc` (a documented default) describes `actual`: numbers to the documented digits (1e-3
+/// relative), everything else equal; an object documents some of its fields.
+fn describes(doc: &serde_json::Value, actual: &serde_json::Value) -> bool {
+    use serde_json::Value as J;
+    match (doc, actual) {
+        (J::Number(a), J::Number(b)) => {
+            let (a, b) = (
+                a.as_f64().unwrap_or(f64::NAN),
+                b.as_f64().unwrap_or(f64::NAN),
+            );
+            (a - b).abs() <= 1e-3 * a.abs().max(b.abs()).max(1e-12)
+        }
+        (J::Array(a), J::Array(b)) => {
+            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| describes(x, y))
+        }
+        (J::Object(a), J::Object(b)) => a
+            .iter()
+            .all(|(k, v)| b.get(k).is_some_and(|w| describes(v, w))),
+        (a, b) => a == b,
+    }
+}
+
+#[test]
+fn every_documented_default_is_the_actual_default() {
+    link();
+    fg_solvers::link();
+    fg_assoc::link();
+    let listing = fgrcl_app::commands::plugins::listing();
+    let mut checked = 0;
+    let mut wrong = Vec::new();
+    for (category, entries) in listing.as_object().unwrap() {
+        for e in entries.as_array().unwrap() {
+            let name = e["name"].as_str().unwrap();
+            for f in e["config_fields"].as_array().unwrap() {
+                let field = f["name"].as_str().unwrap();
+                let text = f["default"].as_str().unwrap();
+                if text == "required" {
+                    continue;
+                }
+                let Ok(doc) = serde_json::from_str::<serde_json::Value>(text) else {
+                    wrong.push(format!(
+                        "{category} {name}.{field}: default `{text}` is not JSON"
+                    ));
+                    continue;
+                };
+                let actual = &e["default_config"][field];
+                checked += 1;
+                if !describes(&doc, actual) {
+                    wrong.push(format!(
+                        "{category} {name}.{field}: documented {doc}, actual {actual}"
+                    ));
+                }
+            }
+        }
+    }
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+    assert!(checked > 30, "{checked} defaults checked");
+}

@@ -45,6 +45,10 @@ fn no_settings() -> serde_json::Value {
     serde_json::json!({})
 }
 
+fn planar_default() -> serde_json::Value {
+    serde_json::to_value(PlanarConfig::default()).unwrap_or_default()
+}
+
 /// Builds every constraint of a list `[{"kind": ..., ...}, ...]`.
 pub fn build_constraints(
     specs: &[serde_json::Value],
@@ -427,9 +431,9 @@ inventory::submit! {
     ConstraintPlugin {
         name: "planar",
         description: "Pose3 on the plane z = height with roll = pitch = 0 (ground robots); equality",
-        default_config: no_settings,
+        default_config: planar_default,
         config_fields: &[
-            FieldDoc { name: "keys", ty: "[key] or null", default: "null (every Pose3)", doc: "constrained poses" },
+            FieldDoc { name: "keys", ty: "[key] or null", default: "null", doc: "constrained poses (null: every Pose3)" },
             FieldDoc { name: "height", ty: "f64", default: "0.0", doc: "plane height (m)" },
         ],
         build: build_planar,
@@ -442,7 +446,7 @@ inventory::submit! {
         description: "Axis-aligned bounds min <= p <= max on positions (an arena); inequality",
         default_config: no_settings,
         config_fields: &[
-            FieldDoc { name: "keys", ty: "[key] or null", default: "null (every pose or point of the dimension)", doc: "constrained variables" },
+            FieldDoc { name: "keys", ty: "[key] or null", default: "null", doc: "constrained variables (null: every pose or point of the dimension)" },
             FieldDoc { name: "min", ty: "[f64; 2 or 3]", default: "required", doc: "lower corner (m)" },
             FieldDoc { name: "max", ty: "[f64; 2 or 3]", default: "required", doc: "upper corner (m)" },
         ],

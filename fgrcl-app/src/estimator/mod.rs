@@ -330,7 +330,10 @@ impl RobotEstimator {
             Value::Pose2(x)
         };
         // Inserting values and factors whose keys are present cannot fail.
-        let _ = self.smoother.insert(step, vec![(key, v)], factors);
+        if let Err(e) = self.smoother.insert(step, vec![(key, v)], factors) {
+            self.track.counts.add("estimator.insert_failed", 1);
+            warn(&format!("robot {} step {step}: {e}", self.id));
+        }
     }
 
     /// Adds robot `r`'s pose at keyframe `u` with its odometry from `u − 1`.
