@@ -248,6 +248,14 @@ pub fn ablate(
         .iter()
         .map(|c| base.with_sets(&c.sets))
         .collect::<Result<_, _>>()?;
+    // Every source's inputs (dataset files, spans, sizes) are read and checked once before any
+    // run: a bad file fails the command, not a run in the middle of it.
+    let mut sources = std::collections::BTreeSet::new();
+    for c in &configs {
+        if sources.insert(serde_json::to_string(&c.source).unwrap_or_default()) {
+            crate::scenario::recording_of(c)?;
+        }
+    }
     let jobs: Vec<(usize, usize)> = (0..cases.len())
         .flat_map(|c| (0..seeds.len()).map(move |s| (c, s)))
         .collect();

@@ -751,3 +751,41 @@ fn an_unusable_output_folder_fails_before_the_run_and_a_closed_pipe_is_no_panic(
     assert_ne!(o.status.code(), Some(101), "{}", stderr(&o));
     assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
 }
+
+#[test]
+fn a_bad_dataset_file_fails_the_command_before_any_run() {
+    let src = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mrclam6_60s");
+    let d = tmp("bad-dataset");
+    for e in std::fs::read_dir(src).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), d.join(e.file_name())).unwrap();
+    }
+    let f = d.join("Robot2_Odometry.dat");
+    let mut text = std::fs::read_to_string(&f).unwrap();
+    text.push_str("1248444300.0 9.5 0.0\n");
+    std::fs::write(&f, &text).unwrap();
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/mrclam.toml");
+    let path = format!("source.mrclam.path={:?}", d.display().to_string());
+    let out = d.join("out");
+    let o = fgrcl(&[
+        "ablate",
+        "--config",
+        config,
+        "--set",
+        &path,
+        "--case",
+        "a:",
+        "--case",
+        "b:source.mrclam.uwb_seed=2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    let line = text.lines().count();
+    assert!(
+        e.contains(&format!("Robot2_Odometry.dat:{line}")) && e.contains("forward speed 9.5"),
+        "{e}"
+    );
+    assert!(!e.contains("run 1/"), "no run started: {e}");
+}
