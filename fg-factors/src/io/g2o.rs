@@ -1,7 +1,6 @@
 //! Reader and writer (see the module doc of [`crate::io`]).
 
 use std::collections::{BTreeMap, HashMap, VecDeque};
-use std::fmt::Write as _;
 use std::path::Path;
 
 use fg_core::text::{clip, strip_bom};
@@ -166,7 +165,7 @@ fn upper(n: usize, v: &[f64]) -> DMatrix<f64> {
 }
 
 /// Reorders a 6×6 matrix from `(t, r)` to `(r, t)` (the same permutation both ways).
-fn swap_blocks(m: &DMatrix<f64>) -> DMatrix<f64> {
+pub(super) fn swap_blocks(m: &DMatrix<f64>) -> DMatrix<f64> {
     let p = [3, 4, 5, 0, 1, 2];
     DMatrix::from_fn(6, 6, |i, j| m[(p[i], p[j])])
 }
@@ -496,116 +495,4 @@ fn initialize_along_edges(values: &mut Values, edges: &[(Edge, usize)], s: &mut 
             }
         }
     }
-}
-
-fn upper_of(m: &DMatrix<f64>) -> String {
-    let mut out = String::new();
-    for i in 0..m.nrows() {
-        for j in i..m.ncols() {
-            let _ = write!(out, " {:?}", m[(i, j)]);
-        }
-    }
-    out
-}
-
-/// Writes values and the between, prior and range factors as g2o (with the extension lines).
-pub fn write_g2o(path: &Path, graph: &FactorGraph, values: &Values) -> Result<(), IoError> {
-    let file = path.display().to_string();
-    let err = |message: String| IoError::File {
-        file: file.clone(),
-        message,
-    };
-    let mut out = String::new();
-    let mut keys: Vec<(Key, &Value)> = values.iter().collect();
-    keys.sort_by_key(|(k, _)| *k);
-    for (k, v) in keys {
-        match v {
-            Value::Pose2(p) => writeln!(
-                out,
-                "VERTEX_SE2 {} {:?} {:?} {:?}",
-                k, p.t.x, p.t.y, p.theta
-            ),
-            Value::Pose3(p) => {
-                let [w, x, y, z] = p.rot.wxyz();
-                writeln!(
-                    out,
-                    "VERTEX_SE3:QUAT {} {:?} {:?} {:?} {:?} {:?} {:?} {:?}",
-                    k, p.t.x, p.t.y, p.t.z, x, y, z, w
-                )
-            }
-            other => {
-                return Err(err(format!(
-                    "value {k} is a {}, which g2o cannot hold",
-                    other.kind()
-                )))
-            }
-        }
-        .map_err(|e| err(e.to_string()))?;
-    }
-    for (id, f) in graph.iter() {
-        let j = serde_json::to_value(f).map_err(|e| err(e.to_string()))?;
-        let info = f.noise().information_matrix();
-        let ks = f.keys();
-        let line = match f.kind() {
-            "between_pose2" => {
-                let z: Pose2 =
-                    serde_json::from_value(j["z"].clone()).map_err(|e| err(e.to_string()))?;
-                format!(
-                    "EDGE_SE2 {} {} {:?} {:?} {:?}{}",
-                    ks[0],
-                    ks[1],
-                    z.t.x,
-                    z.t.y,
-                    z.theta,
-                    upper_of(&info)
-                )
-            }
-            "prior_pose2" => {
-                let z: Pose2 =
-                    serde_json::from_value(j["z"].clone()).map_err(|e| err(e.to_string()))?;
-                format!(
-                    "PRIOR_SE2 {} {:?} {:?} {:?}{}",
-                    ks[0],
-                    z.t.x,
-                    z.t.y,
-                    z.theta,
-                    upper_of(&info)
-                )
-            }
-            "between_pose3" | "prior_pose3" => {
-                let z: Pose3 =
-                    serde_json::from_value(j["z"].clone()).map_err(|e| err(e.to_string()))?;
-                let [w, x, y, qz] = z.rot.wxyz();
-                let head = if f.kind() == "between_pose3" {
-                    format!("EDGE_SE3:QUAT {} {}", ks[0], ks[1])
-                } else {
-                    format!("PRIOR_SE3:QUAT {}", ks[0])
-                };
-                format!(
-                    "{head} {:?} {:?} {:?} {:?} {:?} {:?} {:?}{}",
-                    z.t.x,
-                    z.t.y,
-                    z.t.z,
-                    x,
-                    y,
-                    qz,
-                    w,
-                    upper_of(&swap_blocks(&info))
-                )
-            }
-            "range_pose2" | "range_pose3" => {
-                format!(
-                    "EDGE_RANGE {} {} {:?} {:?}",
-                    ks[0],
-                    ks[1],
-                    j["range"].as_f64().unwrap_or(f64::NAN),
-                    1.0 / info[(0, 0)].sqrt()
-                )
-            }
-            other => return Err(err(format!("factor {id} of kind {other} has no g2o form"))),
-        };
-        out.push_str(&line);
-        out.push('\n');
-    }
-    std::fs::write(path, out).map_err(|e| err(e.to_string()))
 }

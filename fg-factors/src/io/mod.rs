@@ -22,8 +22,9 @@
 //! `EQUIV` lines (TORO vertex merges) are not supported: they are counted and reported.
 
 mod g2o;
+mod write;
 
 pub use g2o::{
-    read_pose_graph, read_pose_graph_str, write_g2o, IoError, LoadSummary, PoseGraph, ReadOptions,
-    Toro3Info,
+    read_pose_graph, read_pose_graph_str, IoError, LoadSummary, PoseGraph, ReadOptions, Toro3Info,
 };
+pub use write::write_g2o;
