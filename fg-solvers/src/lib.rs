@@ -16,6 +16,7 @@
 pub mod constrained;
 pub mod error;
 pub mod gauss_newton;
+pub mod gnc;
 pub mod incremental;
 pub mod levenberg_marquardt;
 pub mod linear;
@@ -34,6 +35,7 @@ use fg_core::{FactorGraph, Values};
 pub use constrained::{Constrained, ConstrainedSettings, Constraint, ConstraintPlugin};
 pub use error::{SolveError, Unconstrained};
 pub use gauss_newton::{GaussNewton, GaussNewtonSettings};
+pub use gnc::{Gnc, GncLoss, GncSettings};
 pub use incremental::{IncrementalReport, IncrementalSettings, IncrementalSmoother};
 pub use levenberg_marquardt::{LevenbergMarquardt, LevenbergMarquardtSettings};
 pub use marginalization::{marginalize, Marginalized};
@@ -110,6 +112,12 @@ fn build_constrained(v: &serde_json::Value) -> Result<Box<dyn Optimizer>, BuildE
     Ok(Box::new(Constrained::new(s)))
 }
 
+fn build_gnc(v: &serde_json::Value) -> Result<Box<dyn Optimizer>, BuildError> {
+    let s: GncSettings = deserialize_section("config", v)?;
+    s.validate().map_err(invalid)?;
+    Ok(Box::new(Gnc::new(s)))
+}
+
 fn to_json<T: serde::Serialize + Default>() -> serde_json::Value {
     serde_json::to_value(T::default()).unwrap_or(serde_json::Value::Null)
 }
@@ -131,6 +139,16 @@ inventory::submit! {
         config_fields: &levenberg_marquardt::FIELDS,
         default_config: to_json::<LevenbergMarquardtSettings>,
         build: build_lm,
+    }
+}
+
+inventory::submit! {
+    SolverPlugin {
+        name: "gnc",
+        description: "Graduated non-convexity (Geman-McClure or truncated least squares, as GTSAM's GncOptimizer) over Levenberg-Marquardt: outliers lose their weight",
+        config_fields: &gnc::FIELDS,
+        default_config: to_json::<GncSettings>,
+        build: build_gnc,
     }
 }
 

@@ -3,6 +3,7 @@
 mod common;
 mod constrained;
 mod gauge;
+mod gnc;
 mod incremental;
 mod io;
 mod marginalization;
