@@ -181,10 +181,13 @@ impl RecordedStep {
 }
 
 /// Splits a synthetic team problem (pose id = robot · K + step) into its `K` steps; a factor
-/// belongs to the newest step it touches.
+/// belongs to the newest step it touches (`k_steps` 0 is taken as 1).
 pub fn split_by_step(graph: &FactorGraph, values: &Values, k_steps: u64) -> Vec<RecordedStep> {
+    let k_steps = k_steps.max(1);
     let step_of = |k: Key| (k.index() % k_steps) as usize;
-    let mut steps: Vec<RecordedStep> = (0..k_steps)
+    // Only the steps the values reach (a `k_steps` far above them holds nothing more).
+    let used = values.keys().map(step_of).max().map_or(0, |s| s + 1);
+    let mut steps: Vec<RecordedStep> = (0..used)
         .map(|_| RecordedStep {
             values: Vec::new(),
             factors: Vec::new(),
@@ -196,15 +199,18 @@ pub fn split_by_step(graph: &FactorGraph, values: &Values, k_steps: u64) -> Vec<
     }
     for (_, f) in graph.iter() {
         let s = f.keys().iter().map(|&k| step_of(k)).max().unwrap_or(0);
+        let Some(step) = steps.get_mut(s) else {
+            continue;
+        };
         if f.kind() == "between_pose3" {
             if let Some(z) = serde_json::to_value(f)
                 .ok()
                 .and_then(|j| serde_json::from_value::<fg_core::Pose3>(j["z"].clone()).ok())
             {
-                steps[s].odometry.push((f.keys()[0], f.keys()[1], z));
+                step.odometry.push((f.keys()[0], f.keys()[1], z));
             }
         }
-        steps[s].factors.push(f.clone_box());
+        step.factors.push(f.clone_box());
     }
     steps
 }

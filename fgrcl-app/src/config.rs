@@ -23,6 +23,20 @@ pub enum ConfigError {
     Io { file: String, message: String },
 }
 
+/// The largest standard deviation a sensor may be given (m or rad): beyond it the sensor
+/// carries no information and its simulated or scaled values overflow.
+pub const MAX_SIGMA: f64 = 1e3;
+
+/// A standard deviation: finite, positive and at most [`MAX_SIGMA`].
+pub(crate) fn check_sigma(name: &str, v: f64) -> Result<(), String> {
+    match v.is_finite() && v > 0.0 && v <= MAX_SIGMA {
+        true => Ok(()),
+        false => Err(format!(
+            "{name}: must be positive and at most {MAX_SIGMA:e} (a standard deviation), got {v}"
+        )),
+    }
+}
+
 /// A field error; long values in the path or message are cut.
 pub(crate) fn field(path: impl Into<String>, message: impl Into<String>) -> ConfigError {
     ConfigError::Field {
@@ -474,21 +488,25 @@ impl Config {
         if fe.keyframe_every == 0 {
             return Err(field("front_end.keyframe_every", "must be at least 1"));
         }
-        for (i, s) in fe.start_prior_sigmas.iter().enumerate() {
-            if !(s.is_finite() && *s > 0.0) {
-                return Err(field(
-                    format!("front_end.start_prior_sigmas[{i}]"),
-                    format!("must be finite and positive, got {s}"),
-                ));
-            }
-        }
-        for (i, s) in fe.odometry_scale_sigmas.iter().enumerate() {
-            if !(s.is_finite() && *s > 0.0) {
-                return Err(field(
-                    format!("front_end.odometry_scale_sigmas[{i}]"),
-                    format!("must be finite and positive, got {s}"),
-                ));
-            }
+        let sigmas = fe
+            .start_prior_sigmas
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (format!("front_end.start_prior_sigmas[{i}]"), *s));
+        let scale = fe
+            .odometry_scale_sigmas
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (format!("front_end.odometry_scale_sigmas[{i}]"), *s));
+        let oop = std::iter::once((
+            "front_end.out_of_plane_sigma".to_string(),
+            fe.out_of_plane_sigma,
+        ));
+        for (path, s) in sigmas.chain(scale).chain(oop) {
+            check_sigma(&path, s).map_err(|m| {
+                let (p, msg) = m.split_once(": ").unwrap_or(("", &m));
+                field(p, msg)
+            })?;
         }
         let a = &self.association;
         for (name, p, lo_open) in [("p_d", a.p_d, true), ("p_g", a.p_g, true)] {

@@ -59,10 +59,42 @@ fn default_config_prints_and_bad_configs_exit_2_naming_the_field() {
             "source.simulation.spacing=1e308",
             "source.simulation.spacing",
         ),
+        // Standard deviations and rates bounded where they are set.
+        (
+            "source.simulation.uwb_sigma=1e308",
+            "source.simulation.uwb_sigma: must be positive and at most",
+        ),
+        (
+            "source.simulation.vo_rate_hz=1e-9",
+            "source.simulation.vo_rate_hz: at least",
+        ),
+        (
+            "front_end.start_prior_sigmas=[1e308, 1e308, 1e308]",
+            "front_end.start_prior_sigmas[0]",
+        ),
     ] {
         let o = fgrcl(&["run", "--set", set, "--out", "/nonexistent/never"]);
         assert_eq!(o.status.code(), Some(2), "{set}");
         assert!(stderr(&o).contains(want), "{set}: {}", stderr(&o));
+    }
+    // Command-line counts bounded before anything is allocated.
+    for args in [
+        &["ablate", "--seeds", "18446744073709551615"][..],
+        &["check-jacobians", "--cases", "1000000000"][..],
+        &[
+            "bench-window",
+            "--input",
+            concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../fg-solvers/tests/fixtures/multirobot_N3_K200_first30.g2o"
+            ),
+            "--steps",
+            "0",
+        ][..],
+    ] {
+        let o = fgrcl(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(!stderr(&o).contains("panicked"), "{args:?}");
     }
     let d = tmp("badfile");
     let f = d.join("bad.toml");
@@ -138,6 +170,16 @@ fn dataset_paths_resolve_against_the_config_file() {
             "source.mrclam.keyframe_rate_hz",
         ),
         ("source.mrclam.uwb_rate_hz=1e9", "source.mrclam.uwb_rate_hz"),
+        (
+            "source.mrclam.keyframe_rate_hz=0.001",
+            "source.mrclam.keyframe_rate_hz: at least",
+        ),
+        (
+            "source.mrclam.odometry_lag=1e308",
+            "source.mrclam.odometry_lag",
+        ),
+        ("source.mrclam.uwb_sigma=1e308", "source.mrclam.uwb_sigma"),
+        ("source.mrclam.robots=[1,6]", "1..=5"),
     ] {
         let f = d.join("good.toml");
         let o = fgrcl(&["run", "--config", f.to_str().unwrap(), "--set", set]);

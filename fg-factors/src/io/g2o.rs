@@ -199,7 +199,8 @@ pub fn read_pose_graph_str(
     let mut values = Values::new();
     let mut factors: Vec<Box<dyn Factor>> = Vec::new();
     let mut edges: Vec<(Edge, usize)> = Vec::new();
-    let mut dims = (false, false);
+    // The first line of a 2-D and of a 3-D pose.
+    let mut dims: (Option<usize>, Option<usize>) = (None, None);
     let mut ranges: Vec<(Key, Key, f64, f64, usize)> = Vec::new();
     // Priors seed their poses when no vertex line gives one (applied after reading).
     let mut seeds: Vec<(Key, Value)> = Vec::new();
@@ -225,7 +226,7 @@ pub fn read_pose_graph_str(
                     .insert(k, Pose2::new(l.f(2)?, l.f(3)?, l.f(4)?))
                     .map_err(|_| dup(&l, k))?;
                 s.vertices += 1;
-                dims.0 = true;
+                dims.0.get_or_insert(l.no);
             }
             "VERTEX_SE3:QUAT" => {
                 l.need(9)?;
@@ -233,7 +234,7 @@ pub fn read_pose_graph_str(
                 let p = Pose3::new(l.quat(5)?, Vector3::new(l.f(2)?, l.f(3)?, l.f(4)?));
                 values.insert(k, p).map_err(|_| dup(&l, k))?;
                 s.vertices += 1;
-                dims.1 = true;
+                dims.1.get_or_insert(l.no);
             }
             "VERTEX3" => {
                 l.need(8)?;
@@ -244,7 +245,7 @@ pub fn read_pose_graph_str(
                 );
                 values.insert(k, p).map_err(|_| dup(&l, k))?;
                 s.vertices += 1;
-                dims.1 = true;
+                dims.1.get_or_insert(l.no);
             }
             "EDGE_SE2" | "EDGE2" => {
                 l.need(12)?;
@@ -275,7 +276,7 @@ pub fn read_pose_graph_str(
                 }));
                 edges.push((Edge::Se2(a, b, z), l.no));
                 s.between += 1;
-                dims.0 = true;
+                dims.0.get_or_insert(l.no);
             }
             "EDGE_SE3:QUAT" => {
                 l.need(31)?;
@@ -291,7 +292,7 @@ pub fn read_pose_graph_str(
                 }));
                 edges.push((Edge::Se3(a, b, z), l.no));
                 s.between += 1;
-                dims.1 = true;
+                dims.1.get_or_insert(l.no);
             }
             "EDGE3" => {
                 l.need(30)?;
@@ -315,7 +316,7 @@ pub fn read_pose_graph_str(
                 }));
                 edges.push((Edge::Se3(a, b, z), l.no));
                 s.between += 1;
-                dims.1 = true;
+                dims.1.get_or_insert(l.no);
             }
             "PRIOR_SE2" => {
                 l.need(11)?;
@@ -330,7 +331,7 @@ pub fn read_pose_graph_str(
                     robust: None,
                 }));
                 s.priors += 1;
-                dims.0 = true;
+                dims.0.get_or_insert(l.no);
                 seeds.push((k, Value::Pose2(z)));
             }
             "PRIOR_SE3:QUAT" => {
@@ -346,7 +347,7 @@ pub fn read_pose_graph_str(
                     robust: None,
                 }));
                 s.priors += 1;
-                dims.1 = true;
+                dims.1.get_or_insert(l.no);
                 seeds.push((k, Value::Pose3(z)));
             }
             "EDGE_RANGE" => {
@@ -365,13 +366,18 @@ pub fn read_pose_graph_str(
             other => return Err(l.err(format!("unsupported line type `{}`", clip(other)))),
         }
     }
-    if dims.0 && dims.1 {
-        return Err(IoError::File {
+    if let (Some(a), Some(b)) = dims {
+        return Err(IoError::Line {
             file: file.into(),
-            message: "mixes 2-D and 3-D poses".into(),
+            line: a.max(b),
+            message: format!(
+                "mixes 2-D and 3-D poses (the first {} line is line {})",
+                if a < b { "2-D" } else { "3-D" },
+                a.min(b)
+            ),
         });
     }
-    s.dimension = if dims.1 { 3 } else { 2 };
+    s.dimension = if dims.1.is_some() { 3 } else { 2 };
     for (a, b, r, sigma, no) in ranges {
         let noise = NoiseModel::isotropic(1, sigma).map_err(|e| IoError::Line {
             file: file.into(),

@@ -70,6 +70,9 @@ pub fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[i]
 }
 
+/// Replays of the whole problem one command may ask for.
+const MAX_REPEATS: usize = 1000;
+
 pub fn run(a: &BenchWindowArgs) -> ExitCode {
     let bad = |m: String| {
         eprintln!("error: {m}");
@@ -81,8 +84,17 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
             a.input.display()
         ));
     };
+    if k_steps == 0 {
+        return bad("--steps must be at least 1".into());
+    }
     if a.window == 0 {
         return bad("--window must be at least 1".into());
+    }
+    if a.repeats > MAX_REPEATS {
+        return bad(format!(
+            "--repeats: at most {MAX_REPEATS} (each repeat replays the whole problem), got {}",
+            a.repeats
+        ));
     }
     let settings: serde_json::Value = match fg_core::text::parse_json(&a.settings) {
         Ok(v) => v,

@@ -8,6 +8,9 @@ use fg_core::registry::{factor_plugin, factor_plugins};
 
 use crate::{EXIT_BAD_INPUT, EXIT_CHECK_FAILED};
 
+/// Cases per kind one check may ask for.
+const MAX_CASES: usize = 1_000_000;
+
 pub fn run(as_json: bool, cases: usize, seed: u64, tolerance: f64, kind: Option<&str>) -> ExitCode {
     let plugins = match kind {
         None => factor_plugins(),
@@ -21,6 +24,10 @@ pub fn run(as_json: bool, cases: usize, seed: u64, tolerance: f64, kind: Option<
     };
     if cases == 0 {
         eprintln!("error: --cases must be at least 1 (no case checks nothing)");
+        return ExitCode::from(EXIT_BAD_INPUT);
+    }
+    if cases > MAX_CASES {
+        eprintln!("error: --cases: at most {MAX_CASES} per kind (about a minute for each kind), got {cases}");
         return ExitCode::from(EXIT_BAD_INPUT);
     }
     if !(tolerance.is_finite() && tolerance > 0.0) {

@@ -86,6 +86,9 @@ pub fn ablate_cmd(args: &AblateArgs) -> ExitCode {
     }
 }
 
+/// Runs (cases × seeds) one ablation may ask for.
+const MAX_RUNS: usize = 10_000;
+
 fn ablate_inner(args: &AblateArgs) -> Result<(), ConfigError> {
     let c = &args.common;
     let base = c.file.load()?;
@@ -112,6 +115,19 @@ fn ablate_inner(args: &AblateArgs) -> Result<(), ConfigError> {
     }
     if cases.is_empty() || args.paper_cases {
         cases.extend(paper_cases());
+    }
+    // Every run's results are kept for the summary: bound the product before anything runs.
+    let runs = cases.len().saturating_mul(args.seeds);
+    if runs > MAX_RUNS {
+        return Err(crate::config::field(
+            "--seeds",
+            format!(
+                "{} cases × {} seeds is {runs} runs, more than {MAX_RUNS} (each keeps its \
+                 trajectories and figures for the summary)",
+                cases.len(),
+                args.seeds
+            ),
+        ));
     }
     // Each case has its own row and its own `runs/` folder.
     let mut seen = std::collections::BTreeMap::new();

@@ -30,6 +30,8 @@ pub const MAX_MEASUREMENTS: f64 = 2e7;
 /// The farthest a simulated robot may go from the origin (m): beyond it positions lose the
 /// precision the estimator's millimetre-level increments need.
 pub const MAX_EXTENT: f64 = 1e6;
+/// The slowest odometry (one step a minute).
+pub const MIN_VO_RATE_HZ: f64 = 1.0 / 60.0;
 
 /// Settings of the simulation, with the paper's values where it gives them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -111,6 +113,13 @@ impl SimulationConfig {
             return Err(format!("steps: at least 2 are needed, got {}", self.steps));
         }
         pos("vo_rate_hz", self.vo_rate_hz)?;
+        if self.vo_rate_hz < MIN_VO_RATE_HZ {
+            return Err(format!(
+                "vo_rate_hz: at least {MIN_VO_RATE_HZ} Hz (one odometry step is one keyframe; \
+                 slower, a step spans more than a minute of motion), got {}",
+                self.vo_rate_hz
+            ));
+        }
         pos("uwb_rate_hz", self.uwb_rate_hz)?;
         if self.uwb_rate_hz < self.vo_rate_hz {
             return Err(format!(
@@ -118,10 +127,14 @@ impl SimulationConfig {
                 self.vo_rate_hz, self.uwb_rate_hz
             ));
         }
-        pos("vo_sigma_xy", self.vo_sigma_xy)?;
-        pos("vo_sigma_theta", self.vo_sigma_theta)?;
-        pos("uwb_sigma", self.uwb_sigma)?;
-        pos("bearing_sigma", self.bearing_sigma)?;
+        for (name, v) in [
+            ("vo_sigma_xy", self.vo_sigma_xy),
+            ("vo_sigma_theta", self.vo_sigma_theta),
+            ("uwb_sigma", self.uwb_sigma),
+            ("bearing_sigma", self.bearing_sigma),
+        ] {
+            crate::config::check_sigma(name, v)?;
+        }
         pos("detection_range", self.detection_range)?;
         pos("speed", self.speed)?;
         pos("spacing", self.spacing)?;

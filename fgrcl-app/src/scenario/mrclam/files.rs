@@ -147,7 +147,8 @@ fn plausible(file: &Path, rows: &[(usize, Vec<f64>)], bounds: &[Bound]) -> Resul
                     file,
                     *line,
                     format!(
-                        "{name} {x} {unit} is not plausible (|{name}| ≤ {bound} {unit}: {why})"
+                        "{name} {} {unit} is not plausible (|{name}| ≤ {bound} {unit}: {why})",
+                        clip(&x.to_string())
                     ),
                 ));
             }

@@ -173,13 +173,37 @@ impl MrclamConfig {
                 return Err(format!("{name}: at most {bound} Hz ({why}), got {rate}"));
             }
         }
-        self.check_folder()?;
         if self.robots.len() < 2 || self.robots.iter().any(|r| !(1..=5).contains(r)) {
             return Err(format!(
                 "robots: at least 2 subjects in 1..=5 are needed, got {:?}",
                 self.robots
             ));
         }
+        if self.keyframe_rate_hz < MIN_KEYFRAME_RATE_HZ {
+            return Err(format!(
+                "keyframe_rate_hz: at least {MIN_KEYFRAME_RATE_HZ} Hz (keyframes further apart \
+                 integrate odometry beyond its noise model), got {}",
+                self.keyframe_rate_hz
+            ));
+        }
+        if self.odometry_lag.is_nan() || self.odometry_lag.abs() > MAX_ODOMETRY_LAG {
+            return Err(format!(
+                "odometry_lag: at most {MAX_ODOMETRY_LAG} s either way (the measured lag is \
+                 0.14 s), got {}",
+                self.odometry_lag
+            ));
+        }
+        for (name, v) in [
+            ("range_sigma", self.range_sigma),
+            ("bearing_sigma", self.bearing_sigma),
+            ("uwb_sigma", self.uwb_sigma),
+            ("odometry_sigma_floor[0]", self.odometry_sigma_floor[0]),
+            ("odometry_sigma_floor[1]", self.odometry_sigma_floor[1]),
+            ("odometry_sigma_floor[2]", self.odometry_sigma_floor[2]),
+        ] {
+            crate::config::check_sigma(name, v)?;
+        }
+        self.check_folder()?;
         for (name, v) in [
             ("keyframe_rate_hz", self.keyframe_rate_hz),
             ("range_sigma", self.range_sigma),
@@ -293,6 +317,10 @@ fn fit_scales(odo: &[Pose2], gt: &[Pose2]) -> (f64, f64) {
 pub const MAX_KEYFRAME_RATE_HZ: f64 = 100.0;
 /// Synthetic UWB: 1 kHz between every pair over the dataset is 1.5·10^7 ranges.
 pub const MAX_UWB_RATE_HZ: f64 = 1000.0;
+/// Keyframes at least every 10 s.
+pub const MIN_KEYFRAME_RATE_HZ: f64 = 0.1;
+/// The odometry's time lag, either way (s).
+pub const MAX_ODOMETRY_LAG: f64 = 10.0;
 
 /// Keyframes × robots held in memory (about 200 bytes each: 1 GB).
 pub const MAX_ROBOT_KEYFRAMES: f64 = 5e6;
