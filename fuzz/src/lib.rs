@@ -13,6 +13,7 @@ use std::time::Instant;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
+mod message;
 pub mod mutate;
 pub mod targets;
 

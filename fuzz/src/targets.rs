@@ -65,6 +65,12 @@ pub const TARGETS: &[Target] = &[
         seeds: mrclam_seeds,
         run: mrclam,
     },
+    Target {
+        name: "message",
+        about: "team messages (postcard or JSON, decoded and validated, then re-encoded)",
+        seeds: crate::message::seeds,
+        run: crate::message::run,
+    },
 ];
 
 fn corpus(name: &str) -> PathBuf {

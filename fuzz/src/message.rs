@@ -1,0 +1,95 @@
+//! The team message's decoder as a fuzz target: a valid message of three robots, encoded in
+//! both encodings, is the corpus; an input's first byte picks the encoding.
+
+use fgrcl_app::team::message::{
+    DetectionFactor, Encoding, Header, OdometryIncrement, PoseEstimate, RangeMeasurement, Recall,
+    Receiver, Slot, TeamMessage, SCHEMA,
+};
+
+use crate::targets::Outcome;
+
+fn receiver() -> Receiver {
+    Receiver {
+        team: "t".into(),
+        robots: 3,
+        me: 2,
+        detection_kind: "range_bearing_pose2".into(),
+    }
+}
+
+fn sample() -> TeamMessage {
+    let pose = |step, x: f64| PoseEstimate {
+        step,
+        pose: [x, 2.0, 0.1],
+        cov: [1e-3, 0.0, 0.0, 1e-3, 0.0, 1e-4],
+    };
+    TeamMessage {
+        header: Header {
+            schema: SCHEMA,
+            team: "t".into(),
+            robot: 0,
+            step: 7,
+            stamp: 0.35,
+            sent_unix_ns: 1,
+        },
+        detection_kind: "range_bearing_pose2".into(),
+        acks: vec![None, Some(6), Some(5)],
+        slots: (6..=7)
+            .map(|s| Slot {
+                step: s,
+                odometry: Some(OdometryIncrement {
+                    z: [0.05, 0.001, -0.002],
+                    cov: [1e-4, 0.0, 0.0, 1e-4, 0.0, 1e-4],
+                    steps: 1,
+                    explicit: false,
+                }),
+                ranges: vec![RangeMeasurement { to: 1, range: 3.1 }],
+                detections: vec![DetectionFactor {
+                    step: s - 1,
+                    target: 2,
+                    bearing: 0.4,
+                    range: Some(2.0),
+                    weight: 0.8,
+                }],
+            })
+            .collect(),
+        estimate: Some(pose(6, 1.0)),
+        odometry_scale: None,
+        rejoining: false,
+        recall: vec![Recall {
+            robot: 1,
+            estimate: pose(3, 0.0),
+        }],
+    }
+}
+
+/// A seed is the encoding's byte (0 postcard, 1 JSON), then the encoded message.
+pub fn seeds() -> Vec<Vec<u8>> {
+    let m = sample();
+    [(0u8, Encoding::Postcard), (1, Encoding::Json)]
+        .into_iter()
+        .map(|(b, e)| [vec![b], m.encode(e)].concat())
+        .collect()
+}
+
+pub fn run(b: &[u8]) -> Outcome {
+    let Some((&first, rest)) = b.split_first() else {
+        return Outcome::Rejected;
+    };
+    let encoding = match first % 2 {
+        0 => Encoding::Postcard,
+        _ => Encoding::Json,
+    };
+    match TeamMessage::decode(rest, encoding, &receiver()) {
+        Ok(m) => {
+            // What was accepted encodes and decodes to itself.
+            let again = TeamMessage::decode(&m.encode(encoding), encoding, &receiver());
+            assert!(
+                again.as_ref() == Ok(&m),
+                "a decoded message does not round-trip"
+            );
+            Outcome::Accepted
+        }
+        Err(_) => Outcome::Rejected,
+    }
+}
