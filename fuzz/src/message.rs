@@ -93,3 +93,110 @@ pub fn run(b: &[u8]) -> Outcome {
         Err(_) => Outcome::Rejected,
     }
 }
+
+/// The live sensor streams' decoder: one message of each stream is the corpus; an input's
+/// first byte picks the encoding and the stream it arrives on.
+pub mod sensors {
+    use fgrcl_app::team::message::Encoding;
+    use fgrcl_app::team::sensors::{
+        SensedDetection, SensedLandmark, SensorBody, SensorMessage, SensorReceiver, Stream,
+        SENSOR_SCHEMA,
+    };
+
+    use crate::targets::Outcome;
+
+    fn receiver() -> SensorReceiver {
+        SensorReceiver {
+            team: "t".into(),
+            robots: 3,
+            me: 1,
+            landmarks: 2,
+        }
+    }
+
+    fn bodies() -> [(Stream, SensorBody); 4] {
+        [
+            (
+                Stream::Camera,
+                SensorBody::Frame {
+                    seq: 3,
+                    detections: vec![SensedDetection {
+                        bearing: 0.1,
+                        range: Some(2.0),
+                        truth: Some(0),
+                    }],
+                    landmarks: vec![SensedLandmark {
+                        landmark: 1,
+                        range: 3.0,
+                        bearing: -0.2,
+                    }],
+                },
+            ),
+            (
+                Stream::Odometry,
+                SensorBody::Odometry {
+                    seq: 1,
+                    z: [0.1, 0.0, 0.01],
+                    cov: [1e-4, 0.0, 0.0, 1e-4, 0.0, 1e-5],
+                    explicit: false,
+                },
+            ),
+            (
+                Stream::Uwb,
+                SensorBody::Range {
+                    peer: 2,
+                    range: 4.0,
+                },
+            ),
+            (Stream::Uwb, SensorBody::Tick),
+        ]
+    }
+
+    fn pick(b: u8) -> (Encoding, Stream) {
+        let e = if b.is_multiple_of(2) {
+            Encoding::Postcard
+        } else {
+            Encoding::Json
+        };
+        (e, Stream::ALL[(b as usize / 2) % 3])
+    }
+
+    /// A seed is the byte naming the encoding and stream, then the encoded message.
+    pub fn seeds() -> Vec<Vec<u8>> {
+        let mut out = Vec::new();
+        for (stream, body) in bodies() {
+            let m = SensorMessage {
+                schema: SENSOR_SCHEMA,
+                team: "t".into(),
+                robot: 1,
+                time: 0.5,
+                body,
+            };
+            for b in 0u8..6 {
+                let (e, s) = pick(b);
+                if s == stream {
+                    out.push([vec![b], m.encode(e)].concat());
+                }
+            }
+        }
+        out
+    }
+
+    pub fn run(b: &[u8]) -> Outcome {
+        let Some((&first, rest)) = b.split_first() else {
+            return Outcome::Rejected;
+        };
+        let (e, s) = pick(first);
+        match SensorMessage::decode(rest, e, s, &receiver()) {
+            Ok(m) => {
+                let again = SensorMessage::decode(&m.encode(e), e, s, &receiver());
+                assert!(
+                    again.as_ref() == Ok(&m),
+                    "a decoded message does not round-trip"
+                );
+                Outcome::Accepted
+            }
+            Err(_) => Outcome::Rejected,
+        }
+    }
+}

@@ -71,6 +71,12 @@ pub const TARGETS: &[Target] = &[
         seeds: crate::message::seeds,
         run: crate::message::run,
     },
+    Target {
+        name: "sensors",
+        about: "live sensor messages (postcard or JSON, on each stream, then re-encoded)",
+        seeds: crate::message::sensors::seeds,
+        run: crate::message::sensors::run,
+    },
 ];
 
 fn corpus(name: &str) -> PathBuf {

@@ -12,7 +12,7 @@ use fg_fuzz::{run, TARGETS};
 #[derive(Parser)]
 #[command(about = "Fuzz every parser and decoder (stable toolchain)")]
 struct Args {
-    /// One target (g2o, graph, scan, config, set, mrclam, message) or `all`.
+    /// One target (g2o, graph, scan, config, set, mrclam, message, sensors) or `all`.
     #[arg(long, default_value = "all")]
     target: String,
     /// Inputs per target.
