@@ -87,20 +87,28 @@ pub fn ablate_cmd(args: &AblateArgs) -> ExitCode {
 }
 
 /// Runs (cases × seeds) one ablation may ask for.
-const MAX_RUNS: usize = 10_000;
+pub const MAX_RUNS: usize = 10_000;
 
-fn ablate_inner(args: &AblateArgs) -> Result<(), ConfigError> {
-    let c = &args.common;
-    let base = c.file.load()?;
-    if args.seeds == 0 {
+/// The cases of an ablation: the `--vary` product, then the named `--case`s (`label:` alone is
+/// the configuration as it is), then Table 1's rows, then the paper's cases (also when nothing
+/// else is asked); refused when there are no seeds, more than [`MAX_RUNS`] runs, or two labels
+/// naming one output folder.
+pub fn cases_of(
+    vary: &[String],
+    named: &[String],
+    table1: bool,
+    paper: bool,
+    seeds: usize,
+) -> Result<Vec<Case>, ConfigError> {
+    if seeds == 0 {
         return Err(crate::config::field("--seeds", "must be at least 1"));
     }
-    let mut cases: Vec<Case> = if args.vary.is_empty() {
+    let mut cases: Vec<Case> = if vary.is_empty() {
         Vec::new()
     } else {
-        product(&args.vary)?
+        product(vary)?
     };
-    for s in &args.cases {
+    for s in named {
         if s.ends_with(':') {
             cases.push(Case {
                 label: s.trim_end_matches(':').into(),
@@ -110,22 +118,21 @@ fn ablate_inner(args: &AblateArgs) -> Result<(), ConfigError> {
             cases.push(Case::parse(s)?);
         }
     }
-    if args.table1 {
+    if table1 {
         cases.extend(crate::ablation::table1_cases());
     }
-    if cases.is_empty() || args.paper_cases {
+    if cases.is_empty() || paper {
         cases.extend(paper_cases());
     }
     // Every run's results are kept for the summary: bound the product before anything runs.
-    let runs = cases.len().saturating_mul(args.seeds);
+    let runs = cases.len().saturating_mul(seeds);
     if runs > MAX_RUNS {
         return Err(crate::config::field(
             "--seeds",
             format!(
-                "{} cases × {} seeds is {runs} runs, more than {MAX_RUNS} (each keeps its \
+                "{} cases × {seeds} seeds is {runs} runs, more than {MAX_RUNS} (each keeps its \
                  trajectories and figures for the summary)",
                 cases.len(),
-                args.seeds
             ),
         ));
     }
@@ -143,6 +150,19 @@ fn ablate_inner(args: &AblateArgs) -> Result<(), ConfigError> {
             ));
         }
     }
+    Ok(cases)
+}
+
+fn ablate_inner(args: &AblateArgs) -> Result<(), ConfigError> {
+    let c = &args.common;
+    let base = c.file.load()?;
+    let cases = cases_of(
+        &args.vary,
+        &args.cases,
+        args.table1,
+        args.paper_cases,
+        args.seeds,
+    )?;
     let out = c.out.clone().unwrap_or_else(|| base.output.dir.clone());
     // The output folder is made before anything runs: a path that cannot hold it fails now.
     std::fs::create_dir_all(&out).map_err(|e| ConfigError::Io {

@@ -1,0 +1,368 @@
+//! `Pose2`, `Pose3` and `Rot3`: the framework's manifold types, immutable, with numpy in and
+//! out. Retractions are the framework's canonical ones: right perturbations `x · Exp(δ)`,
+//! `δ = [x, y, θ]` for `Pose2` and `[ω; v]` (rotation first) for `Pose3`.
+
+use nalgebra::{Matrix3, Vector2, Vector3, Vector6};
+use numpy::{PyArray1, PyArray2};
+use pyo3::prelude::*;
+
+use crate::convert::{array1, fixed_of, input_err, matrix_of};
+
+fn rows3(m: &Matrix3<f64>) -> Vec<Vec<f64>> {
+    (0..3).map(|i| (0..3).map(|j| m[(i, j)]).collect()).collect()
+}
+
+fn mat3(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Matrix3<f64>> {
+    let (r, c, v) = matrix_of(obj, what)?;
+    if (r, c) != (3, 3) {
+        return Err(input_err(format!("{what}: expected a 3×3 matrix, got {r}×{c}")));
+    }
+    Ok(Matrix3::from_row_slice(&v))
+}
+
+/// A planar pose `(x, y, θ)`: rotation by θ then translation.
+#[pyclass(module = "fgrcl", frozen, from_py_object)]
+#[derive(Clone, Copy, Debug)]
+pub struct Pose2(pub fg_core::Pose2);
+
+#[pymethods]
+impl Pose2 {
+    #[new]
+    #[pyo3(signature = (x = 0.0, y = 0.0, theta = 0.0))]
+    fn new(x: f64, y: f64, theta: f64) -> PyResult<Self> {
+        if !(x.is_finite() && y.is_finite() && theta.is_finite()) {
+            return Err(input_err("Pose2: x, y and theta must be finite"));
+        }
+        Ok(Self(fg_core::Pose2::new(x, y, theta)))
+    }
+    /// `Exp(ξ)` of `ξ = [x, y, θ]`.
+    #[staticmethod]
+    fn exp(xi: &Bound<'_, PyAny>) -> PyResult<Self> {
+        Ok(Self(fg_core::Pose2::exp(&Vector3::from(fixed_of::<3>(xi, "xi")?))))
+    }
+    /// From a 3×3 homogeneous matrix.
+    #[staticmethod]
+    fn from_matrix(m: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let m = mat3(m, "matrix")?;
+        Ok(Self(fg_core::Pose2::new(
+            m[(0, 2)],
+            m[(1, 2)],
+            m[(1, 0)].atan2(m[(0, 0)]),
+        )))
+    }
+    #[getter]
+    fn x(&self) -> f64 {
+        self.0.t.x
+    }
+    #[getter]
+    fn y(&self) -> f64 {
+        self.0.t.y
+    }
+    #[getter]
+    fn theta(&self) -> f64 {
+        self.0.theta
+    }
+    fn translation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array1(py, self.0.t.as_slice())
+    }
+    /// `[x, y, θ]`.
+    fn vector<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array1(py, &[self.0.t.x, self.0.t.y, self.0.theta])
+    }
+    /// The 3×3 homogeneous matrix.
+    fn matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let (c, s) = (self.0.theta.cos(), self.0.theta.sin());
+        let rows = vec![
+            vec![c, -s, self.0.t.x],
+            vec![s, c, self.0.t.y],
+            vec![0.0, 0.0, 1.0],
+        ];
+        Ok(PyArray2::from_vec2(py, &rows)?)
+    }
+    /// `self · other`.
+    fn compose(&self, other: &Pose2) -> Self {
+        Self(self.0.compose(&other.0))
+    }
+    fn __mul__(&self, other: &Pose2) -> Self {
+        self.compose(other)
+    }
+    fn inverse(&self) -> Self {
+        Self(self.0.inverse())
+    }
+    /// `self⁻¹ · other`.
+    fn between(&self, other: &Pose2) -> Self {
+        Self(self.0.between(&other.0))
+    }
+    /// `Log(self)` as `[x, y, θ]`.
+    fn log<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array1(py, self.0.log().as_slice())
+    }
+    /// `self · Exp(δ)`.
+    fn retract(&self, delta: &Bound<'_, PyAny>) -> PyResult<Self> {
+        Ok(Self(self.0.retract(&Vector3::from(fixed_of::<3>(delta, "delta")?))))
+    }
+    /// `Log(self⁻¹ · other)`, so that `self.retract(self.local(other)) == other`.
+    fn local<'py>(&self, py: Python<'py>, other: &Pose2) -> Bound<'py, PyArray1<f64>> {
+        array1(py, self.0.local(&other.0).as_slice())
+    }
+    /// `R p + t`.
+    fn transform_from<'py>(
+        &self,
+        py: Python<'py>,
+        p: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let p = Vector2::from(fixed_of::<2>(p, "point")?);
+        Ok(array1(py, self.0.transform_from(&p).as_slice()))
+    }
+    /// `Rᵀ (p − t)`.
+    fn transform_to<'py>(
+        &self,
+        py: Python<'py>,
+        p: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let p = Vector2::from(fixed_of::<2>(p, "point")?);
+        Ok(array1(py, self.0.transform_to(&p).as_slice()))
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "Pose2(x={}, y={}, theta={})",
+            self.0.t.x, self.0.t.y, self.0.theta
+        )
+    }
+    fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
+        other
+            .cast::<Pose2>()
+            .map(|o| o.get().0 == self.0)
+            .unwrap_or(false)
+    }
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (f64, f64, f64))> {
+        Ok((
+            py.get_type::<Pose2>().into_any(),
+            (self.0.t.x, self.0.t.y, self.0.theta),
+        ))
+    }
+}
+
+/// A 3-D rotation (a unit quaternion inside).
+#[pyclass(module = "fgrcl", frozen, from_py_object)]
+#[derive(Clone, Copy, Debug)]
+pub struct Rot3(pub fg_core::Rot3);
+
+#[pymethods]
+impl Rot3 {
+    /// From a 3×3 rotation matrix (the identity without one).
+    #[new]
+    #[pyo3(signature = (matrix = None))]
+    fn new(matrix: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+        match matrix {
+            None => Ok(Self(fg_core::Rot3::identity())),
+            Some(m) => {
+                let m = mat3(m, "matrix")?;
+                let orth = (m.transpose() * m - Matrix3::identity()).amax();
+                if orth > 1e-6 || m.determinant() < 0.0 {
+                    return Err(input_err(format!(
+                        "matrix: not a rotation (‖RᵀR − I‖max = {orth:.3e}, det = {:.6})",
+                        m.determinant()
+                    )));
+                }
+                Ok(Self(fg_core::Rot3::from_matrix(&m)))
+            }
+        }
+    }
+    /// From a unit quaternion `w, x, y, z` (normalised; zero refused).
+    #[staticmethod]
+    fn from_quaternion(w: f64, x: f64, y: f64, z: f64) -> PyResult<Self> {
+        let n = (w * w + x * x + y * y + z * z).sqrt();
+        if !n.is_finite() || n < 1e-12 {
+            return Err(input_err("quaternion: zero or non-finite"));
+        }
+        fg_core::Rot3::from_quaternion(w, x, y, z)
+            .map(Self)
+            .ok_or_else(|| input_err("quaternion: zero"))
+    }
+    /// `Rz(yaw) Ry(pitch) Rx(roll)`.
+    #[staticmethod]
+    fn rpy(roll: f64, pitch: f64, yaw: f64) -> Self {
+        Self(fg_core::Rot3::from_rpy(roll, pitch, yaw))
+    }
+    /// `Exp(ω)`.
+    #[staticmethod]
+    fn exp(w: &Bound<'_, PyAny>) -> PyResult<Self> {
+        Ok(Self(fg_core::Rot3::exp(&Vector3::from(fixed_of::<3>(w, "omega")?))))
+    }
+    /// `[w, x, y, z]`.
+    fn quaternion<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array1(py, &self.0.wxyz())
+    }
+    fn matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        Ok(PyArray2::from_vec2(py, &rows3(&self.0.matrix()))?)
+    }
+    fn compose(&self, other: &Rot3) -> Self {
+        Self(self.0.compose(&other.0))
+    }
+    fn __mul__(&self, other: &Rot3) -> Self {
+        self.compose(other)
+    }
+    fn inverse(&self) -> Self {
+        Self(self.0.inverse())
+    }
+    /// `self⁻¹ · other`.
+    fn between(&self, other: &Rot3) -> Self {
+        Self(self.0.between(&other.0))
+    }
+    fn log<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array1(py, self.0.log().as_slice())
+    }
+    /// `self · Exp(δ)`.
+    fn retract(&self, delta: &Bound<'_, PyAny>) -> PyResult<Self> {
+        Ok(Self(self.0.retract(&Vector3::from(fixed_of::<3>(delta, "delta")?))))
+    }
+    /// `Log(self⁻¹ · other)`.
+    fn local<'py>(&self, py: Python<'py>, other: &Rot3) -> Bound<'py, PyArray1<f64>> {
+        array1(py, self.0.local(&other.0).as_slice())
+    }
+    /// `R v`.
+    fn rotate<'py>(&self, py: Python<'py>, v: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let v = Vector3::from(fixed_of::<3>(v, "vector")?);
+        Ok(array1(py, self.0.rotate(&v).as_slice()))
+    }
+    /// `Rᵀ v`.
+    fn unrotate<'py>(&self, py: Python<'py>, v: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let v = Vector3::from(fixed_of::<3>(v, "vector")?);
+        Ok(array1(py, self.0.unrotate(&v).as_slice()))
+    }
+    fn __repr__(&self) -> String {
+        let q = self.0.wxyz();
+        format!("Rot3.from_quaternion({}, {}, {}, {})", q[0], q[1], q[2], q[3])
+    }
+    fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
+        other
+            .cast::<Rot3>()
+            .map(|o| o.get().0.wxyz() == self.0.wxyz())
+            .unwrap_or(false)
+    }
+}
+
+/// A 3-D pose `(R, t)`: `x ↦ R x + t`.
+#[pyclass(module = "fgrcl", frozen, from_py_object)]
+#[derive(Clone, Copy, Debug)]
+pub struct Pose3(pub fg_core::Pose3);
+
+#[pymethods]
+impl Pose3 {
+    /// From a rotation (a `Rot3` or a 3×3 matrix) and a translation.
+    #[new]
+    #[pyo3(signature = (rotation = None, translation = None))]
+    fn new(
+        rotation: Option<&Bound<'_, PyAny>>,
+        translation: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let rot = match rotation {
+            None => fg_core::Rot3::identity(),
+            Some(r) => match r.cast::<Rot3>() {
+                Ok(r) => r.get().0,
+                Err(_) => Rot3::new(Some(r))?.0,
+            },
+        };
+        let t = match translation {
+            None => Vector3::zeros(),
+            Some(t) => Vector3::from(fixed_of::<3>(t, "translation")?),
+        };
+        Ok(Self(fg_core::Pose3::new(rot, t)))
+    }
+    /// From a 4×4 homogeneous matrix.
+    #[staticmethod]
+    fn from_matrix(m: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let (r, c, v) = matrix_of(m, "matrix")?;
+        if (r, c) != (4, 4) {
+            return Err(input_err(format!("matrix: expected 4×4, got {r}×{c}")));
+        }
+        let py = m.py();
+        let rot = numpy::PyArray2::from_vec2(
+            py,
+            &[v[0..3].to_vec(), v[4..7].to_vec(), v[8..11].to_vec()],
+        )?;
+        let rot = Rot3::new(Some(rot.as_any()))?.0;
+        Ok(Self(fg_core::Pose3::new(rot, Vector3::new(v[3], v[7], v[11]))))
+    }
+    /// `Exp(ξ)`, `ξ = [ω; v]`.
+    #[staticmethod]
+    fn exp(xi: &Bound<'_, PyAny>) -> PyResult<Self> {
+        Ok(Self(fg_core::Pose3::exp(&Vector6::from(fixed_of::<6>(xi, "xi")?))))
+    }
+    fn rotation(&self) -> Rot3 {
+        Rot3(self.0.rot)
+    }
+    fn translation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array1(py, self.0.t.as_slice())
+    }
+    /// The 4×4 homogeneous matrix.
+    fn matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let r = self.0.rot.matrix();
+        let mut rows = rows3(&r);
+        for (i, row) in rows.iter_mut().enumerate() {
+            row.push(self.0.t[i]);
+        }
+        rows.push(vec![0.0, 0.0, 0.0, 1.0]);
+        Ok(PyArray2::from_vec2(py, &rows)?)
+    }
+    fn compose(&self, other: &Pose3) -> Self {
+        Self(self.0.compose(&other.0))
+    }
+    fn __mul__(&self, other: &Pose3) -> Self {
+        self.compose(other)
+    }
+    fn inverse(&self) -> Self {
+        Self(self.0.inverse())
+    }
+    /// `self⁻¹ · other`.
+    fn between(&self, other: &Pose3) -> Self {
+        Self(self.0.between(&other.0))
+    }
+    /// `Log(self)` as `[ω; v]`.
+    fn log<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array1(py, self.0.log().as_slice())
+    }
+    /// `self · Exp(δ)`, `δ = [ω; v]`.
+    fn retract(&self, delta: &Bound<'_, PyAny>) -> PyResult<Self> {
+        Ok(Self(self.0.retract(&Vector6::from(fixed_of::<6>(delta, "delta")?))))
+    }
+    /// `Log(self⁻¹ · other)`.
+    fn local<'py>(&self, py: Python<'py>, other: &Pose3) -> Bound<'py, PyArray1<f64>> {
+        array1(py, self.0.local(&other.0).as_slice())
+    }
+    /// `R p + t`.
+    fn transform_from<'py>(
+        &self,
+        py: Python<'py>,
+        p: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let p = Vector3::from(fixed_of::<3>(p, "point")?);
+        Ok(array1(py, self.0.transform_from(&p).as_slice()))
+    }
+    /// `Rᵀ (p − t)`.
+    fn transform_to<'py>(
+        &self,
+        py: Python<'py>,
+        p: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let p = Vector3::from(fixed_of::<3>(p, "point")?);
+        Ok(array1(py, self.0.transform_to(&p).as_slice()))
+    }
+    fn __repr__(&self) -> String {
+        let q = self.0.rot.wxyz();
+        format!(
+            "Pose3(q=[{}, {}, {}, {}], t=[{}, {}, {}])",
+            q[0], q[1], q[2], q[3], self.0.t.x, self.0.t.y, self.0.t.z
+        )
+    }
+    fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
+        other
+            .cast::<Pose3>()
+            .map(|o| {
+                let o = o.get().0;
+                o.rot.wxyz() == self.0.rot.wxyz() && o.t == self.0.t
+            })
+            .unwrap_or(false)
+    }
+}
