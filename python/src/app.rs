@@ -34,19 +34,25 @@ impl Config {
     #[staticmethod]
     #[pyo3(signature = (sets = None))]
     fn default(sets: Option<Vec<String>>) -> PyResult<Self> {
-        AppConfig::load(None, &sets_of(sets)).map(Self).map_err(config_err)
+        AppConfig::load(None, &sets_of(sets))
+            .map(Self)
+            .map_err(config_err)
     }
     /// From TOML text.
     #[staticmethod]
     #[pyo3(signature = (text, sets = None))]
     fn from_toml(text: &str, sets: Option<Vec<String>>) -> PyResult<Self> {
-        AppConfig::from_toml("<toml>", text, &sets_of(sets)).map(Self).map_err(config_err)
+        AppConfig::from_toml("<toml>", text, &sets_of(sets))
+            .map(Self)
+            .map_err(config_err)
     }
     /// From a TOML file (relative dataset paths resolved against its folder).
     #[staticmethod]
     #[pyo3(signature = (path, sets = None))]
     fn from_file(path: PathBuf, sets: Option<Vec<String>>) -> PyResult<Self> {
-        AppConfig::load(Some(&path), &sets_of(sets)).map(Self).map_err(config_err)
+        AppConfig::load(Some(&path), &sets_of(sets))
+            .map(Self)
+            .map_err(config_err)
     }
     /// From a dict of the TOML's tables (`{"association": {"method": "gnn"}, ...}`); what it
     /// leaves out keeps the default.
@@ -54,8 +60,11 @@ impl Config {
     #[pyo3(signature = (d, sets = None))]
     fn from_dict(d: &Bound<'_, PyAny>, sets: Option<Vec<String>>) -> PyResult<Self> {
         let v = to_json(d)?;
-        let text = toml::to_string(&v).map_err(|e| config_err(format!("the dict is not a TOML table: {e}")))?;
-        AppConfig::from_toml("<dict>", &text, &sets_of(sets)).map(Self).map_err(config_err)
+        let text = toml::to_string(&v)
+            .map_err(|e| config_err(format!("the dict is not a TOML table: {e}")))?;
+        AppConfig::from_toml("<dict>", &text, &sets_of(sets))
+            .map(Self)
+            .map_err(config_err)
     }
     /// A copy with `path=value` overrides.
     fn with_sets(&self, sets: Vec<String>) -> PyResult<Self> {
@@ -108,9 +117,17 @@ fn results<'py>(py: Python<'py>, a: &Ablation, runs: bool) -> PyResult<Bound<'py
                 let r = PyDict::new(py);
                 r.set_item("seed", run.seed)?;
                 r.set_item("times", numpy::PyArray1::from_slice(py, &run.times))?;
-                let (truth, est, smooth, first) = (PyList::empty(py), PyList::empty(py), PyList::empty(py), PyList::empty(py));
+                let (truth, est, smooth, first) = (
+                    PyList::empty(py),
+                    PyList::empty(py),
+                    PyList::empty(py),
+                    PyList::empty(py),
+                );
                 for (i, t) in run.robots.iter().enumerate() {
-                    truth.append(poses(py, run.truth.get(i).map(|v| v.as_slice()).unwrap_or(&[]))?)?;
+                    truth.append(poses(
+                        py,
+                        run.truth.get(i).map(|v| v.as_slice()).unwrap_or(&[]),
+                    )?)?;
                     est.append(poses(py, &t.estimate)?)?;
                     smooth.append(poses(py, &t.smoothed)?)?;
                     first.append(t.first_keyframe)?;
@@ -147,13 +164,33 @@ pub fn ablate<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let base = config_or_default(config)?;
     let named = case_strings(cases)?;
-    let list = fgrcl_app::commands::run::cases_of(&vary.unwrap_or_default(), &named, table1, paper_cases, seeds)
-        .map_err(config_err)?;
+    let list = fgrcl_app::commands::run::cases_of(
+        &vary.unwrap_or_default(),
+        &named,
+        table1,
+        paper_cases,
+        seeds,
+    )
+    .map_err(config_err)?;
     if let Some(o) = &out {
-        std::fs::create_dir_all(o).map_err(|e| input_err(format!("{}: cannot create the output folder: {e}", o.display())))?;
+        std::fs::create_dir_all(o).map_err(|e| {
+            input_err(format!(
+                "{}: cannot create the output folder: {e}",
+                o.display()
+            ))
+        })?;
     }
     let a = py
-        .detach(|| run_ablation(&base, list, seeds, threads.max(1), robot_threads.max(1), false))
+        .detach(|| {
+            run_ablation(
+                &base,
+                list,
+                seeds,
+                threads.max(1),
+                robot_threads.max(1),
+                false,
+            )
+        })
         .map_err(config_err)?;
     if let Some(o) = &out {
         py.detach(|| write_all(&a, o)).map_err(input_err)?;
@@ -169,10 +206,16 @@ fn case_strings(cases: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<String>> {
     if let Ok(d) = c.cast::<PyDict>() {
         let mut out = Vec::new();
         for (k, v) in d.iter() {
-            let label: String = k.extract().map_err(|_| config_err("cases: labels must be strings"))?;
+            let label: String = k
+                .extract()
+                .map_err(|_| config_err("cases: labels must be strings"))?;
             let sets: Vec<String> = match v.extract::<String>() {
                 Ok(s) => vec![s],
-                Err(_) => v.extract().map_err(|_| config_err(format!("cases.{label}: expected a list of \"path=value\" strings")))?,
+                Err(_) => v.extract().map_err(|_| {
+                    config_err(format!(
+                        "cases.{label}: expected a list of \"path=value\" strings"
+                    ))
+                })?,
             };
             out.push(format!("{label}:{}", sets.join(";")));
         }
@@ -192,18 +235,41 @@ pub fn run<'py>(
     runs: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
     let cases = PyList::new(py, ["run:"])?;
-    ablate(py, config, Some(cases.as_any()), None, 1, 1, robot_threads, out, false, false, runs)
+    ablate(
+        py,
+        config,
+        Some(cases.as_any()),
+        None,
+        1,
+        1,
+        robot_threads,
+        out,
+        false,
+        false,
+        runs,
+    )
 }
 
 /// Reads a g2o or TORO pose graph: `(graph, values, summary)`.
 #[pyfunction]
 #[pyo3(signature = (path, chart = "se3", toro3_info = "pose"))]
-pub fn read_g2o<'py>(py: Python<'py>, path: PathBuf, chart: &str, toro3_info: &str) -> PyResult<(FactorGraph, Values, Bound<'py, PyAny>)> {
-    let chart: fg_core::PoseChart = chart.parse().map_err(|e: String| config_err(format!("chart: {e}")))?;
+pub fn read_g2o<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    chart: &str,
+    toro3_info: &str,
+) -> PyResult<(FactorGraph, Values, Bound<'py, PyAny>)> {
+    let chart: fg_core::PoseChart = chart
+        .parse()
+        .map_err(|e: String| config_err(format!("chart: {e}")))?;
     let toro3_info = match toro3_info {
         "pose" => Toro3Info::Pose,
         "gtsam" => Toro3Info::Gtsam,
-        o => return Err(config_err(format!("toro3_info: unknown `{o}`, expected pose or gtsam"))),
+        o => {
+            return Err(config_err(format!(
+                "toro3_info: unknown `{o}`, expected pose or gtsam"
+            )))
+        }
     };
     let pg = py
         .detach(|| read_pose_graph(&path, &ReadOptions { chart, toro3_info }))
@@ -214,7 +280,12 @@ pub fn read_g2o<'py>(py: Python<'py>, path: PathBuf, chart: &str, toro3_info: &s
 
 /// Writes a pose graph as g2o.
 #[pyfunction]
-pub fn write_g2o_file(py: Python<'_>, path: PathBuf, graph: &FactorGraph, values: &Values) -> PyResult<()> {
+pub fn write_g2o_file(
+    py: Python<'_>,
+    path: PathBuf,
+    graph: &FactorGraph,
+    values: &Values,
+) -> PyResult<()> {
     let (g, v) = (&graph.0, &values.0);
     py.detach(|| write_g2o(&path, g, v)).map_err(input_err)
 }
@@ -232,17 +303,27 @@ impl Associator {
     #[pyo3(signature = (method = "jpda", settings = None))]
     fn new(method: &str, settings: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
         let s = settings_json(settings)?;
-        let inner = fg_assoc::build_associator(method, &s).map_err(|e| config_err(format!("method {method}: {e}")))?;
-        Ok(Self { name: method.into(), inner })
+        let inner = fg_assoc::build_associator(method, &s)
+            .map_err(|e| config_err(format!("method {method}: {e}")))?;
+        Ok(Self {
+            name: method.into(),
+            inner,
+        })
     }
     /// One scan (a dict as `fgrcl assoc` reads: `targets` with `zhat` and `S`, `detections`,
     /// `p_d`, `p_g`, `clutter_density`, ...) in; `{"beta", "beta0", "targets", ...}` out, with
     /// `beta` a numpy array (detections × targets).
-    fn associate<'py>(&self, py: Python<'py>, scan: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn associate<'py>(
+        &self,
+        py: Python<'py>,
+        scan: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let v = to_json(scan)?;
         let s = Scan::from_json(&v).map_err(|e| input_err(format!("scan: {e}")))?;
         let inner = &self.inner;
-        let r = py.detach(|| inner.associate(&s)).map_err(|e| input_err(format!("scan: {e}")))?;
+        let r = py
+            .detach(|| inner.associate(&s))
+            .map_err(|e| input_err(format!("scan: {e}")))?;
         let d = PyDict::new(py);
         d.set_item("method", &self.name)?;
         let targets: Vec<serde_json::Value> = s

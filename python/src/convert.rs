@@ -84,9 +84,9 @@ fn to_json_at(obj: &Bound<'_, PyAny>, depth: usize, path: &str) -> PyResult<Valu
     }
     if obj.is_instance_of::<PyFloat>() {
         let x: f64 = obj.extract()?;
-        return Number::from_f64(x).map(Value::Number).ok_or_else(|| {
-            input_err(format!("{}: {x} is not a finite number", here()))
-        });
+        return Number::from_f64(x)
+            .map(Value::Number)
+            .ok_or_else(|| input_err(format!("{}: {x} is not a finite number", here())));
     }
     if let Ok(s) = obj.cast::<PyString>() {
         return Ok(Value::String(s.to_cow()?.into_owned()));
@@ -103,9 +103,9 @@ fn to_json_at(obj: &Bound<'_, PyAny>, depth: usize, path: &str) -> PyResult<Valu
     if let Ok(d) = obj.cast::<PyDict>() {
         let mut m = Map::new();
         for (k, v) in d.iter() {
-            let k: String = k.extract().map_err(|_| {
-                input_err(format!("{}: dictionary keys must be strings", here()))
-            })?;
+            let k: String = k
+                .extract()
+                .map_err(|_| input_err(format!("{}: dictionary keys must be strings", here())))?;
             let sub = if path.is_empty() {
                 k.clone()
             } else {
@@ -266,13 +266,15 @@ pub fn array1<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {
 }
 
 /// A column-major nalgebra matrix as a 2-D numpy array.
-pub fn array2<'py>(py: Python<'py>, m: &nalgebra::DMatrix<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+pub fn array2<'py>(
+    py: Python<'py>,
+    m: &nalgebra::DMatrix<f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let rows: Vec<Vec<f64>> = (0..m.nrows())
         .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
         .collect();
     if rows.is_empty() {
-        return Ok(PyArray1::<f64>::zeros(py, 0, false)
-            .reshape([0, m.ncols()])?);
+        return Ok(PyArray1::<f64>::zeros(py, 0, false).reshape([0, m.ncols()])?);
     }
     PyArray2::from_vec2(py, &rows).map_err(|e| solve_err(e.to_string()))
 }

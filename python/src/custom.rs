@@ -168,7 +168,9 @@ impl Batch {
                 ),
             ));
         }
-        let x = self.gather(values, i, &slots).ok_or_else(|| self.fail(i, "a key is missing"))?;
+        let x = self
+            .gather(values, i, &slots)
+            .ok_or_else(|| self.fail(i, "a key is missing"))?;
         let want_jac = jac.is_some();
         let fresh = c.inputs[i] == x && (!want_jac || c.jacobians[i].is_some());
         if !fresh {
@@ -209,8 +211,12 @@ impl Batch {
         }
         let cols: usize = slots.iter().map(|s| s.tangent).sum();
         let (res, jacs) = Python::attach(|py| -> Result<_, FactorError> {
-            let data = self.data_rows(py, &rows, n).map_err(|e| self.fail(rows[0], e))?;
-            let (res, mut jacs) = self.call(py, slots, &inputs, &data, &mut c.calls).map_err(|e| self.fail(rows[0], e))?;
+            let data = self
+                .data_rows(py, &rows, n)
+                .map_err(|e| self.fail(rows[0], e))?;
+            let (res, mut jacs) = self
+                .call(py, slots, &inputs, &data, &mut c.calls)
+                .map_err(|e| self.fail(rows[0], e))?;
             if jacs.is_none() && want_jac {
                 jacs = Some(
                     self.differences(py, values, &rows, slots, &inputs, &data, &mut c.calls)
@@ -233,7 +239,12 @@ impl Batch {
     }
 
     /// The data rows of `rows` (all of it when every factor is evaluated).
-    fn data_rows<'py>(&self, py: Python<'py>, rows: &[usize], n: usize) -> PyResult<Bound<'py, PyAny>> {
+    fn data_rows<'py>(
+        &self,
+        py: Python<'py>,
+        rows: &[usize],
+        n: usize,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let Some(d) = &self.data else {
             return Ok(py.None().into_bound(py));
         };
@@ -279,7 +290,9 @@ impl Batch {
         let out = self.func.bind(py).call1((xs, data))?;
         let (r, js) = if self.analytic {
             let t = out.cast::<PyTuple>().map_err(|_| {
-                input_err("with jacobians=True the function must return (residual, [J_1, ..., J_k])")
+                input_err(
+                    "with jacobians=True the function must return (residual, [J_1, ..., J_k])",
+                )
             })?;
             if t.len() != 2 {
                 return Err(input_err("expected (residual, [J_1, ..., J_k])"));
@@ -288,7 +301,13 @@ impl Batch {
         } else {
             (out, None)
         };
-        let lead = |what: &str| if self.vectorized { format!("({m}, {what})") } else { format!("({what})") };
+        let lead = |what: &str| {
+            if self.vectorized {
+                format!("({m}, {what})")
+            } else {
+                format!("({what})")
+            }
+        };
         let res = self.read(&r, &[self.dim], m, &lead(&self.dim.to_string()), "residual")?;
         let Some(js) = js else {
             return Ok((res, None));
@@ -307,11 +326,18 @@ impl Batch {
         let mut c0 = 0;
         for (k, (j, s)) in js.iter().zip(slots).enumerate() {
             let d = s.tangent;
-            let block = self.read(j, &[dim, d], m, &lead(&format!("{dim}, {d}")), &format!("J_{}", k + 1))?;
+            let block = self.read(
+                j,
+                &[dim, d],
+                m,
+                &lead(&format!("{dim}, {d}")),
+                &format!("J_{}", k + 1),
+            )?;
             for p in 0..m {
                 for row in 0..dim {
                     for col in 0..d {
-                        jac[p * dim * cols + (c0 + col) * dim + row] = block[(p * dim + row) * d + col];
+                        jac[p * dim * cols + (c0 + col) * dim + row] =
+                            block[(p * dim + row) * d + col];
                     }
                 }
             }
@@ -321,7 +347,14 @@ impl Batch {
     }
 
     /// A returned array of shape `(m, *shape)` (or `shape` for a single factor), row-major.
-    fn read(&self, obj: &Bound<'_, PyAny>, shape: &[usize], m: usize, expect: &str, what: &str) -> PyResult<Vec<f64>> {
+    fn read(
+        &self,
+        obj: &Bound<'_, PyAny>,
+        shape: &[usize],
+        m: usize,
+        expect: &str,
+        what: &str,
+    ) -> PyResult<Vec<f64>> {
         let py = obj.py();
         let arr = match obj.cast::<PyArrayDyn<f64>>() {
             Ok(a) if a.is_c_contiguous() => a.clone(),
@@ -340,10 +373,16 @@ impl Batch {
         let ok = arr.shape() == want.as_slice()
             || (shape == [1] && arr.shape() == &want[..want.len() - 1]);
         if !ok {
-            return Err(input_err(format!("{what}: expected shape {expect}, got {:?}", arr.shape())));
+            return Err(input_err(format!(
+                "{what}: expected shape {expect}, got {:?}",
+                arr.shape()
+            )));
         }
         let ro = arr.readonly();
-        let v = ro.as_slice().map_err(|e| input_err(format!("{what}: {e}")))?.to_vec();
+        let v = ro
+            .as_slice()
+            .map_err(|e| input_err(format!("{what}: {e}")))?
+            .to_vec();
         if let Some(x) = v.iter().find(|x| !x.is_finite()) {
             return Err(input_err(format!("{what}: entry {x} is not finite")));
         }
@@ -375,7 +414,10 @@ impl Batch {
                     e[t] = sign * h;
                     let mut xs = inputs.to_vec();
                     for (p, &i) in rows.iter().enumerate() {
-                        let v = values.value(self.row_keys(i)[k]).map_err(input_err)?.retract(&e);
+                        let v = values
+                            .value(self.row_keys(i)[k])
+                            .map_err(input_err)?
+                            .retract(&e);
                         let mut amb = Vec::with_capacity(s.ambient);
                         push_ambient(&v, &mut amb);
                         xs[p][a0..a0 + s.ambient].copy_from_slice(&amb);
@@ -444,7 +486,12 @@ impl fg_core::Factor for PyFactor {
     fn robust(&self) -> Option<&RobustKernel> {
         self.batch.robust.as_ref()
     }
-    fn evaluate(&self, values: &Values, r: &mut [f64], jac: Option<&mut [f64]>) -> Result<(), FactorError> {
+    fn evaluate(
+        &self,
+        values: &Values,
+        r: &mut [f64],
+        jac: Option<&mut [f64]>,
+    ) -> Result<(), FactorError> {
         self.batch.evaluate(self.index, values, r, jac)
     }
     fn validate(&self) -> Result<(), FactorError> {
@@ -458,8 +505,10 @@ impl fg_core::Factor for PyFactor {
 fn noise_of(obj: Option<&Bound<'_, PyAny>>, dim: usize) -> PyResult<NoiseModel> {
     match obj {
         Some(o) if !o.is_none() => {
-            let n: NoiseModel = serde_json::from_value(to_json(o)?).map_err(|e| input_err(format!("noise: {e}")))?;
-            n.check_dim(dim).map_err(|e| input_err(format!("noise: {e}")))?;
+            let n: NoiseModel = serde_json::from_value(to_json(o)?)
+                .map_err(|e| input_err(format!("noise: {e}")))?;
+            n.check_dim(dim)
+                .map_err(|e| input_err(format!("noise: {e}")))?;
             Ok(n)
         }
         _ => NoiseModel::isotropic(dim, 1.0).map_err(|e| input_err(format!("noise: {e}"))),
@@ -503,7 +552,9 @@ fn make_batch(
         return Err(input_err(format!("dim: {dim}, expected 1 to 1000")));
     }
     let rows: Vec<Vec<Key>> = if vectorized {
-        keys.try_iter()?.map(|r| keys_of(&r?)).collect::<PyResult<_>>()?
+        keys.try_iter()?
+            .map(|r| keys_of(&r?))
+            .collect::<PyResult<_>>()?
     } else {
         vec![keys_of(keys)?]
     };
@@ -512,25 +563,37 @@ fn make_batch(
         return Err(input_err("keys: at least one factor with at least one key"));
     }
     if let Some(i) = rows.iter().position(|r| r.len() != arity) {
-        return Err(input_err(format!("keys[{i}]: {} keys, the first factor has {arity}", rows[i].len())));
+        return Err(input_err(format!(
+            "keys[{i}]: {} keys, the first factor has {arity}",
+            rows[i].len()
+        )));
     }
     let n = rows.len();
     let data = match data {
         Some(d) if !d.is_none() => {
             if vectorized {
-                let len = d.len().map_err(|_| input_err("data: expected an array with one row per factor"))?;
+                let len = d
+                    .len()
+                    .map_err(|_| input_err("data: expected an array with one row per factor"))?;
                 if len != n {
                     return Err(input_err(format!("data: {len} rows for {n} factors")));
                 }
             }
-            Some(d.clone().unbind())
+            let np = d.py().import("numpy")?;
+            Some(
+                np.call_method1("asarray", (d, "float64"))
+                    .map_err(|e| input_err(format!("data: not a numeric array ({e})")))?
+                    .unbind(),
+            )
         }
         _ => None,
     };
     let robust = match robust {
         Some(r) if !r.is_none() => {
-            let k: RobustKernel = serde_json::from_value(to_json(r)?).map_err(|e| input_err(format!("robust: {e}")))?;
-            k.validate().map_err(|e| input_err(format!("robust: {e}")))?;
+            let k: RobustKernel = serde_json::from_value(to_json(r)?)
+                .map_err(|e| input_err(format!("robust: {e}")))?;
+            k.validate()
+                .map_err(|e| input_err(format!("robust: {e}")))?;
             Some(k)
         }
         _ => None,
@@ -572,7 +635,9 @@ impl CustomFactors {
         robust: Option<&Bound<'_, PyAny>>,
         name: &str,
     ) -> PyResult<Self> {
-        Ok(Self(Arc::new(make_batch(keys, dim, func, noise, data, jacobians, robust, name, true)?)))
+        Ok(Self(Arc::new(make_batch(
+            keys, dim, func, noise, data, jacobians, robust, name, true,
+        )?)))
     }
     fn __len__(&self) -> usize {
         self.0.len()
@@ -580,7 +645,10 @@ impl CustomFactors {
     /// Factor `i` of the batch.
     fn __getitem__(&self, i: usize) -> PyResult<Factor> {
         if i >= self.0.len() {
-            return Err(pyo3::exceptions::PyIndexError::new_err(format!("factor {i} of {}", self.0.len())));
+            return Err(pyo3::exceptions::PyIndexError::new_err(format!(
+                "factor {i} of {}",
+                self.0.len()
+            )));
         }
         Ok(Factor(self.factor_box(i)))
     }
@@ -606,6 +674,8 @@ pub fn custom_factor(
     robust: Option<&Bound<'_, PyAny>>,
     name: &str,
 ) -> PyResult<Factor> {
-    let b = CustomFactors(Arc::new(make_batch(keys, dim, func, noise, data, jacobians, robust, name, false)?));
+    let b = CustomFactors(Arc::new(make_batch(
+        keys, dim, func, noise, data, jacobians, robust, name, false,
+    )?));
     Ok(Factor(b.factor_box(0)))
 }

@@ -29,7 +29,12 @@ fn rows_of(dim: usize, cols: usize, colmajor: &[f64]) -> Vec<Vec<f64>> {
         .collect()
 }
 
-fn matrix<'py>(py: Python<'py>, rows: usize, cols: usize, colmajor: &[f64]) -> PyResult<Bound<'py, PyArray2<f64>>> {
+fn matrix<'py>(
+    py: Python<'py>,
+    rows: usize,
+    cols: usize,
+    colmajor: &[f64],
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     if rows == 0 || cols == 0 {
         return Ok(PyArray2::zeros(py, [rows, cols], false));
     }
@@ -54,7 +59,14 @@ impl Factor {
             Some(d) => to_json(d.as_any())?,
             None => Json::Object(Default::default()),
         };
-        m["keys"] = Json::from(keys);
+        // Unary kinds name their variable `key`, the others `keys`.
+        let unary = fg_core::registry::factor_plugin(kind)
+            .map(|p| p.measurement_fields.iter().any(|f| f.name == "key"))
+            .unwrap_or(false);
+        match (unary, keys.as_slice()) {
+            (true, [k]) => m["key"] = Json::from(k.clone()),
+            _ => m["keys"] = Json::from(keys),
+        }
         let c = settings_json(config)?;
         build_factor(kind, &c, &m)
             .map(Self)
@@ -86,7 +98,8 @@ impl Factor {
     fn residual<'py>(&self, py: Python<'py>, values: &Values) -> PyResult<Bound<'py, PyAny>> {
         let (f, v) = (&*self.0, &values.0);
         let mut r = vec![0.0; f.dim()];
-        py.detach(|| f.evaluate(v, &mut r, None)).map_err(input_err)?;
+        py.detach(|| f.evaluate(v, &mut r, None))
+            .map_err(input_err)?;
         Ok(array1(py, &r).into_any())
     }
     /// `(r, [J_1, ..., J_k])`: the unwhitened residual and the Jacobian block of each key
@@ -95,7 +108,8 @@ impl Factor {
         let (f, v) = (&*self.0, &values.0);
         let cols = jacobian_cols(f, v).map_err(input_err)?;
         let (mut r, mut j) = (vec![0.0; f.dim()], vec![0.0; f.dim() * cols]);
-        py.detach(|| f.evaluate(v, &mut r, Some(&mut j))).map_err(input_err)?;
+        py.detach(|| f.evaluate(v, &mut r, Some(&mut j)))
+            .map_err(input_err)?;
         blocks(py, f, v, &r, &j)
     }
     /// `(b, [A_1, ..., A_k], cost)`: the whitened, weighted residual and Jacobian blocks
@@ -104,7 +118,9 @@ impl Factor {
         let (f, v) = (&*self.0, &values.0);
         let cols = jacobian_cols(f, v).map_err(input_err)?;
         let (mut r, mut j) = (vec![0.0; f.dim()], vec![0.0; f.dim() * cols]);
-        let cost = py.detach(|| linearize(f, v, &mut r, &mut j)).map_err(input_err)?;
+        let cost = py
+            .detach(|| linearize(f, v, &mut r, &mut j))
+            .map_err(input_err)?;
         let t = blocks(py, f, v, &r, &j)?;
         let (b, a): (Bound<'_, PyAny>, Bound<'_, PyAny>) = t.extract()?;
         Ok((b, a, cost).into_pyobject(py)?.into_any())
@@ -115,7 +131,11 @@ impl Factor {
         from_json(py, &v)
     }
     fn __repr__(&self) -> String {
-        format!("Factor({}, [{}])", self.0.kind(), fg_core::factor::format_keys(self.0.keys()))
+        format!(
+            "Factor({}, [{}])",
+            self.0.kind(),
+            fg_core::factor::format_keys(self.0.keys())
+        )
     }
 }
 
@@ -178,7 +198,11 @@ impl FactorGraph {
     }
     /// Adds a `Factor`, a `CustomFactors` batch or a list of them; returns the new factor ids
     /// (one int for a single `Factor`).
-    fn add<'py>(&mut self, py: Python<'py>, factor: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn add<'py>(
+        &mut self,
+        py: Python<'py>,
+        factor: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let ids = self.add_any(factor)?;
         if factor.cast::<Factor>().is_ok() {
             return Ok(ids[0].into_pyobject(py)?.into_any());
@@ -208,6 +232,28 @@ impl FactorGraph {
         let (g, v) = (&self.0, &values.0);
         py.detach(|| g.error(v)).map_err(input_err)
     }
+    /// Linearises every factor at `values` (what a solver does once per iteration):
+    /// `{"cost", "b", "rows", "cols", "data", "keys", "offsets", "shape"}`, the whitened
+    /// Jacobian `A` in coordinate form (`scipy.sparse.coo_matrix((data, (rows, cols)),
+    /// shape)`), columns ordered by key (`offsets[i]` the first column of `keys[i]`), and `b`
+    /// the whitened residual, so that the Gauss-Newton step solves `min ‖A δ + b‖`.
+    fn linearize<'py>(&self, py: Python<'py>, values: &Values) -> PyResult<Bound<'py, PyAny>> {
+        let (g, v) = (&self.0, &values.0);
+        let lin = py.detach(|| linearize_all(g, v)).map_err(input_err)?;
+        let d = PyDict::new(py);
+        d.set_item("cost", lin.cost)?;
+        d.set_item("b", array1(py, &lin.b))?;
+        d.set_item("rows", numpy::PyArray1::from_vec(py, lin.rows))?;
+        d.set_item("cols", numpy::PyArray1::from_vec(py, lin.cols))?;
+        d.set_item("data", numpy::PyArray1::from_vec(py, lin.data))?;
+        d.set_item(
+            "keys",
+            lin.keys.iter().map(|k| k.to_string()).collect::<Vec<_>>(),
+        )?;
+        d.set_item("offsets", lin.offsets)?;
+        d.set_item("shape", (lin.b.len(), lin.width))?;
+        Ok(d.into_any())
+    }
     /// The graph and `values` as versioned JSON text (`fgrcl graph` and the solvers read it).
     fn to_json(&self, py: Python<'_>, values: &Values) -> PyResult<String> {
         let (g, v) = (&self.0, &values.0);
@@ -223,8 +269,13 @@ impl FactorGraph {
     /// σ 1e-3 rad / 1e-2 m in 3-D, (1e-3 m, 1e-3 m, 1e-4 rad) in 2-D); returns the key.
     #[pyo3(signature = (values, chart = "se3"))]
     fn add_gauge_prior(&mut self, values: &Values, chart: &str) -> PyResult<Option<String>> {
-        let c: fg_core::PoseChart = chart.parse().map_err(|e: String| config_err(format!("chart: {e}")))?;
-        Ok(fgrcl_app::commands::solve::add_gauge_prior(&mut self.0, &values.0, c).map(|k| k.to_string()))
+        let c: fg_core::PoseChart = chart
+            .parse()
+            .map_err(|e: String| config_err(format!("chart: {e}")))?;
+        Ok(
+            fgrcl_app::commands::solve::add_gauge_prior(&mut self.0, &values.0, c)
+                .map(|k| k.to_string()),
+        )
     }
     fn __repr__(&self) -> String {
         format!("FactorGraph({} factors)", self.0.len())
@@ -250,4 +301,66 @@ pub fn check_jacobians<'py>(
     let mut j = serde_json::to_value(&rep).map_err(input_err)?;
     j["passed"] = Json::Bool(rep.passed());
     from_json(py, &j)
+}
+
+/// A graph's linearisation in coordinate form.
+struct Linearized {
+    cost: f64,
+    b: Vec<f64>,
+    rows: Vec<i64>,
+    cols: Vec<i64>,
+    data: Vec<f64>,
+    keys: Vec<fg_core::Key>,
+    offsets: Vec<usize>,
+    width: usize,
+}
+
+fn linearize_all(
+    g: &fg_core::FactorGraph,
+    v: &fg_core::Values,
+) -> Result<Linearized, fg_core::FactorError> {
+    let mut keys: Vec<fg_core::Key> = v.keys().collect();
+    keys.sort();
+    let mut offsets = Vec::with_capacity(keys.len());
+    let mut col = std::collections::HashMap::with_capacity(keys.len());
+    let mut width = 0;
+    for &k in &keys {
+        offsets.push(width);
+        col.insert(k, width);
+        width += v.value(k)?.dim();
+    }
+    let mut out = Linearized {
+        cost: 0.0,
+        b: Vec::new(),
+        rows: Vec::new(),
+        cols: Vec::new(),
+        data: Vec::new(),
+        keys,
+        offsets,
+        width,
+    };
+    let (mut r, mut j) = (Vec::new(), Vec::new());
+    for (_, f) in g.iter() {
+        let m = f.dim();
+        let cols = jacobian_cols(f, v)?;
+        r.resize(m, 0.0);
+        j.resize(m * cols, 0.0);
+        out.cost += linearize(f, v, &mut r, &mut j)?;
+        let row0 = out.b.len();
+        out.b.extend_from_slice(&r);
+        let mut c0 = 0;
+        for &k in f.keys() {
+            let d = v.value(k)?.dim();
+            let base = col[&k];
+            for c in 0..d {
+                for i in 0..m {
+                    out.rows.push((row0 + i) as i64);
+                    out.cols.push((base + c) as i64);
+                    out.data.push(j[(c0 + c) * m + i]);
+                }
+            }
+            c0 += d;
+        }
+    }
+    Ok(out)
 }

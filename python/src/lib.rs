@@ -36,7 +36,12 @@ fn associators(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
 /// check-jacobians --json`): `[{"kind", "cases", "max_rel_error"}, ...]`.
 #[pyfunction]
 #[pyo3(signature = (cases = 64, seed = 0, kind = None))]
-fn check_registered_jacobians(py: Python<'_>, cases: usize, seed: u64, kind: Option<String>) -> PyResult<Bound<'_, PyAny>> {
+fn check_registered_jacobians(
+    py: Python<'_>,
+    cases: usize,
+    seed: u64,
+    kind: Option<String>,
+) -> PyResult<Bound<'_, PyAny>> {
     if cases == 0 || cases > 1_000_000 {
         return Err(convert::config_err("cases: expected 1 to 1000000"));
     }

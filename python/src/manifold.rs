@@ -9,13 +9,17 @@ use pyo3::prelude::*;
 use crate::convert::{array1, fixed_of, input_err, matrix_of};
 
 fn rows3(m: &Matrix3<f64>) -> Vec<Vec<f64>> {
-    (0..3).map(|i| (0..3).map(|j| m[(i, j)]).collect()).collect()
+    (0..3)
+        .map(|i| (0..3).map(|j| m[(i, j)]).collect())
+        .collect()
 }
 
 fn mat3(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Matrix3<f64>> {
     let (r, c, v) = matrix_of(obj, what)?;
     if (r, c) != (3, 3) {
-        return Err(input_err(format!("{what}: expected a 3×3 matrix, got {r}×{c}")));
+        return Err(input_err(format!(
+            "{what}: expected a 3×3 matrix, got {r}×{c}"
+        )));
     }
     Ok(Matrix3::from_row_slice(&v))
 }
@@ -38,7 +42,9 @@ impl Pose2 {
     /// `Exp(ξ)` of `ξ = [x, y, θ]`.
     #[staticmethod]
     fn exp(xi: &Bound<'_, PyAny>) -> PyResult<Self> {
-        Ok(Self(fg_core::Pose2::exp(&Vector3::from(fixed_of::<3>(xi, "xi")?))))
+        Ok(Self(fg_core::Pose2::exp(&Vector3::from(fixed_of::<3>(
+            xi, "xi",
+        )?))))
     }
     /// From a 3×3 homogeneous matrix.
     #[staticmethod]
@@ -99,7 +105,10 @@ impl Pose2 {
     }
     /// `self · Exp(δ)`.
     fn retract(&self, delta: &Bound<'_, PyAny>) -> PyResult<Self> {
-        Ok(Self(self.0.retract(&Vector3::from(fixed_of::<3>(delta, "delta")?))))
+        Ok(Self(
+            self.0
+                .retract(&Vector3::from(fixed_of::<3>(delta, "delta")?)),
+        ))
     }
     /// `Log(self⁻¹ · other)`, so that `self.retract(self.local(other)) == other`.
     fn local<'py>(&self, py: Python<'py>, other: &Pose2) -> Bound<'py, PyArray1<f64>> {
@@ -188,7 +197,9 @@ impl Rot3 {
     /// `Exp(ω)`.
     #[staticmethod]
     fn exp(w: &Bound<'_, PyAny>) -> PyResult<Self> {
-        Ok(Self(fg_core::Rot3::exp(&Vector3::from(fixed_of::<3>(w, "omega")?))))
+        Ok(Self(fg_core::Rot3::exp(&Vector3::from(fixed_of::<3>(
+            w, "omega",
+        )?))))
     }
     /// `[w, x, y, z]`.
     fn quaternion<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
@@ -215,25 +226,39 @@ impl Rot3 {
     }
     /// `self · Exp(δ)`.
     fn retract(&self, delta: &Bound<'_, PyAny>) -> PyResult<Self> {
-        Ok(Self(self.0.retract(&Vector3::from(fixed_of::<3>(delta, "delta")?))))
+        Ok(Self(
+            self.0
+                .retract(&Vector3::from(fixed_of::<3>(delta, "delta")?)),
+        ))
     }
     /// `Log(self⁻¹ · other)`.
     fn local<'py>(&self, py: Python<'py>, other: &Rot3) -> Bound<'py, PyArray1<f64>> {
         array1(py, self.0.local(&other.0).as_slice())
     }
     /// `R v`.
-    fn rotate<'py>(&self, py: Python<'py>, v: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn rotate<'py>(
+        &self,
+        py: Python<'py>,
+        v: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let v = Vector3::from(fixed_of::<3>(v, "vector")?);
         Ok(array1(py, self.0.rotate(&v).as_slice()))
     }
     /// `Rᵀ v`.
-    fn unrotate<'py>(&self, py: Python<'py>, v: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn unrotate<'py>(
+        &self,
+        py: Python<'py>,
+        v: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let v = Vector3::from(fixed_of::<3>(v, "vector")?);
         Ok(array1(py, self.0.unrotate(&v).as_slice()))
     }
     fn __repr__(&self) -> String {
         let q = self.0.wxyz();
-        format!("Rot3.from_quaternion({}, {}, {}, {})", q[0], q[1], q[2], q[3])
+        format!(
+            "Rot3.from_quaternion({}, {}, {}, {})",
+            q[0], q[1], q[2], q[3]
+        )
     }
     fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
         other
@@ -283,12 +308,17 @@ impl Pose3 {
             &[v[0..3].to_vec(), v[4..7].to_vec(), v[8..11].to_vec()],
         )?;
         let rot = Rot3::new(Some(rot.as_any()))?.0;
-        Ok(Self(fg_core::Pose3::new(rot, Vector3::new(v[3], v[7], v[11]))))
+        Ok(Self(fg_core::Pose3::new(
+            rot,
+            Vector3::new(v[3], v[7], v[11]),
+        )))
     }
     /// `Exp(ξ)`, `ξ = [ω; v]`.
     #[staticmethod]
     fn exp(xi: &Bound<'_, PyAny>) -> PyResult<Self> {
-        Ok(Self(fg_core::Pose3::exp(&Vector6::from(fixed_of::<6>(xi, "xi")?))))
+        Ok(Self(fg_core::Pose3::exp(&Vector6::from(fixed_of::<6>(
+            xi, "xi",
+        )?))))
     }
     fn rotation(&self) -> Rot3 {
         Rot3(self.0.rot)
@@ -325,7 +355,10 @@ impl Pose3 {
     }
     /// `self · Exp(δ)`, `δ = [ω; v]`.
     fn retract(&self, delta: &Bound<'_, PyAny>) -> PyResult<Self> {
-        Ok(Self(self.0.retract(&Vector6::from(fixed_of::<6>(delta, "delta")?))))
+        Ok(Self(
+            self.0
+                .retract(&Vector6::from(fixed_of::<6>(delta, "delta")?)),
+        ))
     }
     /// `Log(self⁻¹ · other)`.
     fn local<'py>(&self, py: Python<'py>, other: &Pose3) -> Bound<'py, PyArray1<f64>> {

@@ -13,7 +13,7 @@ use crate::graph::FactorGraph;
 use crate::values::{value_of, Values};
 
 /// A solver's result: the optimised values and the report.
-#[pyclass(module = "fgrcl", frozen)]
+#[pyclass(module = "fgrcl", name = "Result", frozen)]
 pub struct Result_ {
     #[pyo3(get)]
     values: Py<Values>,
@@ -42,7 +42,10 @@ impl Result_ {
     }
     #[getter]
     fn termination(&self) -> String {
-        self.report["termination"].as_str().unwrap_or("").to_string()
+        self.report["termination"]
+            .as_str()
+            .unwrap_or("")
+            .to_string()
     }
     fn __repr__(&self) -> String {
         format!(
@@ -68,7 +71,11 @@ impl Solver {
     /// `Solver("levenberg-marquardt", max_iterations=50)`: settings as keywords or a dict.
     #[new]
     #[pyo3(signature = (name = "levenberg-marquardt", settings = None, **kwargs))]
-    fn new(name: &str, settings: Option<&Bound<'_, PyAny>>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+    fn new(
+        name: &str,
+        settings: Option<&Bound<'_, PyAny>>,
+        kwargs: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
         let mut s = settings_json(settings)?;
         if let Some(k) = kwargs {
             if let serde_json::Value::Object(m) = settings_json(Some(k.as_any()))? {
@@ -77,7 +84,8 @@ impl Solver {
                 }
             }
         }
-        let inner = fg_solvers::build_solver(name, &s).map_err(|e| config_err(format!("solver {name}: {e}")))?;
+        let inner = fg_solvers::build_solver(name, &s)
+            .map_err(|e| config_err(format!("solver {name}: {e}")))?;
         Ok(Self {
             name: name.to_string(),
             inner: Mutex::new(inner),
@@ -115,11 +123,17 @@ impl Marginals {
     #[new]
     fn new(py: Python<'_>, graph: &FactorGraph, values: &Values) -> PyResult<Self> {
         let (g, v) = (&graph.0, &values.0);
-        let m = py.detach(|| fg_solvers::Marginals::new(g, v)).map_err(solve_err)?;
+        let m = py
+            .detach(|| fg_solvers::Marginals::new(g, v))
+            .map_err(solve_err)?;
         Ok(Self(Mutex::new(m)))
     }
     /// The `d × d` covariance of one key.
-    fn covariance<'py>(&self, py: Python<'py>, key: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn covariance<'py>(
+        &self,
+        py: Python<'py>,
+        key: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let k = key_of(key)?;
         let m = &self.0;
         let c = py
@@ -128,11 +142,19 @@ impl Marginals {
         Ok(array2(py, &c)?.into_any())
     }
     /// The joint covariance of several keys, blocks in the given order.
-    fn joint_covariance<'py>(&self, py: Python<'py>, keys: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn joint_covariance<'py>(
+        &self,
+        py: Python<'py>,
+        keys: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let ks = keys_of(keys)?;
         let m = &self.0;
         let c = py
-            .detach(|| m.lock().unwrap_or_else(|p| p.into_inner()).joint_covariance(&ks))
+            .detach(|| {
+                m.lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .joint_covariance(&ks)
+            })
             .map_err(solve_err)?;
         Ok(array2(py, &c)?.into_any())
     }
@@ -173,24 +195,36 @@ impl Smoother {
     /// and its `settings`, and `marginalize=False` drops leaving variables instead.
     #[new]
     #[pyo3(signature = (kind = "incremental", lag = 10, solver = "levenberg-marquardt", settings = None, marginalize = true))]
-    fn new(kind: &str, lag: usize, solver: &str, settings: Option<&Bound<'_, PyAny>>, marginalize: bool) -> PyResult<Self> {
+    fn new(
+        kind: &str,
+        lag: usize,
+        solver: &str,
+        settings: Option<&Bound<'_, PyAny>>,
+        marginalize: bool,
+    ) -> PyResult<Self> {
         if lag == 0 {
             return Err(config_err("lag: must be at least 1"));
         }
         let s = settings_json(settings)?;
         let inner: Box<dyn fg_solvers::Smoother> = match kind {
             "batch" => {
-                let opt = fg_solvers::build_solver(solver, &s).map_err(|e| config_err(format!("solver {solver}: {e}")))?;
+                let opt = fg_solvers::build_solver(solver, &s)
+                    .map_err(|e| config_err(format!("solver {solver}: {e}")))?;
                 Box::new(FixedLagSmoother::new(opt, lag, marginalize))
             }
             "incremental" => {
                 if !marginalize {
                     return Err(config_err("marginalize=False is for the batch smoother"));
                 }
-                let st: IncrementalSettings = fg_core::registry::deserialize_section("settings", &s).map_err(config_err)?;
+                let st: IncrementalSettings =
+                    fg_core::registry::deserialize_section("settings", &s).map_err(config_err)?;
                 Box::new(IncrementalSmoother::new(st, lag).map_err(config_err)?)
             }
-            other => return Err(config_err(format!("smoother `{other}`: known: batch, incremental"))),
+            other => {
+                return Err(config_err(format!(
+                    "smoother `{other}`: known: batch, incremental"
+                )))
+            }
         };
         Ok(Self {
             kind: kind.to_string(),
@@ -217,11 +251,21 @@ impl Smoother {
     /// Adds one step after the newest (its new variables with initial values, as `Values` or
     /// a dict, and its new factors), moves the window and solves; returns the step's summary
     /// (`seconds`, `iterations`, `relinearized`, `refactored`).
-    fn update<'py>(&self, py: Python<'py>, values: &Bound<'_, PyAny>, factors: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn update<'py>(
+        &self,
+        py: Python<'py>,
+        values: &Bound<'_, PyAny>,
+        factors: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let (vs, fs) = (new_values(values)?, factor_list(factors)?);
         let inner = &self.inner;
         let r = py
-            .detach(|| inner.lock().unwrap_or_else(|p| p.into_inner()).update(vs, fs))
+            .detach(|| {
+                inner
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .update(vs, fs)
+            })
             .map_err(solve_err)?;
         let d = serde_json::json!({
             "seconds": r.seconds, "iterations": r.iterations,
@@ -230,17 +274,33 @@ impl Smoother {
         from_json(py, &d)
     }
     /// Adds variables of `step` (possibly older than the newest) and factors, without solving.
-    fn insert(&self, py: Python<'_>, step: usize, values: &Bound<'_, PyAny>, factors: &Bound<'_, PyAny>) -> PyResult<()> {
+    fn insert(
+        &self,
+        py: Python<'_>,
+        step: usize,
+        values: &Bound<'_, PyAny>,
+        factors: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
         let (vs, fs) = (new_values(values)?, factor_list(factors)?);
         let inner = &self.inner;
-        py.detach(|| inner.lock().unwrap_or_else(|p| p.into_inner()).insert(step, vs, fs))
-            .map_err(solve_err)
+        py.detach(|| {
+            inner
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .insert(step, vs, fs)
+        })
+        .map_err(solve_err)
     }
     /// Marginalises every step older than `newest + 1 − lag`.
     fn advance(&self, py: Python<'_>, newest: usize) -> PyResult<()> {
         let inner = &self.inner;
-        py.detach(|| inner.lock().unwrap_or_else(|p| p.into_inner()).advance(newest))
-            .map_err(solve_err)
+        py.detach(|| {
+            inner
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .advance(newest)
+        })
+        .map_err(solve_err)
     }
     /// Solves the window in place.
     fn solve(&self, py: Python<'_>) -> PyResult<()> {
@@ -249,7 +309,11 @@ impl Smoother {
             .map_err(solve_err)
     }
     /// The joint marginal covariance of keys of the window.
-    fn joint_covariance<'py>(&self, py: Python<'py>, keys: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn joint_covariance<'py>(
+        &self,
+        py: Python<'py>,
+        keys: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let ks = keys_of(keys)?;
         let inner = &self.inner;
         let c = py

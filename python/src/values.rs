@@ -69,7 +69,12 @@ impl Values {
     }
     /// Adds a variable; a key that already has one is refused.
     #[pyo3(signature = (key, value, kind = None))]
-    fn insert(&mut self, key: &Bound<'_, PyAny>, value: &Bound<'_, PyAny>, kind: Option<&str>) -> PyResult<()> {
+    fn insert(
+        &mut self,
+        key: &Bound<'_, PyAny>,
+        value: &Bound<'_, PyAny>,
+        kind: Option<&str>,
+    ) -> PyResult<()> {
         let k = key_of(key)?;
         self.0
             .insert_value(k, value_of(value, kind)?)
@@ -77,14 +82,23 @@ impl Values {
     }
     /// Sets (adds or replaces) a variable.
     #[pyo3(signature = (key, value, kind = None))]
-    fn update(&mut self, key: &Bound<'_, PyAny>, value: &Bound<'_, PyAny>, kind: Option<&str>) -> PyResult<()> {
+    fn update(
+        &mut self,
+        key: &Bound<'_, PyAny>,
+        value: &Bound<'_, PyAny>,
+        kind: Option<&str>,
+    ) -> PyResult<()> {
         self.0.set_value(key_of(key)?, value_of(value, kind)?);
         Ok(())
     }
     fn __setitem__(&mut self, key: &Bound<'_, PyAny>, value: &Bound<'_, PyAny>) -> PyResult<()> {
         self.update(key, value, None)
     }
-    fn __getitem__<'py>(&self, py: Python<'py>, key: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn __getitem__<'py>(
+        &self,
+        py: Python<'py>,
+        key: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let k = key_of(key)?;
         match self.0.value(k) {
             Ok(v) => value_to_py(py, v),
@@ -95,7 +109,9 @@ impl Values {
         let k = key_of(key)?;
         match self.0.remove(k) {
             Some(_) => Ok(()),
-            None => Err(pyo3::exceptions::PyKeyError::new_err(format!("no value for key {k}"))),
+            None => Err(pyo3::exceptions::PyKeyError::new_err(format!(
+                "no value for key {k}"
+            ))),
         }
     }
     fn __contains__(&self, key: &Bound<'_, PyAny>) -> PyResult<bool> {
@@ -136,12 +152,22 @@ impl Values {
     /// array; `kind` picks the variables (`pose2`, `pose3`, `point2`, `point3`; default: the
     /// kind of the first key).
     #[pyo3(signature = (kind = None))]
-    fn positions<'py>(&self, py: Python<'py>, kind: Option<&str>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn positions<'py>(
+        &self,
+        py: Python<'py>,
+        kind: Option<&str>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let keys = sorted_keys(&self.0);
         let want = match kind {
             Some(k) => k.to_string(),
             None => match keys.first() {
-                Some(k) => self.0.value(*k).map_err(input_err)?.kind().name().to_string(),
+                Some(k) => self
+                    .0
+                    .value(*k)
+                    .map_err(input_err)?
+                    .kind()
+                    .name()
+                    .to_string(),
                 None => return Ok(PyArray2::zeros(py, [0, 3], false)),
             },
         };

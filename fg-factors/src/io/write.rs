@@ -29,6 +29,11 @@ pub fn write_g2o(path: &Path, graph: &FactorGraph, values: &Values) -> Result<()
     let mut keys: Vec<(Key, &Value)> = values.iter().collect();
     keys.sort_by_key(|(k, _)| *k);
     for (k, v) in keys {
+        if k.kind().is_some() {
+            return Err(err(format!(
+                "key {k}: g2o vertex ids are plain integers; a graph with symbol keys has no g2o form (its JSON form holds it)"
+            )));
+        }
         match v {
             Value::Pose2(p) => writeln!(
                 out,
