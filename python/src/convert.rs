@@ -205,27 +205,35 @@ pub fn keys_of(obj: &Bound<'_, PyAny>) -> PyResult<Vec<Key>> {
     obj.try_iter()?.map(|k| key_of(&k?)).collect()
 }
 
-/// A 1-D float array (any numeric sequence) as a vector.
-pub fn vector_of(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<f64>> {
-    let py = obj.py();
-    let np = py.import("numpy")?;
+/// A numeric array (any nested sequence) of `ndim` dimensions: its shape and its finite
+/// entries in row-major order.
+fn float_array(
+    obj: &Bound<'_, PyAny>,
+    what: &str,
+    ndim: usize,
+) -> PyResult<(Vec<usize>, Vec<f64>)> {
+    let np = obj.py().import("numpy")?;
     let a = np
         .call_method1("asarray", (obj, "float64"))
-        .map_err(|e| input_err(format!("{what}: not a numeric array ({e})")))?;
-    let a = a
+        .map_err(|e| input_err(format!("{what}: not a numeric array ({e})")))?
         .cast_into::<numpy::PyArrayDyn<f64>>()
         .map_err(|_| input_err(format!("{what}: not a float array")))?;
-    if a.ndim() != 1 {
+    if a.ndim() != ndim {
         return Err(input_err(format!(
-            "{what}: expected a 1-D array, got shape {:?}",
+            "{what}: expected a {ndim}-D array, got shape {:?}",
             a.shape()
         )));
     }
     let v: Vec<f64> = a.readonly().as_array().iter().copied().collect();
     if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-        return Err(input_err(format!("{what}: component {x} is not finite")));
+        return Err(input_err(format!("{what}: entry {x} is not finite")));
     }
-    Ok(v)
+    Ok((a.shape().to_vec(), v))
+}
+
+/// A 1-D float array (any numeric sequence) as a vector.
+pub fn vector_of(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<f64>> {
+    Ok(float_array(obj, what, 1)?.1)
 }
 
 /// A vector of length `n`.
@@ -238,26 +246,8 @@ pub fn fixed_of<const N: usize>(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<
 
 /// A 2-D float array as (rows, cols, row-major entries).
 pub fn matrix_of(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<(usize, usize, Vec<f64>)> {
-    let py = obj.py();
-    let np = py.import("numpy")?;
-    let a = np
-        .call_method1("asarray", (obj, "float64"))
-        .map_err(|e| input_err(format!("{what}: not a numeric array ({e})")))?;
-    let a = a
-        .cast_into::<numpy::PyArrayDyn<f64>>()
-        .map_err(|_| input_err(format!("{what}: not a float array")))?;
-    if a.ndim() != 2 {
-        return Err(input_err(format!(
-            "{what}: expected a 2-D array, got shape {:?}",
-            a.shape()
-        )));
-    }
-    let (r, c) = (a.shape()[0], a.shape()[1]);
-    let v: Vec<f64> = a.readonly().as_array().iter().copied().collect();
-    if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-        return Err(input_err(format!("{what}: entry {x} is not finite")));
-    }
-    Ok((r, c, v))
+    let (shape, v) = float_array(obj, what, 2)?;
+    Ok((shape[0], shape[1], v))
 }
 
 /// A vector as a 1-D numpy array.
@@ -270,11 +260,11 @@ pub fn array2<'py>(
     py: Python<'py>,
     m: &nalgebra::DMatrix<f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    if m.nrows() == 0 || m.ncols() == 0 {
+        return Ok(PyArray2::zeros(py, [m.nrows(), m.ncols()], false));
+    }
     let rows: Vec<Vec<f64>> = (0..m.nrows())
         .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
         .collect();
-    if rows.is_empty() {
-        return Ok(PyArray1::<f64>::zeros(py, 0, false).reshape([0, m.ncols()])?);
-    }
     PyArray2::from_vec2(py, &rows).map_err(|e| solve_err(e.to_string()))
 }

@@ -24,13 +24,54 @@ fn mat3(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Matrix3<f64>> {
     Ok(Matrix3::from_row_slice(&v))
 }
 
+/// The group operations of a manifold class, in one `#[pymethods]` block with the class's own
+/// methods: `compose` (`*`), `inverse`, `between`, `exp`, `log`, `retract` and `local`.
+macro_rules! lie_group {
+    ($ty:ident, $inner:ty, $tangent:ident, $n:literal, { $($own:tt)* }) => {
+        #[pymethods]
+        impl $ty {
+            /// `self · other`.
+            fn compose(&self, other: &$ty) -> Self {
+                Self(self.0.compose(&other.0))
+            }
+            fn __mul__(&self, other: &$ty) -> Self {
+                self.compose(other)
+            }
+            fn inverse(&self) -> Self {
+                Self(self.0.inverse())
+            }
+            /// `self⁻¹ · other`.
+            fn between(&self, other: &$ty) -> Self {
+                Self(self.0.between(&other.0))
+            }
+            /// `Exp(ξ)`.
+            #[staticmethod]
+            fn exp(xi: &Bound<'_, PyAny>) -> PyResult<Self> {
+                Ok(Self(<$inner>::exp(&$tangent::from(fixed_of::<$n>(xi, "xi")?))))
+            }
+            /// `Log(self)`.
+            fn log<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+                array1(py, self.0.log().as_slice())
+            }
+            /// `self · Exp(δ)`.
+            fn retract(&self, delta: &Bound<'_, PyAny>) -> PyResult<Self> {
+                Ok(Self(self.0.retract(&$tangent::from(fixed_of::<$n>(delta, "delta")?))))
+            }
+            /// `Log(self⁻¹ · other)`, so that `self.retract(self.local(other)) == other`.
+            fn local<'py>(&self, py: Python<'py>, other: &$ty) -> Bound<'py, PyArray1<f64>> {
+                array1(py, self.0.local(&other.0).as_slice())
+            }
+            $($own)*
+        }
+    };
+}
+
 /// A planar pose `(x, y, θ)`: rotation by θ then translation.
 #[pyclass(module = "fgrcl", frozen, from_py_object)]
 #[derive(Clone, Copy, Debug)]
 pub struct Pose2(pub fg_core::Pose2);
 
-#[pymethods]
-impl Pose2 {
+lie_group!(Pose2, fg_core::Pose2, Vector3, 3, {
     #[new]
     #[pyo3(signature = (x = 0.0, y = 0.0, theta = 0.0))]
     fn new(x: f64, y: f64, theta: f64) -> PyResult<Self> {
@@ -38,13 +79,6 @@ impl Pose2 {
             return Err(input_err("Pose2: x, y and theta must be finite"));
         }
         Ok(Self(fg_core::Pose2::new(x, y, theta)))
-    }
-    /// `Exp(ξ)` of `ξ = [x, y, θ]`.
-    #[staticmethod]
-    fn exp(xi: &Bound<'_, PyAny>) -> PyResult<Self> {
-        Ok(Self(fg_core::Pose2::exp(&Vector3::from(fixed_of::<3>(
-            xi, "xi",
-        )?))))
     }
     /// From a 3×3 homogeneous matrix.
     #[staticmethod]
@@ -85,35 +119,6 @@ impl Pose2 {
         ];
         Ok(PyArray2::from_vec2(py, &rows)?)
     }
-    /// `self · other`.
-    fn compose(&self, other: &Pose2) -> Self {
-        Self(self.0.compose(&other.0))
-    }
-    fn __mul__(&self, other: &Pose2) -> Self {
-        self.compose(other)
-    }
-    fn inverse(&self) -> Self {
-        Self(self.0.inverse())
-    }
-    /// `self⁻¹ · other`.
-    fn between(&self, other: &Pose2) -> Self {
-        Self(self.0.between(&other.0))
-    }
-    /// `Log(self)` as `[x, y, θ]`.
-    fn log<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        array1(py, self.0.log().as_slice())
-    }
-    /// `self · Exp(δ)`.
-    fn retract(&self, delta: &Bound<'_, PyAny>) -> PyResult<Self> {
-        Ok(Self(
-            self.0
-                .retract(&Vector3::from(fixed_of::<3>(delta, "delta")?)),
-        ))
-    }
-    /// `Log(self⁻¹ · other)`, so that `self.retract(self.local(other)) == other`.
-    fn local<'py>(&self, py: Python<'py>, other: &Pose2) -> Bound<'py, PyArray1<f64>> {
-        array1(py, self.0.local(&other.0).as_slice())
-    }
     /// `R p + t`.
     fn transform_from<'py>(
         &self,
@@ -150,15 +155,14 @@ impl Pose2 {
             (self.0.t.x, self.0.t.y, self.0.theta),
         ))
     }
-}
+});
 
 /// A 3-D rotation (a unit quaternion inside).
 #[pyclass(module = "fgrcl", frozen, from_py_object)]
 #[derive(Clone, Copy, Debug)]
 pub struct Rot3(pub fg_core::Rot3);
 
-#[pymethods]
-impl Rot3 {
+lie_group!(Rot3, fg_core::Rot3, Vector3, 3, {
     /// From a 3×3 rotation matrix (the identity without one).
     #[new]
     #[pyo3(signature = (matrix = None))]
@@ -194,46 +198,12 @@ impl Rot3 {
     fn rpy(roll: f64, pitch: f64, yaw: f64) -> Self {
         Self(fg_core::Rot3::from_rpy(roll, pitch, yaw))
     }
-    /// `Exp(ω)`.
-    #[staticmethod]
-    fn exp(w: &Bound<'_, PyAny>) -> PyResult<Self> {
-        Ok(Self(fg_core::Rot3::exp(&Vector3::from(fixed_of::<3>(
-            w, "omega",
-        )?))))
-    }
     /// `[w, x, y, z]`.
     fn quaternion<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         array1(py, &self.0.wxyz())
     }
     fn matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         Ok(PyArray2::from_vec2(py, &rows3(&self.0.matrix()))?)
-    }
-    fn compose(&self, other: &Rot3) -> Self {
-        Self(self.0.compose(&other.0))
-    }
-    fn __mul__(&self, other: &Rot3) -> Self {
-        self.compose(other)
-    }
-    fn inverse(&self) -> Self {
-        Self(self.0.inverse())
-    }
-    /// `self⁻¹ · other`.
-    fn between(&self, other: &Rot3) -> Self {
-        Self(self.0.between(&other.0))
-    }
-    fn log<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        array1(py, self.0.log().as_slice())
-    }
-    /// `self · Exp(δ)`.
-    fn retract(&self, delta: &Bound<'_, PyAny>) -> PyResult<Self> {
-        Ok(Self(
-            self.0
-                .retract(&Vector3::from(fixed_of::<3>(delta, "delta")?)),
-        ))
-    }
-    /// `Log(self⁻¹ · other)`.
-    fn local<'py>(&self, py: Python<'py>, other: &Rot3) -> Bound<'py, PyArray1<f64>> {
-        array1(py, self.0.local(&other.0).as_slice())
     }
     /// `R v`.
     fn rotate<'py>(
@@ -266,15 +236,14 @@ impl Rot3 {
             .map(|o| o.get().0.wxyz() == self.0.wxyz())
             .unwrap_or(false)
     }
-}
+});
 
 /// A 3-D pose `(R, t)`: `x ↦ R x + t`.
 #[pyclass(module = "fgrcl", frozen, from_py_object)]
 #[derive(Clone, Copy, Debug)]
 pub struct Pose3(pub fg_core::Pose3);
 
-#[pymethods]
-impl Pose3 {
+lie_group!(Pose3, fg_core::Pose3, Vector6, 6, {
     /// From a rotation (a `Rot3` or a 3×3 matrix) and a translation.
     #[new]
     #[pyo3(signature = (rotation = None, translation = None))]
@@ -313,13 +282,6 @@ impl Pose3 {
             Vector3::new(v[3], v[7], v[11]),
         )))
     }
-    /// `Exp(ξ)`, `ξ = [ω; v]`.
-    #[staticmethod]
-    fn exp(xi: &Bound<'_, PyAny>) -> PyResult<Self> {
-        Ok(Self(fg_core::Pose3::exp(&Vector6::from(fixed_of::<6>(
-            xi, "xi",
-        )?))))
-    }
     fn rotation(&self) -> Rot3 {
         Rot3(self.0.rot)
     }
@@ -335,34 +297,6 @@ impl Pose3 {
         }
         rows.push(vec![0.0, 0.0, 0.0, 1.0]);
         Ok(PyArray2::from_vec2(py, &rows)?)
-    }
-    fn compose(&self, other: &Pose3) -> Self {
-        Self(self.0.compose(&other.0))
-    }
-    fn __mul__(&self, other: &Pose3) -> Self {
-        self.compose(other)
-    }
-    fn inverse(&self) -> Self {
-        Self(self.0.inverse())
-    }
-    /// `self⁻¹ · other`.
-    fn between(&self, other: &Pose3) -> Self {
-        Self(self.0.between(&other.0))
-    }
-    /// `Log(self)` as `[ω; v]`.
-    fn log<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        array1(py, self.0.log().as_slice())
-    }
-    /// `self · Exp(δ)`, `δ = [ω; v]`.
-    fn retract(&self, delta: &Bound<'_, PyAny>) -> PyResult<Self> {
-        Ok(Self(
-            self.0
-                .retract(&Vector6::from(fixed_of::<6>(delta, "delta")?)),
-        ))
-    }
-    /// `Log(self⁻¹ · other)`.
-    fn local<'py>(&self, py: Python<'py>, other: &Pose3) -> Bound<'py, PyArray1<f64>> {
-        array1(py, self.0.local(&other.0).as_slice())
     }
     /// `R p + t`.
     fn transform_from<'py>(
@@ -398,4 +332,4 @@ impl Pose3 {
             })
             .unwrap_or(false)
     }
-}
+});

@@ -135,11 +135,7 @@ impl Marginals {
         key: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let k = key_of(key)?;
-        let m = &self.0;
-        let c = py
-            .detach(|| m.lock().unwrap_or_else(|p| p.into_inner()).covariance(k))
-            .map_err(solve_err)?;
-        Ok(array2(py, &c)?.into_any())
+        self.joint(py, &[k])
     }
     /// The joint covariance of several keys, blocks in the given order.
     fn joint_covariance<'py>(
@@ -148,12 +144,18 @@ impl Marginals {
         keys: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let ks = keys_of(keys)?;
+        self.joint(py, &ks)
+    }
+}
+
+impl Marginals {
+    fn joint<'py>(&self, py: Python<'py>, keys: &[Key]) -> PyResult<Bound<'py, PyAny>> {
         let m = &self.0;
         let c = py
             .detach(|| {
                 m.lock()
                     .unwrap_or_else(|p| p.into_inner())
-                    .joint_covariance(&ks)
+                    .joint_covariance(keys)
             })
             .map_err(solve_err)?;
         Ok(array2(py, &c)?.into_any())
@@ -258,15 +260,7 @@ impl Smoother {
         factors: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let (vs, fs) = (new_values(values)?, factor_list(factors)?);
-        let inner = &self.inner;
-        let r = py
-            .detach(|| {
-                inner
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .update(vs, fs)
-            })
-            .map_err(solve_err)?;
+        let r = self.detached(py, |s| s.update(vs, fs))?;
         let d = serde_json::json!({
             "seconds": r.seconds, "iterations": r.iterations,
             "relinearized": r.relinearized, "refactored": r.refactored,
@@ -282,31 +276,15 @@ impl Smoother {
         factors: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
         let (vs, fs) = (new_values(values)?, factor_list(factors)?);
-        let inner = &self.inner;
-        py.detach(|| {
-            inner
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .insert(step, vs, fs)
-        })
-        .map_err(solve_err)
+        self.detached(py, |s| s.insert(step, vs, fs))
     }
     /// Marginalises every step older than `newest + 1 − lag`.
     fn advance(&self, py: Python<'_>, newest: usize) -> PyResult<()> {
-        let inner = &self.inner;
-        py.detach(|| {
-            inner
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .advance(newest)
-        })
-        .map_err(solve_err)
+        self.detached(py, |s| s.advance(newest))
     }
     /// Solves the window in place.
     fn solve(&self, py: Python<'_>) -> PyResult<()> {
-        let inner = &self.inner;
-        py.detach(|| inner.lock().unwrap_or_else(|p| p.into_inner()).solve())
-            .map_err(solve_err)
+        self.detached(py, |s| s.solve())
     }
     /// The joint marginal covariance of keys of the window.
     fn joint_covariance<'py>(
@@ -315,20 +293,27 @@ impl Smoother {
         keys: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let ks = keys_of(keys)?;
-        let inner = &self.inner;
-        let c = py
-            .detach(|| {
-                let s = inner.lock().unwrap_or_else(|p| p.into_inner());
-                let mut c = s.covariances()?;
-                s.joint_covariance(&mut c, &ks)
-            })
-            .map_err(solve_err)?;
+        let c = self.detached(py, |s| {
+            let mut c = s.covariances()?;
+            s.joint_covariance(&mut c, &ks)
+        })?;
         Ok(array2(py, &c)?.into_any())
     }
 }
 
+type SmootherBox = Box<dyn fg_solvers::Smoother>;
+
 impl Smoother {
-    fn lock(&self) -> std::sync::MutexGuard<'_, Box<dyn fg_solvers::Smoother>> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, SmootherBox> {
         self.inner.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Runs `f` on the smoother with the GIL released.
+    fn detached<T: Send>(
+        &self,
+        py: Python<'_>,
+        f: impl FnOnce(&mut SmootherBox) -> Result<T, fg_solvers::SolveError> + Send,
+    ) -> PyResult<T> {
+        py.detach(|| f(&mut self.lock())).map_err(solve_err)
     }
 }
