@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The Python package as a user gets it: the abi3 wheel built by maturin, installed with pip in
 # a fresh virtual environment (whose PATH has no Rust toolchain), its pytest suite and the
-# README's example run against the installed wheel. Used by .ci/run; runnable by hand.
+# README's example run against the installed wheel, and its type stubs checked against it. Used by .ci/run; runnable by hand.
 #   FGRCL: the fgrcl binary the comparison tests call (default target/release/fgrcl)
 #   POSE_GRAPH: the example's input (default ../shared/datasets/posegraph/sphere2500.g2o,
 #               else the committed pose3example fixture)
@@ -21,7 +21,7 @@ wheel=$(ls "$work"/wheels/fgrcl-*-cp39-abi3-*.whl)
 echo "python: built $(basename "$wheel") ($(du -h "$wheel" | cut -f1)) in $(( $(date +%s) - start )) s"
 
 python3 -m venv "$work/user"
-"$work/user/bin/pip" install -q "$wheel" pytest matplotlib
+"$work/user/bin/pip" install -q "$wheel" pytest matplotlib mypy
 clean_path="$work/user/bin:/usr/bin:/bin"
 if env PATH="$clean_path" sh -c 'command -v cargo rustc' > /dev/null; then
     echo "python: a Rust toolchain is on the clean PATH; the no-Rust check would mean nothing"
@@ -37,6 +37,9 @@ if [ "$code" -eq 5 ]; then
 elif [ "$code" -ne 0 ]; then
     exit "$code"
 fi
+
+# The type stubs agree with the installed module (every name, signature and class).
+(cd "$work" && env PATH="$clean_path" python -m mypy.stubtest --ignore-disjoint-bases fgrcl)
 
 graph="${POSE_GRAPH:-$repo/../shared/datasets/posegraph/sphere2500.g2o}"
 [ -f "$graph" ] || graph="$repo/fg-solvers/tests/fixtures/pose3example_prior.g2o"

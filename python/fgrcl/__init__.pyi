@@ -1,6 +1,44 @@
-from ._native import *  # noqa: F401,F403
-from ._native import write_g2o_file as write_g2o  # noqa: F401
-from typing import Any, Dict, List, Mapping, Sequence
+from typing import Any, Dict, Mapping, Sequence
+
+from ._native import (
+    Associator,
+    Config,
+    ConfigError,
+    CustomFactor,
+    CustomFactors,
+    Factor,
+    FactorGraph,
+    FgrclError,
+    InputError,
+    Marginals,
+    Result,
+    Pose2,
+    Pose3,
+    Rot3,
+    Smoother,
+    SolveError,
+    Solver,
+    Values,
+    ablate,
+    associators,
+    check_jacobians,
+    check_registered_jacobians,
+    factor_kinds,
+    plugins,
+    read_g2o,
+    run,
+    solvers,
+)
+from ._native import write_g2o_file as write_g2o
+
+__all__ = [
+    "Associator", "Config", "ConfigError", "CustomFactor", "CustomFactors", "Factor",
+    "FactorGraph", "FgrclError", "InputError", "Marginals", "Pose2", "Pose3", "Rot3",
+    "Smoother", "SolveError", "Solver", "Values", "ablate", "associate", "associators",
+    "check_jacobians", "check_registered_jacobians", "covariance", "diagonal", "factor_kinds",
+    "huber", "information", "isotropic", "optimize", "plugins", "read_g2o", "run", "solvers",
+    "write_g2o",
+]
 
 __version__: str
 
