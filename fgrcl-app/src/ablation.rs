@@ -231,6 +231,17 @@ pub struct Ablation {
     pub wall_seconds: f64,
 }
 
+/// What an ablation tells while it runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Progress {
+    /// A progress bar on standard error (a terminal).
+    Bar,
+    /// One status line per run on standard error (a log).
+    Lines,
+    /// Nothing (a library caller).
+    Quiet,
+}
+
 /// Runs every case over every seed on up to `threads` threads.
 pub fn ablate(
     base: &Config,
@@ -238,7 +249,7 @@ pub fn ablate(
     n_seeds: usize,
     threads: usize,
     robot_threads: usize,
-    progress: bool,
+    progress: Progress,
 ) -> Result<Ablation, ConfigError> {
     let start = std::time::Instant::now();
     let seed0 = base.seed();
@@ -261,7 +272,7 @@ pub fn ablate(
         .collect();
     // The bar moves by keyframes: PER_RUN steps per run.
     const PER_RUN: u64 = 1000;
-    let bar = if progress {
+    let bar = if progress == Progress::Bar {
         indicatif::ProgressBar::new(jobs.len() as u64 * PER_RUN)
     } else {
         indicatif::ProgressBar::hidden()
@@ -297,7 +308,7 @@ pub fn ablate(
                 if jobs.len() > 1 {
                     bar.set_message(format!("{done}/{} runs", jobs.len()));
                 }
-                if !progress {
+                if progress == Progress::Lines {
                     // Without a terminal: one status line per run.
                     eprintln!(
                         "run {done}/{}: case `{}` seed {} {} in {:.1} s",

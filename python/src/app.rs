@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use fg_assoc::Scan;
 use fg_factors::io::{read_pose_graph, write_g2o, ReadOptions, Toro3Info};
-use fgrcl_app::ablation::{ablate as run_ablation, Ablation};
+use fgrcl_app::ablation::{ablate as run_ablation, Ablation, Progress};
 use fgrcl_app::config::Config as AppConfig;
 use fgrcl_app::outputs::{table, write_all};
 use numpy::PyArray2;
@@ -188,7 +188,7 @@ pub fn ablate<'py>(
                 seeds,
                 threads.max(1),
                 robot_threads.max(1),
-                false,
+                Progress::Quiet,
             )
         })
         .map_err(config_err)?;

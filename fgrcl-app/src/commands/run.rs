@@ -169,7 +169,10 @@ fn ablate_inner(args: &AblateArgs) -> Result<(), ConfigError> {
         file: out.display().to_string(),
         message: format!("cannot create the output folder: {e}"),
     })?;
-    let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let progress = match std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        true => crate::ablation::Progress::Bar,
+        false => crate::ablation::Progress::Lines,
+    };
     let a = ablate(
         &base,
         cases,
