@@ -142,7 +142,7 @@ impl FromStr for Key {
         if first.is_ascii_digit() {
             return Key::plain(s.parse().map_err(|_| bad())?);
         }
-        let rest = &s[1..];
+        let rest = &s[first.len_utf8()..];
         match rest.split_once(':') {
             Some((r, k)) => {
                 let r: u64 = r.parse().map_err(|_| bad())?;
@@ -184,5 +184,21 @@ impl<'de> serde::Deserialize<'de> for Key {
             }
         }
         d.deserialize_any(V)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_key_starting_with_a_multibyte_character_is_refused_not_a_panic() {
+        for s in ["é1", "é1:2", "€", "x€", "ß:1"] {
+            assert!(s.parse::<Key>().is_err(), "{s}");
+        }
+        assert_eq!(
+            "x2:15".parse::<Key>().unwrap(),
+            Key::new('x', 2, 15).unwrap()
+        );
     }
 }

@@ -33,7 +33,7 @@ from ._native import write_g2o_file as write_g2o
 
 __all__ = [
     "Associator", "Config", "ConfigError", "CustomFactor", "CustomFactors", "Factor",
-    "FactorGraph", "FgrclError", "InputError", "Marginals", "Pose2", "Pose3", "Rot3",
+    "FactorGraph", "FgrclError", "InputError", "Marginals", "Pose2", "Pose3", "Result", "Rot3",
     "Smoother", "SolveError", "Solver", "Values", "ablate", "associate", "associators",
     "check_jacobians", "check_registered_jacobians", "covariance", "diagonal", "factor_kinds",
     "huber", "information", "isotropic", "optimize", "plugins", "read_g2o", "run", "solvers",

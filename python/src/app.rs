@@ -49,8 +49,8 @@ impl Config {
     /// From a TOML file (relative dataset paths resolved against its folder).
     #[staticmethod]
     #[pyo3(signature = (path, sets = None))]
-    fn from_file(path: PathBuf, sets: Option<Vec<String>>) -> PyResult<Self> {
-        AppConfig::load(Some(&path), &sets_of(sets))
+    fn from_file(py: Python<'_>, path: PathBuf, sets: Option<Vec<String>>) -> PyResult<Self> {
+        py.detach(|| AppConfig::load(Some(&path), &sets_of(sets)))
             .map(Self)
             .map_err(config_err)
     }
@@ -60,6 +60,11 @@ impl Config {
     #[pyo3(signature = (d, sets = None))]
     fn from_dict(d: &Bound<'_, PyAny>, sets: Option<Vec<String>>) -> PyResult<Self> {
         let v = to_json(d)?;
+        if let Some(path) = null_at(&v, String::new()) {
+            return Err(config_err(format!(
+                "{path}: None has no TOML form; leave the field out for its default"
+            )));
+        }
         let text = toml::to_string(&v)
             .map_err(|e| config_err(format!("the dict is not a TOML table: {e}")))?;
         AppConfig::from_toml("<dict>", &text, &sets_of(sets))
@@ -83,6 +88,26 @@ impl Config {
     #[getter]
     fn robots(&self) -> usize {
         self.0.robots()
+    }
+}
+
+/// The path of the first `null` in `v`.
+fn null_at(v: &serde_json::Value, path: String) -> Option<String> {
+    let join = |k: &str| {
+        if path.is_empty() {
+            k.to_string()
+        } else {
+            format!("{path}.{k}")
+        }
+    };
+    match v {
+        serde_json::Value::Null => Some(path),
+        serde_json::Value::Object(m) => m.iter().find_map(|(k, x)| null_at(x, join(k))),
+        serde_json::Value::Array(xs) => xs
+            .iter()
+            .enumerate()
+            .find_map(|(i, x)| null_at(x, format!("{path}[{i}]"))),
+        _ => None,
     }
 }
 

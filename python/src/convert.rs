@@ -45,9 +45,28 @@ pub fn input_err(e: impl std::fmt::Display) -> PyErr {
     InputError::new_err(e.to_string())
 }
 
-/// `SolveError(message)`.
+/// `SolveError(message)`, chained to the exception a custom factor's function raised in the
+/// call (or that exception itself when it is not an `Exception`, e.g. `KeyboardInterrupt`).
 pub fn solve_err(e: impl std::fmt::Display) -> PyErr {
-    SolveError::new_err(e.to_string())
+    chain(SolveError::new_err(e.to_string()))
+}
+
+/// `InputError(message)` for a failed factor evaluation, chained as [`solve_err`].
+pub fn factor_err(e: impl std::fmt::Display) -> PyErr {
+    chain(InputError::new_err(e.to_string()))
+}
+
+fn chain(err: PyErr) -> PyErr {
+    let Some(cause) = crate::custom::take_pending() else {
+        return err;
+    };
+    Python::attach(|py| {
+        if !cause.is_instance_of::<PyException>(py) {
+            return cause;
+        }
+        err.set_cause(py, Some(cause));
+        err
+    })
 }
 
 /// Nesting accepted in a configuration or measurement (a deeper object is refused, so a
@@ -202,8 +221,19 @@ pub fn keys_of(obj: &Bound<'_, PyAny>) -> PyResult<Vec<Key>> {
     if obj.is_instance_of::<PyString>() {
         return Ok(vec![key_of(obj)?]);
     }
-    obj.try_iter()?.map(|k| key_of(&k?)).collect()
+    let keys: Vec<Key> = obj
+        .try_iter()?
+        .take(MAX_KEYS + 1)
+        .map(|k| key_of(&k?))
+        .collect::<PyResult<_>>()?;
+    if keys.len() > MAX_KEYS {
+        return Err(input_err(format!("keys: more than {MAX_KEYS} in one list")));
+    }
+    Ok(keys)
 }
+
+/// Keys one list may hold (a factor's keys, the keys of a joint covariance).
+pub const MAX_KEYS: usize = 1000;
 
 /// A numeric array (any nested sequence) of `ndim` dimensions: its shape and its finite
 /// entries in row-major order.

@@ -9,7 +9,9 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use serde_json::Value as Json;
 
-use crate::convert::{array1, config_err, from_json, input_err, keys_of, settings_json, to_json};
+use crate::convert::{
+    array1, config_err, factor_err, from_json, input_err, keys_of, settings_json, to_json,
+};
 use crate::custom::CustomFactors;
 use crate::values::Values;
 
@@ -92,35 +94,37 @@ impl Factor {
     /// The cost `w ρ(‖W r‖)` at `values`.
     fn error(&self, py: Python<'_>, values: &Values) -> PyResult<f64> {
         let (f, v) = (&*self.0, &values.0);
-        py.detach(|| factor_error(f, v)).map_err(input_err)
+        crate::custom::epoch();
+        py.detach(|| factor_error(f, v)).map_err(factor_err)
     }
     /// The unwhitened residual `r(x)`.
     fn residual<'py>(&self, py: Python<'py>, values: &Values) -> PyResult<Bound<'py, PyAny>> {
         let (f, v) = (&*self.0, &values.0);
         let mut r = vec![0.0; f.dim()];
+        crate::custom::epoch();
         py.detach(|| f.evaluate(v, &mut r, None))
-            .map_err(input_err)?;
+            .map_err(factor_err)?;
         Ok(array1(py, &r).into_any())
     }
     /// `(r, [J_1, ..., J_k])`: the unwhitened residual and the Jacobian block of each key
     /// with respect to its canonical retraction.
     fn jacobians<'py>(&self, py: Python<'py>, values: &Values) -> PyResult<Bound<'py, PyAny>> {
         let (f, v) = (&*self.0, &values.0);
-        let cols = jacobian_cols(f, v).map_err(input_err)?;
-        let (mut r, mut j) = (vec![0.0; f.dim()], vec![0.0; f.dim() * cols]);
+        let (mut r, mut j) = buffers(f, v)?;
+        crate::custom::epoch();
         py.detach(|| f.evaluate(v, &mut r, Some(&mut j)))
-            .map_err(input_err)?;
+            .map_err(factor_err)?;
         blocks(py, f, v, &r, &j)
     }
     /// `(b, [A_1, ..., A_k], cost)`: the whitened, weighted residual and Jacobian blocks
     /// (what the solvers assemble) and the cost.
     fn linearize<'py>(&self, py: Python<'py>, values: &Values) -> PyResult<Bound<'py, PyAny>> {
         let (f, v) = (&*self.0, &values.0);
-        let cols = jacobian_cols(f, v).map_err(input_err)?;
-        let (mut r, mut j) = (vec![0.0; f.dim()], vec![0.0; f.dim() * cols]);
+        let (mut r, mut j) = buffers(f, v)?;
+        crate::custom::epoch();
         let cost = py
             .detach(|| linearize(f, v, &mut r, &mut j))
-            .map_err(input_err)?;
+            .map_err(factor_err)?;
         let t = blocks(py, f, v, &r, &j)?;
         let (b, a): (Bound<'_, PyAny>, Bound<'_, PyAny>) = t.extract()?;
         Ok((b, a, cost).into_pyobject(py)?.into_any())
@@ -137,6 +141,21 @@ impl Factor {
             fg_core::factor::format_keys(self.0.keys())
         )
     }
+}
+
+/// Residual and Jacobian buffers of a factor at `values`, refused past 10⁷ Jacobian entries.
+fn buffers(f: &dyn fg_core::Factor, v: &fg_core::Values) -> PyResult<(Vec<f64>, Vec<f64>)> {
+    let cols = jacobian_cols(f, v).map_err(input_err)?;
+    let n = f.dim().saturating_mul(cols);
+    if n > 10_000_000 {
+        return Err(input_err(format!(
+            "factor {} on [{}]: its Jacobian would have {} × {cols} entries, more than 10⁷",
+            f.kind(),
+            fg_core::factor::format_keys(f.keys()),
+            f.dim()
+        )));
+    }
+    Ok((vec![0.0; f.dim()], vec![0.0; n]))
 }
 
 fn blocks<'py>(
@@ -230,7 +249,8 @@ impl FactorGraph {
     /// `Σ w ρ(‖W r‖)` at `values`.
     fn error(&self, py: Python<'_>, values: &Values) -> PyResult<f64> {
         let (g, v) = (&self.0, &values.0);
-        py.detach(|| g.error(v)).map_err(input_err)
+        crate::custom::epoch();
+        py.detach(|| g.error(v)).map_err(factor_err)
     }
     /// Linearises every factor at `values` (what a solver does once per iteration):
     /// `{"cost", "b", "rows", "cols", "data", "keys", "offsets", "shape"}`, the whitened
@@ -239,7 +259,8 @@ impl FactorGraph {
     /// the whitened residual, so that the Gauss-Newton step solves `min ‖A δ + b‖`.
     fn linearize<'py>(&self, py: Python<'py>, values: &Values) -> PyResult<Bound<'py, PyAny>> {
         let (g, v) = (&self.0, &values.0);
-        let lin = py.detach(|| linearize_all(g, v)).map_err(input_err)?;
+        crate::custom::epoch();
+        let lin = py.detach(|| linearize_all(g, v)).map_err(factor_err)?;
         let d = PyDict::new(py);
         d.set_item("cost", lin.cost)?;
         d.set_item("b", array1(py, &lin.b))?;
@@ -261,8 +282,10 @@ impl FactorGraph {
     }
     /// `(graph, values)` from the versioned JSON text.
     #[staticmethod]
-    fn from_json(text: &str) -> PyResult<(FactorGraph, Values)> {
-        let (g, v) = fg_core::FactorGraph::from_json(text).map_err(input_err)?;
+    fn from_json(py: Python<'_>, text: &str) -> PyResult<(FactorGraph, Values)> {
+        let (g, v) = py
+            .detach(|| fg_core::FactorGraph::from_json(text))
+            .map_err(input_err)?;
         Ok((FactorGraph(g), Values(v)))
     }
     /// Adds the gauge prior `fgrcl solve` adds to a graph without priors (on the smallest key:
@@ -294,10 +317,21 @@ pub fn check_jacobians<'py>(
     step: Option<f64>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let (f, v) = (&*factor.0, &values.0);
+    if !(tolerance.is_finite() && tolerance > 0.0) {
+        return Err(config_err(format!(
+            "tolerance: {tolerance}, expected a finite positive number"
+        )));
+    }
+    if let Some(h) = step.filter(|h| !(h.is_finite() && *h > 0.0)) {
+        return Err(config_err(format!(
+            "step: {h}, expected a finite positive number"
+        )));
+    }
     let opts = CheckOptions { step, tolerance };
+    crate::custom::epoch();
     let rep = py
         .detach(|| fg_core::check_jacobians(f, v, &opts))
-        .map_err(input_err)?;
+        .map_err(factor_err)?;
     let mut j = serde_json::to_value(&rep).map_err(input_err)?;
     j["passed"] = Json::Bool(rep.passed());
     from_json(py, &j)
@@ -343,6 +377,16 @@ fn linearize_all(
     for (_, f) in g.iter() {
         let m = f.dim();
         let cols = jacobian_cols(f, v)?;
+        if m.saturating_mul(cols) > 10_000_000 {
+            return Err(fg_core::FactorError::Invalid {
+                field: format!(
+                    "factor {} on [{}]",
+                    f.kind(),
+                    fg_core::factor::format_keys(f.keys())
+                ),
+                reason: format!("its Jacobian would have {m} × {cols} entries, more than 10⁷"),
+            });
+        }
         r.resize(m, 0.0);
         j.resize(m * cols, 0.0);
         out.cost += linearize(f, v, &mut r, &mut j)?;

@@ -8,6 +8,9 @@ use pyo3::prelude::*;
 
 use crate::convert::{array1, fixed_of, input_err, matrix_of};
 
+/// What `__reduce__` returns for pickling: a callable and its arguments.
+type Reduce<'py, A> = (Bound<'py, PyAny>, A);
+
 fn rows3(m: &Matrix3<f64>) -> Vec<Vec<f64>> {
     (0..3)
         .map(|i| (0..3).map(|j| m[(i, j)]).collect())
@@ -31,23 +34,23 @@ macro_rules! lie_group {
         #[pymethods]
         impl $ty {
             /// `self · other`.
-            fn compose(&self, other: &$ty) -> Self {
-                Self(self.0.compose(&other.0))
+            fn compose(&self, other: &$ty) -> PyResult<Self> {
+                Self::checked(self.0.compose(&other.0))
             }
-            fn __mul__(&self, other: &$ty) -> Self {
+            fn __mul__(&self, other: &$ty) -> PyResult<Self> {
                 self.compose(other)
             }
-            fn inverse(&self) -> Self {
-                Self(self.0.inverse())
+            fn inverse(&self) -> PyResult<Self> {
+                Self::checked(self.0.inverse())
             }
             /// `self⁻¹ · other`.
-            fn between(&self, other: &$ty) -> Self {
-                Self(self.0.between(&other.0))
+            fn between(&self, other: &$ty) -> PyResult<Self> {
+                Self::checked(self.0.between(&other.0))
             }
             /// `Exp(ξ)`.
             #[staticmethod]
             fn exp(xi: &Bound<'_, PyAny>) -> PyResult<Self> {
-                Ok(Self(<$inner>::exp(&$tangent::from(fixed_of::<$n>(xi, "xi")?))))
+                Self::checked(<$inner>::exp(&$tangent::from(fixed_of::<$n>(xi, "xi")?)))
             }
             /// `Log(self)`.
             fn log<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
@@ -55,13 +58,24 @@ macro_rules! lie_group {
             }
             /// `self · Exp(δ)`.
             fn retract(&self, delta: &Bound<'_, PyAny>) -> PyResult<Self> {
-                Ok(Self(self.0.retract(&$tangent::from(fixed_of::<$n>(delta, "delta")?))))
+                Self::checked(self.0.retract(&$tangent::from(fixed_of::<$n>(delta, "delta")?)))
             }
             /// `Log(self⁻¹ · other)`, so that `self.retract(self.local(other)) == other`.
             fn local<'py>(&self, py: Python<'py>, other: &$ty) -> Bound<'py, PyArray1<f64>> {
                 array1(py, self.0.local(&other.0).as_slice())
             }
             $($own)*
+        }
+
+        impl $ty {
+            /// The result, refused when it is not finite (an overflow).
+            fn checked(x: $inner) -> PyResult<Self> {
+                if fg_core::Variable::into_value(x).is_finite() {
+                    Ok(Self(x))
+                } else {
+                    Err(input_err(concat!(stringify!($ty), ": the result is not finite")))
+                }
+            }
         }
     };
 }
@@ -84,6 +98,15 @@ lie_group!(Pose2, fg_core::Pose2, Vector3, 3, {
     #[staticmethod]
     fn from_matrix(m: &Bound<'_, PyAny>) -> PyResult<Self> {
         let m = mat3(m, "matrix")?;
+        let r = m.fixed_view::<2, 2>(0, 0).into_owned();
+        let orth = (r.transpose() * r - nalgebra::Matrix2::identity()).amax();
+        let last = (m[(2, 0)].abs() + m[(2, 1)].abs() + (m[(2, 2)] - 1.0).abs()).max(orth);
+        if last > 1e-6 || r.determinant() < 0.0 {
+            return Err(input_err(format!(
+                "matrix: not a homogeneous 2-D pose (rotation block ‖RᵀR − I‖max {orth:.3e}, last row {:?})",
+                [m[(2, 0)], m[(2, 1)], m[(2, 2)]]
+            )));
+        }
         Ok(Self(fg_core::Pose2::new(
             m[(0, 2)],
             m[(1, 2)],
@@ -149,7 +172,7 @@ lie_group!(Pose2, fg_core::Pose2, Vector3, 3, {
             .map(|o| o.get().0 == self.0)
             .unwrap_or(false)
     }
-    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (f64, f64, f64))> {
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduce<'py, (f64, f64, f64)>> {
         Ok((
             py.get_type::<Pose2>().into_any(),
             (self.0.t.x, self.0.t.y, self.0.theta),
@@ -195,8 +218,8 @@ lie_group!(Rot3, fg_core::Rot3, Vector3, 3, {
     }
     /// `Rz(yaw) Ry(pitch) Rx(roll)`.
     #[staticmethod]
-    fn rpy(roll: f64, pitch: f64, yaw: f64) -> Self {
-        Self(fg_core::Rot3::from_rpy(roll, pitch, yaw))
+    fn rpy(roll: f64, pitch: f64, yaw: f64) -> PyResult<Self> {
+        Self::checked(fg_core::Rot3::from_rpy(roll, pitch, yaw))
     }
     /// `[w, x, y, z]`.
     fn quaternion<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
@@ -233,8 +256,15 @@ lie_group!(Rot3, fg_core::Rot3, Vector3, 3, {
     fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
         other
             .cast::<Rot3>()
-            .map(|o| o.get().0.wxyz() == self.0.wxyz())
+            .map(|o| same_rotation(&o.get().0, &self.0))
             .unwrap_or(false)
+    }
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduce<'py, (f64, f64, f64, f64)>> {
+        let [w, x, y, z] = self.0.wxyz();
+        Ok((
+            py.get_type::<Rot3>().getattr("from_quaternion")?,
+            (w, x, y, z),
+        ))
     }
 });
 
@@ -262,7 +292,7 @@ lie_group!(Pose3, fg_core::Pose3, Vector6, 6, {
             None => Vector3::zeros(),
             Some(t) => Vector3::from(fixed_of::<3>(t, "translation")?),
         };
-        Ok(Self(fg_core::Pose3::new(rot, t)))
+        Self::checked(fg_core::Pose3::new(rot, t))
     }
     /// From a 4×4 homogeneous matrix.
     #[staticmethod]
@@ -328,8 +358,18 @@ lie_group!(Pose3, fg_core::Pose3, Vector6, 6, {
             .cast::<Pose3>()
             .map(|o| {
                 let o = o.get().0;
-                o.rot.wxyz() == self.0.rot.wxyz() && o.t == self.0.t
+                same_rotation(&o.rot, &self.0.rot) && o.t == self.0.t
             })
             .unwrap_or(false)
     }
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduce<'py, (Rot3, [f64; 3])>> {
+        let t = [self.0.t.x, self.0.t.y, self.0.t.z];
+        Ok((py.get_type::<Pose3>().into_any(), (Rot3(self.0.rot), t)))
+    }
 });
+
+/// `q` and `−q` are one rotation.
+fn same_rotation(a: &fg_core::Rot3, b: &fg_core::Rot3) -> bool {
+    let (p, q) = (a.wxyz(), b.wxyz());
+    p == q || p.iter().zip(&q).all(|(x, y)| *x == -*y)
+}

@@ -100,6 +100,7 @@ impl Solver {
         let mut v = values.0.clone();
         let g = &graph.0;
         let inner = &self.inner;
+        crate::custom::epoch();
         let report = py
             .detach(|| {
                 let mut s = inner.lock().unwrap_or_else(|p| p.into_inner());
@@ -123,6 +124,7 @@ impl Marginals {
     #[new]
     fn new(py: Python<'_>, graph: &FactorGraph, values: &Values) -> PyResult<Self> {
         let (g, v) = (&graph.0, &values.0);
+        crate::custom::epoch();
         let m = py
             .detach(|| fg_solvers::Marginals::new(g, v))
             .map_err(solve_err)?;
@@ -238,17 +240,17 @@ impl Smoother {
         &self.kind
     }
     #[getter]
-    fn lag(&self) -> usize {
-        self.lock().lag()
+    fn lag(&self, py: Python<'_>) -> usize {
+        py.detach(|| self.lock().lag())
     }
     /// The newest step, or `None` before the first.
     #[getter]
-    fn newest(&self) -> Option<usize> {
-        self.lock().newest()
+    fn newest(&self, py: Python<'_>) -> Option<usize> {
+        py.detach(|| self.lock().newest())
     }
     /// A copy of the window's estimate.
-    fn values(&self) -> Values {
-        Values(self.lock().values().clone())
+    fn values(&self, py: Python<'_>) -> Values {
+        Values(py.detach(|| self.lock().values().clone()))
     }
     /// Adds one step after the newest (its new variables with initial values, as `Values` or
     /// a dict, and its new factors), moves the window and solves; returns the step's summary
@@ -314,6 +316,7 @@ impl Smoother {
         py: Python<'_>,
         f: impl FnOnce(&mut SmootherBox) -> Result<T, fg_solvers::SolveError> + Send,
     ) -> PyResult<T> {
+        crate::custom::epoch();
         py.detach(|| f(&mut self.lock())).map_err(solve_err)
     }
 }

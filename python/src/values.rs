@@ -13,6 +13,14 @@ use crate::manifold::{Pose2, Pose3, Rot3};
 /// A Python object as a variable: a manifold class, or an array (2 numbers a point2, 3 a
 /// point3, else a vector; `kind="vector"` forces a vector).
 pub fn value_of(obj: &Bound<'_, PyAny>, kind: Option<&str>) -> PyResult<Value> {
+    let v = value_unchecked(obj, kind)?;
+    if !v.is_finite() {
+        return Err(input_err("value: a component is not finite"));
+    }
+    Ok(v)
+}
+
+fn value_unchecked(obj: &Bound<'_, PyAny>, kind: Option<&str>) -> PyResult<Value> {
     if let Ok(p) = obj.cast::<Pose2>() {
         return Ok(Value::Pose2(p.get().0));
     }
