@@ -40,6 +40,8 @@ fi
 
 # The type stubs agree with the installed module (every name, signature and class).
 (cd "$work" && env PATH="$clean_path" python -m mypy.stubtest --ignore-disjoint-bases fgrcl)
+# ... and carry the module's docstrings (the Rust doc comments) for editors.
+(cd "$work" && env PATH="$clean_path" python "$repo/python/tools/stub_docs.py" --check)
 
 graph="${POSE_GRAPH:-$repo/../shared/datasets/posegraph/sphere2500.g2o}"
 [ -f "$graph" ] || graph="$repo/fg-solvers/tests/fixtures/pose3example_prior.g2o"
