@@ -43,6 +43,13 @@ proptest! {
     }
 
     #[test]
+    fn rot3_rpy_round_trip(r in strategies::rot3()) {
+        let [roll, pitch, yaw] = r.rpy();
+        prop_assert!(rot_close(&Rot3::from_rpy(roll, pitch, yaw), &r, 1e-9));
+        prop_assert!(pitch.abs() <= PI / 2.0);
+    }
+
+    #[test]
     fn rot3_exp_log(axis in strategies::unit_vector3(), a in strategies::angle()) {
         let w = axis * a;
         let r = Rot3::exp(&w);

@@ -1,7 +1,9 @@
 //! Pose-graph files: layouts, initialisation, errors with file:line, and write/read round trips.
 
 use fg_core::{Key, Pose2, Pose3, Value};
-use fg_factors::io::{read_pose_graph_str, write_g2o, ReadOptions, Toro3Info};
+use fg_factors::io::{
+    read_pose_graph_str, write_g2o, write_pose_graph, Format, ReadOptions, Toro3Info,
+};
 
 fn read(text: &str) -> Result<fg_factors::io::PoseGraph, String> {
     read_pose_graph_str(text, "test.g2o", &ReadOptions::default()).map_err(|e| e.to_string())
@@ -159,6 +161,52 @@ fn write_then_read_keeps_the_cost() {
         back.values.value(Key::plain(0).unwrap()).unwrap(),
         Value::Pose3(_)
     ));
+}
+
+#[test]
+fn toro_write_then_read_keeps_the_cost_and_the_poses() {
+    let dir = std::env::temp_dir().join(format!("fg-io-toro-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // 3-D: the g2o fixture with a range; a dense information makes the layout matter.
+    let mut text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/pose3example_prior.g2o"
+    ))
+    .unwrap();
+    text.push_str("EDGE_RANGE 0 3 2.5 0.1\n");
+    // 2-D: an edge whose information has every off-diagonal entry.
+    let two = "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1.1 0.2 0.3\nEDGE_SE2 0 1 1 0.1 0.25 50 3 2 40 1 30\nPRIOR_SE2 0 0 0 0 100 0 0 100 0 100\n";
+    for (name, input) in [("3d", text.as_str()), ("2d", two)] {
+        let pg = read(input).unwrap();
+        for info in [Toro3Info::Pose, Toro3Info::Gtsam] {
+            let out = dir.join(format!("{name}.toro"));
+            write_pose_graph(&out, &pg.graph, &pg.values, Format::Toro(info)).unwrap();
+            let written = std::fs::read_to_string(&out).unwrap();
+            assert!(
+                written.contains("VERTEX2 ") || written.contains("VERTEX3 "),
+                "{written}"
+            );
+            let opts = ReadOptions {
+                toro3_info: info,
+                ..ReadOptions::default()
+            };
+            let back = fg_factors::io::read_pose_graph(&out, &opts).unwrap();
+            let (a, b) = (
+                pg.graph.error(&pg.values).unwrap(),
+                back.graph.error(&back.values).unwrap(),
+            );
+            assert!(
+                (a - b).abs() <= 1e-9 * a.max(1e-12),
+                "{name} {info:?}: {a} vs {b}"
+            );
+            assert_eq!(back.summary.between, pg.summary.between);
+            assert_eq!(back.summary.edge2_g2o_layout, 0);
+            for (k, v) in pg.values.iter() {
+                let d = v.local(back.values.value(k).unwrap()).unwrap();
+                assert!(d.amax() < 1e-12, "{name} {k}: {d}");
+            }
+        }
+    }
 }
 
 #[test]

@@ -28,6 +28,7 @@ from ._native import (
     read_g2o,
     run,
     solvers,
+    write_toro,
 )
 from ._native import write_g2o_file as write_g2o
 
@@ -37,7 +38,7 @@ __all__ = [
     "Smoother", "SolveError", "Solver", "Values", "ablate", "associate", "associators",
     "check_jacobians", "check_registered_jacobians", "covariance", "diagonal", "factor_kinds",
     "huber", "information", "isotropic", "optimize", "plugins", "read_g2o", "run", "solvers",
-    "write_g2o",
+    "write_g2o", "write_toro",
 ]
 
 __version__: str

@@ -35,6 +35,7 @@ __all__ = [
     "run",
     "solvers",
     "write_g2o_file",
+    "write_toro",
 ]
 
 _KeyLike: TypeAlias = Union[str, int]
@@ -383,6 +384,10 @@ def read_g2o(path: Union[str, PathLike], chart: str = "se3", toro3_info: str = "
     """Reads a g2o or TORO pose graph: `(graph, values, summary)`."""
 def write_g2o_file(path: Union[str, PathLike], graph: FactorGraph, values: Values) -> None:
     """Writes a pose graph as g2o."""
+def write_toro(path: Union[str, PathLike], graph: FactorGraph, values: Values, toro3_info: str = "pose") -> None:
+    """Writes a pose graph as TORO (`VERTEX2`/`EDGE2`, `VERTEX3`/`EDGE3` with the information in
+    the order `toro3_info` names: `pose`, TORO's, or `gtsam`, rotation first).
+    """
 def plugins() -> Dict[str, Any]:
     """The registry listing of `fgrcl plugins --json`: factors, associators, solvers,
     constraints and sources with their descriptions, defaults and documented fields.

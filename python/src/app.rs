@@ -5,7 +5,9 @@
 use std::path::PathBuf;
 
 use fg_assoc::Scan;
-use fg_factors::io::{read_pose_graph, write_g2o, ReadOptions, Toro3Info};
+use fg_factors::io::{
+    read_pose_graph, write_g2o, write_pose_graph, Format, ReadOptions, Toro3Info,
+};
 use fgrcl_app::ablation::{ablate as run_ablation, Ablation, Progress};
 use fgrcl_app::config::Config as AppConfig;
 use fgrcl_app::outputs::{table, write_all};
@@ -287,15 +289,7 @@ pub fn read_g2o<'py>(
     let chart: fg_core::PoseChart = chart
         .parse()
         .map_err(|e: String| config_err(format!("chart: {e}")))?;
-    let toro3_info = match toro3_info {
-        "pose" => Toro3Info::Pose,
-        "gtsam" => Toro3Info::Gtsam,
-        o => {
-            return Err(config_err(format!(
-                "toro3_info: unknown `{o}`, expected pose or gtsam"
-            )))
-        }
-    };
+    let toro3_info = toro3_of(toro3_info)?;
     let pg = py
         .detach(|| read_pose_graph(&path, &ReadOptions { chart, toro3_info }))
         .map_err(input_err)?;
@@ -313,6 +307,33 @@ pub fn write_g2o_file(
 ) -> PyResult<()> {
     let (g, v) = (&graph.0, &values.0);
     py.detach(|| write_g2o(&path, g, v)).map_err(input_err)
+}
+
+/// Writes a pose graph as TORO (`VERTEX2`/`EDGE2`, `VERTEX3`/`EDGE3` with the information in
+/// the order `toro3_info` names: `pose`, TORO's, or `gtsam`, rotation first).
+#[pyfunction]
+#[pyo3(signature = (path, graph, values, toro3_info = "pose"))]
+pub fn write_toro(
+    py: Python<'_>,
+    path: PathBuf,
+    graph: &FactorGraph,
+    values: &Values,
+    toro3_info: &str,
+) -> PyResult<()> {
+    let info = toro3_of(toro3_info)?;
+    let (g, v) = (&graph.0, &values.0);
+    py.detach(|| write_pose_graph(&path, g, v, Format::Toro(info)))
+        .map_err(input_err)
+}
+
+fn toro3_of(s: &str) -> PyResult<Toro3Info> {
+    match s {
+        "pose" => Ok(Toro3Info::Pose),
+        "gtsam" => Ok(Toro3Info::Gtsam),
+        o => Err(config_err(format!(
+            "toro3_info: unknown `{o}`, expected pose or gtsam"
+        ))),
+    }
 }
 
 /// A configured association method (`fgrcl.associators()`).

@@ -92,6 +92,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(app::ablate, m)?)?;
     m.add_function(wrap_pyfunction!(app::read_g2o, m)?)?;
     m.add_function(wrap_pyfunction!(app::write_g2o_file, m)?)?;
+    m.add_function(wrap_pyfunction!(app::write_toro, m)?)?;
     m.add_function(wrap_pyfunction!(app::plugins, m)?)?;
     m.add_function(wrap_pyfunction!(factor_kinds, m)?)?;
     m.add_function(wrap_pyfunction!(solvers, m)?)?;

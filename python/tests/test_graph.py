@@ -95,6 +95,12 @@ def test_json_round_trip_and_g2o(tmp_path):
     g3, v3, summary = fgrcl.read_g2o(str(p))
     assert summary["between"] == 8 and summary["vertices"] == 8 and summary["priors"] == 1
     assert g3.error(v3) == pytest.approx(g.error(v), rel=1e-12)
+    for info in ["pose", "gtsam"]:
+        t = tmp_path / f"chain_{info}.toro"
+        fgrcl.write_toro(str(t), g, v, toro3_info=info)
+        assert t.read_text().startswith("VERTEX2 0 ")
+        g4, v4, s4 = fgrcl.read_g2o(str(t), toro3_info=info)
+        assert s4["edge2_toro_layout"] == 8 and g4.error(v4) == pytest.approx(g.error(v), rel=1e-12)
 
 
 def test_pose_graph_solve_equals_the_command_line(tmp_path, fgrcl_cli):

@@ -169,6 +169,17 @@ impl Rot3 {
         let m = self.matrix();
         m[(1, 0)].atan2(m[(0, 0)])
     }
+
+    /// `[roll, pitch, yaw]` of `R = Rz(yaw) Ry(pitch) Rx(roll)`, pitch in `[−π/2, π/2]`:
+    /// `roll = atan2(R₃₂, R₃₃)`, `pitch = −asin(R₃₁)`, `yaw = atan2(R₂₁, R₁₁)`.
+    pub fn rpy(&self) -> [f64; 3] {
+        let m = self.matrix();
+        [
+            m[(2, 1)].atan2(m[(2, 2)]),
+            (-m[(2, 0)]).clamp(-1.0, 1.0).asin(),
+            m[(1, 0)].atan2(m[(0, 0)]),
+        ]
+    }
 }
 
 /// Right Jacobian of SO(3): `Exp(ω + δ) ≈ Exp(ω) Exp(Jr(ω) δ)`.

@@ -20,6 +20,9 @@
 //! accordingly. Poses without a vertex line get initial values by composing the between edges
 //! along a breadth-first spanning tree from the first pose (priors seed their own poses).
 //! `EQUIV` lines (TORO vertex merges) are not supported: they are counted and reported.
+//!
+//! [`write_pose_graph`] writes either format ([`Format`]), in the layouts above, so that the
+//! reader reads back what it wrote (TORO's `EDGE2` layout; `EDGE3` in the given order).
 
 mod g2o;
 mod write;
@@ -27,4 +30,4 @@ mod write;
 pub use g2o::{
     read_pose_graph, read_pose_graph_str, IoError, LoadSummary, PoseGraph, ReadOptions, Toro3Info,
 };
-pub use write::write_g2o;
+pub use write::{write_g2o, write_pose_graph, Format};
