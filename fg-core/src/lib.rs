@@ -33,7 +33,9 @@ pub use key::Key;
 pub use key_index::KeyIndex;
 pub use manifold::{Point2, Point3, Pose2, Pose3, PoseChart, Rot3, Variable, VariableKind};
 pub use noise::{NoiseError, NoiseModel, NoiseSpec};
-pub use registry::{BuildError, FactorKind, FactorPlugin, FieldDoc, Plugin, RegistryError};
+pub use registry::{
+    BuildError, Capabilities, FactorKind, FactorPlugin, FieldDoc, Plugin, RegistryError,
+};
 pub use robust::RobustKernel;
 pub use values::{KeyMap, Value, Values, ValuesError};
 

@@ -143,6 +143,40 @@ pub fn deserialize_section<T: DeserializeOwned>(
     })
 }
 
+/// What an application may do with a factor kind beyond its measurement schema; a kind
+/// declares them, so that no application needs a list of kind names.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct Capabilities {
+    /// A bearing kind whose bearing is in the world frame (the caller adds the observer's
+    /// heading estimate to the measured bearing).
+    pub world_frame_bearing: bool,
+    /// A detection kind that takes the camera's range with the bearing (`range`).
+    pub takes_range: bool,
+    /// An odometry kind with the robot's scale variable as a third key.
+    pub scale_key: bool,
+    /// The kind that takes this planar kind's place in a Pose3 state.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pose3_counterpart: Option<&'static str>,
+}
+
+impl Capabilities {
+    /// Nothing beyond the schema.
+    pub const NONE: Self = Self {
+        world_frame_bearing: false,
+        takes_range: false,
+        scale_key: false,
+        pose3_counterpart: None,
+    };
+
+    /// A planar kind with a 3-D counterpart.
+    pub const fn pose3(counterpart: &'static str) -> Self {
+        Self {
+            pose3_counterpart: Some(counterpart),
+            ..Self::NONE
+        }
+    }
+}
+
 /// Random variables and a measurement on them, for the Jacobian sweep.
 pub struct FactorSample {
     /// The measurement in the plugin's measurement schema (including its keys).
@@ -160,6 +194,7 @@ pub struct FactorPlugin {
     pub description: &'static str,
     pub config_fields: &'static [FieldDoc],
     pub measurement_fields: &'static [FieldDoc],
+    pub capabilities: Capabilities,
     pub default_config: fn() -> serde_json::Value,
     /// Builds a validated factor from a (possibly partial) configuration and a measurement.
     pub build: BuildFn,
@@ -199,6 +234,8 @@ pub trait FactorKind: Factor + Sized + 'static {
     const DESCRIPTION: &'static str;
     const CONFIG_FIELDS: &'static [FieldDoc];
     const MEASUREMENT_FIELDS: &'static [FieldDoc];
+    /// What an application may do with the kind beyond its schema.
+    const CAPABILITIES: Capabilities = Capabilities::NONE;
     /// Settings shared by many measurements (noise, chart, kernel), with documented defaults.
     type Config: Serialize + DeserializeOwned + Default;
     /// One measurement: its keys and measured value.
@@ -241,6 +278,7 @@ impl FactorPlugin {
             description: K::DESCRIPTION,
             config_fields: K::CONFIG_FIELDS,
             measurement_fields: K::MEASUREMENT_FIELDS,
+            capabilities: K::CAPABILITIES,
             default_config: default_config_kind::<K>,
             build: build_kind::<K>,
             sample: sample_kind::<K>,

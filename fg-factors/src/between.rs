@@ -8,7 +8,7 @@
 //! chart's derivative at `E = Z⁻¹ T_i⁻¹ T_j`.
 
 use fg_core::factor::{put_block, Factor, FactorError};
-use fg_core::registry::FieldDoc;
+use fg_core::registry::{Capabilities, FieldDoc};
 use fg_core::{random, FactorKind, Key, NoiseModel, Pose2, Pose3, PoseChart, RobustKernel, Values};
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
@@ -182,6 +182,7 @@ impl FactorKind for BetweenPose2 {
     const DESCRIPTION: &'static str = "SE(2) odometry / pose-graph edge: chart(Z^-1 T_i^-1 T_j)";
     const CONFIG_FIELDS: &'static [FieldDoc] = CONFIG_FIELDS_2;
     const MEASUREMENT_FIELDS: &'static [FieldDoc] = MEASUREMENT_FIELDS;
+    const CAPABILITIES: Capabilities = Capabilities::pose3("between_pose3");
     type Config = PoseConfig2;
     type Measurement = PoseMeasurement<Pose2>;
 

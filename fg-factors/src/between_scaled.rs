@@ -13,7 +13,7 @@
 
 use fg_core::factor::{put_block, Factor, FactorError};
 use fg_core::manifold::se2::adjoint2;
-use fg_core::registry::FieldDoc;
+use fg_core::registry::{Capabilities, FieldDoc};
 use fg_core::{
     random, FactorKind, Key, NoiseModel, Point2, Pose2, PoseChart, RobustKernel, Values,
 };
@@ -95,6 +95,10 @@ impl FactorKind for BetweenPose2Scaled {
     const NAME: &'static str = "between_pose2_scaled";
     const DESCRIPTION: &'static str =
         "SE(2) wheel odometry with an estimated [forward, yaw] scale c: chart(Z(c)^-1 T_i^-1 T_j)";
+    const CAPABILITIES: Capabilities = Capabilities {
+        scale_key: true,
+        ..Capabilities::NONE
+    };
     const CONFIG_FIELDS: &'static [FieldDoc] = CONFIG_FIELDS_2;
     const MEASUREMENT_FIELDS: &'static [FieldDoc] = &[
         FieldDoc {

@@ -14,7 +14,7 @@
 
 use fg_core::factor::{put_block, Factor, FactorError};
 use fg_core::manifold::skew;
-use fg_core::registry::FieldDoc;
+use fg_core::registry::{Capabilities, FieldDoc};
 use fg_core::{random, FactorKind, Key, NoiseModel, Pose3, RobustKernel, Values};
 use nalgebra::{Matrix3, SMatrix, Vector3};
 use rand::RngCore;
@@ -103,7 +103,7 @@ fn sample_pair(rng: &mut dyn RngCore, body: bool) -> (DirectionMeasurement, Valu
 }
 
 macro_rules! direction_factor {
-    ($name:ident, $tag:literal, $desc:literal, $body:literal) => {
+    ($name:ident, $tag:literal, $desc:literal, $body:literal, $caps:expr) => {
         #[doc = $desc]
         #[derive(Clone, Debug, Serialize, Deserialize)]
         #[serde(deny_unknown_fields)]
@@ -180,6 +180,7 @@ macro_rules! direction_factor {
             const DESCRIPTION: &'static str = $desc;
             const CONFIG_FIELDS: &'static [FieldDoc] = CONFIG_FIELDS;
             const MEASUREMENT_FIELDS: &'static [FieldDoc] = MEASUREMENT_FIELDS;
+            const CAPABILITIES: Capabilities = $caps;
             type Config = DirectionConfig;
             type Measurement = DirectionMeasurement;
 
@@ -211,11 +212,16 @@ direction_factor!(
     DirectionWorld,
     "direction_world",
     "Visual detection, the paper's world-frame form: (p_j - p_i)/d - z_w (positions only)",
-    false
+    false,
+    Capabilities {
+        world_frame_bearing: true,
+        ..Capabilities::NONE
+    }
 );
 direction_factor!(
     DirectionBody,
     "direction_body",
     "Visual detection as a body-frame bearing: R_i^T (p_j - p_i)/d - b (also constrains R_i)",
-    true
+    true,
+    Capabilities::NONE
 );

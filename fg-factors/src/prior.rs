@@ -2,7 +2,7 @@
 //! perturbation), `r = p − z` on points (Jacobian `I`).
 
 use fg_core::factor::{put_block, Factor, FactorError};
-use fg_core::registry::FieldDoc;
+use fg_core::registry::{Capabilities, FieldDoc};
 use fg_core::{
     random, FactorKind, Key, NoiseModel, Point2, Point3, Pose2, Pose3, PoseChart, RobustKernel,
     Values,
@@ -36,7 +36,7 @@ const MEASUREMENT_FIELDS: &[FieldDoc] = &[
 ];
 
 macro_rules! pose_prior {
-    ($name:ident, $tag:literal, $pose:ty, $d:literal, $cfg:ty, $fields:expr, $desc:literal, $rand:path) => {
+    ($name:ident, $tag:literal, $pose:ty, $d:literal, $cfg:ty, $fields:expr, $desc:literal, $rand:path, $caps:expr) => {
         #[doc = $desc]
         #[derive(Clone, Debug, Serialize, Deserialize)]
         #[serde(deny_unknown_fields)]
@@ -77,6 +77,7 @@ macro_rules! pose_prior {
             const DESCRIPTION: &'static str = $desc;
             const CONFIG_FIELDS: &'static [FieldDoc] = $fields;
             const MEASUREMENT_FIELDS: &'static [FieldDoc] = MEASUREMENT_FIELDS;
+            const CAPABILITIES: Capabilities = $caps;
             type Config = $cfg;
             type Measurement = PriorMeasurement<$pose>;
 
@@ -119,7 +120,8 @@ pose_prior!(
     PoseConfig3,
     CONFIG_FIELDS_3,
     "Prior on a Pose3: chart(Z^-1 X)",
-    random::pose3
+    random::pose3,
+    Capabilities::NONE
 );
 pose_prior!(
     PriorPose2,
@@ -129,7 +131,8 @@ pose_prior!(
     PoseConfig2,
     CONFIG_FIELDS_2,
     "Prior on a Pose2: chart(Z^-1 X)",
-    random::pose2
+    random::pose2,
+    Capabilities::pose3("prior_pose3")
 );
 
 noise_config!(

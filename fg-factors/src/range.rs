@@ -6,7 +6,7 @@
 //! Jacobian).
 
 use fg_core::factor::{Factor, FactorError};
-use fg_core::registry::FieldDoc;
+use fg_core::registry::{Capabilities, FieldDoc};
 use fg_core::{random, FactorKind, Key, NoiseModel, Pose2, Pose3, RobustKernel, Values};
 use nalgebra::{Vector2, Vector3};
 use rand::RngCore;
@@ -196,6 +196,7 @@ impl FactorKind for RangePose2 {
     const DESCRIPTION: &'static str = "UWB range between two Pose2 positions: |t_j - t_i| - z";
     const CONFIG_FIELDS: &'static [FieldDoc] = CONFIG_FIELDS;
     const MEASUREMENT_FIELDS: &'static [FieldDoc] = MEASUREMENT_FIELDS;
+    const CAPABILITIES: Capabilities = Capabilities::pose3("range_pose3");
     type Config = RangeConfig;
     type Measurement = RangeMeasurement;
 

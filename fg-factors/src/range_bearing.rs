@@ -14,7 +14,7 @@
 
 use fg_core::factor::{put_block, Factor, FactorError};
 use fg_core::manifold::wrap_angle;
-use fg_core::registry::FieldDoc;
+use fg_core::registry::{Capabilities, FieldDoc};
 use fg_core::{random, FactorKind, Key, NoiseModel, Point2, Pose2, RobustKernel, Values};
 use nalgebra::{Matrix2, SMatrix, Vector2};
 use rand::RngCore;
@@ -221,6 +221,10 @@ impl FactorKind for RangeBearingPose2 {
         "Camera range and bearing from one Pose2 to another (weighted)";
     const CONFIG_FIELDS: &'static [FieldDoc] = RB_CONFIG_FIELDS;
     const MEASUREMENT_FIELDS: &'static [FieldDoc] = MEASUREMENT_FIELDS;
+    const CAPABILITIES: Capabilities = Capabilities {
+        takes_range: true,
+        ..Capabilities::pose3("range_direction_pose3")
+    };
     type Config = RangeBearingConfig;
     type Measurement = RangeBearingMeasurement;
 
@@ -299,6 +303,7 @@ impl FactorKind for BearingPose2 {
         "Planar visual detection: bearing from one Pose2 to another (weighted)";
     const CONFIG_FIELDS: &'static [FieldDoc] = B_CONFIG_FIELDS;
     const MEASUREMENT_FIELDS: &'static [FieldDoc] = MEASUREMENT_FIELDS;
+    const CAPABILITIES: Capabilities = Capabilities::pose3("direction_body");
     type Config = BearingConfig;
     type Measurement = RangeBearingMeasurement;
 
@@ -385,6 +390,10 @@ impl FactorKind for BearingWorldPose2 {
         "The paper's planar visual detection: world-frame bearing between two Pose2 positions (weighted)";
     const CONFIG_FIELDS: &'static [FieldDoc] = B_CONFIG_FIELDS;
     const MEASUREMENT_FIELDS: &'static [FieldDoc] = MEASUREMENT_FIELDS;
+    const CAPABILITIES: Capabilities = Capabilities {
+        world_frame_bearing: true,
+        ..Capabilities::pose3("direction_world")
+    };
     type Config = BearingConfig;
     type Measurement = RangeBearingMeasurement;
 

@@ -11,7 +11,7 @@
 
 use fg_core::factor::{put_block, Factor, FactorError};
 use fg_core::manifold::skew;
-use fg_core::registry::FieldDoc;
+use fg_core::registry::{Capabilities, FieldDoc};
 use fg_core::{random, FactorKind, Key, NoiseModel, Pose3, RobustKernel, Values};
 use nalgebra::{Matrix3, SMatrix, Vector3};
 use rand::RngCore;
@@ -155,6 +155,10 @@ impl FactorKind for RangeDirectionPose3 {
         "Visual detection with range in 3-D: [R_i^T (p_j - p_i)/d - b; d - range]";
     const CONFIG_FIELDS: &'static [FieldDoc] = CONFIG_FIELDS;
     const MEASUREMENT_FIELDS: &'static [FieldDoc] = MEASUREMENT_FIELDS;
+    const CAPABILITIES: Capabilities = Capabilities {
+        takes_range: true,
+        ..Capabilities::NONE
+    };
     type Config = RangeDirectionConfig;
     type Measurement = RangeDirectionMeasurement;
 

@@ -140,3 +140,34 @@ fn every_documented_default_is_the_actual_default() {
     assert!(wrong.is_empty(), "{}", wrong.join("\n"));
     assert!(checked > 30, "{checked} defaults checked");
 }
+
+#[test]
+fn declared_capabilities_name_registered_kinds_and_agree_across_states() {
+    link();
+    let mut lifted = 0;
+    for p in factor_plugins() {
+        let c = p.capabilities;
+        if let Some(k3) = c.pose3_counterpart {
+            let q = factor_plugin(k3).unwrap_or_else(|e| panic!("{}: {e}", p.name));
+            assert_eq!(q.capabilities.pose3_counterpart, None, "{k3} is itself 3-D");
+            assert_eq!(
+                (
+                    q.capabilities.world_frame_bearing,
+                    q.capabilities.takes_range
+                ),
+                (c.world_frame_bearing, c.takes_range),
+                "{} and its counterpart {k3} read the measurement alike",
+                p.name
+            );
+            lifted += 1;
+        }
+    }
+    assert!(lifted >= 6, "{lifted} planar kinds with a 3-D counterpart");
+    let caps = |k: &str| factor_plugin(k).unwrap().capabilities;
+    assert!(
+        caps("bearing_world_pose2").world_frame_bearing
+            && !caps("bearing_pose2").world_frame_bearing
+    );
+    assert!(caps("range_bearing_pose2").takes_range && caps("between_pose2_scaled").scale_key);
+    assert!(!caps("between_pose2").scale_key && !caps("range_pose2").takes_range);
+}

@@ -22,6 +22,7 @@ pub fn listing() -> Value {
         .map(|p| {
             let mut e = entry(*p);
             e["measurement_fields"] = json!(p.measurement_fields);
+            e["capabilities"] = json!(p.capabilities);
             e
         })
         .collect();

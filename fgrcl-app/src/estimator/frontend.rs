@@ -4,23 +4,23 @@
 //!
 //! | role | measurement fields |
 //! |---|---|
-//! | odometry | `keys = [x_{k−1}, x_k]`, `z` (Pose2 `T_{k−1}⁻¹ T_k`), optional `noise`; kinds in [`SCALED_KINDS`] add the robot's scale key ([`scale_key`]) |
+//! | odometry | `keys = [x_{k−1}, x_k]`, `z` (Pose2 `T_{k−1}⁻¹ T_k`), optional `noise`; kinds declaring `scale_key` add the robot's scale key ([`scale_key`]) |
 //! | uwb | `keys = [x_i, x_j]`, `range` |
-//! | detection | `keys = [observer, target]`, `bearing` (observer's frame), `weight`; `range` for kinds in [`RANGE_KINDS`] |
+//! | detection | `keys = [observer, target]`, `bearing` (observer's frame), `weight`; `range` for kinds declaring `takes_range` |
 //! | landmark | `keys = [observer, landmark]`, `range`, `bearing` |
 //!
-//! A detection kind in [`WORLD_FRAME_KINDS`] takes the bearing in the world frame instead: the
+//! A detection kind declaring `world_frame_bearing` takes the bearing in the world frame instead: the
 //! front end adds the observer's current heading estimate to the measured bearing (the
 //! paper's eq. 21). A role's noise left out of its config is the source's sensor noise.
 //!
-//! With the Pose3 state the planar kinds become their 3-D counterparts ([`lift_kind`]): poses
+//! With the Pose3 state the planar kinds become the 3-D counterparts they declare ([`lift_kind`]): poses
 //! are lifted to `(Rz(θ), [x, y, 0])`, planar covariances `[x, y, θ]` are embedded in the
 //! `[ω; v]` tangent (`θ → ω_z`, `x, y → v_x, v_y`) with `out_of_plane_sigma` on roll, pitch
 //! and z, and a bearing `b` becomes the unit direction `(cos b, sin b, 0)` (with its range for
 //! `range_direction_pose3`, the 3-D counterpart of `range_bearing_pose2`).
 
 use fg_core::factor::Factor;
-use fg_core::registry::{factor_plugin, BuildError};
+use fg_core::registry::{factor_plugin, BuildError, Capabilities};
 use fg_core::{Key, Pose2, Pose3, Rot3};
 use nalgebra::{Matrix3, Vector3};
 use serde_json::{json, Value as Json};
@@ -28,33 +28,22 @@ use serde_json::{json, Value as Json};
 use crate::config::{field, plugin_error, Config, ConfigError, FactorRole, StateKind};
 use crate::scenario::recording::SensorNoise;
 
-/// Detection kinds whose bearing is in the world frame.
-pub const WORLD_FRAME_KINDS: &[&str] = &["bearing_world_pose2"];
-/// Detection kinds that take the camera's range with the bearing.
-pub const RANGE_KINDS: &[&str] = &["range_bearing_pose2"];
-
-/// Odometry kinds that take the robot's scale variable as a third key.
-pub const SCALED_KINDS: &[&str] = &["between_pose2_scaled"];
+/// What a registered kind declares it can do (nothing for an unknown kind: the build that
+/// follows names it).
+fn capabilities(kind: &str) -> Capabilities {
+    factor_plugin(kind)
+        .map(|p| p.capabilities)
+        .unwrap_or(Capabilities::NONE)
+}
 
 /// Robot `r`'s odometry scale variable `[s_forward, s_yaw]` (a Point2): `c{r}:0`.
 pub fn scale_key(r: u16) -> Key {
     Key::new('c', r, 0).expect("robot ids are valid key robots")
 }
 
-/// Detection kinds whose bearing is in the world frame (both states).
-const WORLD_3D: &[&str] = &["direction_world"];
-
-/// The 3-D counterpart of a planar kind (others are kept).
+/// The 3-D counterpart of a planar kind, as the kind declares it (others are kept).
 pub fn lift_kind(kind: &str) -> &str {
-    match kind {
-        "between_pose2" => "between_pose3",
-        "range_pose2" => "range_pose3",
-        "bearing_world_pose2" => "direction_world",
-        "bearing_pose2" => "direction_body",
-        "range_bearing_pose2" => "range_direction_pose3",
-        "prior_pose2" => "prior_pose3",
-        k => k,
-    }
+    capabilities(kind).pose3_counterpart.unwrap_or(kind)
 }
 
 /// A pose lifted to the plane `z = 0`.
@@ -163,7 +152,7 @@ impl FrontEnd {
         } else {
             &fe.detection.kind
         };
-        let ranged = RANGE_KINDS.contains(&kind);
+        let ranged = capabilities(kind).takes_range;
         let sigmas: Vec<f64> = if pose3 && ranged {
             vec![s.bearing, s.bearing, s.bearing, s.range]
         } else if pose3 {
@@ -185,8 +174,7 @@ impl FrontEnd {
         } else {
             p.to_vec()
         };
-        let world = WORLD_FRAME_KINDS.contains(&detection.kind.as_str())
-            || WORLD_3D.contains(&detection.kind.as_str());
+        let world = capabilities(&detection.kind).world_frame_bearing;
         let probe_noise = if pose3 && ranged {
             json!({"type": "diagonal", "sigmas": [s.range, s.bearing]})
         } else if pose3 {
@@ -199,7 +187,7 @@ impl FrontEnd {
         } else {
             &fe.odometry.kind
         };
-        let odometry_scaled = SCALED_KINDS.contains(&odometry_kind);
+        let odometry_scaled = capabilities(odometry_kind).scale_key;
         if pose3 && odometry_scaled {
             return Err(field(
                 "front_end.odometry.kind",
