@@ -80,10 +80,11 @@ def test_custom_factor_equals_the_native_one(jacobians):
     assert batch.calls == calls + 1
 
 
+@pytest.mark.parametrize("solver", [s["name"] for s in fgrcl.solvers()])
 @pytest.mark.parametrize("jacobians", [True, False])
-def test_solve_with_custom_factors_equals_the_native_solve(jacobians):
+def test_solve_with_custom_factors_equals_the_native_solve(jacobians, solver):
     native, custom, v, _ = native_and_custom(jacobians=jacobians)
-    rn, rc = fgrcl.optimize(native, v), fgrcl.optimize(custom, v)
+    rn, rc = fgrcl.optimize(native, v, solver), fgrcl.optimize(custom, v, solver)
     assert rc.iterations == rn.iterations or jacobians is False
     assert rc.final_cost == pytest.approx(rn.final_cost, rel=1e-9, abs=1e-12)
     for k in v.keys():
