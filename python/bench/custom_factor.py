@@ -9,7 +9,7 @@ way). The cost is the solver's own linearise + evaluate time per factor and iter
 iterations for every variant). With gtsam importable, GTSAM 4.3's `BetweenFactorPose2` and a
 `CustomFactor` doing the same are timed by `linearize` on the same graph.
 
-    python bench/custom_factor.py [--n 5000] [--repeats 5] [--json]
+    python python/bench/custom_factor.py [--n 5000] [--repeats 5] [--json]
 """
 
 import argparse

@@ -5,7 +5,7 @@ The command line reports its solve time (load excluded); from Python the wall ti
 `Solver.optimize` is taken (copying the values in, the report and values out, the GIL
 released and taken back), and the report's own solve time beside it.
 
-    python bench/overhead.py --input sphere2500.g2o --fgrcl target/release/fgrcl [--repeats 5]
+    python python/bench/overhead.py --input sphere2500.g2o --fgrcl target/release/fgrcl [--repeats 5]
 """
 
 import argparse
