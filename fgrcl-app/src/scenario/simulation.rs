@@ -30,6 +30,8 @@ pub const MAX_MEASUREMENTS: f64 = 2e7;
 /// The farthest a simulated robot may go from the origin (m): beyond it positions lose the
 /// precision the estimator's millimetre-level increments need.
 pub const MAX_EXTENT: f64 = 1e6;
+/// The largest share of false detections (19 false for each true one).
+pub const MAX_FALSE_FRACTION: f64 = 0.95;
 /// The slowest odometry (one step a minute).
 pub const MIN_VO_RATE_HZ: f64 = 1.0 / 60.0;
 
@@ -51,6 +53,10 @@ pub struct SimulationConfig {
     /// clutter for the rest; all true ones are kept if there are more).
     pub detections_min: usize,
     pub detections_max: usize,
+    /// False detections as a fraction `f` of all detections (the outlier breakdown
+    /// experiment): with `f > 0` each robot and keyframe gets `n_true · f / (1 − f)` clutter
+    /// bearings (rounded at random to keep the mean) instead of the `[min, max]` count; 0 is off.
+    pub false_fraction: f64,
     /// Full field of view of the camera (deg), centred on the robot's heading.
     pub field_of_view_deg: f64,
     /// Farthest robot the camera detects (m).
@@ -74,6 +80,7 @@ impl Default for SimulationConfig {
             bearing_sigma: 0.1f64.sqrt(),
             detections_min: 1,
             detections_max: 4,
+            false_fraction: 0.0,
             field_of_view_deg: 90.0,
             detection_range: 20.0,
             speed: 1.0,
@@ -144,6 +151,12 @@ impl SimulationConfig {
                 self.field_of_view_deg
             ));
         }
+        if !(0.0..=MAX_FALSE_FRACTION).contains(&self.false_fraction) {
+            return Err(format!(
+                "false_fraction: must be in [0, {MAX_FALSE_FRACTION}] (the share of detections that are false), got {}",
+                self.false_fraction
+            ));
+        }
         if self.detections_min > self.detections_max {
             return Err(format!(
                 "detections_min: must not exceed detections_max ({}), got {}",
@@ -153,13 +166,22 @@ impl SimulationConfig {
         self.check_size()
     }
 
+    /// The most detections one robot can have at one keyframe.
+    fn detections_per_step(&self) -> f64 {
+        let by_fraction = (self.robots as f64 - 1.0) / (1.0 - self.false_fraction) + 1.0;
+        match self.false_fraction > 0.0 {
+            true => by_fraction,
+            false => self.detections_max as f64,
+        }
+    }
+
     /// The run's size before anything is allocated: at most [`MAX_MEASUREMENTS`] measurements
     /// (about 100 bytes each in the recording and again in the keyframe inputs) and positions
     /// within [`MAX_EXTENT`] of the origin.
     fn check_size(&self) -> Result<(), String> {
         let uwb_per_step = (self.uwb_rate_hz / self.vo_rate_hz).round().max(1.0);
         let (n, k) = (self.robots as f64, self.steps as f64);
-        let per_step = 1.0 + uwb_per_step * (n - 1.0) + self.detections_max as f64;
+        let per_step = 1.0 + uwb_per_step * (n - 1.0) + self.detections_per_step();
         let total = n * k * per_step;
         if total > MAX_MEASUREMENTS {
             // Name the setting that makes the run this large.
@@ -169,7 +191,7 @@ impl SimulationConfig {
                 } else {
                     ("steps", self.steps.to_string())
                 }
-            } else if uwb_per_step * (n - 1.0) >= self.detections_max as f64 {
+            } else if uwb_per_step * (n - 1.0) >= self.detections_per_step() {
                 (
                     "uwb_rate_hz",
                     format!("{} (vo_rate_hz {})", self.uwb_rate_hz, self.vo_rate_hz),
@@ -323,7 +345,13 @@ impl Simulation {
                         })
                     })
                     .collect();
-                let count = rng.random_range(c.detections_min..=c.detections_max);
+                let count = if c.false_fraction > 0.0 {
+                    let x = dets.len() as f64 * c.false_fraction / (1.0 - c.false_fraction);
+                    let extra = x.floor() as usize + usize::from(rng.random::<f64>() < x.fract());
+                    dets.len() + extra
+                } else {
+                    rng.random_range(c.detections_min..=c.detections_max)
+                };
                 while dets.len() < count {
                     dets.push(Detection {
                         bearing: rng.random_range(-half_fov..=half_fov),
@@ -438,6 +466,33 @@ mod tests {
                 "{r:?}"
             );
         }
+    }
+
+    #[test]
+    fn a_false_fraction_makes_that_share_of_the_detections_clutter() {
+        for f in [0.5, 0.8, 0.9] {
+            let c = SimulationConfig {
+                false_fraction: f,
+                ..SimulationConfig::default()
+            };
+            let s = Simulation::generate(&c).unwrap();
+            let all: Vec<&Detection> = s.detections.iter().flatten().flatten().collect();
+            let clutter = all.iter().filter(|d| d.truth.is_none()).count() as f64;
+            let share = clutter / all.len() as f64;
+            assert!((share - f).abs() < 0.03, "f = {f}: share {share}");
+            // A keyframe without a true detection gets no clutter either.
+            for dets in s.detections.iter().flatten() {
+                assert!(dets.is_empty() || dets.iter().any(|d| d.truth.is_some()));
+            }
+        }
+        let bad = SimulationConfig {
+            false_fraction: 0.99,
+            ..SimulationConfig::default()
+        };
+        assert!(Simulation::generate(&bad)
+            .unwrap_err()
+            .to_string()
+            .contains("false_fraction"));
     }
 
     #[test]
