@@ -21,6 +21,7 @@ pub mod weights;
 
 use fg_core::registry::{deserialize_section, BuildError, FieldDoc};
 use serde::Serialize;
+use std::borrow::Cow;
 
 pub use gating::Hypotheses;
 pub use jpda::JpdaSettings;
@@ -207,8 +208,8 @@ inventory::submit! {
         name: "jpda",
         description: "Joint probabilistic data association, exact per cluster (Murty k-best above max_exact_targets)",
         config_fields: &[
-            FieldDoc { name: "max_exact_targets", ty: "usize", default: "8", doc: "larger clusters (or any above 4M exact states) use the k-best approximation; at most 20" },
-            FieldDoc { name: "k_best", ty: "usize", default: "50", doc: "joint events kept by the approximation, 1 to 10000" },
+            FieldDoc { name: "max_exact_targets", ty: "usize", default: Cow::Borrowed("8"), doc: "larger clusters (or any above 4M exact states) use the k-best approximation; at most 20" },
+            FieldDoc { name: "k_best", ty: "usize", default: Cow::Borrowed("50"), doc: "joint events kept by the approximation, 1 to 10000" },
         ],
         default_config: jpda_default,
         build: build_jpda,

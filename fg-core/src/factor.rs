@@ -37,8 +37,6 @@ pub enum FactorError {
         expected: usize,
         found: usize,
     },
-    #[error("factor {0} carries no association weight")]
-    NotWeighted(&'static str),
 }
 
 /// Formats keys as `x0:1, x0:2`.
@@ -50,8 +48,11 @@ pub fn format_keys(keys: &[Key]) -> String {
 }
 
 /// A measurement constraint on some variables.
-#[typetag::serde(tag = "kind")]
-pub trait Factor: Send + Sync + std::fmt::Debug {
+///
+/// Saved as its fields plus `"kind": kind()`, and loaded through the kind's registry entry
+/// ([`crate::registry::FactorPlugin::load`]); a factor that cannot be saved says so from
+/// its `Serialize` impl.
+pub trait Factor: erased_serde::Serialize + Send + Sync + std::fmt::Debug {
     /// The registered kind name (also the `kind` tag of the serialised form).
     fn kind(&self) -> &'static str;
     /// The variables, in the order of the Jacobian blocks.
@@ -62,13 +63,10 @@ pub trait Factor: Send + Sync + std::fmt::Debug {
     fn robust(&self) -> Option<&RobustKernel> {
         None
     }
-    /// Weight `w ∈ [0, 1]` scaling the information (association probabilities set it).
+    /// Weight `w ∈ [0, 1]` scaling the information (association probabilities set it; the
+    /// typed container [`crate::typed::Typed`] holds it).
     fn weight(&self) -> f64 {
         1.0
-    }
-    /// Sets the association weight; factors without one refuse.
-    fn set_weight(&mut self, _w: f64) -> Result<(), FactorError> {
-        Err(FactorError::NotWeighted(self.kind()))
     }
     /// Residual `r(x)` (unwhitened) and, when asked, `∂r/∂δ` (see the module doc).
     fn evaluate(

@@ -7,6 +7,7 @@
 //! - [`factor`]: the object-safe [`Factor`] trait, linearisation into caller buffers;
 //! - [`noise`] and [`robust`]: noise models and robust kernels;
 //! - [`graph`]: the factor graph, its cost and structure, versioned JSON;
+//! - [`typed`]: typed measurement models and the container that makes them factors;
 //! - [`registry`]: plugin registries on `inventory`;
 //! - [`jacobian_check`]: the public Jacobian checker;
 //! - [`random`] (and [`strategies`] with the `proptest` feature): random test inputs.
@@ -24,6 +25,7 @@ pub mod robust;
 #[cfg(feature = "proptest")]
 pub mod strategies;
 pub mod text;
+pub mod typed;
 pub mod values;
 
 pub use factor::{Factor, FactorError};
@@ -37,6 +39,7 @@ pub use registry::{
     BuildError, Capabilities, FactorKind, FactorPlugin, FieldDoc, Plugin, RegistryError,
 };
 pub use robust::RobustKernel;
+pub use typed::{Inputs, Jacobians, Model, NoConfig, Typed};
 pub use values::{KeyMap, Value, Values, ValuesError};
 
 #[doc(hidden)]

@@ -6,21 +6,23 @@
 //! constructor from a configuration value. [`plugins`] lists a category sorted by name;
 //! [`find_plugin`] looks one up, and an unknown name is an error listing the known ones.
 
+use std::borrow::Cow;
+
 use rand::RngCore;
 use serde::de::DeserializeOwned;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::factor::{validate_factor, Factor, FactorError};
 use crate::values::Values;
 
 /// One documented field of a configuration or measurement.
-#[derive(Clone, Copy, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize)]
 pub struct FieldDoc {
     pub name: &'static str,
     #[serde(rename = "type")]
     pub ty: &'static str,
     /// The default, as it would be written in JSON; `"required"` when there is none.
-    pub default: &'static str,
+    pub default: Cow<'static, str>,
     pub doc: &'static str,
 }
 
@@ -30,7 +32,7 @@ pub trait Plugin: Sync + 'static {
     const CATEGORY: &'static str;
     fn name(&self) -> &'static str;
     fn description(&self) -> &'static str;
-    fn config_fields(&self) -> &'static [FieldDoc];
+    fn config_fields(&self) -> Vec<FieldDoc>;
     /// The default configuration as JSON.
     fn default_config(&self) -> serde_json::Value;
 }
@@ -100,7 +102,7 @@ pub enum BuildError {
 }
 
 impl BuildError {
-    fn from_factor(e: FactorError) -> Self {
+    pub(crate) fn from_factor(e: FactorError) -> Self {
         match e {
             FactorError::Invalid { field, reason } => {
                 let (section, path) = match field.split_once('.') {
@@ -188,16 +190,21 @@ pub struct FactorSample {
 pub type BuildFn =
     fn(&serde_json::Value, &serde_json::Value) -> Result<Box<dyn Factor>, BuildError>;
 
+/// Loads a saved factor (its fields, without `kind`).
+pub type LoadFn = fn(serde_json::Value) -> Result<Box<dyn Factor>, String>;
+
 /// A registered factor kind.
 pub struct FactorPlugin {
     pub name: &'static str,
     pub description: &'static str,
-    pub config_fields: &'static [FieldDoc],
-    pub measurement_fields: &'static [FieldDoc],
+    pub config_fields: fn() -> Vec<FieldDoc>,
+    pub measurement_fields: fn() -> Vec<FieldDoc>,
     pub capabilities: Capabilities,
     pub default_config: fn() -> serde_json::Value,
     /// Builds a validated factor from a (possibly partial) configuration and a measurement.
     pub build: BuildFn,
+    /// Loads what the factor's `Serialize` wrote, validated.
+    pub load: LoadFn,
     /// A random measurement and random values for its keys.
     pub sample: fn(&mut dyn RngCore) -> FactorSample,
 }
@@ -220,8 +227,8 @@ impl Plugin for FactorPlugin {
     fn description(&self) -> &'static str {
         self.description
     }
-    fn config_fields(&self) -> &'static [FieldDoc] {
-        self.config_fields
+    fn config_fields(&self) -> Vec<FieldDoc> {
+        (self.config_fields)()
     }
     fn default_config(&self) -> serde_json::Value {
         (self.default_config)()
@@ -229,7 +236,7 @@ impl Plugin for FactorPlugin {
 }
 
 /// A factor type that registers itself: implement this and call [`crate::register_factor!`].
-pub trait FactorKind: Factor + Sized + 'static {
+pub trait FactorKind: Factor + Clone + DeserializeOwned + Sized + 'static {
     const NAME: &'static str;
     const DESCRIPTION: &'static str;
     const CONFIG_FIELDS: &'static [FieldDoc];
@@ -258,6 +265,20 @@ fn build_kind<K: FactorKind>(
     Ok(Box::new(f))
 }
 
+fn load_kind<K: FactorKind>(v: serde_json::Value) -> Result<Box<dyn Factor>, String> {
+    let f: K = serde_path_to_error::deserialize(v).map_err(|e| path_message(&e))?;
+    validate_factor(&f).map_err(|e| e.to_string())?;
+    Ok(Box::new(f))
+}
+
+/// `path: message` of a deserialisation error (just the message at the top level).
+pub(crate) fn path_message(e: &serde_path_to_error::Error<serde_json::Error>) -> String {
+    match e.path().to_string().as_str() {
+        "." => e.inner().to_string(),
+        p => format!("{p}: {}", e.inner()),
+    }
+}
+
 fn default_config_kind<K: FactorKind>() -> serde_json::Value {
     serde_json::to_value(K::Config::default()).unwrap_or(serde_json::Value::Null)
 }
@@ -276,11 +297,12 @@ impl FactorPlugin {
         Self {
             name: K::NAME,
             description: K::DESCRIPTION,
-            config_fields: K::CONFIG_FIELDS,
-            measurement_fields: K::MEASUREMENT_FIELDS,
+            config_fields: || K::CONFIG_FIELDS.to_vec(),
+            measurement_fields: || K::MEASUREMENT_FIELDS.to_vec(),
             capabilities: K::CAPABILITIES,
             default_config: default_config_kind::<K>,
             build: build_kind::<K>,
+            load: load_kind::<K>,
             sample: sample_kind::<K>,
         }
     }
@@ -311,6 +333,46 @@ pub fn build_factor(
     measurement: &serde_json::Value,
 ) -> Result<Box<dyn Factor>, BuildError> {
     (factor_plugin(kind)?.build)(config, measurement)
+}
+
+/// A factor saved as its own fields plus `"kind"`.
+impl Serialize for dyn Factor + '_ {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::Error;
+        let fields = serde_json::to_value(Erased(self)).map_err(S::Error::custom)?;
+        let serde_json::Value::Object(mut map) = fields else {
+            return Err(S::Error::custom(format!(
+                "factor {} is not saved as an object of fields",
+                self.kind()
+            )));
+        };
+        map.insert("kind".into(), self.kind().into());
+        map.serialize(s)
+    }
+}
+
+struct Erased<'a>(&'a (dyn Factor + 'a));
+
+impl Serialize for Erased<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        erased_serde::serialize(self.0, s)
+    }
+}
+
+/// A factor loaded by the registry entry its `"kind"` names.
+impl<'de> Deserialize<'de> for Box<dyn Factor> {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let mut map = serde_json::Map::<String, serde_json::Value>::deserialize(d)?;
+        let kind = match map.remove("kind") {
+            Some(serde_json::Value::String(k)) => k,
+            Some(other) => return Err(D::Error::custom(format!("kind: {other} is not a string"))),
+            None => return Err(D::Error::missing_field("kind")),
+        };
+        let plugin = factor_plugin(&kind).map_err(D::Error::custom)?;
+        (plugin.load)(serde_json::Value::Object(map))
+            .map_err(|e| D::Error::custom(format!("{kind}: {e}")))
+    }
 }
 
 /// Registers a [`FactorKind`]: `fg_core::register_factor!(MyFactor);`.
@@ -351,8 +413,8 @@ macro_rules! plugin_category {
             fn description(&self) -> &'static str {
                 self.description
             }
-            fn config_fields(&self) -> &'static [$crate::FieldDoc] {
-                self.config_fields
+            fn config_fields(&self) -> Vec<$crate::FieldDoc> {
+                self.config_fields.to_vec()
             }
             fn default_config(&self) -> $crate::serde_json::Value {
                 (self.default_config)()

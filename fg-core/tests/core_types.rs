@@ -147,7 +147,6 @@ struct WrongJacobian {
     robust: Option<RobustKernel>,
 }
 
-#[typetag::serde(name = "test_wrong_jacobian")]
 impl Factor for WrongJacobian {
     fn kind(&self) -> &'static str {
         "test_wrong_jacobian"

@@ -1,5 +1,5 @@
-//! Visual detection as a direction from observer `i` to target `j` (paper eqs. 21-25, NOTES
-//! items 2-3), weighted by the association probability `w ∈ [0, 1]`.
+//! Visual detection in 3-D as a direction from observer `i` to target `j` (paper eqs. 21-25,
+//! NOTES items 2-3), weighted by the association probability `w ∈ [0, 1]` (the container's).
 //!
 //! With `d = ‖p_j − p_i‖`, `u = (p_j − p_i)/d` and `P = (I − u uᵀ)/d` (so `∂u/∂p_j = P`):
 //! - `direction_world` (the paper's form): `r = u − z_w`, the measured direction already rotated
@@ -8,220 +8,275 @@
 //! - `direction_body`: `r = R_iᵀ u − b`, the bearing `b` in the observer's body frame, which also
 //!   constrains the observer's orientation. Blocks: `∂r/∂ω_i = ⌊R_iᵀ u⌋×`,
 //!   `∂r/∂v_i = −R_iᵀ P R_i`, `∂r/∂v_j = R_iᵀ P R_j`, `∂r/∂ω_j = 0`.
+//! - `range_direction_pose3` (the Pose3 counterpart of `range_bearing_pose2`):
+//!   `r = [R_iᵀ u − b; d − ρ]`, the body-frame blocks then `∂d/∂v_i = −uᵀ R_i`,
+//!   `∂d/∂v_j = uᵀ R_j`.
 //!
-//! Perturbations are right ones, `R ← R Exp(ω)`, `p ← p + R v`. Below [`MIN_DISTANCE`] the
-//! direction is taken as zero: the residual is `−z`, the Jacobian zero.
+//! Perturbations are right ones, `R ← R Exp(ω)`, `p ← p + R v`, tangent `[ω; v]`. Below
+//! [`MIN_DISTANCE`] the direction is taken as zero: the residual is `−z`, the Jacobian zero.
 
-use fg_core::factor::{put_block, Factor, FactorError};
+use std::borrow::Cow;
+
+use fg_core::factor::FactorError;
 use fg_core::manifold::skew;
-use fg_core::registry::{Capabilities, FieldDoc};
-use fg_core::{random, FactorKind, Key, NoiseModel, Pose3, RobustKernel, Values};
-use nalgebra::{Matrix3, SMatrix, Vector3};
+use fg_core::typed::{Inputs, Jacobians, NoConfig};
+use fg_core::{random, Capabilities, FieldDoc, Model, Pose3};
+use nalgebra::{Matrix3, SMatrix, Vector3, Vector4};
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
 
-use crate::common::{check_weight, default_weight, docs, noise_config, pick_noise, unit_direction};
+use crate::common::{unit_direction, MIN_DISTANCE};
 use crate::range::unit3;
 
-/// A measured unit direction between two keys, with its association weight.
+/// `σ = √0.1 ≈ 0.316` per component (the paper's simulation, covariance 0.1).
+const SIGMA: f64 = 0.316_227_766_016_837_94;
+
+/// A measured unit direction (world frame for `direction_world`, body frame otherwise).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct DirectionMeasurement {
-    /// `[observer, target]`.
-    pub keys: [Key; 2],
-    /// Unit direction (world frame for `direction_world`, body frame for `direction_body`).
+pub struct MeasuredDirection {
     pub z: [f64; 3],
-    #[serde(default = "default_weight")]
-    pub weight: f64,
-    #[serde(default)]
-    pub noise: Option<NoiseModel>,
 }
 
-const MEASUREMENT_FIELDS: &[FieldDoc] = &[
-    FieldDoc {
-        name: "keys",
-        ty: "[key, key]",
-        default: "required",
-        doc: "[observer, target]",
-    },
-    FieldDoc {
-        name: "z",
-        ty: "[f64; 3]",
-        default: "required",
-        doc: "unit direction (norm 1 to 1e-3; renormalised)",
-    },
-    docs::WEIGHT,
-    docs::NOISE_OVERRIDE,
-];
-
-noise_config!(
-    /// Direction settings: `σ = √0.1 ≈ 0.316` per component by default (the paper's
-    /// simulation, covariance 0.1).
-    DirectionConfig,
-    [0.316_227_766_016_837_94; 3]
-);
-
-const CONFIG_FIELDS: &[FieldDoc] = &[
-    FieldDoc {
-        name: "noise",
-        ty: "noise model (3-D)",
-        default: "{\"type\": \"diagonal\", \"sigmas\": [0.3162, 0.3162, 0.3162]}",
-        doc: "noise on the unit-vector residual",
-    },
-    docs::ROBUST,
-];
+const Z_FIELD: FieldDoc = FieldDoc {
+    name: "z",
+    ty: "[f64; 3]",
+    default: Cow::Borrowed("required"),
+    doc: "unit direction (norm 1 to 1e-3; renormalised)",
+};
 
 fn projector(u: &Vector3<f64>, d: f64) -> Matrix3<f64> {
-    if d < crate::common::MIN_DISTANCE {
+    if d < MIN_DISTANCE {
         Matrix3::zeros()
     } else {
         (Matrix3::identity() - u * u.transpose()) / d
     }
 }
 
-fn sample_pair(rng: &mut dyn RngCore, body: bool) -> (DirectionMeasurement, Values) {
+/// An observer and a target at 0.3-20 m, and the direction between them with noise.
+fn sample_pair(rng: &mut dyn RngCore) -> (Pose3, Pose3, Vector3<f64>) {
     let xi = random::pose3(rng);
     let mut xj = random::pose3(rng);
     xj.t = random::point3_at_distance(rng, &xi.t, 0.3, 20.0);
     let u = (xj.t - xi.t).normalize();
     let noisy = (u + random::unit_vector3(rng) * random::uniform(rng, 0.0, 0.2)).normalize();
-    let z = if body { xi.rot.unrotate(&noisy) } else { noisy };
-    let keys = [Key::pose(0, 7), Key::pose(2, 7)];
-    let mut v = Values::new();
-    v.set(keys[0], xi);
-    v.set(keys[1], xj);
-    let weight = random::uniform(rng, 0.0, 1.0);
-    (
-        DirectionMeasurement {
-            keys,
-            z: z.into(),
-            weight,
-            noise: None,
-        },
-        v,
-    )
+    (xi, xj, noisy)
 }
 
-macro_rules! direction_factor {
-    ($name:ident, $tag:literal, $desc:literal, $body:literal, $caps:expr) => {
-        #[doc = $desc]
-        #[derive(Clone, Debug, Serialize, Deserialize)]
-        #[serde(deny_unknown_fields)]
-        pub struct $name {
-            pub keys: [Key; 2],
-            pub z: Vector3<f64>,
-            pub weight: f64,
-            pub noise: NoiseModel,
-            pub robust: Option<RobustKernel>,
-        }
-
-        #[typetag::serde(name = $tag)]
-        impl Factor for $name {
-            fg_core::factor_common!(3);
-
-            fn weight(&self) -> f64 {
-                self.weight
-            }
-
-            fn set_weight(&mut self, w: f64) -> Result<(), FactorError> {
-                check_weight(w)?;
-                self.weight = w;
-                Ok(())
-            }
-
-            fn evaluate(
-                &self,
-                values: &Values,
-                r: &mut [f64],
-                j: Option<&mut [f64]>,
-            ) -> Result<(), FactorError> {
-                let xi: &Pose3 = values.get(self.keys[0])?;
-                let xj: &Pose3 = values.get(self.keys[1])?;
-                let (u, d) = unit3(&(xj.t - xi.t));
-                let (ri, rj) = (xi.rot.matrix(), xj.rot.matrix());
-                if $body {
-                    let b = ri.transpose() * u;
-                    r.copy_from_slice((b - self.z).as_slice());
-                    if let Some(j) = j {
-                        let p = projector(&u, d);
-                        let mut hi = SMatrix::<f64, 3, 6>::zeros();
-                        hi.fixed_view_mut::<3, 3>(0, 0).copy_from(&skew(&b));
-                        hi.fixed_view_mut::<3, 3>(0, 3)
-                            .copy_from(&(-ri.transpose() * p * ri));
-                        let mut hj = SMatrix::<f64, 3, 6>::zeros();
-                        hj.fixed_view_mut::<3, 3>(0, 3)
-                            .copy_from(&(ri.transpose() * p * rj));
-                        put_block(j, 0, &hi);
-                        put_block(j, 6, &hj);
-                    }
-                } else {
-                    r.copy_from_slice((u - self.z).as_slice());
-                    if let Some(j) = j {
-                        let p = projector(&u, d);
-                        let mut hi = SMatrix::<f64, 3, 6>::zeros();
-                        hi.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-p * ri));
-                        let mut hj = SMatrix::<f64, 3, 6>::zeros();
-                        hj.fixed_view_mut::<3, 3>(0, 3).copy_from(&(p * rj));
-                        put_block(j, 0, &hi);
-                        put_block(j, 6, &hj);
-                    }
-                }
-                Ok(())
-            }
-
-            fn validate(&self) -> Result<(), FactorError> {
-                check_weight(self.weight)?;
-                unit_direction("measurement.z", self.z.into()).map(|_| ())
-            }
-        }
-
-        impl FactorKind for $name {
-            const NAME: &'static str = $tag;
-            const DESCRIPTION: &'static str = $desc;
-            const CONFIG_FIELDS: &'static [FieldDoc] = CONFIG_FIELDS;
-            const MEASUREMENT_FIELDS: &'static [FieldDoc] = MEASUREMENT_FIELDS;
-            const CAPABILITIES: Capabilities = $caps;
-            type Config = DirectionConfig;
-            type Measurement = DirectionMeasurement;
-
-            fn from_parts(
-                c: DirectionConfig,
-                m: DirectionMeasurement,
-            ) -> Result<Self, FactorError> {
-                check_weight(m.weight)?;
-                let z = unit_direction("measurement.z", m.z)?;
-                Ok(Self {
-                    keys: m.keys,
-                    z,
-                    weight: m.weight,
-                    noise: pick_noise(c.noise, m.noise),
-                    robust: c.robust,
-                })
-            }
-
-            fn sample(rng: &mut dyn RngCore) -> (DirectionMeasurement, Values) {
-                sample_pair(rng, $body)
-            }
-        }
-
-        fg_core::register_factor!($name);
-    };
+/// The paper's world-frame detection: `(p_j − p_i)/d − z_w`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DirectionWorld {
+    pub z: Vector3<f64>,
 }
 
-direction_factor!(
-    DirectionWorld,
-    "direction_world",
-    "Visual detection, the paper's world-frame form: (p_j - p_i)/d - z_w (positions only)",
-    false,
-    Capabilities {
+impl Model for DirectionWorld {
+    type Vars = (Pose3, Pose3);
+    type Residual = Vector3<f64>;
+    type Config = NoConfig;
+    type Measurement = MeasuredDirection;
+    const DESCRIPTION: &'static str =
+        "Visual detection, the paper's world-frame form: (p_j - p_i)/d - z_w (positions only)";
+    const SIGMAS: &'static [f64] = &[SIGMA; 3];
+    const MEASUREMENT_FIELDS: &'static [FieldDoc] = &[Z_FIELD];
+    const CAPABILITIES: Capabilities = Capabilities {
         world_frame_bearing: true,
         ..Capabilities::NONE
+    };
+
+    fn from_parts(_: &NoConfig, m: MeasuredDirection) -> Result<Self, FactorError> {
+        Ok(Self {
+            z: unit_direction("measurement.z", m.z)?,
+        })
     }
-);
-direction_factor!(
-    DirectionBody,
-    "direction_body",
-    "Visual detection as a body-frame bearing: R_i^T (p_j - p_i)/d - b (also constrains R_i)",
-    true,
-    Capabilities::NONE
-);
+
+    fn residual(
+        &self,
+        (xi, xj): Inputs<'_, Self>,
+        j: Option<&mut Jacobians<Self>>,
+    ) -> Vector3<f64> {
+        let (u, d) = unit3(&(xj.t - xi.t));
+        if let Some((hi, hj)) = j {
+            let p = projector(&u, d);
+            hi.fixed_view_mut::<3, 3>(0, 3)
+                .copy_from(&(-p * xi.rot.matrix()));
+            hj.fixed_view_mut::<3, 3>(0, 3)
+                .copy_from(&(p * xj.rot.matrix()));
+        }
+        u - self.z
+    }
+
+    fn validate(&self) -> Result<(), FactorError> {
+        unit_direction("measurement.z", self.z.into()).map(|_| ())
+    }
+
+    fn sample(rng: &mut dyn RngCore) -> (MeasuredDirection, (Pose3, Pose3)) {
+        let (xi, xj, z) = sample_pair(rng);
+        (MeasuredDirection { z: z.into() }, (xi, xj))
+    }
+}
+
+fg_core::register_model!("direction_world" => DirectionWorld);
+
+/// `R_iᵀ u − b` and its blocks `(∂/∂[ω_i; v_i], ∂/∂v_j)` as 3-row matrices.
+fn body_direction(xi: &Pose3, xj: &Pose3) -> (Vector3<f64>, Vector3<f64>, f64) {
+    let (u, d) = unit3(&(xj.t - xi.t));
+    (xi.rot.matrix().transpose() * u, u, d)
+}
+
+fn body_blocks(
+    xi: &Pose3,
+    xj: &Pose3,
+    b: &Vector3<f64>,
+    p: &Matrix3<f64>,
+) -> (SMatrix<f64, 3, 6>, SMatrix<f64, 3, 3>) {
+    let (ri, rj) = (xi.rot.matrix(), xj.rot.matrix());
+    let mut hi = SMatrix::<f64, 3, 6>::zeros();
+    hi.fixed_view_mut::<3, 3>(0, 0).copy_from(&skew(b));
+    hi.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&(-ri.transpose() * p * ri));
+    (hi, ri.transpose() * p * rj)
+}
+
+/// The body-frame detection: `R_iᵀ (p_j − p_i)/d − b` (also constrains `R_i`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DirectionBody {
+    pub z: Vector3<f64>,
+}
+
+impl Model for DirectionBody {
+    type Vars = (Pose3, Pose3);
+    type Residual = Vector3<f64>;
+    type Config = NoConfig;
+    type Measurement = MeasuredDirection;
+    const DESCRIPTION: &'static str =
+        "Visual detection as a body-frame bearing: R_i^T (p_j - p_i)/d - b (also constrains R_i)";
+    const SIGMAS: &'static [f64] = &[SIGMA; 3];
+    const MEASUREMENT_FIELDS: &'static [FieldDoc] = &[Z_FIELD];
+
+    fn from_parts(_: &NoConfig, m: MeasuredDirection) -> Result<Self, FactorError> {
+        Ok(Self {
+            z: unit_direction("measurement.z", m.z)?,
+        })
+    }
+
+    fn residual(
+        &self,
+        (xi, xj): Inputs<'_, Self>,
+        j: Option<&mut Jacobians<Self>>,
+    ) -> Vector3<f64> {
+        let (b, u, d) = body_direction(xi, xj);
+        if let Some((hi, hj)) = j {
+            let (bi, bj) = body_blocks(xi, xj, &b, &projector(&u, d));
+            *hi = bi;
+            hj.fixed_view_mut::<3, 3>(0, 3).copy_from(&bj);
+        }
+        b - self.z
+    }
+
+    fn validate(&self) -> Result<(), FactorError> {
+        unit_direction("measurement.z", self.z.into()).map(|_| ())
+    }
+
+    fn sample(rng: &mut dyn RngCore) -> (MeasuredDirection, (Pose3, Pose3)) {
+        let (xi, xj, z) = sample_pair(rng);
+        let b = xi.rot.unrotate(&z);
+        (MeasuredDirection { z: b.into() }, (xi, xj))
+    }
+}
+
+fg_core::register_model!("direction_body" => DirectionBody);
+
+/// A measured body-frame direction and distance.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeasuredRangeDirection {
+    pub z: [f64; 3],
+    pub range: f64,
+}
+
+/// The detection with its range: `[R_iᵀ (p_j − p_i)/d − b; d − ρ]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RangeDirection {
+    pub z: Vector3<f64>,
+    pub range: f64,
+}
+
+fn check_range(range: f64) -> Result<(), FactorError> {
+    match range.is_finite() && range >= 0.0 {
+        true => Ok(()),
+        false => Err(FactorError::Invalid {
+            field: "measurement.range".into(),
+            reason: format!("must be finite and non-negative, got {range}"),
+        }),
+    }
+}
+
+impl Model for RangeDirection {
+    type Vars = (Pose3, Pose3);
+    type Residual = Vector4<f64>;
+    type Config = NoConfig;
+    type Measurement = MeasuredRangeDirection;
+    const DESCRIPTION: &'static str =
+        "Visual detection with range in 3-D: [R_i^T (p_j - p_i)/d - b; d - range]";
+    const SIGMAS: &'static [f64] = &[SIGMA; 4];
+    const MEASUREMENT_FIELDS: &'static [FieldDoc] = &[
+        Z_FIELD,
+        FieldDoc {
+            name: "range",
+            ty: "f64",
+            default: Cow::Borrowed("required"),
+            doc: "distance (m), non-negative",
+        },
+    ];
+    const CAPABILITIES: Capabilities = Capabilities {
+        takes_range: true,
+        ..Capabilities::NONE
+    };
+
+    fn from_parts(_: &NoConfig, m: MeasuredRangeDirection) -> Result<Self, FactorError> {
+        check_range(m.range)?;
+        Ok(Self {
+            z: unit_direction("measurement.z", m.z)?,
+            range: m.range,
+        })
+    }
+
+    fn residual(
+        &self,
+        (xi, xj): Inputs<'_, Self>,
+        j: Option<&mut Jacobians<Self>>,
+    ) -> Vector4<f64> {
+        let (b, u, d) = body_direction(xi, xj);
+        if let Some((hi, hj)) = j {
+            let (bi, bj) = body_blocks(xi, xj, &b, &projector(&u, d));
+            hi.fixed_view_mut::<3, 6>(0, 0).copy_from(&bi);
+            hi.fixed_view_mut::<1, 3>(3, 3)
+                .copy_from(&(-u.transpose() * xi.rot.matrix()));
+            hj.fixed_view_mut::<3, 3>(0, 3).copy_from(&bj);
+            hj.fixed_view_mut::<1, 3>(3, 3)
+                .copy_from(&(u.transpose() * xj.rot.matrix()));
+        }
+        let e = b - self.z;
+        Vector4::new(e.x, e.y, e.z, d - self.range)
+    }
+
+    fn validate(&self) -> Result<(), FactorError> {
+        check_range(self.range)?;
+        unit_direction("measurement.z", self.z.into()).map(|_| ())
+    }
+
+    fn sample(rng: &mut dyn RngCore) -> (MeasuredRangeDirection, (Pose3, Pose3)) {
+        let (xi, xj, z) = sample_pair(rng);
+        let range = ((xj.t - xi.t).norm() + random::uniform(rng, -0.2, 0.2)).max(0.0);
+        let m = MeasuredRangeDirection {
+            z: xi.rot.unrotate(&z).into(),
+            range,
+        };
+        (m, (xi, xj))
+    }
+}
+
+fg_core::register_model!("range_direction_pose3" => RangeDirection);

@@ -17,12 +17,12 @@ mod common;
 pub mod direction;
 pub mod io;
 pub mod linearized_prior;
+pub mod pose;
 pub mod prior;
 pub mod range;
 pub mod range_bearing;
-pub mod range_direction;
 
-pub use common::{PoseConfig2, PoseConfig3, MIN_DISTANCE};
+pub use common::{PoseSettings, MIN_DISTANCE};
 
 /// Every kind this crate ships; a test fails if one is missing from the registry.
 pub const SHIPPED_KINDS: &[&str] = &[

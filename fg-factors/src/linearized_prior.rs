@@ -16,6 +16,7 @@ use fg_core::{random, FactorKind, Key, NoiseModel, RobustKernel, Value, Values};
 use nalgebra::{DMatrix, DVector};
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 
 /// How the Jacobian blocks of pose and rotation keys are formed.
 ///
@@ -215,7 +216,6 @@ impl LinearizedPrior {
     }
 }
 
-#[typetag::serde(name = "linearized_prior")]
 impl Factor for LinearizedPrior {
     fn kind(&self) -> &'static str {
         Self::NAME
@@ -281,31 +281,31 @@ impl FactorKind for LinearizedPrior {
         FieldDoc {
             name: "keys",
             ty: "[key, ...]",
-            default: "required",
+            default: Cow::Borrowed("required"),
             doc: "the Markov blanket",
         },
         FieldDoc {
             name: "linearization",
             ty: "[typed value, ...]",
-            default: "required",
+            default: Cow::Borrowed("required"),
             doc: "linearisation point, one per key",
         },
         FieldDoc {
             name: "r",
             ty: "[[f64]]",
-            default: "required",
+            default: Cow::Borrowed("required"),
             doc: "square-root information R (rows), whitened",
         },
         FieldDoc {
             name: "e",
             ty: "[f64]",
-            default: "required",
+            default: Cow::Borrowed("required"),
             doc: "whitened residual at the linearisation point",
         },
         FieldDoc {
             name: "jacobian",
             ty: "\"exact\" | \"transported\"",
-            default: "\"exact\"",
+            default: Cow::Borrowed("\"exact\""),
             doc:
                 "pose and rotation blocks: R Jr⁻¹(local(x̄, x)), or the gauge-consistent R Ad(x̄⁻¹x)",
         },

@@ -107,9 +107,10 @@ fn non_finite_and_out_of_range_values() {
     // A NaN built in code (or read from TOML) is refused when the factor enters a graph.
     let f = fg_factors::range::RangePose3 {
         keys: [fg_core::Key::pose(0, 0), fg_core::Key::pose(1, 0)],
-        range: f64::NAN,
+        model: fg_factors::range::Range::new(f64::NAN),
         noise: fg_core::NoiseModel::isotropic(1, 0.1).unwrap(),
         robust: None,
+        weight: 1.0,
     };
     let e = fg_core::FactorGraph::new()
         .add(Box::new(f))

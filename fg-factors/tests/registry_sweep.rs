@@ -213,21 +213,26 @@ fn range_and_direction_are_finite_at_zero_distance() {
 }
 
 #[test]
-fn association_weight_scales_the_cost() {
-    let p = factor_plugin("direction_world").unwrap();
+fn association_weight_scales_the_cost_of_every_kind() {
     let mut rng = StdRng::seed_from_u64(3);
-    let s = (p.sample)(&mut rng);
-    let mut f = p.build_default(&s.measurement).unwrap();
-    f.set_weight(1.0).unwrap();
-    let full = factor::error(f.as_ref(), &s.values).unwrap();
-    f.set_weight(0.25).unwrap();
-    assert!(
-        (factor::error(f.as_ref(), &s.values).unwrap() - 0.25 * full).abs() < 1e-12 * full.max(1.0)
-    );
-    assert!(f.set_weight(1.5).is_err());
-    let mut b = factor_plugin("between_pose3")
-        .unwrap()
-        .build_default(&(factor_plugin("between_pose3").unwrap().sample)(&mut rng).measurement)
-        .unwrap();
-    assert!(b.set_weight(0.5).is_err());
+    for kind in ["direction_world", "between_pose3", "range_pose2"] {
+        let p = factor_plugin(kind).unwrap();
+        let s = (p.sample)(&mut rng);
+        let with = |w: f64| {
+            let mut m = s.measurement.clone();
+            m["weight"] = w.into();
+            p.build_default(&m)
+        };
+        let full = factor::error(with(1.0).unwrap().as_ref(), &s.values).unwrap();
+        let quarter = factor::error(with(0.25).unwrap().as_ref(), &s.values).unwrap();
+        assert!(
+            (quarter - 0.25 * full).abs() < 1e-12 * full.max(1.0),
+            "{kind}"
+        );
+        let e = with(1.5).unwrap_err().to_string();
+        assert!(
+            e.contains("measurement.weight") && e.contains("[0, 1]"),
+            "{kind}: {e}"
+        );
+    }
 }

@@ -21,6 +21,7 @@
 use fg_core::factor::{Factor, FactorError};
 use fg_core::{FactorGraph, FieldDoc, Key, NoiseModel, RobustKernel, Values};
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 
 use crate::error::SolveError;
 use crate::levenberg_marquardt::{LevenbergMarquardt, LevenbergMarquardtSettings};
@@ -100,15 +101,15 @@ impl GncSettings {
 }
 
 pub(crate) const FIELDS: [FieldDoc; 9] = [
-    FieldDoc { name: "loss", ty: "geman_mcclure | truncated_least_squares", default: "\"geman_mcclure\"", doc: "the robust loss GNC reaches" },
-    FieldDoc { name: "inlier_threshold", ty: "f64 or null", default: "null", doc: "inlier threshold on a factor's cost; null: ½ χ²_d(0.99) per factor" },
-    FieldDoc { name: "mu_step", ty: "f64", default: "1.4", doc: "factor by which μ moves per outer iteration" },
-    FieldDoc { name: "max_iterations", ty: "usize", default: "100", doc: "outer iterations" },
-    FieldDoc { name: "relative_cost_tolerance", ty: "f64", default: "1e-5", doc: "stop when the weighted cost changes less" },
-    FieldDoc { name: "weights_tolerance", ty: "f64", default: "1e-4", doc: "TLS: stop when every weight is this close to 0 or 1" },
-    FieldDoc { name: "known_inlier_kinds", ty: "[string]", default: "[\"prior_pose2\", \"prior_pose3\", \"prior_point2\", \"prior_point3\", \"linearized_prior\"]", doc: "kinds never down-weighted" },
-    FieldDoc { name: "known_inliers", ty: "[usize]", default: "[]", doc: "factors never down-weighted, by position in the graph" },
-    FieldDoc { name: "inner", ty: "levenberg-marquardt settings", default: "{}", doc: "the inner solver's settings" },
+    FieldDoc { name: "loss", ty: "geman_mcclure | truncated_least_squares", default: Cow::Borrowed("\"geman_mcclure\""), doc: "the robust loss GNC reaches" },
+    FieldDoc { name: "inlier_threshold", ty: "f64 or null", default: Cow::Borrowed("null"), doc: "inlier threshold on a factor's cost; null: ½ χ²_d(0.99) per factor" },
+    FieldDoc { name: "mu_step", ty: "f64", default: Cow::Borrowed("1.4"), doc: "factor by which μ moves per outer iteration" },
+    FieldDoc { name: "max_iterations", ty: "usize", default: Cow::Borrowed("100"), doc: "outer iterations" },
+    FieldDoc { name: "relative_cost_tolerance", ty: "f64", default: Cow::Borrowed("1e-5"), doc: "stop when the weighted cost changes less" },
+    FieldDoc { name: "weights_tolerance", ty: "f64", default: Cow::Borrowed("1e-4"), doc: "TLS: stop when every weight is this close to 0 or 1" },
+    FieldDoc { name: "known_inlier_kinds", ty: "[string]", default: Cow::Borrowed("[\"prior_pose2\", \"prior_pose3\", \"prior_point2\", \"prior_point3\", \"linearized_prior\"]"), doc: "kinds never down-weighted" },
+    FieldDoc { name: "known_inliers", ty: "[usize]", default: Cow::Borrowed("[]"), doc: "factors never down-weighted, by position in the graph" },
+    FieldDoc { name: "inner", ty: "levenberg-marquardt settings", default: Cow::Borrowed("{}"), doc: "the inner solver's settings" },
 ];
 
 /// `½ χ²_d(0.99)` for `d = 1..=6`, beyond by the Wilson-Hilferty approximation.
@@ -128,13 +129,19 @@ fn default_threshold(d: usize) -> f64 {
 }
 
 /// A factor with its information scaled by a GNC weight.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug)]
 struct Weighted {
     inner: Box<dyn Factor>,
     w: f64,
 }
 
-#[typetag::serde(name = "gnc_weighted")]
+/// Saved as the factor it wraps: the GNC weight is the solver's state, not the graph's.
+impl Serialize for Weighted {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.inner.as_ref().serialize(s)
+    }
+}
+
 impl Factor for Weighted {
     fn kind(&self) -> &'static str {
         self.inner.kind()

@@ -7,6 +7,7 @@
 //! `lambda_factor` on acceptance or rejection. The defaults are GTSAM's: isotropic damping
 //! and the fixed update, which reproduce its iterates on the benchmark pose graphs.
 
+use std::borrow::Cow;
 use std::time::Instant;
 
 use fg_core::{FactorGraph, FieldDoc, Values};
@@ -290,73 +291,73 @@ impl Optimizer for LevenbergMarquardt {
 }
 
 pub(crate) const FIELDS: [FieldDoc; 17] = {
-    let s = STOPPING_FIELDS;
+    let [s0, s1, s2, s3, s4, s5, s6] = STOPPING_FIELDS;
     [
-        s[0],
-        s[1],
-        s[2],
-        s[3],
-        s[4],
-        s[5],
-        s[6],
+        s0,
+        s1,
+        s2,
+        s3,
+        s4,
+        s5,
+        s6,
         FieldDoc {
             name: "lambda_initial",
             ty: "f64",
-            default: "1e-5",
+            default: Cow::Borrowed("1e-5"),
             doc: "initial damping",
         },
         FieldDoc {
             name: "lambda_factor",
             ty: "f64",
-            default: "10",
+            default: Cow::Borrowed("10"),
             doc: "factor of the fixed lambda update",
         },
         FieldDoc {
             name: "lambda_min",
             ty: "f64",
-            default: "1e-12",
+            default: Cow::Borrowed("1e-12"),
             doc: "smallest damping",
         },
         FieldDoc {
             name: "lambda_max",
             ty: "f64",
-            default: "1e10",
+            default: Cow::Borrowed("1e10"),
             doc: "stop when damping exceeds this",
         },
         FieldDoc {
             name: "lambda_update",
             ty: "\"nielsen\" | \"fixed\"",
-            default: "\"fixed\"",
+            default: Cow::Borrowed("\"fixed\""),
             doc: "gain-ratio (Nielsen) or fixed-factor (GTSAM) lambda update",
         },
         FieldDoc {
             name: "damping",
             ty: "\"marquardt\" | \"isotropic\"",
-            default: "\"isotropic\"",
+            default: Cow::Borrowed("\"isotropic\""),
             doc: "H + lambda diag(H) (Marquardt) or H + lambda I (GTSAM's default)",
         },
         FieldDoc {
             name: "min_diagonal",
             ty: "f64",
-            default: "1e-6",
+            default: Cow::Borrowed("1e-6"),
             doc: "clamp of diag(H) in Marquardt damping",
         },
         FieldDoc {
             name: "max_diagonal",
             ty: "f64",
-            default: "1e32",
+            default: Cow::Borrowed("1e32"),
             doc: "clamp of diag(H) in Marquardt damping",
         },
         FieldDoc {
             name: "min_gain_ratio",
             ty: "f64",
-            default: "1e-3",
+            default: Cow::Borrowed("1e-3"),
             doc: "accept a trial when its gain ratio exceeds this",
         },
         FieldDoc {
             name: "rank_check",
             ty: "bool",
-            default: "true",
+            default: Cow::Borrowed("true"),
             doc: "fail on undetermined directions before iterating",
         },
     ]

@@ -1,6 +1,7 @@
 //! Stopping rules shared by the solvers.
 
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 
 use crate::linear::Factorization;
 use crate::report::Termination;
@@ -81,43 +82,43 @@ pub(crate) const STOPPING_FIELDS: [fg_core::FieldDoc; 7] = [
     fg_core::FieldDoc {
         name: "max_iterations",
         ty: "usize",
-        default: "100",
+        default: Cow::Borrowed("100"),
         doc: "iteration limit",
     },
     fg_core::FieldDoc {
         name: "relative_tolerance",
         ty: "f64",
-        default: "1e-5",
+        default: Cow::Borrowed("1e-5"),
         doc: "stop when the relative cost decrease is below",
     },
     fg_core::FieldDoc {
         name: "absolute_tolerance",
         ty: "f64",
-        default: "1e-5",
+        default: Cow::Borrowed("1e-5"),
         doc: "stop when the cost decrease (or the cost) is below",
     },
     fg_core::FieldDoc {
         name: "step_tolerance",
         ty: "f64",
-        default: "1e-12",
+        default: Cow::Borrowed("1e-12"),
         doc: "stop when the step norm is below",
     },
     fg_core::FieldDoc {
         name: "gradient_tolerance",
         ty: "f64",
-        default: "0",
+        default: Cow::Borrowed("0"),
         doc: "stop when max |gradient| is below",
     },
     fg_core::FieldDoc {
         name: "rank_tolerance",
         ty: "f64",
-        default: "1e-12",
+        default: Cow::Borrowed("1e-12"),
         doc: "scaled Cholesky pivot below which a direction is undetermined",
     },
     fg_core::FieldDoc {
         name: "factorization",
         ty: "\"auto\" | \"supernodal\" | \"simplicial\"",
-        default: "\"auto\"",
+        default: Cow::Borrowed("\"auto\""),
         doc: "sparse Cholesky (auto: supernodal when its flop ratio pays)",
     },
 ];

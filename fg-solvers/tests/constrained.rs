@@ -30,7 +30,6 @@ struct AugmentedLagrangian {
     c: Option<Arc<dyn Constraint>>,
 }
 
-#[typetag::serde(name = "test_augmented_lagrangian")]
 impl Factor for AugmentedLagrangian {
     fn kind(&self) -> &'static str {
         "test_augmented_lagrangian"
@@ -121,10 +120,13 @@ fn pose3_graph(seed: u64, planar_truth: bool) -> (FactorGraph, Values) {
     let mut x = Pose3::identity();
     g.add(Box::new(PriorPose3 {
         keys: [k(0)],
-        z: x,
+        model: fg_factors::prior::Prior {
+            z: x,
+            chart: PoseChart::Lie,
+        },
         noise: NoiseModel::diagonal(&[0.01; 6]).unwrap(),
-        chart: PoseChart::Lie,
         robust: None,
+        weight: 1.0,
     }))
     .unwrap();
     v.set(k(0), x);
@@ -145,10 +147,13 @@ fn pose3_graph(seed: u64, planar_truth: bool) -> (FactorGraph, Values) {
         let noisy = step.retract(&Vector6::from_fn(|_, _| 0.02 * random::normal(&mut rng)));
         g.add(Box::new(BetweenPose3 {
             keys: [k(i - 1), k(i)],
-            z: noisy,
+            model: fg_factors::between::Between {
+                z: noisy,
+                chart: PoseChart::Lie,
+            },
             noise: noise.clone(),
-            chart: PoseChart::Lie,
             robust: None,
+            weight: 1.0,
         }))
         .unwrap();
         v.set(
@@ -161,10 +166,13 @@ fn pose3_graph(seed: u64, planar_truth: bool) -> (FactorGraph, Values) {
         .retract(&Vector6::from_fn(|_, _| 0.02 * random::normal(&mut rng)));
     g.add(Box::new(BetweenPose3 {
         keys: [k(1), k(7)],
-        z,
+        model: fg_factors::between::Between {
+            z,
+            chart: PoseChart::Lie,
+        },
         noise,
-        chart: PoseChart::Lie,
         robust: None,
+        weight: 1.0,
     }))
     .unwrap();
     (g, v)
@@ -232,7 +240,6 @@ fn constraint_jacobians_match_central_differences() {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 struct EqualityView(AugmentedLagrangian);
 
-#[typetag::serde(name = "test_equality_view")]
 impl Factor for EqualityView {
     fn kind(&self) -> &'static str {
         "test_equality_view"
@@ -341,26 +348,35 @@ fn active_box_and_range_inequalities() {
     let noise = NoiseModel::diagonal(&[0.5, 0.5, 0.1]).unwrap();
     g.add(Box::new(PriorPose2 {
         keys: [a],
-        z: Pose2::new(5.0, 1.0, 0.2),
+        model: fg_factors::prior::Prior {
+            z: Pose2::new(5.0, 1.0, 0.2),
+            chart: PoseChart::Lie,
+        },
         noise: noise.clone(),
-        chart: PoseChart::Lie,
         robust: None,
+        weight: 1.0,
     }))
     .unwrap();
     g.add(Box::new(PriorPose2 {
         keys: [b],
-        z: Pose2::new(15.0, -1.0, -0.3),
+        model: fg_factors::prior::Prior {
+            z: Pose2::new(15.0, -1.0, -0.3),
+            chart: PoseChart::Lie,
+        },
         noise: noise.clone(),
-        chart: PoseChart::Lie,
         robust: None,
+        weight: 1.0,
     }))
     .unwrap();
     g.add(Box::new(BetweenPose2 {
         keys: [a, b],
-        z: Pose2::new(10.0, -2.0, -0.5),
+        model: fg_factors::between::Between {
+            z: Pose2::new(10.0, -2.0, -0.5),
+            chart: PoseChart::Lie,
+        },
         noise,
-        chart: PoseChart::Lie,
         robust: None,
+        weight: 1.0,
     }))
     .unwrap();
     let mut v0 = Values::new();

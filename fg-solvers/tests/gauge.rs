@@ -73,10 +73,13 @@ fn largest_rise(jacobian: PriorJacobian) -> f64 {
                 vals.push((key, Value::Pose2(truth(r, 0))));
                 fs.push(Box::new(PriorPose2 {
                     keys: [key],
-                    z: truth(r, 0),
+                    model: fg_factors::prior::Prior {
+                        z: truth(r, 0),
+                        chart: PoseChart::Lie,
+                    },
                     noise: NoiseModel::diagonal(&[0.1, 0.1, 0.05]).unwrap(),
-                    chart: PoseChart::Lie,
                     robust: None,
+                    weight: 1.0,
                 }));
                 continue;
             }
@@ -92,18 +95,22 @@ fn largest_rise(jacobian: PriorJacobian) -> f64 {
             vals.push((key, Value::Pose2(last.compose(&z))));
             fs.push(Box::new(BetweenPose2 {
                 keys: [Key::pose(r, k as u64 - 1), key],
-                z,
+                model: fg_factors::between::Between {
+                    z,
+                    chart: PoseChart::Lie,
+                },
                 noise: odo.clone(),
-                chart: PoseChart::Lie,
                 robust: None,
+                weight: 1.0,
             }));
         }
         let d = truth(0, k).t - truth(1, k).t;
         fs.push(Box::new(RangePose2 {
             keys: [Key::pose(0, k as u64), Key::pose(1, k as u64)],
-            range: d.norm() + 0.1 * random::normal(&mut rng),
+            model: fg_factors::range::Range::new(d.norm() + 0.1 * random::normal(&mut rng)),
             noise: NoiseModel::isotropic(1, 0.1).unwrap(),
             robust: None,
+            weight: 1.0,
         }));
         s.update(vals, fs).unwrap();
         let g = gauge_information(&s.graph, &s.values);

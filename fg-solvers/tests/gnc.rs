@@ -12,10 +12,13 @@ use rand::{Rng, SeedableRng};
 fn between(a: u64, b: u64, z: Pose2, sigma: f64) -> Box<BetweenPose2> {
     Box::new(BetweenPose2 {
         keys: [Key::pose(0, a), Key::pose(0, b)],
-        z,
+        model: fg_factors::between::Between {
+            z,
+            chart: PoseChart::Lie,
+        },
         noise: NoiseModel::diagonal(&[sigma, sigma, 0.2 * sigma]).unwrap(),
-        chart: PoseChart::Lie,
         robust: None,
+        weight: 1.0,
     })
 }
 
@@ -37,10 +40,13 @@ fn problem(outliers: usize) -> (FactorGraph, Values, Vec<Pose2>, usize) {
     let mut g = FactorGraph::new();
     g.add(Box::new(PriorPose2 {
         keys: [Key::pose(0, 0)],
-        z: truth[0],
+        model: fg_factors::prior::Prior {
+            z: truth[0],
+            chart: PoseChart::Lie,
+        },
         noise: NoiseModel::diagonal(&[1e-3; 3]).unwrap(),
-        chart: PoseChart::Lie,
         robust: None,
+        weight: 1.0,
     }))
     .unwrap();
     for i in 1..n {

@@ -192,9 +192,12 @@ fn a_gauge_freedom_names_the_variable() {
     let (a, b) = (Key::pose(0, 0), Key::pose(0, 1));
     let f = PointDifference {
         keys: [a, b],
-        z: Point2::new(1.0, 0.0),
+        model: crate::common::Difference {
+            z: Point2::new(1.0, 0.0),
+        },
         noise: NoiseModel::isotropic(2, 0.1).unwrap(),
         robust: None,
+        weight: 1.0,
     };
     let e = sm
         .update(
@@ -217,9 +220,12 @@ fn a_factor_on_an_unknown_key_is_an_error_naming_it() {
     let mut sm = IncrementalSmoother::new(settings(0.01), 5).unwrap();
     let f = PointDifference {
         keys: [Key::pose(0, 0), Key::landmark(7)],
-        z: Point2::new(1.0, 0.0),
+        model: crate::common::Difference {
+            z: Point2::new(1.0, 0.0),
+        },
         noise: NoiseModel::isotropic(2, 0.1).unwrap(),
         robust: None,
+        weight: 1.0,
     };
     let e = sm
         .update(
@@ -245,9 +251,12 @@ fn a_non_finite_residual_names_the_factor_and_the_smoother_recovers() {
     let a = Key::pose(0, 0);
     let prior = fg_factors::prior::PriorPoint2 {
         keys: [a],
-        z: Point2::new(1.0, 2.0),
+        model: fg_factors::prior::PointPrior {
+            z: Point2::new(1.0, 2.0),
+        },
         noise: NoiseModel::isotropic(2, 0.1).unwrap(),
         robust: None,
+        weight: 1.0,
     };
     let e = sm
         .update(

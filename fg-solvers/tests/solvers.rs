@@ -56,10 +56,13 @@ fn marginals_equal_the_dense_inverse() {
     let mut truth = Pose2::identity();
     g.add(Box::new(PriorPose2 {
         keys: [k(0)],
-        z: truth,
+        model: fg_factors::prior::Prior {
+            z: truth,
+            chart: PoseChart::Lie,
+        },
         noise: NoiseModel::diagonal(&[0.01, 0.01, 0.005]).unwrap(),
-        chart: PoseChart::Lie,
         robust: None,
+        weight: 1.0,
     }))
     .unwrap();
     v.set(k(0), truth);
@@ -80,20 +83,26 @@ fn marginals_equal_the_dense_inverse() {
             DMatrix::from_row_slice(3, 3, &[100.0, 10.0, 0.0, 10.0, 80.0, 5.0, 0.0, 5.0, 400.0]);
         g.add(Box::new(BetweenPose2 {
             keys: [k(i - 1), k(i)],
-            z: step,
+            model: fg_factors::between::Between {
+                z: step,
+                chart: PoseChart::Lie,
+            },
             noise: NoiseModel::information(&info).unwrap(),
-            chart: PoseChart::Lie,
             robust: None,
+            weight: 1.0,
         }))
         .unwrap();
         if i >= 4 && i % 4 == 0 {
             let z = poses[i - 4].between(&poses[i]);
             g.add(Box::new(BetweenPose2 {
                 keys: [k(i - 4), k(i)],
-                z,
+                model: fg_factors::between::Between {
+                    z,
+                    chart: PoseChart::Lie,
+                },
                 noise: NoiseModel::diagonal(&[0.2, 0.2, 0.05]).unwrap(),
-                chart: PoseChart::Lie,
                 robust: None,
+                weight: 1.0,
             }))
             .unwrap();
         }
@@ -125,10 +134,13 @@ fn lm_and_gn_agree_and_reuse_the_symbolic_factorisation() {
     let mut g = pg.graph;
     g.add(Box::new(PriorPose2 {
         keys: [Key::plain(0).unwrap()],
-        z: Pose2::identity(),
+        model: fg_factors::prior::Prior {
+            z: Pose2::identity(),
+            chart: PoseChart::Lie,
+        },
         noise: NoiseModel::diagonal(&[1e-3, 1e-3, 1e-4]).unwrap(),
-        chart: PoseChart::Lie,
         robust: None,
+        weight: 1.0,
     }))
     .unwrap();
     let strict = serde_json::json!({"relative_tolerance": 1e-12, "absolute_tolerance": 1e-12});
@@ -243,9 +255,12 @@ fn an_unobservable_direction_is_named() {
     v.set(l, Point2::new(0.0, 0.0));
     g.add(Box::new(PriorPoint2 {
         keys: [l],
-        z: Point2::new(1.0, 1.0),
+        model: fg_factors::prior::PointPrior {
+            z: Point2::new(1.0, 1.0),
+        },
         noise: NoiseModel::diagonal(&[0.1, 1e300]).unwrap(),
         robust: None,
+        weight: 1.0,
     }))
     .unwrap();
     let e = build_solver("gauss-newton", &serde_json::json!({}))
@@ -337,10 +352,13 @@ fn dense_and_sparse_paths_agree_and_both_detect_rank_deficiency() {
         if i > 0 {
             g.add(Box::new(BetweenPose2 {
                 keys: [Key::pose(0, i - 1), Key::pose(0, i)],
-                z: Pose2::new(1.0, 0.0, 0.0),
+                model: fg_factors::between::Between {
+                    z: Pose2::new(1.0, 0.0, 0.0),
+                    chart: PoseChart::Lie,
+                },
                 noise: NoiseModel::diagonal(&[0.1, 0.1, 0.05]).unwrap(),
-                chart: PoseChart::Lie,
                 robust: None,
+                weight: 1.0,
             }))
             .unwrap();
         }
@@ -363,19 +381,25 @@ fn an_anchored_but_ill_conditioned_system_is_solved_by_lm_with_a_warning() {
     let between = |a, b, z: Pose2, sigma: f64| {
         Box::new(BetweenPose2 {
             keys: [k(a), k(b)],
-            z,
+            model: fg_factors::between::Between {
+                z,
+                chart: PoseChart::Lie,
+            },
             noise: NoiseModel::diagonal(&[sigma; 3]).unwrap(),
-            chart: PoseChart::Lie,
             robust: None,
+            weight: 1.0,
         })
     };
     let mut g = FactorGraph::new();
     g.add(Box::new(PriorPose2 {
         keys: [k(0)],
-        z: Pose2::identity(),
+        model: fg_factors::prior::Prior {
+            z: Pose2::identity(),
+            chart: PoseChart::Lie,
+        },
         noise: NoiseModel::diagonal(&[1e-3; 3]).unwrap(),
-        chart: PoseChart::Lie,
         robust: None,
+        weight: 1.0,
     }))
     .unwrap();
     g.add(between(0, 1, Pose2::new(1.0, 0.0, 0.1), 1e-3))

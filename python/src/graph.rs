@@ -63,7 +63,7 @@ impl Factor {
         };
         // Unary kinds name their variable `key`, the others `keys`.
         let unary = fg_core::registry::factor_plugin(kind)
-            .map(|p| p.measurement_fields.iter().any(|f| f.name == "key"))
+            .map(|p| (p.measurement_fields)().iter().any(|f| f.name == "key"))
             .unwrap_or(false);
         match (unary, keys.as_slice()) {
             (true, [k]) => m["key"] = Json::from(k.clone()),

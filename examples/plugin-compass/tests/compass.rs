@@ -2,7 +2,7 @@
 //! strategies.
 
 use fg_core::{check_jacobians, strategies, CheckOptions, Key, NoiseModel, Values};
-use plugin_compass::CompassPose3;
+use plugin_compass::{Compass, CompassPose3};
 use proptest::prelude::*;
 
 proptest! {
@@ -10,7 +10,7 @@ proptest! {
     #[test]
     fn compass_jacobian(x in strategies::pose3(), z in strategies::heading()) {
         let key = Key::pose(0, 0);
-        let f = CompassPose3 { keys: [key], heading: z, noise: NoiseModel::isotropic(1, 0.05).unwrap(), robust: None };
+        let f = CompassPose3::new([key], Compass { heading: z }, NoiseModel::isotropic(1, 0.05).unwrap());
         let mut v = Values::new();
         v.set(key, x);
         let rep = check_jacobians(&f, &v, &CheckOptions::default()).unwrap();

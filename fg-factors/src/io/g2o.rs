@@ -269,10 +269,10 @@ pub fn read_pose_graph_str(
                 let noise = l.info(info)?;
                 factors.push(Box::new(BetweenPose2 {
                     keys: [a, b],
-                    z,
+                    model: crate::between::Between { z, chart },
                     noise,
-                    chart,
                     robust: None,
+                    weight: 1.0,
                 }));
                 edges.push((Edge::Se2(a, b, z), l.no));
                 s.between += 1;
@@ -285,10 +285,10 @@ pub fn read_pose_graph_str(
                 let noise = l.info(swap_blocks(&upper(6, &l.fs(10, 21)?)))?;
                 factors.push(Box::new(BetweenPose3 {
                     keys: [a, b],
-                    z,
+                    model: crate::between::Between { z, chart },
                     noise,
-                    chart,
                     robust: None,
+                    weight: 1.0,
                 }));
                 edges.push((Edge::Se3(a, b, z), l.no));
                 s.between += 1;
@@ -309,10 +309,10 @@ pub fn read_pose_graph_str(
                 let noise = l.info(m)?;
                 factors.push(Box::new(BetweenPose3 {
                     keys: [a, b],
-                    z,
+                    model: crate::between::Between { z, chart },
                     noise,
-                    chart,
                     robust: None,
+                    weight: 1.0,
                 }));
                 edges.push((Edge::Se3(a, b, z), l.no));
                 s.between += 1;
@@ -325,10 +325,10 @@ pub fn read_pose_graph_str(
                 let noise = l.info(upper(3, &l.fs(5, 6)?))?;
                 factors.push(Box::new(PriorPose2 {
                     keys: [k],
-                    z,
+                    model: crate::prior::Prior { z, chart },
                     noise,
-                    chart,
                     robust: None,
+                    weight: 1.0,
                 }));
                 s.priors += 1;
                 dims.0.get_or_insert(l.no);
@@ -341,10 +341,10 @@ pub fn read_pose_graph_str(
                 let noise = l.info(swap_blocks(&upper(6, &l.fs(9, 21)?)))?;
                 factors.push(Box::new(PriorPose3 {
                     keys: [k],
-                    z,
+                    model: crate::prior::Prior { z, chart },
                     noise,
-                    chart,
                     robust: None,
+                    weight: 1.0,
                 }));
                 s.priors += 1;
                 dims.1.get_or_insert(l.no);
@@ -387,16 +387,18 @@ pub fn read_pose_graph_str(
         let f: Box<dyn Factor> = if s.dimension == 3 {
             Box::new(RangePose3 {
                 keys: [a, b],
-                range: r,
+                model: crate::range::Range::new(r),
                 noise,
                 robust: None,
+                weight: 1.0,
             })
         } else {
             Box::new(RangePose2 {
                 keys: [a, b],
-                range: r,
+                model: crate::range::Range::new(r),
                 noise,
                 robust: None,
+                weight: 1.0,
             })
         };
         factors.push(f);

@@ -14,6 +14,7 @@ use fg_core::registry::{deserialize_section, BuildError, FieldDoc};
 use fg_core::{Key, Value, Values, VariableKind};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 
 /// One constraint on some variables.
 pub trait Constraint: Send + Sync + std::fmt::Debug {
@@ -433,8 +434,8 @@ inventory::submit! {
         description: "Pose3 on the plane z = height with roll = pitch = 0 (ground robots); equality",
         default_config: planar_default,
         config_fields: &[
-            FieldDoc { name: "keys", ty: "[key] or null", default: "null", doc: "constrained poses (null: every Pose3)" },
-            FieldDoc { name: "height", ty: "f64", default: "0.0", doc: "plane height (m)" },
+            FieldDoc { name: "keys", ty: "[key] or null", default: Cow::Borrowed("null"), doc: "constrained poses (null: every Pose3)" },
+            FieldDoc { name: "height", ty: "f64", default: Cow::Borrowed("0.0"), doc: "plane height (m)" },
         ],
         build: build_planar,
     }
@@ -446,9 +447,9 @@ inventory::submit! {
         description: "Axis-aligned bounds min <= p <= max on positions (an arena); inequality",
         default_config: no_settings,
         config_fields: &[
-            FieldDoc { name: "keys", ty: "[key] or null", default: "null", doc: "constrained variables (null: every pose or point of the dimension)" },
-            FieldDoc { name: "min", ty: "[f64; 2 or 3]", default: "required", doc: "lower corner (m)" },
-            FieldDoc { name: "max", ty: "[f64; 2 or 3]", default: "required", doc: "upper corner (m)" },
+            FieldDoc { name: "keys", ty: "[key] or null", default: Cow::Borrowed("null"), doc: "constrained variables (null: every pose or point of the dimension)" },
+            FieldDoc { name: "min", ty: "[f64; 2 or 3]", default: Cow::Borrowed("required"), doc: "lower corner (m)" },
+            FieldDoc { name: "max", ty: "[f64; 2 or 3]", default: Cow::Borrowed("required"), doc: "upper corner (m)" },
         ],
         build: build_box,
     }
@@ -460,8 +461,8 @@ inventory::submit! {
         description: "Largest distance between two positions, |p_j - p_i| <= max; inequality",
         default_config: no_settings,
         config_fields: &[
-            FieldDoc { name: "pairs", ty: "[[key, key]]", default: "required", doc: "constrained pairs" },
-            FieldDoc { name: "max", ty: "f64", default: "required", doc: "largest distance (m)" },
+            FieldDoc { name: "pairs", ty: "[[key, key]]", default: Cow::Borrowed("required"), doc: "constrained pairs" },
+            FieldDoc { name: "max", ty: "f64", default: Cow::Borrowed("required"), doc: "largest distance (m)" },
         ],
         build: build_max_range,
     }

@@ -13,6 +13,7 @@
 
 pub mod constraints;
 
+use std::borrow::Cow;
 use std::time::Instant;
 
 use clarabel::algebra::CscMatrix;
@@ -442,49 +443,49 @@ fn quadratic(sys: &LinearSystem, d: &[f64]) -> f64 {
 }
 
 pub(crate) const FIELDS: [FieldDoc; 13] = {
-    let s = STOPPING_FIELDS;
+    let [s0, s1, s2, s3, s4, s5, s6] = STOPPING_FIELDS;
     [
-        s[0],
-        s[1],
-        s[2],
-        s[3],
-        s[4],
-        s[5],
-        s[6],
+        s0,
+        s1,
+        s2,
+        s3,
+        s4,
+        s5,
+        s6,
         FieldDoc {
             name: "constraints",
             ty: "[{kind, ...}]",
-            default: "[]",
+            default: Cow::Borrowed("[]"),
             doc: "constraint plugins: planar, box, max_range",
         },
         FieldDoc {
             name: "trust_radius_initial",
             ty: "f64",
-            default: "1e3",
+            default: Cow::Borrowed("1e3"),
             doc: "initial trust radius (scaled norm)",
         },
         FieldDoc {
             name: "trust_radius_max",
             ty: "f64",
-            default: "1e8",
+            default: Cow::Borrowed("1e8"),
             doc: "largest trust radius",
         },
         FieldDoc {
             name: "constraint_tolerance",
             ty: "f64",
-            default: "1e-10",
+            default: Cow::Borrowed("1e-10"),
             doc: "largest violation of a converged solution",
         },
         FieldDoc {
             name: "acceptance",
             ty: "f64",
-            default: "1e-4",
+            default: Cow::Borrowed("1e-4"),
             doc: "smallest actual/predicted merit decrease that accepts a step",
         },
         FieldDoc {
             name: "qp_tolerance",
             ty: "f64",
-            default: "1e-10",
+            default: Cow::Borrowed("1e-10"),
             doc: "Clarabel feasibility and gap tolerances",
         },
     ]

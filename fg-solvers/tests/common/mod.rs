@@ -2,61 +2,49 @@
 //! the dense whitened system of a graph.
 #![allow(dead_code)]
 
-use fg_core::factor::{linearize, put_block, Factor, FactorError};
-use fg_core::{random, FactorGraph, Key, NoiseModel, Point2, RobustKernel, Values};
+use fg_core::factor::{linearize, Factor, FactorError};
+use fg_core::typed::{Inputs, Jacobians, NoConfig};
+use fg_core::{random, FactorGraph, FieldDoc, Key, Model, NoiseModel, Point2, Typed, Values};
 use fg_factors::prior::PriorPoint2;
-use nalgebra::{DMatrix, Matrix2};
+use nalgebra::{DMatrix, Matrix2, Vector2};
 use rand::rngs::StdRng;
-use rand::SeedableRng;
+use rand::{RngCore, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-/// A linear factor `r = p_j − p_i − z` on Point2 (for linear-Gaussian tests).
+/// A linear model `r = p_j − p_i − z` on Point2 (for linear-Gaussian tests).
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct PointDifference {
-    pub keys: [Key; 2],
+pub struct Difference {
     pub z: Point2,
-    pub noise: NoiseModel,
-    pub robust: Option<RobustKernel>,
 }
 
-#[typetag::serde(name = "test_point_difference")]
-impl Factor for PointDifference {
-    fn kind(&self) -> &'static str {
-        "test_point_difference"
+impl Model for Difference {
+    type Vars = (Point2, Point2);
+    type Residual = Vector2<f64>;
+    type Config = NoConfig;
+    type Measurement = Self;
+    const DESCRIPTION: &'static str = "test: p_j - p_i - z";
+    const SIGMAS: &'static [f64] = &[1.0, 1.0];
+    const MEASUREMENT_FIELDS: &'static [FieldDoc] = &[];
+
+    fn from_parts(_: &NoConfig, m: Self) -> Result<Self, FactorError> {
+        Ok(m)
     }
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
-    fn dim(&self) -> usize {
-        2
-    }
-    fn noise(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn robust(&self) -> Option<&RobustKernel> {
-        self.robust.as_ref()
-    }
-    fn evaluate(
-        &self,
-        v: &Values,
-        r: &mut [f64],
-        j: Option<&mut [f64]>,
-    ) -> Result<(), FactorError> {
-        let (a, b): (&Point2, &Point2) = (v.get(self.keys[0])?, v.get(self.keys[1])?);
-        r.copy_from_slice((b - a - self.z).as_slice());
+    fn residual(&self, (a, b): Inputs<'_, Self>, j: Option<&mut Jacobians<Self>>) -> Vector2<f64> {
         if let Some(j) = j {
-            put_block(j, 0, &(-Matrix2::identity()));
-            put_block(j, 2, &Matrix2::identity());
+            *j = (-Matrix2::identity(), Matrix2::identity());
         }
-        Ok(())
+        b - a - self.z
     }
-    fn validate(&self) -> Result<(), FactorError> {
-        Ok(())
-    }
-    fn clone_box(&self) -> Box<dyn Factor> {
-        Box::new(self.clone())
+    fn sample(rng: &mut dyn RngCore) -> (Self, (Point2, Point2)) {
+        let z = random::point2(rng);
+        (Self { z }, (random::point2(rng), random::point2(rng)))
     }
 }
+
+fg_core::register_model!("test_point_difference" => Difference);
+
+/// The `test_point_difference` factor.
+pub type PointDifference = Typed<Difference>;
 
 /// A random linear-Gaussian chain-and-loops problem on Point2 with correlated noise.
 pub fn linear_problem(n: usize, seed: u64) -> (FactorGraph, Values) {
@@ -78,9 +66,12 @@ pub fn linear_stream(n: usize, seed: u64) -> (Vec<Box<dyn Factor>>, Values, Vec<
     let cov = DMatrix::from_row_slice(2, 2, &[0.04, 0.01, 0.01, 0.09]);
     fs.push(Box::new(PriorPoint2 {
         keys: [k(0)],
-        z: random::point2(&mut rng),
+        model: fg_factors::prior::PointPrior {
+            z: random::point2(&mut rng),
+        },
         noise: NoiseModel::covariance(&cov).unwrap(),
         robust: None,
+        weight: 1.0,
     }));
     newest.push(0);
     for i in 0..n {
@@ -88,18 +79,24 @@ pub fn linear_stream(n: usize, seed: u64) -> (Vec<Box<dyn Factor>>, Values, Vec<
         if i > 0 {
             fs.push(Box::new(PointDifference {
                 keys: [k(i - 1), k(i)],
-                z: random::point2(&mut rng) * 0.1,
+                model: crate::common::Difference {
+                    z: random::point2(&mut rng) * 0.1,
+                },
                 noise: NoiseModel::covariance(&cov).unwrap(),
                 robust: None,
+                weight: 1.0,
             }));
             newest.push(i);
         }
         if i >= 5 && i % 3 == 0 {
             fs.push(Box::new(PointDifference {
                 keys: [k(i - 5), k(i)],
-                z: random::point2(&mut rng) * 0.3,
+                model: crate::common::Difference {
+                    z: random::point2(&mut rng) * 0.3,
+                },
                 noise: NoiseModel::diagonal(&[0.3, 0.2]).unwrap(),
                 robust: None,
+                weight: 1.0,
             }));
             newest.push(i);
         }

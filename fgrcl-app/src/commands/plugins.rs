@@ -21,7 +21,7 @@ pub fn listing() -> Value {
         .iter()
         .map(|p| {
             let mut e = entry(*p);
-            e["measurement_fields"] = json!(p.measurement_fields);
+            e["measurement_fields"] = json!((p.measurement_fields)());
             e["capabilities"] = json!(p.capabilities);
             e
         })

@@ -50,17 +50,17 @@ pub fn add_gauge_prior(graph: &mut FactorGraph, values: &Values, chart: PoseChar
     let f: Box<dyn fg_core::Factor> = match values.value(k).ok()? {
         Value::Pose3(p) => Box::new(PriorPose3 {
             keys: [k],
-            z: *p,
+            model: fg_factors::prior::Prior { z: *p, chart },
             noise: NoiseModel::diagonal(&[1e-3, 1e-3, 1e-3, 1e-2, 1e-2, 1e-2]).ok()?,
-            chart,
             robust: None,
+            weight: 1.0,
         }),
         Value::Pose2(p) => Box::new(PriorPose2 {
             keys: [k],
-            z: *p,
+            model: fg_factors::prior::Prior { z: *p, chart },
             noise: NoiseModel::diagonal(&[1e-3, 1e-3, 1e-4]).ok()?,
-            chart,
             robust: None,
+            weight: 1.0,
         }),
         _ => return None,
     };

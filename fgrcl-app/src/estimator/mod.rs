@@ -282,7 +282,7 @@ impl RobotEstimator {
         let key = frontend::scale_key(r as u16);
         match self.smoother.values().get::<fg_core::Point2>(key) {
             Ok(c) if self.front.odometry_scaled => {
-                fg_factors::between_scaled::BetweenPose2Scaled::scaled(z, c)
+                fg_factors::between_scaled::ScaledBetween::scaled(z, c)
             }
             _ => *z,
         }

@@ -25,7 +25,7 @@ use std::sync::{Arc, Mutex};
 use fg_core::factor::FactorError;
 use fg_core::{Key, NoiseModel, RobustKernel, Values};
 use pyo3::prelude::*;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 pub use build::{custom_factor, CustomFactors};
 use call::{slot_of, Slot};
@@ -288,15 +288,6 @@ impl Serialize for PyFactor {
     }
 }
 
-impl<'de> Deserialize<'de> for PyFactor {
-    fn deserialize<D: serde::Deserializer<'de>>(_d: D) -> Result<Self, D::Error> {
-        Err(serde::de::Error::custom(
-            "a custom Python factor cannot be loaded from a file",
-        ))
-    }
-}
-
-#[typetag::serde(name = "python")]
 impl fg_core::Factor for PyFactor {
     fn kind(&self) -> &'static str {
         "python"

@@ -1,0 +1,552 @@
+//! Typed factors: a measurement model written over its variables' types, and the one
+//! container, [`Typed`], that makes any model a [`Factor`].
+//!
+//! A [`Model`] states `r(x₁, …, x_n)` as a fixed-size vector and, when asked, the blocks
+//! `∂r/∂δ_k` (fixed-size `dim(r) × dim(x_k)` matrices) with respect to each variable's canonical
+//! retraction ([`crate::manifold`]). The container owns what every factor has: the keys, the
+//! noise model, the robust kernel and the association weight `w`. [`crate::register_model!`]
+//! names the model once and registers it: build from a configuration and a measurement, load
+//! from a saved graph, schema, sample for the Jacobian sweep.
+//!
+//! The measurement a user writes is the model's measurement fields plus `keys` (`key` for one
+//! variable), an optional `noise` overriding the configuration's, and `weight` (default 1); the
+//! configuration is the model's settings plus `noise` (default: diagonal [`Model::SIGMAS`]) and
+//! `robust` (default none).
+
+use std::borrow::Cow;
+
+use nalgebra::{SMatrix, SVector};
+use rand::RngCore;
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value as Json};
+
+use crate::factor::{validate_factor, Factor, FactorError};
+use crate::key::Key;
+use crate::manifold::{Point2, Point3, Pose2, Pose3, Rot3, Variable};
+use crate::noise::{NoiseError, NoiseModel};
+use crate::registry::{
+    deserialize_section, path_message, BuildError, Capabilities, FactorPlugin, FactorSample,
+    FieldDoc,
+};
+use crate::robust::RobustKernel;
+use crate::values::{Values, ValuesError};
+
+/// A variable of fixed tangent dimension `D`: its Jacobian block of an `R`-row residual is an
+/// `R × D` matrix.
+pub trait Fixed: Variable {
+    type Block<const R: usize>: Block;
+}
+
+/// A fixed-size, column-major Jacobian block.
+pub trait Block: Clone + std::fmt::Debug {
+    fn zeros() -> Self;
+    fn entries(&self) -> &[f64];
+}
+
+impl<const R: usize, const C: usize> Block for SMatrix<f64, R, C> {
+    fn zeros() -> Self {
+        SMatrix::zeros()
+    }
+    fn entries(&self) -> &[f64] {
+        self.as_slice()
+    }
+}
+
+macro_rules! fixed {
+    ($($t:ty => $d:literal),*) => {
+        $(impl Fixed for $t {
+            type Block<const R: usize> = SMatrix<f64, R, $d>;
+        })*
+    };
+}
+fixed!(Rot3 => 3, Pose2 => 3, Pose3 => 6, Point2 => 2, Point3 => 3);
+
+/// The variables a model reads: `(A,)`, `(A, B)` or `(A, B, C)` of [`Fixed`] types.
+pub trait Vars: 'static {
+    const N: usize;
+    /// `[Key; N]`.
+    type Keys: AsRef<[Key]> + Clone + std::fmt::Debug + Send + Sync;
+    /// `(&A, &B, …)`.
+    type Refs<'a>;
+    /// The Jacobian blocks of an `R`-row residual, one per variable.
+    type Blocks<const R: usize>: Clone + std::fmt::Debug;
+    /// `(A, B, …)`, for samples.
+    type Owned;
+    fn fetch<'a>(values: &'a Values, keys: &Self::Keys) -> Result<Self::Refs<'a>, ValuesError>;
+    fn zero_blocks<const R: usize>() -> Self::Blocks<R>;
+    /// Writes the blocks side by side into a column-major `R × Σ_k D_k` buffer.
+    fn write_blocks<const R: usize>(blocks: &Self::Blocks<R>, out: &mut [f64]);
+    fn keys_from(keys: &[Key]) -> Option<Self::Keys>;
+    fn insert(values: &mut Values, keys: &Self::Keys, x: Self::Owned);
+}
+
+macro_rules! vars {
+    ($n:literal; $($v:ident $i:tt),+) => {
+        impl<$($v: Fixed),+> Vars for ($($v,)+) {
+            const N: usize = $n;
+            type Keys = [Key; $n];
+            type Refs<'a> = ($(&'a $v,)+);
+            type Blocks<const R: usize> = ($(<$v as Fixed>::Block<R>,)+);
+            type Owned = ($($v,)+);
+            fn fetch<'a>(
+                values: &'a Values,
+                keys: &[Key; $n],
+            ) -> Result<Self::Refs<'a>, ValuesError> {
+                Ok(($(values.get::<$v>(keys[$i])?,)+))
+            }
+            fn zero_blocks<const R: usize>() -> Self::Blocks<R> {
+                ($(<<$v as Fixed>::Block<R> as Block>::zeros(),)+)
+            }
+            fn write_blocks<const R: usize>(blocks: &Self::Blocks<R>, out: &mut [f64]) {
+                let mut at = 0;
+                $(
+                    let b = blocks.$i.entries();
+                    out[at..at + b.len()].copy_from_slice(b);
+                    at += b.len();
+                )+
+                debug_assert_eq!(at, out.len());
+            }
+            fn keys_from(keys: &[Key]) -> Option<[Key; $n]> {
+                keys.try_into().ok()
+            }
+            fn insert(values: &mut Values, keys: &[Key; $n], x: Self::Owned) {
+                $(values.set(keys[$i], x.$i);)+
+            }
+        }
+    };
+}
+vars!(1; A 0);
+vars!(2; A 0, B 1);
+vars!(3; A 0, B 1, C 2);
+
+/// A fixed-size residual `r ∈ ℝᴿ` (`SVector<f64, R>`), which fixes the blocks' row count.
+pub trait Residual: Clone + std::fmt::Debug + Send + Sync + 'static {
+    const DIM: usize;
+    /// The Jacobian blocks of this residual with respect to the variables `V`.
+    type Blocks<V: Vars>: Clone + std::fmt::Debug;
+    fn zero_blocks<V: Vars>() -> Self::Blocks<V>;
+    fn write_blocks<V: Vars>(blocks: &Self::Blocks<V>, out: &mut [f64]);
+    fn entries(&self) -> &[f64];
+}
+
+impl<const R: usize> Residual for SVector<f64, R> {
+    const DIM: usize = R;
+    type Blocks<V: Vars> = V::Blocks<R>;
+    fn zero_blocks<V: Vars>() -> V::Blocks<R> {
+        V::zero_blocks::<R>()
+    }
+    fn write_blocks<V: Vars>(blocks: &V::Blocks<R>, out: &mut [f64]) {
+        V::write_blocks::<R>(blocks, out)
+    }
+    fn entries(&self) -> &[f64] {
+        self.as_slice()
+    }
+}
+
+/// The references a model's residual reads: `(&A, &B)`.
+pub type Inputs<'a, M> = <<M as Model>::Vars as Vars>::Refs<'a>;
+/// The Jacobian blocks a model's residual fills: `(R × D_A, R × D_B)` matrices.
+pub type Jacobians<M> = <<M as Model>::Residual as Residual>::Blocks<<M as Model>::Vars>;
+
+/// A measurement model: the measured values (and settings) of one factor, and its residual.
+pub trait Model:
+    Clone + std::fmt::Debug + Send + Sync + Serialize + DeserializeOwned + 'static
+{
+    /// The variables, e.g. `(Pose3, Pose3)`.
+    type Vars: Vars;
+    /// The residual, e.g. `Vector1<f64>`.
+    type Residual: Residual;
+    /// Settings shared by many measurements, besides noise and kernel ([`NoConfig`] if none).
+    type Config: Serialize + DeserializeOwned + Default;
+    /// One measurement's own fields, besides keys, noise and weight (often `Self`).
+    type Measurement: Serialize + DeserializeOwned;
+    const DESCRIPTION: &'static str;
+    /// The default noise: `σ` per residual component (diagonal).
+    const SIGMAS: &'static [f64];
+    const MEASUREMENT_FIELDS: &'static [FieldDoc];
+    const CONFIG_FIELDS: &'static [FieldDoc] = &[];
+    /// What an application may do with the kind beyond its schema.
+    const CAPABILITIES: Capabilities = Capabilities::NONE;
+
+    fn from_parts(config: &Self::Config, m: Self::Measurement) -> Result<Self, FactorError>;
+    /// `r(x)` and, when `j` is given, `∂r/∂δ_k` into its blocks (they start at zero).
+    fn residual(&self, x: Inputs<'_, Self>, j: Option<&mut Jacobians<Self>>) -> Self::Residual;
+    /// Checks the measured values; fields are named `measurement.<field>`.
+    fn validate(&self) -> Result<(), FactorError> {
+        Ok(())
+    }
+    /// A random measurement and values of its variables, for the Jacobian sweep.
+    fn sample(rng: &mut dyn RngCore) -> (Self::Measurement, <Self::Vars as Vars>::Owned);
+}
+
+/// The registered name of a model; implemented by [`crate::register_model!`] only.
+pub trait Named: Model {
+    const NAME: &'static str;
+    /// The kind that takes this planar kind's place in a Pose3 state.
+    const POSE3: Option<&'static str> = None;
+}
+
+/// The configuration of a model without settings of its own.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoConfig {}
+
+/// A model as a factor: keys, noise, kernel and weight around it.
+pub struct Typed<M: Model> {
+    pub keys: <M::Vars as Vars>::Keys,
+    pub model: M,
+    pub noise: NoiseModel,
+    pub robust: Option<RobustKernel>,
+    /// Association weight `w ∈ [0, 1]`.
+    pub weight: f64,
+}
+
+impl<M: Model> Clone for Typed<M> {
+    fn clone(&self) -> Self {
+        Self {
+            keys: self.keys.clone(),
+            model: self.model.clone(),
+            noise: self.noise.clone(),
+            robust: self.robust,
+            weight: self.weight,
+        }
+    }
+}
+
+impl<M: Model> std::fmt::Debug for Typed<M> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Typed")
+            .field("keys", &self.keys)
+            .field("model", &self.model)
+            .field("noise", &self.noise)
+            .field("robust", &self.robust)
+            .field("weight", &self.weight)
+            .finish()
+    }
+}
+
+/// The diagonal noise of the model's default sigmas.
+pub fn default_noise<M: Model>() -> Result<NoiseModel, NoiseError> {
+    NoiseModel::diagonal(M::SIGMAS)
+}
+
+impl<M: Model> Typed<M> {
+    /// No kernel, weight 1.
+    pub fn new(keys: <M::Vars as Vars>::Keys, model: M, noise: NoiseModel) -> Self {
+        Self {
+            keys,
+            model,
+            noise,
+            robust: None,
+            weight: 1.0,
+        }
+    }
+}
+
+impl<M: Named> Factor for Typed<M> {
+    fn kind(&self) -> &'static str {
+        M::NAME
+    }
+    fn keys(&self) -> &[Key] {
+        self.keys.as_ref()
+    }
+    fn dim(&self) -> usize {
+        M::Residual::DIM
+    }
+    fn noise(&self) -> &NoiseModel {
+        &self.noise
+    }
+    fn robust(&self) -> Option<&RobustKernel> {
+        self.robust.as_ref()
+    }
+    fn weight(&self) -> f64 {
+        self.weight
+    }
+    fn evaluate(
+        &self,
+        values: &Values,
+        r: &mut [f64],
+        j: Option<&mut [f64]>,
+    ) -> Result<(), FactorError> {
+        let x = M::Vars::fetch(values, &self.keys)?;
+        match j {
+            None => r.copy_from_slice(self.model.residual(x, None).entries()),
+            Some(j) => {
+                let mut blocks = M::Residual::zero_blocks::<M::Vars>();
+                let e = self.model.residual(x, Some(&mut blocks));
+                r.copy_from_slice(e.entries());
+                M::Residual::write_blocks::<M::Vars>(&blocks, j);
+            }
+        }
+        Ok(())
+    }
+    fn validate(&self) -> Result<(), FactorError> {
+        self.model.validate()
+    }
+    fn clone_box(&self) -> Box<dyn Factor> {
+        Box::new(self.clone())
+    }
+}
+
+/// The field the keys are written under: `key` for one variable, else `keys`.
+fn keys_field<M: Model>() -> &'static str {
+    if M::Vars::N == 1 {
+        "key"
+    } else {
+        "keys"
+    }
+}
+
+/// Saved as the model's fields with `keys`, `noise`, `robust` and (unless 1) `weight`.
+impl<M: Model> Serialize for Typed<M> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::Error;
+        let mut map = match serde_json::to_value(&self.model).map_err(S::Error::custom)? {
+            Json::Object(m) => m,
+            _ => return Err(S::Error::custom("a model is saved as an object of fields")),
+        };
+        let keys = self.keys.as_ref();
+        let keys = match keys {
+            [k] => serde_json::to_value(k),
+            ks => serde_json::to_value(ks),
+        };
+        map.insert(keys_field::<M>().into(), keys.map_err(S::Error::custom)?);
+        let noise = serde_json::to_value(&self.noise).map_err(S::Error::custom)?;
+        map.insert("noise".into(), noise);
+        let robust = serde_json::to_value(self.robust).map_err(S::Error::custom)?;
+        map.insert("robust".into(), robust);
+        if self.weight != 1.0 {
+            map.insert("weight".into(), self.weight.into());
+        }
+        map.serialize(s)
+    }
+}
+
+/// Removes `field` from `map` and reads it, naming the field on failure.
+fn take<T: DeserializeOwned>(
+    map: &mut Map<String, Json>,
+    field: &str,
+) -> Result<Option<T>, String> {
+    match map.remove(field) {
+        None => Ok(None),
+        Some(v) => serde_json::from_value(v)
+            .map(Some)
+            .map_err(|e| format!("{field}: {e}")),
+    }
+}
+
+fn take_keys<M: Model>(map: &mut Map<String, Json>) -> Result<<M::Vars as Vars>::Keys, String> {
+    let field = keys_field::<M>();
+    let keys: Vec<Key> = if M::Vars::N == 1 {
+        take::<Key>(map, field)?.into_iter().collect()
+    } else {
+        take::<Vec<Key>>(map, field)?.unwrap_or_default()
+    };
+    M::Vars::keys_from(&keys).ok_or_else(|| match keys.len() {
+        0 => format!("missing field `{field}`"),
+        n => format!("{field}: {n} keys, expected {}", M::Vars::N),
+    })
+}
+
+fn object(section: &'static str, v: &Json) -> Result<Map<String, Json>, BuildError> {
+    match v {
+        Json::Object(m) => Ok(m.clone()),
+        Json::Null => Ok(Map::new()),
+        other => Err(BuildError::Field {
+            section,
+            path: String::new(),
+            message: format!("expected an object, got {other}"),
+        }),
+    }
+}
+
+fn field_error(section: &'static str) -> impl Fn(String) -> BuildError {
+    move |message| match message.split_once(": ") {
+        Some((path, m)) if !path.contains(' ') => BuildError::Field {
+            section,
+            path: path.into(),
+            message: m.into(),
+        },
+        _ => BuildError::Field {
+            section,
+            path: String::new(),
+            message,
+        },
+    }
+}
+
+fn build<M: Named>(config: &Json, measurement: &Json) -> Result<Box<dyn Factor>, BuildError> {
+    let mut c = object("config", config)?;
+    let noise = take::<NoiseModel>(&mut c, "noise").map_err(field_error("config"))?;
+    let robust = take::<Option<RobustKernel>>(&mut c, "robust").map_err(field_error("config"))?;
+    let settings: M::Config = deserialize_section("config", &Json::Object(c))?;
+    let mut m = object("measurement", measurement)?;
+    let keys = take_keys::<M>(&mut m).map_err(field_error("measurement"))?;
+    let own_noise = take::<NoiseModel>(&mut m, "noise").map_err(field_error("measurement"))?;
+    let weight = take::<f64>(&mut m, "weight").map_err(field_error("measurement"))?;
+    let measured: M::Measurement = deserialize_section("measurement", &Json::Object(m))?;
+    let model = M::from_parts(&settings, measured).map_err(BuildError::from_factor)?;
+    let noise = match own_noise.or(noise) {
+        Some(n) => n,
+        None => default_noise::<M>().map_err(|e| BuildError::Field {
+            section: "config",
+            path: "noise".into(),
+            message: format!("the kind's default: {e}"),
+        })?,
+    };
+    let f = Typed::<M> {
+        keys,
+        model,
+        noise,
+        robust: robust.flatten(),
+        weight: weight.unwrap_or(1.0),
+    };
+    validate_factor(&f).map_err(BuildError::from_factor)?;
+    Ok(Box::new(f))
+}
+
+fn load<M: Named>(v: Json) -> Result<Box<dyn Factor>, String> {
+    let Json::Object(mut map) = v else {
+        return Err("expected an object of fields".into());
+    };
+    let keys = take_keys::<M>(&mut map)?;
+    let noise = take::<NoiseModel>(&mut map, "noise")?;
+    let robust = take::<Option<RobustKernel>>(&mut map, "robust")?;
+    let weight = take::<f64>(&mut map, "weight")?;
+    let model: M =
+        serde_path_to_error::deserialize(Json::Object(map)).map_err(|e| path_message(&e))?;
+    let noise = match noise {
+        Some(n) => n,
+        None => default_noise::<M>().map_err(|e| format!("noise: the kind's default: {e}"))?,
+    };
+    let f = Typed::<M> {
+        keys,
+        model,
+        noise,
+        robust: robust.flatten(),
+        weight: weight.unwrap_or(1.0),
+    };
+    validate_factor(&f).map_err(|e| e.to_string())?;
+    Ok(Box::new(f))
+}
+
+fn default_config<M: Model>() -> Json {
+    let mut map = match serde_json::to_value(M::Config::default()) {
+        Ok(Json::Object(m)) => m,
+        _ => Map::new(),
+    };
+    map.insert(
+        "noise".into(),
+        default_noise::<M>()
+            .ok()
+            .and_then(|n| serde_json::to_value(n).ok())
+            .unwrap_or(Json::Null),
+    );
+    map.insert("robust".into(), Json::Null);
+    Json::Object(map)
+}
+
+fn config_fields<M: Model>() -> Vec<FieldDoc> {
+    let noise = match default_noise::<M>() {
+        Ok(n) => serde_json::to_string(&n).unwrap_or_default(),
+        Err(e) => format!("\"invalid: {e}\""),
+    };
+    let mut v = vec![
+        FieldDoc {
+            name: "noise",
+            ty: "noise model",
+            default: Cow::Owned(noise),
+            doc: "noise of the residual",
+        },
+        FieldDoc {
+            name: "robust",
+            ty: "null | {type: huber|cauchy|tukey|geman_mcclure|dcs, k|c|phi}",
+            default: Cow::Borrowed("null"),
+            doc: "robust kernel on the whitened residual norm",
+        },
+    ];
+    v.extend(M::CONFIG_FIELDS.iter().cloned());
+    v
+}
+
+fn measurement_fields<M: Model>() -> Vec<FieldDoc> {
+    let (name, ty) = if M::Vars::N == 1 {
+        ("key", "key")
+    } else {
+        ("keys", "[key, ...]")
+    };
+    let mut v = vec![FieldDoc {
+        name,
+        ty,
+        default: Cow::Borrowed("required"),
+        doc: "the variables, in the model's order",
+    }];
+    v.extend(M::MEASUREMENT_FIELDS.iter().cloned());
+    v.push(FieldDoc {
+        name: "noise",
+        ty: "noise model",
+        default: Cow::Borrowed("null"),
+        doc: "overrides the configuration's noise for this measurement",
+    });
+    v.push(FieldDoc {
+        name: "weight",
+        ty: "f64 in [0, 1]",
+        default: Cow::Borrowed("1.0"),
+        doc: "association weight scaling the information",
+    });
+    v
+}
+
+fn sample<M: Model>(rng: &mut dyn RngCore) -> FactorSample {
+    let (m, x) = M::sample(rng);
+    let keys: Vec<Key> = (0..M::Vars::N as u16).map(|i| Key::pose(i, 7)).collect();
+    let mut values = Values::new();
+    if let Some(k) = M::Vars::keys_from(&keys) {
+        M::Vars::insert(&mut values, &k, x);
+    }
+    let mut measurement = match serde_json::to_value(m) {
+        Ok(Json::Object(map)) => map,
+        _ => Map::new(),
+    };
+    let keys = match keys.as_slice() {
+        [k] => serde_json::to_value(k),
+        ks => serde_json::to_value(ks),
+    };
+    measurement.insert(keys_field::<M>().into(), keys.unwrap_or(Json::Null));
+    FactorSample {
+        measurement: Json::Object(measurement),
+        values,
+    }
+}
+
+/// The registry entry of a named model.
+pub const fn plugin<M: Named>() -> FactorPlugin {
+    let mut capabilities = M::CAPABILITIES;
+    capabilities.pose3_counterpart = M::POSE3;
+    FactorPlugin {
+        name: M::NAME,
+        description: M::DESCRIPTION,
+        config_fields: config_fields::<M>,
+        measurement_fields: measurement_fields::<M>,
+        capabilities,
+        default_config: default_config::<M>,
+        build: build::<M>,
+        load: load::<M>,
+        sample: sample::<M>,
+    }
+}
+
+/// Names and registers a [`Model`]: `fg_core::register_model!("compass_pose3" => Compass);`,
+/// or with the kind taking a planar kind's place in a Pose3 state,
+/// `fg_core::register_model!("range_pose2" => Range<Pose2>, pose3: "range_pose3");`.
+#[macro_export]
+macro_rules! register_model {
+    ($name:literal => $ty:ty $(, pose3: $p3:literal)?) => {
+        impl $crate::typed::Named for $ty {
+            const NAME: &'static str = $name;
+            $(const POSE3: Option<&'static str> = Some($p3);)?
+        }
+        $crate::inventory::submit! { $crate::typed::plugin::<$ty>() }
+    };
+}
