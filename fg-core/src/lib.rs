@@ -12,6 +12,9 @@
 //! - [`jacobian_check`]: the public Jacobian checker;
 //! - [`random`] (and [`strategies`] with the `proptest` feature): random test inputs.
 
+// The derive macros name `::fg_core`, also inside this crate.
+extern crate self as fg_core;
+
 pub mod factor;
 pub mod graph;
 pub mod jacobian_check;
@@ -29,6 +32,7 @@ pub mod typed;
 pub mod values;
 
 pub use factor::{Factor, FactorError};
+pub use fg_derive::Schema;
 pub use graph::{FactorGraph, FactorId, GraphError};
 pub use jacobian_check::{check_jacobians, CheckOptions, JacobianReport};
 pub use key::Key;
@@ -36,7 +40,7 @@ pub use key_index::KeyIndex;
 pub use manifold::{Point2, Point3, Pose2, Pose3, PoseChart, Rot3, Variable, VariableKind};
 pub use noise::{NoiseError, NoiseModel, NoiseSpec};
 pub use registry::{
-    BuildError, Capabilities, FactorKind, FactorPlugin, FieldDoc, Plugin, RegistryError,
+    BuildError, Capabilities, FactorKind, FactorPlugin, FieldDoc, Plugin, RegistryError, Schema,
 };
 pub use robust::RobustKernel;
 pub use typed::{Inputs, Jacobians, Model, NoConfig, Typed};

@@ -26,6 +26,18 @@ pub struct FieldDoc {
     pub doc: &'static str,
 }
 
+/// A type whose fields are documented: a configuration or a measurement. Derive it with
+/// `#[derive(fg_core::Schema)]` (see `fg-derive`): names, types, doc comments and defaults
+/// come from the type, so the documented default is the actual one.
+pub trait Schema {
+    fn fields() -> Vec<FieldDoc>;
+}
+
+/// `v` as JSON text, for documented defaults.
+pub fn json_text<T: Serialize>(v: &T) -> String {
+    serde_json::to_string(v).unwrap_or_else(|e| format!("\"{e}\""))
+}
+
 /// The common face of every registered plugin.
 pub trait Plugin: Sync + 'static {
     /// The category, for messages: `"factor"`, `"associator"`, `"solver"`.
@@ -239,14 +251,12 @@ impl Plugin for FactorPlugin {
 pub trait FactorKind: Factor + Clone + DeserializeOwned + Sized + 'static {
     const NAME: &'static str;
     const DESCRIPTION: &'static str;
-    const CONFIG_FIELDS: &'static [FieldDoc];
-    const MEASUREMENT_FIELDS: &'static [FieldDoc];
     /// What an application may do with the kind beyond its schema.
     const CAPABILITIES: Capabilities = Capabilities::NONE;
     /// Settings shared by many measurements (noise, chart, kernel), with documented defaults.
-    type Config: Serialize + DeserializeOwned + Default;
+    type Config: Serialize + DeserializeOwned + Default + Schema;
     /// One measurement: its keys and measured value.
-    type Measurement: Serialize + DeserializeOwned;
+    type Measurement: Serialize + DeserializeOwned + Schema;
     fn from_parts(
         config: Self::Config,
         measurement: Self::Measurement,
@@ -297,8 +307,8 @@ impl FactorPlugin {
         Self {
             name: K::NAME,
             description: K::DESCRIPTION,
-            config_fields: || K::CONFIG_FIELDS.to_vec(),
-            measurement_fields: || K::MEASUREMENT_FIELDS.to_vec(),
+            config_fields: K::Config::fields,
+            measurement_fields: K::Measurement::fields,
             capabilities: K::CAPABILITIES,
             default_config: default_config_kind::<K>,
             build: build_kind::<K>,

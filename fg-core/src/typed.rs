@@ -27,7 +27,7 @@ use crate::manifold::{Point2, Point3, Pose2, Pose3, Rot3, Variable};
 use crate::noise::{NoiseError, NoiseModel};
 use crate::registry::{
     deserialize_section, path_message, BuildError, Capabilities, FactorPlugin, FactorSample,
-    FieldDoc,
+    FieldDoc, Schema,
 };
 use crate::robust::RobustKernel;
 use crate::values::{Values, ValuesError};
@@ -149,35 +149,37 @@ pub type Inputs<'a, M> = <<M as Model>::Vars as Vars>::Refs<'a>;
 /// The Jacobian blocks a model's residual fills: `(R × D_A, R × D_B)` matrices.
 pub type Jacobians<M> = <<M as Model>::Residual as Residual>::Blocks<<M as Model>::Vars>;
 
-/// A measurement model: the measured values (and settings) of one factor, and its residual.
+/// A measurement model: one measurement's values (its fields are the measurement's, with
+/// their [`Schema`]) and its residual.
 pub trait Model:
-    Clone + std::fmt::Debug + Send + Sync + Serialize + DeserializeOwned + 'static
+    Clone + std::fmt::Debug + Send + Sync + Serialize + DeserializeOwned + Schema + 'static
 {
     /// The variables, e.g. `(Pose3, Pose3)`.
     type Vars: Vars;
     /// The residual, e.g. `Vector1<f64>`.
     type Residual: Residual;
     /// Settings shared by many measurements, besides noise and kernel ([`NoConfig`] if none).
-    type Config: Serialize + DeserializeOwned + Default;
-    /// One measurement's own fields, besides keys, noise and weight (often `Self`).
-    type Measurement: Serialize + DeserializeOwned;
+    type Config: Serialize + DeserializeOwned + Default + Schema;
     const DESCRIPTION: &'static str;
     /// The default noise: `σ` per residual component (diagonal).
     const SIGMAS: &'static [f64];
-    const MEASUREMENT_FIELDS: &'static [FieldDoc];
-    const CONFIG_FIELDS: &'static [FieldDoc] = &[];
     /// What an application may do with the kind beyond its schema.
     const CAPABILITIES: Capabilities = Capabilities::NONE;
 
-    fn from_parts(config: &Self::Config, m: Self::Measurement) -> Result<Self, FactorError>;
     /// `r(x)` and, when `j` is given, `∂r/∂δ_k` into its blocks (they start at zero).
     fn residual(&self, x: Inputs<'_, Self>, j: Option<&mut Jacobians<Self>>) -> Self::Residual;
+    /// Takes the configuration's settings (and normalises measured values) when a measurement
+    /// is built; a saved factor is loaded as it was saved.
+    fn configure(&mut self, config: &Self::Config) -> Result<(), FactorError> {
+        let _ = config;
+        Ok(())
+    }
     /// Checks the measured values; fields are named `measurement.<field>`.
     fn validate(&self) -> Result<(), FactorError> {
         Ok(())
     }
     /// A random measurement and values of its variables, for the Jacobian sweep.
-    fn sample(rng: &mut dyn RngCore) -> (Self::Measurement, <Self::Vars as Vars>::Owned);
+    fn sample(rng: &mut dyn RngCore) -> (Self, <Self::Vars as Vars>::Owned);
 }
 
 /// The registered name of a model; implemented by [`crate::register_model!`] only.
@@ -188,7 +190,7 @@ pub trait Named: Model {
 }
 
 /// The configuration of a model without settings of its own.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, crate::Schema)]
 #[serde(deny_unknown_fields)]
 pub struct NoConfig {}
 
@@ -385,8 +387,10 @@ fn build<M: Named>(config: &Json, measurement: &Json) -> Result<Box<dyn Factor>,
     let keys = take_keys::<M>(&mut m).map_err(field_error("measurement"))?;
     let own_noise = take::<NoiseModel>(&mut m, "noise").map_err(field_error("measurement"))?;
     let weight = take::<f64>(&mut m, "weight").map_err(field_error("measurement"))?;
-    let measured: M::Measurement = deserialize_section("measurement", &Json::Object(m))?;
-    let model = M::from_parts(&settings, measured).map_err(BuildError::from_factor)?;
+    let mut model: M = deserialize_section("measurement", &Json::Object(m))?;
+    model
+        .configure(&settings)
+        .map_err(BuildError::from_factor)?;
     let noise = match own_noise.or(noise) {
         Some(n) => n,
         None => default_noise::<M>().map_err(|e| BuildError::Field {
@@ -466,15 +470,15 @@ fn config_fields<M: Model>() -> Vec<FieldDoc> {
             doc: "robust kernel on the whitened residual norm",
         },
     ];
-    v.extend(M::CONFIG_FIELDS.iter().cloned());
+    v.extend(M::Config::fields());
     v
 }
 
 fn measurement_fields<M: Model>() -> Vec<FieldDoc> {
-    let (name, ty) = if M::Vars::N == 1 {
-        ("key", "key")
-    } else {
-        ("keys", "[key, ...]")
+    let (name, ty) = match M::Vars::N {
+        1 => ("key", "key"),
+        2 => ("keys", "[key, key]"),
+        _ => ("keys", "[key, key, key]"),
     };
     let mut v = vec![FieldDoc {
         name,
@@ -482,7 +486,7 @@ fn measurement_fields<M: Model>() -> Vec<FieldDoc> {
         default: Cow::Borrowed("required"),
         doc: "the variables, in the model's order",
     }];
-    v.extend(M::MEASUREMENT_FIELDS.iter().cloned());
+    v.extend(M::fields());
     v.push(FieldDoc {
         name: "noise",
         ty: "noise model",

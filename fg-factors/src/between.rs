@@ -7,31 +7,26 @@
 //! perturbations `T ← T Exp(δ)`: `∂r/∂δ_j = H_E`, `∂r/∂δ_i = −H_E Ad(T_j⁻¹ T_i)`, `H_E` the
 //! chart's derivative at `E = Z⁻¹ T_i⁻¹ T_j`.
 
-use std::borrow::Cow;
-
 use fg_core::factor::FactorError;
 use fg_core::typed::{Inputs, Jacobians};
-use fg_core::{FieldDoc, Model, Pose2, Pose3, PoseChart, Typed};
+use fg_core::{Model, Pose2, Pose3, PoseChart, Schema, Typed};
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
 
-use crate::common::{docs, PoseSettings};
+use crate::common::PoseSettings;
 use crate::pose::Pose;
 
 /// A measured relative pose `Z = T_i⁻¹ T_j` and the chart of the residual.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
 #[serde(deny_unknown_fields, bound = "")]
 pub struct Between<P: Pose> {
+    /// Measured T_i^-1 T_j.
+    #[schema(ty = "pose")]
     pub z: P,
+    /// The configuration's chart.
     #[serde(default)]
+    #[schema(skip)]
     pub chart: PoseChart,
-}
-
-/// The measured relative pose of a [`Between`].
-#[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, bound = "")]
-pub struct Measured<P: Pose> {
-    pub z: P,
 }
 
 /// The `between_pose2` factor.
@@ -39,29 +34,17 @@ pub type BetweenPose2 = Typed<Between<Pose2>>;
 /// The `between_pose3` factor.
 pub type BetweenPose3 = Typed<Between<Pose3>>;
 
-pub(crate) const Z_FIELD: FieldDoc = FieldDoc {
-    name: "z",
-    ty: "pose",
-    default: Cow::Borrowed("required"),
-    doc: "measured T_i^-1 T_j",
-};
-
 impl<P: Pose> Model for Between<P> {
     type Vars = (P, P);
     type Residual = P::Tangent;
     type Config = PoseSettings;
-    type Measurement = Measured<P>;
     const DESCRIPTION: &'static str =
         "Odometry / local state estimation / pose-graph edge: chart(Z^-1 T_i^-1 T_j)";
     const SIGMAS: &'static [f64] = P::SIGMAS;
-    const MEASUREMENT_FIELDS: &'static [FieldDoc] = &[Z_FIELD];
-    const CONFIG_FIELDS: &'static [FieldDoc] = &[docs::CHART];
 
-    fn from_parts(c: &PoseSettings, m: Measured<P>) -> Result<Self, FactorError> {
-        Ok(Self {
-            z: m.z,
-            chart: c.chart,
-        })
+    fn configure(&mut self, c: &PoseSettings) -> Result<(), FactorError> {
+        self.chart = c.chart;
+        Ok(())
     }
 
     fn residual(&self, (xi, xj): Inputs<'_, Self>, j: Option<&mut Jacobians<Self>>) -> P::Tangent {
@@ -73,13 +56,19 @@ impl<P: Pose> Model for Between<P> {
         e
     }
 
-    fn sample(rng: &mut dyn RngCore) -> (Measured<P>, (P, P)) {
+    fn sample(rng: &mut dyn RngCore) -> (Self, (P, P)) {
         let (xi, xj) = (P::random(rng), P::random(rng));
         // The error E = Z⁻¹ T_i⁻¹ T_j is drawn from the rotation mixture, so Log is exercised
         // near the identity and near π.
         let e = P::random(rng);
         let z = xi.between(&xj).compose(&e.inverse());
-        (Measured { z }, (xi, xj))
+        (
+            Self {
+                z,
+                chart: PoseChart::Lie,
+            },
+            (xi, xj),
+        )
     }
 }
 

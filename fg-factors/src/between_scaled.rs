@@ -12,25 +12,25 @@
 //! `E = Z⁻¹ T_i⁻¹ T_j`. A right perturbation of `Z` gives `Exp(−δ) E = E Exp(−Ad(E⁻¹) δ)`, so
 //! `∂r/∂δ_Z = −H_E Ad(E⁻¹)`, and `∂δ_Z/∂c = [Rᵀ(x, y)ᵀ 0; 0 θ]` (`R` the rotation of `Z`).
 
-use std::borrow::Cow;
-
 use fg_core::factor::FactorError;
 use fg_core::manifold::se2::adjoint2;
 use fg_core::typed::{Inputs, Jacobians};
-use fg_core::{random, Capabilities, FieldDoc, Model, Point2, Pose2, PoseChart};
+use fg_core::{random, Capabilities, Model, Point2, Pose2, PoseChart, Schema};
 use nalgebra::{Matrix3x2, Vector2, Vector3};
 use rand::{Rng, RngCore};
 use serde::{Deserialize, Serialize};
 
-use crate::between::Measured;
-use crate::common::{docs, PoseSettings};
+use crate::common::PoseSettings;
 
 /// Raw (unscaled) wheel odometry `z` between two poses.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
 #[serde(deny_unknown_fields)]
 pub struct ScaledBetween {
+    /// Measured T_i^-1 T_j, unscaled; the keys are [x_i, x_j, c], c the robot's scale.
     pub z: Pose2,
+    /// The configuration's chart.
     #[serde(default)]
+    #[schema(skip)]
     pub chart: PoseChart,
 }
 
@@ -45,27 +45,17 @@ impl Model for ScaledBetween {
     type Vars = (Pose2, Pose2, Point2);
     type Residual = Vector3<f64>;
     type Config = PoseSettings;
-    type Measurement = Measured<Pose2>;
     const DESCRIPTION: &'static str =
         "SE(2) wheel odometry with an estimated [forward, yaw] scale c: chart(Z(c)^-1 T_i^-1 T_j)";
     const SIGMAS: &'static [f64] = &[0.01; 3];
-    const MEASUREMENT_FIELDS: &'static [FieldDoc] = &[FieldDoc {
-        name: "z",
-        ty: "pose2",
-        default: Cow::Borrowed("required"),
-        doc: "measured T_i^-1 T_j, unscaled; keys are [x_i, x_j, c], c the robot's scale (point2)",
-    }];
-    const CONFIG_FIELDS: &'static [FieldDoc] = &[docs::CHART];
     const CAPABILITIES: Capabilities = Capabilities {
         scale_key: true,
         ..Capabilities::NONE
     };
 
-    fn from_parts(s: &PoseSettings, m: Measured<Pose2>) -> Result<Self, FactorError> {
-        Ok(Self {
-            z: m.z,
-            chart: s.chart,
-        })
+    fn configure(&mut self, c: &PoseSettings) -> Result<(), FactorError> {
+        self.chart = c.chart;
+        Ok(())
     }
 
     fn residual(
@@ -90,12 +80,13 @@ impl Model for ScaledBetween {
         e
     }
 
-    fn sample(rng: &mut dyn RngCore) -> (Measured<Pose2>, (Pose2, Pose2, Point2)) {
+    fn sample(rng: &mut dyn RngCore) -> (Self, (Pose2, Pose2, Point2)) {
         let (xi, xj) = (random::pose2(rng), random::pose2(rng));
         let c = Point2::new(rng.random_range(0.6..1.4), rng.random_range(0.6..1.4));
         (
-            Measured {
+            Self {
                 z: random::pose2(rng),
+                chart: PoseChart::Lie,
             },
             (xi, xj, c),
         )

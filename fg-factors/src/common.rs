@@ -10,9 +10,11 @@ pub const MIN_DISTANCE: f64 = 1e-9;
 
 /// Settings of the pose factors (between and prior) besides noise and kernel: the residual
 /// chart, `lie` by default.
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, fg_core::Schema)]
 #[serde(default, deny_unknown_fields)]
 pub struct PoseSettings {
+    /// Residual chart: lie = full Lie log (se3/se2), product = [Log(R); t] (so3xr3/so2xr2).
+    #[schema(ty = "\"lie\" | \"product\"")]
     pub chart: PoseChart,
 }
 
@@ -31,18 +33,4 @@ pub(crate) fn unit_direction(
         });
     }
     Ok(v / n)
-}
-
-/// Documentation rows shared by configurations.
-pub(crate) mod docs {
-    use std::borrow::Cow;
-
-    use fg_core::FieldDoc;
-
-    pub const CHART: FieldDoc = FieldDoc {
-        name: "chart",
-        ty: "\"lie\" | \"product\"",
-        default: Cow::Borrowed("\"lie\""),
-        doc: "residual chart: lie = full Lie log (se3/se2), product = [Log(R); t] (so3xr3/so2xr2)",
-    };
 }

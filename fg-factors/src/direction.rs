@@ -15,12 +15,10 @@
 //! Perturbations are right ones, `R ← R Exp(ω)`, `p ← p + R v`, tangent `[ω; v]`. Below
 //! [`MIN_DISTANCE`] the direction is taken as zero: the residual is `−z`, the Jacobian zero.
 
-use std::borrow::Cow;
-
 use fg_core::factor::FactorError;
 use fg_core::manifold::skew;
 use fg_core::typed::{Inputs, Jacobians, NoConfig};
-use fg_core::{random, Capabilities, FieldDoc, Model, Pose3};
+use fg_core::{random, Capabilities, Model, Pose3, Schema};
 use nalgebra::{Matrix3, SMatrix, Vector3, Vector4};
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
@@ -30,20 +28,6 @@ use crate::range::unit3;
 
 /// `σ = √0.1 ≈ 0.316` per component (the paper's simulation, covariance 0.1).
 const SIGMA: f64 = 0.316_227_766_016_837_94;
-
-/// A measured unit direction (world frame for `direction_world`, body frame otherwise).
-#[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MeasuredDirection {
-    pub z: [f64; 3],
-}
-
-const Z_FIELD: FieldDoc = FieldDoc {
-    name: "z",
-    ty: "[f64; 3]",
-    default: Cow::Borrowed("required"),
-    doc: "unit direction (norm 1 to 1e-3; renormalised)",
-};
 
 fn projector(u: &Vector3<f64>, d: f64) -> Matrix3<f64> {
     if d < MIN_DISTANCE {
@@ -64,9 +48,11 @@ fn sample_pair(rng: &mut dyn RngCore) -> (Pose3, Pose3, Vector3<f64>) {
 }
 
 /// The paper's world-frame detection: `(p_j − p_i)/d − z_w`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
 #[serde(deny_unknown_fields)]
 pub struct DirectionWorld {
+    /// Unit direction in the world frame (norm 1 to 1e-3; renormalised).
+    #[schema(ty = "[f64; 3]")]
     pub z: Vector3<f64>,
 }
 
@@ -74,20 +60,17 @@ impl Model for DirectionWorld {
     type Vars = (Pose3, Pose3);
     type Residual = Vector3<f64>;
     type Config = NoConfig;
-    type Measurement = MeasuredDirection;
     const DESCRIPTION: &'static str =
         "Visual detection, the paper's world-frame form: (p_j - p_i)/d - z_w (positions only)";
     const SIGMAS: &'static [f64] = &[SIGMA; 3];
-    const MEASUREMENT_FIELDS: &'static [FieldDoc] = &[Z_FIELD];
     const CAPABILITIES: Capabilities = Capabilities {
         world_frame_bearing: true,
         ..Capabilities::NONE
     };
 
-    fn from_parts(_: &NoConfig, m: MeasuredDirection) -> Result<Self, FactorError> {
-        Ok(Self {
-            z: unit_direction("measurement.z", m.z)?,
-        })
+    fn configure(&mut self, _: &NoConfig) -> Result<(), FactorError> {
+        self.z = unit_direction("measurement.z", self.z.into())?;
+        Ok(())
     }
 
     fn residual(
@@ -110,9 +93,9 @@ impl Model for DirectionWorld {
         unit_direction("measurement.z", self.z.into()).map(|_| ())
     }
 
-    fn sample(rng: &mut dyn RngCore) -> (MeasuredDirection, (Pose3, Pose3)) {
+    fn sample(rng: &mut dyn RngCore) -> (Self, (Pose3, Pose3)) {
         let (xi, xj, z) = sample_pair(rng);
-        (MeasuredDirection { z: z.into() }, (xi, xj))
+        (Self { z }, (xi, xj))
     }
 }
 
@@ -139,9 +122,11 @@ fn body_blocks(
 }
 
 /// The body-frame detection: `R_iᵀ (p_j − p_i)/d − b` (also constrains `R_i`).
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
 #[serde(deny_unknown_fields)]
 pub struct DirectionBody {
+    /// Unit direction in the observer's body frame (norm 1 to 1e-3; renormalised).
+    #[schema(ty = "[f64; 3]")]
     pub z: Vector3<f64>,
 }
 
@@ -149,16 +134,13 @@ impl Model for DirectionBody {
     type Vars = (Pose3, Pose3);
     type Residual = Vector3<f64>;
     type Config = NoConfig;
-    type Measurement = MeasuredDirection;
     const DESCRIPTION: &'static str =
         "Visual detection as a body-frame bearing: R_i^T (p_j - p_i)/d - b (also constrains R_i)";
     const SIGMAS: &'static [f64] = &[SIGMA; 3];
-    const MEASUREMENT_FIELDS: &'static [FieldDoc] = &[Z_FIELD];
 
-    fn from_parts(_: &NoConfig, m: MeasuredDirection) -> Result<Self, FactorError> {
-        Ok(Self {
-            z: unit_direction("measurement.z", m.z)?,
-        })
+    fn configure(&mut self, _: &NoConfig) -> Result<(), FactorError> {
+        self.z = unit_direction("measurement.z", self.z.into())?;
+        Ok(())
     }
 
     fn residual(
@@ -179,28 +161,23 @@ impl Model for DirectionBody {
         unit_direction("measurement.z", self.z.into()).map(|_| ())
     }
 
-    fn sample(rng: &mut dyn RngCore) -> (MeasuredDirection, (Pose3, Pose3)) {
+    fn sample(rng: &mut dyn RngCore) -> (Self, (Pose3, Pose3)) {
         let (xi, xj, z) = sample_pair(rng);
-        let b = xi.rot.unrotate(&z);
-        (MeasuredDirection { z: b.into() }, (xi, xj))
+        let z = xi.rot.unrotate(&z);
+        (Self { z }, (xi, xj))
     }
 }
 
 fg_core::register_model!("direction_body" => DirectionBody);
 
-/// A measured body-frame direction and distance.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MeasuredRangeDirection {
-    pub z: [f64; 3],
-    pub range: f64,
-}
-
 /// The detection with its range: `[R_iᵀ (p_j − p_i)/d − b; d − ρ]`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
 #[serde(deny_unknown_fields)]
 pub struct RangeDirection {
+    /// Unit direction in the observer's body frame (norm 1 to 1e-3; renormalised).
+    #[schema(ty = "[f64; 3]")]
     pub z: Vector3<f64>,
+    /// Distance (m), non-negative.
     pub range: f64,
 }
 
@@ -218,30 +195,17 @@ impl Model for RangeDirection {
     type Vars = (Pose3, Pose3);
     type Residual = Vector4<f64>;
     type Config = NoConfig;
-    type Measurement = MeasuredRangeDirection;
     const DESCRIPTION: &'static str =
         "Visual detection with range in 3-D: [R_i^T (p_j - p_i)/d - b; d - range]";
     const SIGMAS: &'static [f64] = &[SIGMA; 4];
-    const MEASUREMENT_FIELDS: &'static [FieldDoc] = &[
-        Z_FIELD,
-        FieldDoc {
-            name: "range",
-            ty: "f64",
-            default: Cow::Borrowed("required"),
-            doc: "distance (m), non-negative",
-        },
-    ];
     const CAPABILITIES: Capabilities = Capabilities {
         takes_range: true,
         ..Capabilities::NONE
     };
 
-    fn from_parts(_: &NoConfig, m: MeasuredRangeDirection) -> Result<Self, FactorError> {
-        check_range(m.range)?;
-        Ok(Self {
-            z: unit_direction("measurement.z", m.z)?,
-            range: m.range,
-        })
+    fn configure(&mut self, _: &NoConfig) -> Result<(), FactorError> {
+        self.z = unit_direction("measurement.z", self.z.into())?;
+        Ok(())
     }
 
     fn residual(
@@ -268,11 +232,11 @@ impl Model for RangeDirection {
         unit_direction("measurement.z", self.z.into()).map(|_| ())
     }
 
-    fn sample(rng: &mut dyn RngCore) -> (MeasuredRangeDirection, (Pose3, Pose3)) {
+    fn sample(rng: &mut dyn RngCore) -> (Self, (Pose3, Pose3)) {
         let (xi, xj, z) = sample_pair(rng);
         let range = ((xj.t - xi.t).norm() + random::uniform(rng, -0.2, 0.2)).max(0.0);
-        let m = MeasuredRangeDirection {
-            z: xi.rot.unrotate(&z).into(),
+        let m = Self {
+            z: xi.rot.unrotate(&z),
             range,
         };
         (m, (xi, xj))

@@ -11,12 +11,10 @@
 //! rotations. `R` and `e` are already whitened: the noise model is the identity.
 
 use fg_core::factor::{check_finite, Factor, FactorError};
-use fg_core::registry::FieldDoc;
-use fg_core::{random, FactorKind, Key, NoiseModel, RobustKernel, Value, Values};
+use fg_core::{random, FactorKind, Key, NoiseModel, RobustKernel, Schema, Value, Values};
 use nalgebra::{DMatrix, DVector};
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
-use std::borrow::Cow;
 
 /// How the Jacobian blocks of pose and rotation keys are formed.
 ///
@@ -45,23 +43,27 @@ impl PriorJacobian {
 }
 
 /// The prior as it is written: keys, linearisation point, `R` (rows) and `e`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
 #[serde(deny_unknown_fields)]
 pub struct LinearizedPriorMeasurement {
+    /// The Markov blanket.
+    #[schema(ty = "[key, ...]")]
     pub keys: Vec<Key>,
-    /// `x̄_k`, one per key, each a typed value (`{"type": "pose3", ...}`).
+    /// The linearisation point x̄_k, one per key, each a typed value ({"type": "pose3", ...}).
+    #[schema(ty = "[typed value, ...]")]
     pub linearization: Vec<Value>,
-    /// `R`, `m` rows of `Σ_k dim(x_k)` entries.
+    /// Square-root information R (m rows of Σ_k dim(x_k) entries), whitened.
     pub r: Vec<Vec<f64>>,
-    /// `e`, `m` entries.
+    /// Whitened residual at the linearisation point (m entries).
     pub e: Vec<f64>,
-    /// How the Jacobian is formed (`exact` when absent).
+    /// Pose and rotation blocks: R Jr⁻¹(local(x̄, x)), or the gauge-consistent R Ad(x̄⁻¹x).
     #[serde(default, skip_serializing_if = "PriorJacobian::is_exact")]
+    #[schema(ty = "\"exact\" | \"transported\"")]
     pub jacobian: PriorJacobian,
 }
 
 /// No settings: `R` and `e` are whitened already.
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, Schema)]
 #[serde(deny_unknown_fields)]
 pub struct LinearizedPriorConfig {}
 
@@ -276,40 +278,6 @@ impl FactorKind for LinearizedPrior {
     const NAME: &'static str = "linearized_prior";
     const DESCRIPTION: &'static str =
         "Linearised Gaussian prior left by marginalisation: R [local(xbar_k, x_k)] + e";
-    const CONFIG_FIELDS: &'static [FieldDoc] = &[];
-    const MEASUREMENT_FIELDS: &'static [FieldDoc] = &[
-        FieldDoc {
-            name: "keys",
-            ty: "[key, ...]",
-            default: Cow::Borrowed("required"),
-            doc: "the Markov blanket",
-        },
-        FieldDoc {
-            name: "linearization",
-            ty: "[typed value, ...]",
-            default: Cow::Borrowed("required"),
-            doc: "linearisation point, one per key",
-        },
-        FieldDoc {
-            name: "r",
-            ty: "[[f64]]",
-            default: Cow::Borrowed("required"),
-            doc: "square-root information R (rows), whitened",
-        },
-        FieldDoc {
-            name: "e",
-            ty: "[f64]",
-            default: Cow::Borrowed("required"),
-            doc: "whitened residual at the linearisation point",
-        },
-        FieldDoc {
-            name: "jacobian",
-            ty: "\"exact\" | \"transported\"",
-            default: Cow::Borrowed("\"exact\""),
-            doc:
-                "pose and rotation blocks: R Jr⁻¹(local(x̄, x)), or the gauge-consistent R Ad(x̄⁻¹x)",
-        },
-    ];
     type Config = LinearizedPriorConfig;
     type Measurement = LinearizedPriorMeasurement;
 

@@ -6,12 +6,11 @@
 //! on the rotation. Below [`MIN_DISTANCE`] the direction is taken as zero (finite residual,
 //! zero Jacobian).
 
-use std::borrow::Cow;
 use std::marker::PhantomData;
 
 use fg_core::factor::{check_finite, FactorError};
 use fg_core::typed::{Inputs, Jacobians, NoConfig};
-use fg_core::{random, FieldDoc, Model, Pose2, Pose3, Typed};
+use fg_core::{random, Model, Pose2, Pose3, Schema, Typed};
 use nalgebra::{Vector1, Vector3};
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
@@ -20,7 +19,7 @@ use crate::common::MIN_DISTANCE;
 use crate::pose::Position;
 
 /// A measured distance between the positions of an `A` and a `B`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
 #[serde(deny_unknown_fields, bound = "")]
 pub struct Range<A, B = A> {
     /// Measured distance (m); a noisy measurement of a short distance may be negative.
@@ -47,19 +46,8 @@ impl<A: Position, B: Position> Model for Range<A, B> {
     type Vars = (A, B);
     type Residual = Vector1<f64>;
     type Config = NoConfig;
-    type Measurement = Self;
     const DESCRIPTION: &'static str = "UWB range between two positions: |p_j - p_i| - z";
     const SIGMAS: &'static [f64] = &[0.1];
-    const MEASUREMENT_FIELDS: &'static [FieldDoc] = &[FieldDoc {
-        name: "range",
-        ty: "f64",
-        default: Cow::Borrowed("required"),
-        doc: "measured distance (m)",
-    }];
-
-    fn from_parts(_: &NoConfig, m: Self) -> Result<Self, FactorError> {
-        Ok(m)
-    }
 
     fn residual(
         &self,

@@ -11,13 +11,12 @@
 //! `∂q/∂v_j = R_iᵀR_j`, `∂q/∂l = R_iᵀ` (landmark); then `∂ρ/∂q = qᵀ/ρ`,
 //! `∂β/∂q = [−q_y, q_x]/ρ²`. Below [`MIN_DISTANCE`] the derivatives are taken as zero.
 
-use std::borrow::Cow;
 use std::marker::PhantomData;
 
 use fg_core::factor::{check_finite, FactorError};
 use fg_core::manifold::wrap_angle;
 use fg_core::typed::{Fixed, Inputs, Jacobians, NoConfig};
-use fg_core::{random, Capabilities, FieldDoc, Model, Point2, Pose2};
+use fg_core::{random, Capabilities, Model, Point2, Pose2, Schema};
 use nalgebra::{Matrix2, SMatrix, Vector1, Vector2};
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
@@ -105,24 +104,13 @@ fn sample_polar(rng: &mut dyn RngCore, xi: &Pose2, tj: &Vector2<f64>) -> (f64, f
     )
 }
 
-const RANGE: FieldDoc = FieldDoc {
-    name: "range",
-    ty: "f64 >= 0",
-    default: Cow::Borrowed("required"),
-    doc: "measured range (m)",
-};
-const BEARING: FieldDoc = FieldDoc {
-    name: "bearing",
-    ty: "f64",
-    default: Cow::Borrowed("required"),
-    doc: "measured bearing (rad), counter-clockwise from the observer's x axis",
-};
-
 /// Range and bearing of a target `T` from a Pose2.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
 #[serde(deny_unknown_fields, bound = "")]
 pub struct RangeBearing<T> {
+    /// Measured range (m), non-negative.
     pub range: f64,
+    /// Measured bearing (rad), counter-clockwise from the observer's x axis.
     pub bearing: f64,
     #[serde(skip)]
     target: PhantomData<fn() -> T>,
@@ -142,19 +130,13 @@ impl<T: Target> Model for RangeBearing<T> {
     type Vars = (Pose2, T);
     type Residual = Vector2<f64>;
     type Config = NoConfig;
-    type Measurement = Self;
     const DESCRIPTION: &'static str =
         "Camera range and bearing from a Pose2 to a Pose2 or a landmark: [rho - z; wrap(beta - z)]";
     const SIGMAS: &'static [f64] = &[0.1, 0.01];
-    const MEASUREMENT_FIELDS: &'static [FieldDoc] = &[RANGE, BEARING];
     const CAPABILITIES: Capabilities = Capabilities {
         takes_range: true,
         ..Capabilities::NONE
     };
-
-    fn from_parts(_: &NoConfig, m: Self) -> Result<Self, FactorError> {
-        Ok(m)
-    }
 
     fn residual(
         &self,
@@ -191,9 +173,10 @@ fg_core::register_model!("range_bearing_pose2" => RangeBearing<Pose2>, pose3: "r
 fg_core::register_model!("range_bearing_landmark2" => RangeBearing<Point2>);
 
 /// A measured bearing.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
 #[serde(deny_unknown_fields)]
 pub struct Bearing {
+    /// Measured bearing (rad), counter-clockwise from the observer's x axis.
     pub bearing: f64,
 }
 
@@ -201,15 +184,9 @@ impl Model for Bearing {
     type Vars = (Pose2, Pose2);
     type Residual = Vector1<f64>;
     type Config = NoConfig;
-    type Measurement = Self;
     const DESCRIPTION: &'static str =
         "Planar visual detection: bearing from one Pose2 to another, wrap(beta - z)";
     const SIGMAS: &'static [f64] = &[0.01];
-    const MEASUREMENT_FIELDS: &'static [FieldDoc] = &[BEARING];
-
-    fn from_parts(_: &NoConfig, m: Self) -> Result<Self, FactorError> {
-        Ok(m)
-    }
 
     fn residual(
         &self,
@@ -244,7 +221,7 @@ fg_core::register_model!("bearing_pose2" => Bearing, pose3: "direction_body");
 /// `z_w` from the measured body bearing and the observer's current heading estimate, so the
 /// factor constrains positions only. `∂α/∂Δ = [−Δ_y, Δ_x]/d²`, `∂Δ/∂v_i = −R_i`,
 /// `∂Δ/∂v_j = R_j`, no heading derivative.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
 #[serde(deny_unknown_fields)]
 pub struct BearingWorld {
     /// World-frame bearing (rad).
@@ -255,19 +232,13 @@ impl Model for BearingWorld {
     type Vars = (Pose2, Pose2);
     type Residual = Vector1<f64>;
     type Config = NoConfig;
-    type Measurement = Self;
     const DESCRIPTION: &'static str =
         "The paper's planar visual detection: world-frame bearing between two Pose2 positions";
     const SIGMAS: &'static [f64] = &[0.01];
-    const MEASUREMENT_FIELDS: &'static [FieldDoc] = &[BEARING];
     const CAPABILITIES: Capabilities = Capabilities {
         world_frame_bearing: true,
         ..Capabilities::NONE
     };
-
-    fn from_parts(_: &NoConfig, m: Self) -> Result<Self, FactorError> {
-        Ok(m)
-    }
 
     fn residual(
         &self,

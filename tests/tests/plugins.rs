@@ -15,11 +15,12 @@ fn link() {
 fn third_party_plugin_is_registered_next_to_the_shipped_kinds() {
     link();
     assert!(factor_plugin("compass_pose3").is_ok());
+    assert!(factor_plugin("height_pose3").is_ok());
     for k in fg_factors::SHIPPED_KINDS {
         assert!(factor_plugin(k).is_ok(), "{k} missing");
     }
     check_unique::<FactorPlugin>().unwrap();
-    assert_eq!(factor_plugins().len(), fg_factors::SHIPPED_KINDS.len() + 1);
+    assert_eq!(factor_plugins().len(), fg_factors::SHIPPED_KINDS.len() + 2);
 }
 
 proptest! {

@@ -2,9 +2,9 @@
 //! the dense whitened system of a graph.
 #![allow(dead_code)]
 
-use fg_core::factor::{linearize, Factor, FactorError};
+use fg_core::factor::{linearize, Factor};
 use fg_core::typed::{Inputs, Jacobians, NoConfig};
-use fg_core::{random, FactorGraph, FieldDoc, Key, Model, NoiseModel, Point2, Typed, Values};
+use fg_core::{random, FactorGraph, Key, Model, NoiseModel, Point2, Schema, Typed, Values};
 use fg_factors::prior::PriorPoint2;
 use nalgebra::{DMatrix, Matrix2, Vector2};
 use rand::rngs::StdRng;
@@ -12,7 +12,7 @@ use rand::{RngCore, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 /// A linear model `r = p_j − p_i − z` on Point2 (for linear-Gaussian tests).
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
 pub struct Difference {
     pub z: Point2,
 }
@@ -21,14 +21,9 @@ impl Model for Difference {
     type Vars = (Point2, Point2);
     type Residual = Vector2<f64>;
     type Config = NoConfig;
-    type Measurement = Self;
     const DESCRIPTION: &'static str = "test: p_j - p_i - z";
     const SIGMAS: &'static [f64] = &[1.0, 1.0];
-    const MEASUREMENT_FIELDS: &'static [FieldDoc] = &[];
 
-    fn from_parts(_: &NoConfig, m: Self) -> Result<Self, FactorError> {
-        Ok(m)
-    }
     fn residual(&self, (a, b): Inputs<'_, Self>, j: Option<&mut Jacobians<Self>>) -> Vector2<f64> {
         if let Some(j) = j {
             *j = (-Matrix2::identity(), Matrix2::identity());
