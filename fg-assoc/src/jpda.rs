@@ -14,13 +14,14 @@
 //! Above `max_exact_targets` targets, Murty's `k` best events give an approximate JPDA, and
 //! the result reports a lower bound on the probability mass those events cover.
 
+use fg_core::Schema;
 use serde::{Deserialize, Serialize};
 
 use crate::assignment::{murty, FORBIDDEN};
 use crate::gating::{clusters, Hypotheses};
 use crate::{AssocError, Association};
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Schema)]
 #[serde(default, deny_unknown_fields)]
 pub struct JpdaSettings {
     /// Clusters with more targets use Murty's k-best approximation (exact cost grows as

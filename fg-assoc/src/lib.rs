@@ -19,9 +19,8 @@ pub mod pda;
 pub mod problem;
 pub mod weights;
 
-use fg_core::registry::{deserialize_section, BuildError, FieldDoc};
+use fg_core::registry::{deserialize_section, BuildError};
 use serde::Serialize;
-use std::borrow::Cow;
 
 pub use gating::Hypotheses;
 pub use jpda::JpdaSettings;
@@ -207,25 +206,22 @@ inventory::submit! {
     AssociatorPlugin {
         name: "jpda",
         description: "Joint probabilistic data association, exact per cluster (Murty k-best above max_exact_targets)",
-        config_fields: &[
-            FieldDoc { name: "max_exact_targets", ty: "usize", default: Cow::Borrowed("8"), doc: "larger clusters (or any above 4M exact states) use the k-best approximation; at most 20" },
-            FieldDoc { name: "k_best", ty: "usize", default: Cow::Borrowed("50"), doc: "joint events kept by the approximation, 1 to 10000" },
-        ],
+        config_fields: <JpdaSettings as fg_core::Schema>::fields,
         default_config: jpda_default,
         build: build_jpda,
     }
 }
 inventory::submit! {
-    AssociatorPlugin { name: "gnn", description: "Global nearest neighbour: optimal joint assignment (Hungarian) on the augmented cost matrix", config_fields: &[], default_config: empty, build: build_gnn }
+    AssociatorPlugin { name: "gnn", description: "Global nearest neighbour: optimal joint assignment (Hungarian) on the augmented cost matrix", config_fields: <fg_core::NoConfig as fg_core::Schema>::fields, default_config: empty, build: build_gnn }
 }
 inventory::submit! {
-    AssociatorPlugin { name: "pda", description: "Probabilistic data association, each target on its own", config_fields: &[], default_config: empty, build: build_pda }
+    AssociatorPlugin { name: "pda", description: "Probabilistic data association, each target on its own", config_fields: <fg_core::NoConfig as fg_core::Schema>::fields, default_config: empty, build: build_pda }
 }
 inventory::submit! {
-    AssociatorPlugin { name: "none", description: "No association: every gated detection to every target with weight 1 (the paper's case 3)", config_fields: &[], default_config: empty, build: build_none }
+    AssociatorPlugin { name: "none", description: "No association: every gated detection to every target with weight 1 (the paper's case 3)", config_fields: <fg_core::NoConfig as fg_core::Schema>::fields, default_config: empty, build: build_none }
 }
 inventory::submit! {
-    AssociatorPlugin { name: "oracle", description: "True identities (the paper's case 2); needs the scan's truth", config_fields: &[], default_config: empty, build: build_oracle }
+    AssociatorPlugin { name: "oracle", description: "True identities (the paper's case 2); needs the scan's truth", config_fields: <fg_core::NoConfig as fg_core::Schema>::fields, default_config: empty, build: build_oracle }
 }
 
 /// Call once from a binary so the linker keeps this crate's registrations.

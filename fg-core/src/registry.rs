@@ -407,7 +407,8 @@ macro_rules! plugin_category {
         pub struct $name {
             pub name: &'static str,
             pub description: &'static str,
-            pub config_fields: &'static [$crate::FieldDoc],
+            /// The documented configuration fields (`<Settings as Schema>::fields`).
+            pub config_fields: fn() -> Vec<$crate::FieldDoc>,
             /// The default configuration as JSON.
             pub default_config: fn() -> $crate::serde_json::Value,
             pub build: $build,
@@ -424,7 +425,7 @@ macro_rules! plugin_category {
                 self.description
             }
             fn config_fields(&self) -> Vec<$crate::FieldDoc> {
-                self.config_fields.to_vec()
+                (self.config_fields)()
             }
             fn default_config(&self) -> $crate::serde_json::Value {
                 (self.default_config)()

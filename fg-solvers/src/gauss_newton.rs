@@ -4,16 +4,17 @@
 
 use std::time::Instant;
 
-use fg_core::{FactorGraph, FieldDoc, Key, KeyMap, Values};
+use fg_core::Schema;
+use fg_core::{FactorGraph, Key, KeyMap, Values};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{SolveError, Unconstrained};
 use crate::report::{Iteration, PhaseTimes, ProblemSize, Report, Termination};
-use crate::settings::{Stopping, STOPPING_FIELDS};
+use crate::settings::Stopping;
 use crate::system::{norm, Damping, LinearSystem};
 use crate::Optimizer;
 
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, Schema)]
 #[serde(default, deny_unknown_fields)]
 pub struct GaussNewtonSettings {
     #[serde(flatten)]
@@ -239,5 +240,3 @@ impl Optimizer for GaussNewton {
         Ok(report)
     }
 }
-
-pub(crate) const FIELDS: [FieldDoc; 7] = STOPPING_FIELDS;

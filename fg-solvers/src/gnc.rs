@@ -19,9 +19,9 @@
 //! factors), and [`Gnc::weights`] keeps the final weights.
 
 use fg_core::factor::{Factor, FactorError};
-use fg_core::{FactorGraph, FieldDoc, Key, NoiseModel, RobustKernel, Values};
+use fg_core::Schema;
+use fg_core::{FactorGraph, Key, NoiseModel, RobustKernel, Values};
 use serde::{Deserialize, Serialize};
-use std::borrow::Cow;
 
 use crate::error::SolveError;
 use crate::levenberg_marquardt::{LevenbergMarquardt, LevenbergMarquardtSettings};
@@ -36,24 +36,33 @@ pub enum GncLoss {
     TruncatedLeastSquares,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Schema)]
 #[serde(default, deny_unknown_fields)]
 pub struct GncSettings {
+    /// The robust loss GNC reaches.
+    #[schema(ty = "geman_mcclure | truncated_least_squares")]
     pub loss: GncLoss,
     /// The inlier threshold `c̄` on a factor's cost; absent: `½ χ²_d(0.99)` per factor.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(ty = "f64 or null")]
     pub inlier_threshold: Option<f64>,
     /// The factor by which `μ` moves at each outer iteration.
     pub mu_step: f64,
+    /// Outer iterations.
     pub max_iterations: usize,
+    /// Stop when the weighted cost changes less.
     pub relative_cost_tolerance: f64,
+    /// TLS: stop when every weight is this close to 0 or 1.
     pub weights_tolerance: f64,
     /// Kinds never down-weighted (priors by default).
+    #[schema(ty = "[string]")]
     pub known_inlier_kinds: Vec<String>,
     /// Factors never down-weighted, by position in the graph's order (GTSAM's
     /// `setKnownInliers`: odometry, typically).
+    #[schema(ty = "[usize]")]
     pub known_inliers: Vec<usize>,
     /// The inner Levenberg-Marquardt's settings.
+    #[schema(ty = "levenberg-marquardt settings")]
     pub inner: LevenbergMarquardtSettings,
 }
 
@@ -99,18 +108,6 @@ impl GncSettings {
         self.inner.validate().map_err(|e| format!("inner.{e}"))
     }
 }
-
-pub(crate) const FIELDS: [FieldDoc; 9] = [
-    FieldDoc { name: "loss", ty: "geman_mcclure | truncated_least_squares", default: Cow::Borrowed("\"geman_mcclure\""), doc: "the robust loss GNC reaches" },
-    FieldDoc { name: "inlier_threshold", ty: "f64 or null", default: Cow::Borrowed("null"), doc: "inlier threshold on a factor's cost; null: ½ χ²_d(0.99) per factor" },
-    FieldDoc { name: "mu_step", ty: "f64", default: Cow::Borrowed("1.4"), doc: "factor by which μ moves per outer iteration" },
-    FieldDoc { name: "max_iterations", ty: "usize", default: Cow::Borrowed("100"), doc: "outer iterations" },
-    FieldDoc { name: "relative_cost_tolerance", ty: "f64", default: Cow::Borrowed("1e-5"), doc: "stop when the weighted cost changes less" },
-    FieldDoc { name: "weights_tolerance", ty: "f64", default: Cow::Borrowed("1e-4"), doc: "TLS: stop when every weight is this close to 0 or 1" },
-    FieldDoc { name: "known_inlier_kinds", ty: "[string]", default: Cow::Borrowed("[\"prior_pose2\", \"prior_pose3\", \"prior_point2\", \"prior_point3\", \"linearized_prior\"]"), doc: "kinds never down-weighted" },
-    FieldDoc { name: "known_inliers", ty: "[usize]", default: Cow::Borrowed("[]"), doc: "factors never down-weighted, by position in the graph" },
-    FieldDoc { name: "inner", ty: "levenberg-marquardt settings", default: Cow::Borrowed("{}"), doc: "the inner solver's settings" },
-];
 
 /// `½ χ²_d(0.99)` for `d = 1..=6`, beyond by the Wilson-Hilferty approximation.
 fn default_threshold(d: usize) -> f64 {

@@ -7,16 +7,16 @@
 //! `lambda_factor` on acceptance or rejection. The defaults are GTSAM's: isotropic damping
 //! and the fixed update, which reproduce its iterates on the benchmark pose graphs.
 
-use std::borrow::Cow;
 use std::time::Instant;
 
-use fg_core::{FactorGraph, FieldDoc, Values};
+use fg_core::Schema;
+use fg_core::{FactorGraph, Values};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SolveError;
 use crate::gauss_newton::{anchored, factorize_checked, finish_report};
 use crate::report::{Iteration, PhaseTimes, Report, Termination};
-use crate::settings::{Stopping, STOPPING_FIELDS};
+use crate::settings::Stopping;
 use crate::system::{norm, Damping, LinearSystem};
 use crate::Optimizer;
 
@@ -29,18 +29,28 @@ pub enum LambdaUpdate {
     Fixed,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Schema)]
 #[serde(default, deny_unknown_fields)]
 pub struct LevenbergMarquardtSettings {
     #[serde(flatten)]
     pub stopping: Stopping,
+    /// Initial damping.
     pub lambda_initial: f64,
+    /// Factor of the fixed lambda update.
     pub lambda_factor: f64,
+    /// Smallest damping.
     pub lambda_min: f64,
+    /// Stop when damping exceeds this.
     pub lambda_max: f64,
+    /// Gain-ratio (Nielsen) or fixed-factor (GTSAM) lambda update.
+    #[schema(ty = "\"nielsen\" | \"fixed\"")]
     pub lambda_update: LambdaUpdate,
+    /// H + lambda diag(H) (Marquardt) or H + lambda I (GTSAM's default).
+    #[schema(ty = "\"marquardt\" | \"isotropic\"")]
     pub damping: Damping,
+    /// Clamp of diag(H) in Marquardt damping.
     pub min_diagonal: f64,
+    /// Clamp of diag(H) in Marquardt damping.
     pub max_diagonal: f64,
     /// A trial is accepted when its gain ratio exceeds this (GTSAM's `minModelFidelity`).
     pub min_gain_ratio: f64,
@@ -289,76 +299,3 @@ impl Optimizer for LevenbergMarquardt {
         Ok(report)
     }
 }
-
-pub(crate) const FIELDS: [FieldDoc; 17] = {
-    let [s0, s1, s2, s3, s4, s5, s6] = STOPPING_FIELDS;
-    [
-        s0,
-        s1,
-        s2,
-        s3,
-        s4,
-        s5,
-        s6,
-        FieldDoc {
-            name: "lambda_initial",
-            ty: "f64",
-            default: Cow::Borrowed("1e-5"),
-            doc: "initial damping",
-        },
-        FieldDoc {
-            name: "lambda_factor",
-            ty: "f64",
-            default: Cow::Borrowed("10"),
-            doc: "factor of the fixed lambda update",
-        },
-        FieldDoc {
-            name: "lambda_min",
-            ty: "f64",
-            default: Cow::Borrowed("1e-12"),
-            doc: "smallest damping",
-        },
-        FieldDoc {
-            name: "lambda_max",
-            ty: "f64",
-            default: Cow::Borrowed("1e10"),
-            doc: "stop when damping exceeds this",
-        },
-        FieldDoc {
-            name: "lambda_update",
-            ty: "\"nielsen\" | \"fixed\"",
-            default: Cow::Borrowed("\"fixed\""),
-            doc: "gain-ratio (Nielsen) or fixed-factor (GTSAM) lambda update",
-        },
-        FieldDoc {
-            name: "damping",
-            ty: "\"marquardt\" | \"isotropic\"",
-            default: Cow::Borrowed("\"isotropic\""),
-            doc: "H + lambda diag(H) (Marquardt) or H + lambda I (GTSAM's default)",
-        },
-        FieldDoc {
-            name: "min_diagonal",
-            ty: "f64",
-            default: Cow::Borrowed("1e-6"),
-            doc: "clamp of diag(H) in Marquardt damping",
-        },
-        FieldDoc {
-            name: "max_diagonal",
-            ty: "f64",
-            default: Cow::Borrowed("1e32"),
-            doc: "clamp of diag(H) in Marquardt damping",
-        },
-        FieldDoc {
-            name: "min_gain_ratio",
-            ty: "f64",
-            default: Cow::Borrowed("1e-3"),
-            doc: "accept a trial when its gain ratio exceeds this",
-        },
-        FieldDoc {
-            name: "rank_check",
-            ty: "bool",
-            default: Cow::Borrowed("true"),
-            doc: "fail on undetermined directions before iterating",
-        },
-    ]
-};

@@ -126,7 +126,7 @@ inventory::submit! {
     SolverPlugin {
         name: "gauss-newton",
         description: "Gauss-Newton on sparse Cholesky (AMD order, symbolic reuse); stops when a step raises the cost",
-        config_fields: &gauss_newton::FIELDS,
+        config_fields: <GaussNewtonSettings as fg_core::Schema>::fields,
         default_config: to_json::<GaussNewtonSettings>,
         build: build_gn,
     }
@@ -136,7 +136,7 @@ inventory::submit! {
     SolverPlugin {
         name: "levenberg-marquardt",
         description: "Levenberg-Marquardt trust region: GTSAM's scheme by default (lambda I, times or divided by 10); Nielsen update and Marquardt scaling as options",
-        config_fields: &levenberg_marquardt::FIELDS,
+        config_fields: <LevenbergMarquardtSettings as fg_core::Schema>::fields,
         default_config: to_json::<LevenbergMarquardtSettings>,
         build: build_lm,
     }
@@ -146,7 +146,7 @@ inventory::submit! {
     SolverPlugin {
         name: "gnc",
         description: "Graduated non-convexity (Geman-McClure or truncated least squares, as GTSAM's GncOptimizer) over Levenberg-Marquardt: outliers lose their weight",
-        config_fields: &gnc::FIELDS,
+        config_fields: <GncSettings as fg_core::Schema>::fields,
         default_config: to_json::<GncSettings>,
         build: build_gnc,
     }
@@ -156,7 +156,7 @@ inventory::submit! {
     SolverPlugin {
         name: "constrained",
         description: "SQP on Clarabel: Gauss-Newton QP with linearised constraint plugins and a second-order-cone trust region",
-        config_fields: &constrained::FIELDS,
+        config_fields: <ConstrainedSettings as fg_core::Schema>::fields,
         default_config: to_json::<ConstrainedSettings>,
         build: build_constrained,
     }

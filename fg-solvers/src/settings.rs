@@ -1,15 +1,16 @@
 //! Stopping rules shared by the solvers.
 
+use fg_core::Schema;
 use serde::{Deserialize, Serialize};
-use std::borrow::Cow;
 
 use crate::linear::Factorization;
 use crate::report::Termination;
 
 /// Termination settings (GTSAM's defaults where it has them).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Schema)]
 #[serde(default, deny_unknown_fields)]
 pub struct Stopping {
+    /// Iteration limit.
     pub max_iterations: usize,
     /// Stop when `(F_prev − F)/F_prev` falls below this.
     pub relative_tolerance: f64,
@@ -23,6 +24,7 @@ pub struct Stopping {
     /// undetermined direction (rank deficiency).
     pub rank_tolerance: f64,
     /// Sparse Cholesky variant.
+    #[schema(ty = "\"auto\" | \"supernodal\" | \"simplicial\"")]
     pub factorization: Factorization,
 }
 
@@ -77,48 +79,3 @@ impl Stopping {
         None
     }
 }
-
-pub(crate) const STOPPING_FIELDS: [fg_core::FieldDoc; 7] = [
-    fg_core::FieldDoc {
-        name: "max_iterations",
-        ty: "usize",
-        default: Cow::Borrowed("100"),
-        doc: "iteration limit",
-    },
-    fg_core::FieldDoc {
-        name: "relative_tolerance",
-        ty: "f64",
-        default: Cow::Borrowed("1e-5"),
-        doc: "stop when the relative cost decrease is below",
-    },
-    fg_core::FieldDoc {
-        name: "absolute_tolerance",
-        ty: "f64",
-        default: Cow::Borrowed("1e-5"),
-        doc: "stop when the cost decrease (or the cost) is below",
-    },
-    fg_core::FieldDoc {
-        name: "step_tolerance",
-        ty: "f64",
-        default: Cow::Borrowed("1e-12"),
-        doc: "stop when the step norm is below",
-    },
-    fg_core::FieldDoc {
-        name: "gradient_tolerance",
-        ty: "f64",
-        default: Cow::Borrowed("0"),
-        doc: "stop when max |gradient| is below",
-    },
-    fg_core::FieldDoc {
-        name: "rank_tolerance",
-        ty: "f64",
-        default: Cow::Borrowed("1e-12"),
-        doc: "scaled Cholesky pivot below which a direction is undetermined",
-    },
-    fg_core::FieldDoc {
-        name: "factorization",
-        ty: "\"auto\" | \"supernodal\" | \"simplicial\"",
-        default: Cow::Borrowed("\"auto\""),
-        doc: "sparse Cholesky (auto: supernodal when its flop ratio pays)",
-    },
-];

@@ -10,11 +10,11 @@
 
 use fg_core::factor::FactorError;
 use fg_core::manifold::skew;
-use fg_core::registry::{deserialize_section, BuildError, FieldDoc};
+use fg_core::registry::{deserialize_section, BuildError};
+use fg_core::Schema;
 use fg_core::{Key, Value, Values, VariableKind};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
-use std::borrow::Cow;
 
 /// One constraint on some variables.
 pub trait Constraint: Send + Sync + std::fmt::Debug {
@@ -158,10 +158,13 @@ fn position(v: &Value) -> Option<(Vector3<f64>, Vec<[f64; 3]>)> {
 
 // ---- planar ----
 
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, Schema)]
 #[serde(default, deny_unknown_fields)]
 struct PlanarConfig {
+    /// Constrained poses (null: every Pose3).
+    #[schema(ty = "[key] or null")]
     keys: Option<Vec<Key>>,
+    /// Plane height (m).
     height: f64,
 }
 
@@ -234,12 +237,18 @@ fn build_planar(
 
 // ---- box ----
 
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
 #[serde(deny_unknown_fields)]
 struct BoxConfig {
     #[serde(default)]
+    /// Constrained variables (null: every pose or point of the dimension).
+    #[schema(ty = "[key] or null")]
     keys: Option<Vec<Key>>,
+    /// Lower corner (m).
+    #[schema(ty = "[f64; 2 or 3]")]
     min: Vec<f64>,
+    /// Upper corner (m).
+    #[schema(ty = "[f64; 2 or 3]")]
     max: Vec<f64>,
 }
 
@@ -343,10 +352,13 @@ fn build_box(
 
 // ---- max_range ----
 
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
 #[serde(deny_unknown_fields)]
 struct MaxRangeConfig {
+    /// Constrained pairs.
+    #[schema(ty = "[[key, key]]")]
     pairs: Vec<[Key; 2]>,
+    /// Largest distance (m).
     max: f64,
 }
 
@@ -433,10 +445,7 @@ inventory::submit! {
         name: "planar",
         description: "Pose3 on the plane z = height with roll = pitch = 0 (ground robots); equality",
         default_config: planar_default,
-        config_fields: &[
-            FieldDoc { name: "keys", ty: "[key] or null", default: Cow::Borrowed("null"), doc: "constrained poses (null: every Pose3)" },
-            FieldDoc { name: "height", ty: "f64", default: Cow::Borrowed("0.0"), doc: "plane height (m)" },
-        ],
+        config_fields: <PlanarConfig as fg_core::Schema>::fields,
         build: build_planar,
     }
 }
@@ -446,11 +455,7 @@ inventory::submit! {
         name: "box",
         description: "Axis-aligned bounds min <= p <= max on positions (an arena); inequality",
         default_config: no_settings,
-        config_fields: &[
-            FieldDoc { name: "keys", ty: "[key] or null", default: Cow::Borrowed("null"), doc: "constrained variables (null: every pose or point of the dimension)" },
-            FieldDoc { name: "min", ty: "[f64; 2 or 3]", default: Cow::Borrowed("required"), doc: "lower corner (m)" },
-            FieldDoc { name: "max", ty: "[f64; 2 or 3]", default: Cow::Borrowed("required"), doc: "upper corner (m)" },
-        ],
+        config_fields: <BoxConfig as fg_core::Schema>::fields,
         build: build_box,
     }
 }
@@ -460,10 +465,7 @@ inventory::submit! {
         name: "max_range",
         description: "Largest distance between two positions, |p_j - p_i| <= max; inequality",
         default_config: no_settings,
-        config_fields: &[
-            FieldDoc { name: "pairs", ty: "[[key, key]]", default: Cow::Borrowed("required"), doc: "constrained pairs" },
-            FieldDoc { name: "max", ty: "f64", default: Cow::Borrowed("required"), doc: "largest distance (m)" },
-        ],
+        config_fields: <MaxRangeConfig as fg_core::Schema>::fields,
         build: build_max_range,
     }
 }

@@ -13,32 +13,34 @@
 
 pub mod constraints;
 
-use std::borrow::Cow;
 use std::time::Instant;
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
-use fg_core::{FactorGraph, FieldDoc, Values};
+use fg_core::Schema;
+use fg_core::{FactorGraph, Values};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SolveError;
 use crate::gauss_newton::finish_report;
 use crate::linear::Factorization;
 use crate::report::{Iteration, PhaseTimes, Report, Termination};
-use crate::settings::{Stopping, STOPPING_FIELDS};
+use crate::settings::Stopping;
 use crate::system::{norm, LinearSystem};
 use crate::Optimizer;
 pub use constraints::{build_constraints, Constraint, ConstraintPlugin};
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Schema)]
 #[serde(default, deny_unknown_fields)]
 pub struct ConstrainedSettings {
     #[serde(flatten)]
     pub stopping: Stopping,
     /// Constraint specifications, `[{"kind": "planar"}, {"kind": "box", "min": [..], "max": [..]}]`.
+    #[schema(ty = "[{kind, ...}]")]
     pub constraints: Vec<serde_json::Value>,
     /// Initial trust radius `Δ` in the scaled norm `‖Dδ‖`.
     pub trust_radius_initial: f64,
+    /// Largest trust radius.
     pub trust_radius_max: f64,
     /// Largest violation `max(|c_E|, max(0, c_I))` of a converged solution.
     pub constraint_tolerance: f64,
@@ -441,52 +443,3 @@ fn quadratic(sys: &LinearSystem, d: &[f64]) -> f64 {
     }
     q + sys.gradient.iter().zip(d).map(|(g, x)| g * x).sum::<f64>()
 }
-
-pub(crate) const FIELDS: [FieldDoc; 13] = {
-    let [s0, s1, s2, s3, s4, s5, s6] = STOPPING_FIELDS;
-    [
-        s0,
-        s1,
-        s2,
-        s3,
-        s4,
-        s5,
-        s6,
-        FieldDoc {
-            name: "constraints",
-            ty: "[{kind, ...}]",
-            default: Cow::Borrowed("[]"),
-            doc: "constraint plugins: planar, box, max_range",
-        },
-        FieldDoc {
-            name: "trust_radius_initial",
-            ty: "f64",
-            default: Cow::Borrowed("1e3"),
-            doc: "initial trust radius (scaled norm)",
-        },
-        FieldDoc {
-            name: "trust_radius_max",
-            ty: "f64",
-            default: Cow::Borrowed("1e8"),
-            doc: "largest trust radius",
-        },
-        FieldDoc {
-            name: "constraint_tolerance",
-            ty: "f64",
-            default: Cow::Borrowed("1e-10"),
-            doc: "largest violation of a converged solution",
-        },
-        FieldDoc {
-            name: "acceptance",
-            ty: "f64",
-            default: Cow::Borrowed("1e-4"),
-            doc: "smallest actual/predicted merit decrease that accepts a step",
-        },
-        FieldDoc {
-            name: "qp_tolerance",
-            ty: "f64",
-            default: Cow::Borrowed("1e-10"),
-            doc: "Clarabel feasibility and gap tolerances",
-        },
-    ]
-};

@@ -91,7 +91,7 @@ pub fn run(a: &SolveArgs) -> ExitCode {
         Err(e) => {
             let fields = fg_solvers::solver_plugin(&a.solver)
                 .map(|p| {
-                    p.config_fields
+                    (p.config_fields)()
                         .iter()
                         .map(|f| format!("{} ({}, default {})", f.name, f.ty, f.default))
                         .collect::<Vec<_>>()

@@ -46,7 +46,7 @@ fg_core::inventory::submit! {
     SourcePlugin {
         name: "simulation",
         description: "The paper's Section 3.1 simulation: VO, UWB between every pair, anonymous bearings with clutter (settings in source.simulation)",
-        config_fields: &[],
+        config_fields: <fg_core::NoConfig as fg_core::Schema>::fields,
         default_config: simulation_default,
         build: build_simulation,
     }
@@ -56,7 +56,7 @@ fg_core::inventory::submit! {
     SourcePlugin {
         name: "mrclam",
         description: "UTIAS MRCLAM dataset: wheel odometry, camera range-bearing detections, Vicon truth, synthetic UWB (settings in source.mrclam)",
-        config_fields: &[],
+        config_fields: <fg_core::NoConfig as fg_core::Schema>::fields,
         default_config: mrclam_default,
         build: build_mrclam,
     }
