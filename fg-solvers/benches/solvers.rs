@@ -4,12 +4,18 @@
 //! incremental (window of 10 keyframes, 3 and 10 robots: add a keyframe, marginalise the
 //! oldest, re-solve).
 //!
+//! The `container` group runs the Gauss-Newton iteration and the window step twice in one run:
+//! the shipped (typed) factors and the hand-written ones they replaced (`handwritten.rs`).
+//!
 //! `cargo bench -p fg-solvers`; set `FG_BENCH_LARGE=1` to add the slow full solves
 //! (sphere2500, w20000, N3_K2000, N50_K200). Problems that are not present are skipped.
+
+mod handwritten;
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+use criterion::measurement::WallTime;
 use criterion::{criterion_group, criterion_main, Criterion};
 use fg_core::{FactorGraph, Values};
 use fg_factors::io::{read_pose_graph, ReadOptions};
@@ -31,29 +37,90 @@ fn load(name: &str) -> Option<(FactorGraph, Values)> {
     Some((pg.graph, pg.values))
 }
 
+/// One Gauss-Newton iteration: linearise, factorise, solve.
+fn bench_gn(
+    group: &mut criterion::BenchmarkGroup<'_, WallTime>,
+    id: &str,
+    g: &FactorGraph,
+    v: &Values,
+) {
+    let mut sys =
+        LinearSystem::new(g, v, None, Factorization::Auto, &mut PhaseTimes::default()).unwrap();
+    let mut delta = vec![0.0; sys.structure.n_scalar()];
+    group.bench_function(id, |b| {
+        b.iter(|| {
+            sys.linearize(g, v).unwrap();
+            sys.factorize(0.0, Damping::Isotropic, 0.0, 0.0).unwrap();
+            sys.solve_step(&mut delta);
+        })
+    });
+}
+
 fn gn_iteration(c: &mut Criterion) {
     let mut group = c.benchmark_group("gn_iteration");
     group.sample_size(20);
     for name in ["sphere2500_odom_init", "w20000_init", "multirobot_N10_K200"] {
         let Some((g, v)) = load(name) else { continue };
-        let mut sys = LinearSystem::new(
-            &g,
-            &v,
-            None,
-            Factorization::Auto,
-            &mut PhaseTimes::default(),
-        )
-        .unwrap();
-        let mut delta = vec![0.0; sys.structure.n_scalar()];
-        group.bench_function(name, |b| {
-            b.iter(|| {
-                sys.linearize(&g, &v).unwrap();
-                sys.factorize(0.0, Damping::Isotropic, 0.0, 0.0).unwrap();
-                sys.solve_step(&mut delta);
-            })
-        });
+        bench_gn(&mut group, name, &g, &v);
     }
     group.finish();
+}
+
+/// The typed container against the hand-written factors, side by side.
+fn container(c: &mut Criterion) {
+    let mut group = c.benchmark_group("container");
+    group.sample_size(30);
+    for name in ["sphere2500_odom_init", "multirobot_N10_K200"] {
+        let Some((g, v)) = load(name) else { continue };
+        let (Some(g), Some(h)) = (
+            handwritten::rebuilt_graph(&g, false),
+            handwritten::rebuilt_graph(&g, true),
+        ) else {
+            continue;
+        };
+        for round in 0..2 {
+            bench_gn(&mut group, &format!("gn/{name}/typed/{round}"), &g, &v);
+            bench_gn(
+                &mut group,
+                &format!("gn/{name}/handwritten/{round}"),
+                &h,
+                &v,
+            );
+        }
+    }
+    if let Some((g, v)) = load("multirobot_N10_K200") {
+        let hand = handwritten::rebuilt_graph(&g, true).unwrap();
+        let g = handwritten::rebuilt_graph(&g, false).unwrap();
+        for round in 0..2 {
+            for (label, graph) in [("typed", &g), ("handwritten", &hand)] {
+                let steps = split_by_step(graph, &v, 200);
+                bench_window(&mut group, &format!("window/N10/{label}/{round}"), &steps);
+            }
+        }
+    }
+    group.finish();
+}
+
+fn bench_window(
+    group: &mut criterion::BenchmarkGroup<'_, WallTime>,
+    id: &str,
+    steps: &[RecordedStep],
+) {
+    let fresh = || {
+        FixedLagSmoother::new(
+            build_solver("gauss-newton", &serde_json::json!({})).unwrap(),
+            10,
+            true,
+        )
+    };
+    group.bench_function(id, |b| {
+        b.iter_custom(|iters| {
+            replay(iters, steps, fresh, |sm, st| {
+                sm.update(st.predicted_values(&sm.values), st.factors())
+                    .unwrap();
+            })
+        })
+    });
 }
 
 fn lm_solve(c: &mut Criterion) {
@@ -167,6 +234,7 @@ fn incremental_window_step(c: &mut Criterion) {
 
 criterion_group!(
     benches,
+    container,
     gn_iteration,
     lm_solve,
     window_step,
