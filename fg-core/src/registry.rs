@@ -63,6 +63,59 @@ pub enum RegistryError {
         category: &'static str,
         name: &'static str,
     },
+    #[error(
+        "plugin crate {krate} declares factor `{kind}`, but it is not registered: the linker \
+         dropped its registration (reference the crate's declaration from the binary)"
+    )]
+    Missing {
+        krate: &'static str,
+        kind: &'static str,
+    },
+}
+
+/// The registered name of a factor type; `register_model!` and `register_factor!` implement it.
+pub trait KindName {
+    const KIND: &'static str;
+}
+
+/// What a plugin crate registers, declared once with [`crate::plugin_crate!`]. A binary names
+/// the crates it links (`fgrcl_app::main_with(&[&my_crate::PLUGINS])`): naming the declaration
+/// links it, and [`check_linked`] finds at start-up whatever the linker dropped.
+#[derive(Debug)]
+pub struct PluginCrate {
+    pub name: &'static str,
+    /// The factor kinds the crate registers.
+    pub factors: &'static [&'static str],
+}
+
+/// Start-up check: every factor kind the linked crates declare is registered, and no name of
+/// the factor registry is registered twice.
+pub fn check_linked(crates: &[&PluginCrate]) -> Result<(), RegistryError> {
+    for c in crates {
+        for &kind in c.factors {
+            if factor_plugin(kind).is_err() {
+                return Err(RegistryError::Missing {
+                    krate: c.name,
+                    kind,
+                });
+            }
+        }
+    }
+    check_unique::<FactorPlugin>()
+}
+
+/// Declares what a plugin crate registers, by the types that registered it (the kind names
+/// come from their registrations, not written again):
+/// `fg_core::plugin_crate!(pub static PLUGINS = [compass::Compass, height::Height]);`
+#[macro_export]
+macro_rules! plugin_crate {
+    ($(#[$m:meta])* $vis:vis static $name:ident = [$($ty:ty),* $(,)?];) => {
+        $(#[$m])*
+        $vis static $name: $crate::registry::PluginCrate = $crate::registry::PluginCrate {
+            name: env!("CARGO_PKG_NAME"),
+            factors: &[$(<$ty as $crate::registry::KindName>::KIND),*],
+        };
+    };
 }
 
 /// All registered plugins of a category, sorted by name.
@@ -389,6 +442,9 @@ impl<'de> Deserialize<'de> for Box<dyn Factor> {
 #[macro_export]
 macro_rules! register_factor {
     ($ty:ty) => {
+        impl $crate::registry::KindName for $ty {
+            const KIND: &'static str = <$ty as $crate::FactorKind>::NAME;
+        }
         $crate::inventory::submit! { $crate::registry::FactorPlugin::of::<$ty>() }
     };
 }

@@ -551,6 +551,9 @@ macro_rules! register_model {
             const NAME: &'static str = $name;
             $(const POSE3: Option<&'static str> = Some($p3);)?
         }
+        impl $crate::registry::KindName for $ty {
+            const KIND: &'static str = $name;
+        }
         $crate::inventory::submit! { $crate::typed::plugin::<$ty>() }
     };
 }

@@ -24,29 +24,34 @@ pub mod range_bearing;
 
 pub use common::{PoseSettings, MIN_DISTANCE};
 
-/// Every kind this crate ships; a test fails if one is missing from the registry.
-pub const SHIPPED_KINDS: &[&str] = &[
-    "between_pose2",
-    "between_pose2_scaled",
-    "between_pose3",
-    "bearing_pose2",
-    "bearing_world_pose2",
-    "direction_body",
-    "direction_world",
-    "linearized_prior",
-    "prior_point2",
-    "prior_point3",
-    "prior_pose2",
-    "prior_pose3",
-    "range_bearing_landmark2",
-    "range_bearing_pose2",
-    "range_direction_pose3",
-    "range_pose2",
-    "range_pose3",
-];
+fg_core::plugin_crate!(
+    /// Every kind this crate ships, checked at start-up (`fg_core::registry::check_linked`).
+    pub static PLUGINS = [
+        between::Between<fg_core::Pose2>,
+        between::Between<fg_core::Pose3>,
+        between_scaled::ScaledBetween,
+        direction::DirectionBody,
+        direction::DirectionWorld,
+        direction::RangeDirection,
+        linearized_prior::LinearizedPrior,
+        prior::PointPrior<fg_core::Point2>,
+        prior::PointPrior<fg_core::Point3>,
+        prior::Prior<fg_core::Pose2>,
+        prior::Prior<fg_core::Pose3>,
+        range::Range<fg_core::Pose2>,
+        range::Range<fg_core::Pose3>,
+        range_bearing::Bearing,
+        range_bearing::BearingWorld,
+        range_bearing::RangeBearing<fg_core::Point2>,
+        range_bearing::RangeBearing<fg_core::Pose2>,
+    ];
+);
+
+/// The kinds of [`PLUGINS`].
+pub const SHIPPED_KINDS: &[&str] = PLUGINS.factors;
 
 /// Call once from a binary so the linker keeps this crate's registrations.
 #[inline(never)]
 pub fn link() {
-    std::hint::black_box(SHIPPED_KINDS);
+    std::hint::black_box(&PLUGINS);
 }

@@ -11,7 +11,10 @@ pub mod pipeline;
 pub mod scenario;
 pub mod team;
 
+use std::io::Write;
 use std::process::ExitCode;
+
+use fg_core::registry::PluginCrate;
 
 use clap::{Parser, Subcommand};
 
@@ -106,8 +109,43 @@ pub enum Command {
     },
 }
 
-/// Runs the command line; call from `main`.
-pub fn main() -> ExitCode {
+/// Runs the command line and exits with its code: 0 done, [`EXIT_CHECK_FAILED`] a failed
+/// check, [`EXIT_BAD_INPUT`] bad input or a broken plugin registration. It never returns, so
+/// a `main` that calls it exits with the command's code in every form it can be written.
+pub fn main() -> ! {
+    main_with(&[])
+}
+
+/// [`main`] with the plugin crates a binary links (`&[&my_plugins::PLUGINS]`, declared with
+/// `fg_core::plugin_crate!`): each declared kind must be registered, and no name twice.
+pub fn main_with(plugins: &[&PluginCrate]) -> ! {
+    let code = run_command(plugins);
+    // The process ends here; a failed flush has nowhere left to be reported.
+    let _ = std::io::stdout().flush();
+    let _ = std::io::stderr().flush();
+    std::process::exit(code_number(code))
+}
+
+/// The number of an exit code this crate returns.
+fn code_number(code: ExitCode) -> i32 {
+    [0, EXIT_CHECK_FAILED, EXIT_BAD_INPUT]
+        .into_iter()
+        .find(|&n| ExitCode::from(n) == code)
+        .map_or(1, i32::from)
+}
+
+/// Every registry whole and free of duplicate names.
+fn check_registries(plugins: &[&PluginCrate]) -> Result<(), fg_core::RegistryError> {
+    let mut crates = vec![&fg_factors::PLUGINS];
+    crates.extend_from_slice(plugins);
+    fg_core::registry::check_linked(&crates)?;
+    fg_core::registry::check_unique::<fg_solvers::SolverPlugin>()?;
+    fg_core::registry::check_unique::<fg_solvers::ConstraintPlugin>()?;
+    fg_core::registry::check_unique::<fg_assoc::AssociatorPlugin>()?;
+    fg_core::registry::check_unique::<scenario::SourcePlugin>()
+}
+
+fn run_command(plugins: &[&PluginCrate]) -> ExitCode {
     // Rust ignores SIGPIPE, so printing into a closed pipe (`fgrcl solve --json | head`) would
     // panic; the default action ends the process quietly, as other command-line tools do.
     #[cfg(unix)]
@@ -115,9 +153,12 @@ pub fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    fg_factors::link();
     fg_solvers::link();
     fg_assoc::link();
+    if let Err(e) = check_registries(plugins) {
+        eprintln!("error: {e}");
+        return ExitCode::from(EXIT_BAD_INPUT);
+    }
     let cli = Cli::parse();
     match cli.command {
         None => commands::run::ablate_cmd(&cli.main),
@@ -152,5 +193,19 @@ pub fn main() -> ExitCode {
             );
             ExitCode::from(EXIT_BAD_INPUT)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_exit_code_keeps_its_number() {
+        for n in [0, EXIT_CHECK_FAILED, EXIT_BAD_INPUT] {
+            assert_eq!(code_number(ExitCode::from(n)), i32::from(n));
+        }
+        assert_eq!(code_number(ExitCode::SUCCESS), 0);
+        assert_eq!(code_number(ExitCode::FAILURE), 1);
     }
 }

@@ -65,9 +65,10 @@ fn check_registered_jacobians(
 
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    fg_factors::link();
     fg_solvers::link();
     fg_assoc::link();
+    fg_core::registry::check_linked(&[&fg_factors::PLUGINS])
+        .map_err(|e| pyo3::exceptions::PyImportError::new_err(e.to_string()))?;
     let py = m.py();
     m.add("FgrclError", py.get_type::<convert::FgrclError>())?;
     m.add("ConfigError", py.get_type::<convert::ConfigError>())?;

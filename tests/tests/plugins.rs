@@ -6,9 +6,22 @@ use fg_core::registry::{check_unique, factor_plugin, factor_plugins, FactorPlugi
 use fg_core::strategies;
 use proptest::prelude::*;
 
+/// The start-up check the binaries run: every declared kind registered, none twice.
 fn link() {
-    fg_factors::link();
-    plugin_compass::link();
+    fg_core::registry::check_linked(&[&fg_factors::PLUGINS, &plugin_compass::PLUGINS]).unwrap();
+}
+
+#[test]
+fn a_declared_kind_that_is_not_registered_fails_the_start_up_check() {
+    static GHOST: fg_core::registry::PluginCrate = fg_core::registry::PluginCrate {
+        name: "ghost-plugins",
+        factors: &["ghost_pose3"],
+    };
+    let e = fg_core::registry::check_linked(&[&fg_factors::PLUGINS, &GHOST]).unwrap_err();
+    assert!(
+        e.to_string().contains("ghost-plugins") && e.to_string().contains("ghost_pose3"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -171,4 +184,27 @@ fn declared_capabilities_name_registered_kinds_and_agree_across_states() {
     );
     assert!(caps("range_bearing_pose2").takes_range && caps("between_pose2_scaled").scale_key);
     assert!(!caps("between_pose2").scale_key && !caps("range_pose2").takes_range);
+}
+
+#[test]
+fn the_readme_plugin_section_is_the_example_crate_verbatim() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let start = readme.find("## Writing a factor plugin").unwrap();
+    let section = &readme[start..];
+    let section = &section[..section[3..].find("\n## ").map_or(section.len(), |i| i + 3)];
+    let src = root.join("examples/plugin-compass/src");
+    let crate_text: String = ["lib.rs", "main.rs", "height.rs", "compass.rs"]
+        .iter()
+        .map(|f| std::fs::read_to_string(src.join(f)).unwrap())
+        .collect();
+    let blocks: Vec<&str> = section
+        .split("```rust\n")
+        .skip(1)
+        .map(|b| &b[..b.find("```").unwrap()])
+        .collect();
+    assert!(blocks.len() >= 3, "{} rust blocks", blocks.len());
+    for b in blocks {
+        assert!(crate_text.contains(b), "README block not in the example crate:\n{b}");
+    }
 }

@@ -5,7 +5,7 @@
 //! ±90° (`R₀₀² + R₁₀² < 10⁻¹²`), where the heading is undefined.
 
 use fg_core::manifold::wrap_angle;
-use fg_core::{random, FactorError, Inputs, Jacobians, Model, NoConfig, Pose3, Schema};
+use fg_core::{random, FactorError, Inputs, Jacobians, Model, NoConfig, Pose3, Rot3, Schema};
 use nalgebra::Vector1;
 use serde::{Deserialize, Serialize};
 
@@ -20,8 +20,7 @@ impl Model for Compass {
     type Vars = (Pose3,);
     type Residual = Vector1<f64>;
     type Config = NoConfig;
-    const DESCRIPTION: &'static str =
-        "Example plugin: compass heading of a Pose3, wrap(yaw(R) - z)";
+    const DESCRIPTION: &'static str = "Example plugin: compass heading of a Pose3";
     const SIGMAS: &'static [f64] = &[0.05];
 
     fn residual(&self, (x,): Inputs<'_, Self>, j: Option<&mut Jacobians<Self>>) -> Vector1<f64> {
@@ -39,13 +38,10 @@ impl Model for Compass {
     }
 
     fn sample(rng: &mut dyn rand::RngCore) -> (Self, (Pose3,)) {
-        // Away from pitch ±90°, where the heading's curvature defeats central differences.
-        let mut x = random::pose3(rng);
-        while x.rot.matrix()[(2, 0)].abs() > 0.98 {
-            x = random::pose3(rng);
-        }
-        let heading = wrap_angle(x.rot.yaw() + random::uniform(rng, -0.5, 0.5));
-        (Self { heading }, (x,))
+        let (roll, yaw) = (random::heading(rng), random::heading(rng));
+        let rot = Rot3::from_rpy(roll, random::uniform(rng, -1.3, 1.3), yaw); // |pitch| < 75°
+        let heading = wrap_angle(yaw + random::uniform(rng, -0.5, 0.5));
+        (Self { heading }, (Pose3::new(rot, random::point3(rng)),))
     }
 }
 

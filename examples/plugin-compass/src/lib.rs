@@ -14,8 +14,7 @@ pub use height::Height;
 /// The `compass_pose3` factor.
 pub type CompassPose3 = fg_core::Typed<Compass>;
 
-/// Call once from a binary so the linker keeps the registrations.
-#[inline(never)]
-pub fn link() {
-    std::hint::black_box((Compass { heading: 0.0 }, Height { dz: 0.0 }));
-}
+fg_core::plugin_crate!(
+    /// What this crate registers: `fgrcl_app::main_with(&[&plugin_compass::PLUGINS])`.
+    pub static PLUGINS = [Compass, Height];
+);

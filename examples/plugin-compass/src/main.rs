@@ -1,6 +1,5 @@
-//! `fgrcl-compass`: the `fgrcl` command line with the compass plugin linked in.
+//! `fgrcl-compass`: the `fgrcl` command line with the example plugins linked in.
 
-fn main() -> std::process::ExitCode {
-    plugin_compass::link();
-    fgrcl_app::main()
+fn main() {
+    fgrcl_app::main_with(&[&plugin_compass::PLUGINS])
 }

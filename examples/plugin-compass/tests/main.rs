@@ -1,0 +1,4 @@
+//! The example plugin crate's tests, one binary.
+
+mod binary;
+mod compass;
