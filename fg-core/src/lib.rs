@@ -15,6 +15,8 @@
 // The derive macros name `::fg_core`, also inside this crate.
 extern crate self as fg_core;
 
+#[cfg(feature = "autodiff")]
+pub mod autodiff;
 pub mod factor;
 pub mod graph;
 pub mod jacobian_check;

@@ -29,11 +29,15 @@ fn third_party_plugin_is_registered_next_to_the_shipped_kinds() {
     link();
     assert!(factor_plugin("compass_pose3").is_ok());
     assert!(factor_plugin("height_pose3").is_ok());
+    assert!(factor_plugin("between_pose3_autodiff").is_ok());
     for k in fg_factors::SHIPPED_KINDS {
         assert!(factor_plugin(k).is_ok(), "{k} missing");
     }
     check_unique::<FactorPlugin>().unwrap();
-    assert_eq!(factor_plugins().len(), fg_factors::SHIPPED_KINDS.len() + 2);
+    assert_eq!(
+        factor_plugins().len(),
+        fg_factors::SHIPPED_KINDS.len() + plugin_compass::PLUGINS.factors.len()
+    );
 }
 
 proptest! {
@@ -205,6 +209,9 @@ fn the_readme_plugin_section_is_the_example_crate_verbatim() {
         .collect();
     assert!(blocks.len() >= 3, "{} rust blocks", blocks.len());
     for b in blocks {
-        assert!(crate_text.contains(b), "README block not in the example crate:\n{b}");
+        assert!(
+            crate_text.contains(b),
+            "README block not in the example crate:\n{b}"
+        );
     }
 }

@@ -3,11 +3,15 @@
 //! `fgrcl check-jacobians`, the registry sweep and configs then know it.
 //!
 //! - [`compass`]: `compass_pose3`, a heading on one Pose3;
-//! - [`height`]: `height_pose3`, a height difference between two Pose3.
+//! - [`height`]: `height_pose3`, a height difference between two Pose3;
+//! - [`between_autodiff`]: `between_pose3_autodiff`, the SE(3) between factor written once over
+//!   any scalar, its Jacobian by automatic differentiation.
 
+pub mod between_autodiff;
 pub mod compass;
 pub mod height;
 
+pub use between_autodiff::BetweenAutodiff;
 pub use compass::Compass;
 pub use height::Height;
 
@@ -16,5 +20,5 @@ pub type CompassPose3 = fg_core::Typed<Compass>;
 
 fg_core::plugin_crate!(
     /// What this crate registers: `fgrcl_app::main_with(&[&plugin_compass::PLUGINS])`.
-    pub static PLUGINS = [Compass, Height];
+    pub static PLUGINS = [Compass, Height, BetweenAutodiff];
 );

@@ -1,4 +1,5 @@
 //! The example plugin crate's tests, one binary.
 
+mod autodiff;
 mod binary;
 mod compass;
