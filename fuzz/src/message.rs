@@ -1,10 +1,7 @@
 //! The team message's decoder as a fuzz target: a valid message of three robots, encoded in
 //! both encodings, is the corpus; an input's first byte picks the encoding.
 
-use fgrcl_app::team::message::{
-    DetectionFactor, Encoding, Header, OdometryIncrement, PoseEstimate, RangeMeasurement, Recall,
-    Receiver, Slot, TeamMessage, SCHEMA,
-};
+use fgrcl_app::team::message::{Encoding, Receiver, TeamMessage};
 
 use crate::targets::Outcome;
 
@@ -18,49 +15,7 @@ fn receiver() -> Receiver {
 }
 
 fn sample() -> TeamMessage {
-    let pose = |step, x: f64| PoseEstimate {
-        step,
-        pose: [x, 2.0, 0.1],
-        cov: [1e-3, 0.0, 0.0, 1e-3, 0.0, 1e-4],
-    };
-    TeamMessage {
-        header: Header {
-            schema: SCHEMA,
-            team: "t".into(),
-            robot: 0,
-            step: 7,
-            stamp: 0.35,
-            sent_unix_ns: 1,
-        },
-        detection_kind: "range_bearing_pose2".into(),
-        acks: vec![None, Some(6), Some(5)],
-        slots: (6..=7)
-            .map(|s| Slot {
-                step: s,
-                odometry: Some(OdometryIncrement {
-                    z: [0.05, 0.001, -0.002],
-                    cov: [1e-4, 0.0, 0.0, 1e-4, 0.0, 1e-4],
-                    steps: 1,
-                    explicit: false,
-                }),
-                ranges: vec![RangeMeasurement { to: 1, range: 3.1 }],
-                detections: vec![DetectionFactor {
-                    step: s - 1,
-                    target: 2,
-                    bearing: 0.4,
-                    range: Some(2.0),
-                    weight: 0.8,
-                }],
-            })
-            .collect(),
-        estimate: Some(pose(6, 1.0)),
-        odometry_scale: None,
-        rejoining: false,
-        recall: vec![Recall {
-            robot: 1,
-            estimate: pose(3, 0.0),
-        }],
-    }
+    TeamMessage::example("range_bearing_pose2")
 }
 
 /// A seed is the encoding's byte (0 postcard, 1 JSON), then the encoded message.
@@ -99,8 +54,7 @@ pub fn run(b: &[u8]) -> Outcome {
 pub mod sensors {
     use fgrcl_app::team::message::Encoding;
     use fgrcl_app::team::sensors::{
-        SensedDetection, SensedLandmark, SensorBody, SensorMessage, SensorReceiver, Stream,
-        SENSOR_SCHEMA,
+        SensorBody, SensorMessage, SensorReceiver, Stream, SENSOR_SCHEMA,
     };
 
     use crate::targets::Outcome;
@@ -115,41 +69,7 @@ pub mod sensors {
     }
 
     fn bodies() -> [(Stream, SensorBody); 4] {
-        [
-            (
-                Stream::Camera,
-                SensorBody::Frame {
-                    seq: 3,
-                    detections: vec![SensedDetection {
-                        bearing: 0.1,
-                        range: Some(2.0),
-                        truth: Some(0),
-                    }],
-                    landmarks: vec![SensedLandmark {
-                        landmark: 1,
-                        range: 3.0,
-                        bearing: -0.2,
-                    }],
-                },
-            ),
-            (
-                Stream::Odometry,
-                SensorBody::Odometry {
-                    seq: 1,
-                    z: [0.1, 0.0, 0.01],
-                    cov: [1e-4, 0.0, 0.0, 1e-4, 0.0, 1e-5],
-                    explicit: false,
-                },
-            ),
-            (
-                Stream::Uwb,
-                SensorBody::Range {
-                    peer: 2,
-                    range: 4.0,
-                },
-            ),
-            (Stream::Uwb, SensorBody::Tick),
-        ]
+        SensorBody::examples()
     }
 
     fn pick(b: u8) -> (Encoding, Stream) {

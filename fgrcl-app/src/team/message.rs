@@ -182,6 +182,57 @@ pub struct Receiver {
 }
 
 impl TeamMessage {
+    /// A message of this schema with every part filled in (two slots with odometry, a range and
+    /// a detection each, an estimate, a recall): for tests, fuzz seeds and examples.
+    pub fn example(detection_kind: &str) -> Self {
+        Self {
+            header: Header {
+                schema: SCHEMA,
+                team: "t".into(),
+                robot: 0,
+                step: 7,
+                stamp: 0.35,
+                sent_unix_ns: 1,
+            },
+            detection_kind: detection_kind.into(),
+            acks: vec![None, Some(6), Some(5)],
+            slots: (6..=7)
+                .map(|s| Slot {
+                    step: s,
+                    odometry: Some(OdometryIncrement {
+                        z: [0.05, 0.001, -0.002],
+                        cov: [1e-4, 0.0, 0.0, 1e-4, 0.0, 1e-4],
+                        steps: 1,
+                        explicit: false,
+                    }),
+                    ranges: vec![RangeMeasurement { to: 1, range: 3.1 }],
+                    detections: vec![DetectionFactor {
+                        step: s - 1,
+                        target: 2,
+                        bearing: 0.4,
+                        range: Some(2.0),
+                        weight: 0.8,
+                    }],
+                })
+                .collect(),
+            estimate: Some(PoseEstimate {
+                step: 6,
+                pose: [1.0, 2.0, 0.1],
+                cov: [1e-3, 0.0, 0.0, 1e-3, 0.0, 1e-4],
+            }),
+            odometry_scale: None,
+            rejoining: false,
+            recall: vec![Recall {
+                robot: 1,
+                estimate: PoseEstimate {
+                    step: 3,
+                    pose: [0.0, 1.0, 0.0],
+                    cov: [1e-3, 0.0, 0.0, 1e-3, 0.0, 1e-4],
+                },
+            }],
+        }
+    }
+
     pub fn encode(&self, encoding: Encoding) -> Vec<u8> {
         encode(self, encoding)
     }
@@ -429,52 +480,7 @@ mod tests {
     }
 
     fn sample() -> TeamMessage {
-        TeamMessage {
-            header: Header {
-                schema: SCHEMA,
-                team: "t".into(),
-                robot: 0,
-                step: 7,
-                stamp: 0.35,
-                sent_unix_ns: 1,
-            },
-            detection_kind: "bearing_world_pose2".into(),
-            acks: vec![None, Some(6), Some(5)],
-            slots: (6..=7)
-                .map(|s| Slot {
-                    step: s,
-                    odometry: Some(OdometryIncrement {
-                        z: [0.05, 0.001, -0.002],
-                        cov: [1e-4, 0.0, 0.0, 1e-4, 0.0, 1e-4],
-                        steps: 1,
-                        explicit: false,
-                    }),
-                    ranges: vec![RangeMeasurement { to: 1, range: 3.1 }],
-                    detections: vec![DetectionFactor {
-                        step: s - 1,
-                        target: 2,
-                        bearing: 0.4,
-                        range: Some(2.0),
-                        weight: 0.8,
-                    }],
-                })
-                .collect(),
-            estimate: Some(PoseEstimate {
-                step: 6,
-                pose: [1.0, 2.0, 0.1],
-                cov: [1e-3, 0.0, 0.0, 1e-3, 0.0, 1e-4],
-            }),
-            odometry_scale: None,
-            rejoining: false,
-            recall: vec![Recall {
-                robot: 1,
-                estimate: PoseEstimate {
-                    step: 3,
-                    pose: [0.0, 1.0, 0.0],
-                    cov: [1e-3, 0.0, 0.0, 1e-3, 0.0, 1e-4],
-                },
-            }],
-        }
+        TeamMessage::example("bearing_world_pose2")
     }
 
     #[test]

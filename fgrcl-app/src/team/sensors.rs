@@ -98,6 +98,48 @@ pub enum SensorBody {
     End,
 }
 
+impl SensorBody {
+    /// One body of each stream (a camera frame with a detection and a landmark, odometry, a
+    /// UWB range, a tick): for tests, fuzz seeds and examples.
+    pub fn examples() -> [(Stream, SensorBody); 4] {
+        [
+            (
+                Stream::Camera,
+                SensorBody::Frame {
+                    seq: 3,
+                    detections: vec![SensedDetection {
+                        bearing: 0.1,
+                        range: Some(2.0),
+                        truth: Some(0),
+                    }],
+                    landmarks: vec![SensedLandmark {
+                        landmark: 1,
+                        range: 3.0,
+                        bearing: -0.2,
+                    }],
+                },
+            ),
+            (
+                Stream::Odometry,
+                SensorBody::Odometry {
+                    seq: 1,
+                    z: [0.1, 0.0, 0.01],
+                    cov: [1e-4, 0.0, 0.0, 1e-4, 0.0, 1e-5],
+                    explicit: false,
+                },
+            ),
+            (
+                Stream::Uwb,
+                SensorBody::Range {
+                    peer: 2,
+                    range: 4.0,
+                },
+            ),
+            (Stream::Uwb, SensorBody::Tick),
+        ]
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SensorMessage {
     /// [`SENSOR_SCHEMA`]; always the first field.
@@ -241,43 +283,12 @@ mod tests {
     }
 
     fn frame() -> SensorBody {
-        SensorBody::Frame {
-            seq: 3,
-            detections: vec![SensedDetection {
-                bearing: 0.1,
-                range: Some(2.0),
-                truth: Some(0),
-            }],
-            landmarks: vec![SensedLandmark {
-                landmark: 1,
-                range: 3.0,
-                bearing: -0.2,
-            }],
-        }
+        SensorBody::examples()[0].1.clone()
     }
 
     #[test]
     fn round_trips_and_rejects_with_reasons() {
-        let good = [
-            (Stream::Camera, frame()),
-            (
-                Stream::Odometry,
-                SensorBody::Odometry {
-                    seq: 1,
-                    z: [0.1, 0.0, 0.01],
-                    cov: [1e-4, 0.0, 0.0, 1e-4, 0.0, 1e-5],
-                    explicit: false,
-                },
-            ),
-            (
-                Stream::Uwb,
-                SensorBody::Range {
-                    peer: 2,
-                    range: 4.0,
-                },
-            ),
-            (Stream::Uwb, SensorBody::Tick),
-        ];
+        let good = SensorBody::examples();
         for enc in [Encoding::Postcard, Encoding::Json] {
             for (on, b) in &good {
                 let m = msg(b.clone());
