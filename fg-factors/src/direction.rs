@@ -15,6 +15,8 @@
 //! Perturbations are right ones, `R ← R Exp(ω)`, `p ← p + R v`, tangent `[ω; v]`. Below
 //! [`MIN_DISTANCE`] the direction is taken as zero: the residual is `−z`, the Jacobian zero.
 
+use std::marker::PhantomData;
+
 use fg_core::factor::FactorError;
 use fg_core::manifold::skew;
 use fg_core::typed::{Inputs, Jacobians, NoConfig};
@@ -47,26 +49,100 @@ fn sample_pair(rng: &mut dyn RngCore) -> (Pose3, Pose3, Vector3<f64>) {
     (xi, xj, noisy)
 }
 
-/// The paper's world-frame detection: `(p_j − p_i)/d − z_w`.
-#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
-#[serde(deny_unknown_fields)]
-pub struct DirectionWorld {
-    /// Unit direction in the world frame (norm 1 to 1e-3; renormalised).
-    #[schema(ty = "[f64; 3]")]
-    pub z: Vector3<f64>,
+/// Where a measured direction is expressed: [`World`] or [`Body`].
+pub trait Frame: Clone + std::fmt::Debug + Send + Sync + 'static {
+    const DESCRIPTION: &'static str;
+    const CAPABILITIES: Capabilities;
+    /// The predicted direction of `xj` from `xi` and, when asked, its blocks.
+    fn predict(xi: &Pose3, xj: &Pose3, j: Option<&mut Blocks>) -> Vector3<f64>;
+    /// The measurement of a world direction `u` seen from `xi`.
+    fn measure(xi: &Pose3, u: &Vector3<f64>) -> Vector3<f64>;
 }
 
-impl Model for DirectionWorld {
-    type Vars = (Pose3, Pose3);
-    type Residual = Vector3<f64>;
-    type Config = NoConfig;
+type Blocks = (SMatrix<f64, 3, 6>, SMatrix<f64, 3, 6>);
+
+/// The paper's world-frame detection: `(p_j − p_i)/d − z_w` (positions only).
+#[derive(Clone, Debug)]
+pub struct World;
+
+impl Frame for World {
     const DESCRIPTION: &'static str =
         "Visual detection, the paper's world-frame form: (p_j - p_i)/d - z_w (positions only)";
-    const SIGMAS: &'static [f64] = &[SIGMA; 3];
     const CAPABILITIES: Capabilities = Capabilities {
         world_frame_bearing: true,
         ..Capabilities::NONE
     };
+    fn predict(xi: &Pose3, xj: &Pose3, j: Option<&mut Blocks>) -> Vector3<f64> {
+        let (u, d) = unit3(&(xj.t - xi.t));
+        if let Some((hi, hj)) = j {
+            let p = projector(&u, d);
+            hi.fixed_view_mut::<3, 3>(0, 3)
+                .copy_from(&(-p * xi.rot.matrix()));
+            hj.fixed_view_mut::<3, 3>(0, 3)
+                .copy_from(&(p * xj.rot.matrix()));
+        }
+        u
+    }
+    fn measure(_: &Pose3, u: &Vector3<f64>) -> Vector3<f64> {
+        *u
+    }
+}
+
+/// The body-frame detection: `R_iᵀ (p_j − p_i)/d − b` (also constrains `R_i`).
+#[derive(Clone, Debug)]
+pub struct Body;
+
+impl Frame for Body {
+    const DESCRIPTION: &'static str =
+        "Visual detection as a body-frame bearing: R_i^T (p_j - p_i)/d - b (also constrains R_i)";
+    const CAPABILITIES: Capabilities = Capabilities::NONE;
+    fn predict(xi: &Pose3, xj: &Pose3, j: Option<&mut Blocks>) -> Vector3<f64> {
+        let (b, u, d) = body_direction(xi, xj);
+        if let Some((hi, hj)) = j {
+            let (bi, bj) = body_blocks(xi, xj, &b, &projector(&u, d));
+            *hi = bi;
+            hj.fixed_view_mut::<3, 3>(0, 3).copy_from(&bj);
+        }
+        b
+    }
+    fn measure(xi: &Pose3, u: &Vector3<f64>) -> Vector3<f64> {
+        xi.rot.unrotate(u)
+    }
+}
+
+/// A measured unit direction from observer to target, in the frame `F`.
+#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
+#[serde(deny_unknown_fields, bound = "")]
+pub struct Direction<F> {
+    /// Unit direction (norm 1 to 1e-3; renormalised): world frame for `direction_world`, the
+    /// observer's body frame for `direction_body`.
+    #[schema(ty = "[f64; 3]")]
+    pub z: Vector3<f64>,
+    #[serde(skip)]
+    frame: PhantomData<fn() -> F>,
+}
+
+impl<F> Direction<F> {
+    pub fn new(z: Vector3<f64>) -> Self {
+        Self {
+            z,
+            frame: PhantomData,
+        }
+    }
+}
+
+/// The `direction_world` model.
+pub type DirectionWorld = Direction<World>;
+/// The `direction_body` model.
+pub type DirectionBody = Direction<Body>;
+
+impl<F: Frame> Model for Direction<F> {
+    type Vars = (Pose3, Pose3);
+    type Residual = Vector3<f64>;
+    type Config = NoConfig;
+    const DESCRIPTION: &'static str = F::DESCRIPTION;
+    const SIGMAS: &'static [f64] = &[SIGMA; 3];
+    const CAPABILITIES: Capabilities = F::CAPABILITIES;
 
     fn configure(&mut self, _: &NoConfig) -> Result<(), FactorError> {
         self.z = unit_direction("measurement.z", self.z.into())?;
@@ -78,15 +154,7 @@ impl Model for DirectionWorld {
         (xi, xj): Inputs<'_, Self>,
         j: Option<&mut Jacobians<Self>>,
     ) -> Vector3<f64> {
-        let (u, d) = unit3(&(xj.t - xi.t));
-        if let Some((hi, hj)) = j {
-            let p = projector(&u, d);
-            hi.fixed_view_mut::<3, 3>(0, 3)
-                .copy_from(&(-p * xi.rot.matrix()));
-            hj.fixed_view_mut::<3, 3>(0, 3)
-                .copy_from(&(p * xj.rot.matrix()));
-        }
-        u - self.z
+        F::predict(xi, xj, j) - self.z
     }
 
     fn validate(&self) -> Result<(), FactorError> {
@@ -94,19 +162,21 @@ impl Model for DirectionWorld {
     }
 
     fn sample(rng: &mut dyn RngCore) -> (Self, (Pose3, Pose3)) {
-        let (xi, xj, z) = sample_pair(rng);
-        (Self { z }, (xi, xj))
+        let (xi, xj, u) = sample_pair(rng);
+        (Self::new(F::measure(&xi, &u)), (xi, xj))
     }
 }
 
-fg_core::register_model!("direction_world" => DirectionWorld);
+fg_core::register_model!("direction_world" => Direction<World>);
+fg_core::register_model!("direction_body" => Direction<Body>);
 
-/// `R_iᵀ u − b` and its blocks `(∂/∂[ω_i; v_i], ∂/∂v_j)` as 3-row matrices.
+/// `R_iᵀ u`, `u` and `d`.
 fn body_direction(xi: &Pose3, xj: &Pose3) -> (Vector3<f64>, Vector3<f64>, f64) {
     let (u, d) = unit3(&(xj.t - xi.t));
     (xi.rot.matrix().transpose() * u, u, d)
 }
 
+/// The blocks of `R_iᵀ u` on `[ω_i; v_i]` and on `v_j`.
 fn body_blocks(
     xi: &Pose3,
     xj: &Pose3,
@@ -120,55 +190,6 @@ fn body_blocks(
         .copy_from(&(-ri.transpose() * p * ri));
     (hi, ri.transpose() * p * rj)
 }
-
-/// The body-frame detection: `R_iᵀ (p_j − p_i)/d − b` (also constrains `R_i`).
-#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
-#[serde(deny_unknown_fields)]
-pub struct DirectionBody {
-    /// Unit direction in the observer's body frame (norm 1 to 1e-3; renormalised).
-    #[schema(ty = "[f64; 3]")]
-    pub z: Vector3<f64>,
-}
-
-impl Model for DirectionBody {
-    type Vars = (Pose3, Pose3);
-    type Residual = Vector3<f64>;
-    type Config = NoConfig;
-    const DESCRIPTION: &'static str =
-        "Visual detection as a body-frame bearing: R_i^T (p_j - p_i)/d - b (also constrains R_i)";
-    const SIGMAS: &'static [f64] = &[SIGMA; 3];
-
-    fn configure(&mut self, _: &NoConfig) -> Result<(), FactorError> {
-        self.z = unit_direction("measurement.z", self.z.into())?;
-        Ok(())
-    }
-
-    fn residual(
-        &self,
-        (xi, xj): Inputs<'_, Self>,
-        j: Option<&mut Jacobians<Self>>,
-    ) -> Vector3<f64> {
-        let (b, u, d) = body_direction(xi, xj);
-        if let Some((hi, hj)) = j {
-            let (bi, bj) = body_blocks(xi, xj, &b, &projector(&u, d));
-            *hi = bi;
-            hj.fixed_view_mut::<3, 3>(0, 3).copy_from(&bj);
-        }
-        b - self.z
-    }
-
-    fn validate(&self) -> Result<(), FactorError> {
-        unit_direction("measurement.z", self.z.into()).map(|_| ())
-    }
-
-    fn sample(rng: &mut dyn RngCore) -> (Self, (Pose3, Pose3)) {
-        let (xi, xj, z) = sample_pair(rng);
-        let z = xi.rot.unrotate(&z);
-        (Self { z }, (xi, xj))
-    }
-}
-
-fg_core::register_model!("direction_body" => DirectionBody);
 
 /// The detection with its range: `[R_iᵀ (p_j − p_i)/d − b; d − ρ]`.
 #[derive(Clone, Debug, Serialize, Deserialize, Schema)]
