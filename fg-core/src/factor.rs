@@ -227,30 +227,3 @@ pub fn check_finite(field: &str, xs: &[f64]) -> Result<(), FactorError> {
         }),
     }
 }
-
-/// The trait methods every factor spells the same way, for a struct with fields `keys`,
-/// `noise` and `robust` that implements [`crate::FactorKind`]: `fg_core::factor_common!(6);`
-/// inside `impl Factor for ...` (the argument is the residual dimension).
-#[macro_export]
-macro_rules! factor_common {
-    ($dim:expr) => {
-        fn kind(&self) -> &'static str {
-            <Self as $crate::FactorKind>::NAME
-        }
-        fn keys(&self) -> &[$crate::Key] {
-            &self.keys
-        }
-        fn dim(&self) -> usize {
-            $dim
-        }
-        fn noise(&self) -> &$crate::NoiseModel {
-            &self.noise
-        }
-        fn robust(&self) -> Option<&$crate::RobustKernel> {
-            self.robust.as_ref()
-        }
-        fn clone_box(&self) -> Box<dyn $crate::Factor> {
-            Box::new(self.clone())
-        }
-    };
-}
