@@ -25,10 +25,10 @@ use crate::{AssocError, Association};
 #[serde(default, deny_unknown_fields)]
 pub struct JpdaSettings {
     /// Clusters with more targets use Murty's k-best approximation (exact cost grows as
-    /// `2ⁿ`: 0.13 ms at 8 targets and 16 detections, 1.8 ms at 10 and 20); at most
-    /// [`MAX_EXACT_TARGETS`].
+    /// `2ⁿ`: 0.13 ms at 8 targets and 16 detections, 1.8 ms at 10 and 20); at most 20
+    /// (`MAX_EXACT_TARGETS`).
     pub max_exact_targets: usize,
-    /// Joint events kept by the approximation, 1 to [`MAX_K_BEST`].
+    /// Joint events kept by the approximation, 1 to 10000 (`MAX_K_BEST`).
     pub k_best: usize,
 }
 

@@ -300,7 +300,8 @@ fn keys_field<M: Model>() -> &'static str {
     }
 }
 
-/// Saved as the model's fields with `keys`, `noise`, `robust` and (unless 1) `weight`.
+/// Saved as the model's fields with `keys` (`key` for one variable), `noise`, `robust` and
+/// (unless 1) `weight`.
 impl<M: Model> Serialize for Typed<M> {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         use serde::ser::Error;
@@ -340,14 +341,21 @@ fn take<T: DeserializeOwned>(
 
 fn take_keys<M: Model>(map: &mut Map<String, Json>) -> Result<<M::Vars as Vars>::Keys, String> {
     let field = keys_field::<M>();
-    let keys: Vec<Key> = if M::Vars::N == 1 {
-        take::<Key>(map, field)?.into_iter().collect()
-    } else {
-        take::<Vec<Key>>(map, field)?.unwrap_or_default()
+    let keys: Vec<Key> = match take::<Key>(map, "key") {
+        // One variable: `key`, or a one-key `keys` list (as graphs before format 1.1 saved it).
+        Ok(Some(k)) if M::Vars::N == 1 => vec![k],
+        Ok(Some(_)) => {
+            return Err(format!(
+                "key: this kind takes {} keys, as `keys`",
+                M::Vars::N
+            ))
+        }
+        Ok(None) => take::<Vec<Key>>(map, "keys")?.unwrap_or_default(),
+        Err(e) => return Err(e),
     };
     M::Vars::keys_from(&keys).ok_or_else(|| match keys.len() {
         0 => format!("missing field `{field}`"),
-        n => format!("{field}: {n} keys, expected {}", M::Vars::N),
+        n => format!("keys: {n} keys, this kind takes {} (`{field}`)", M::Vars::N),
     })
 }
 
@@ -380,13 +388,39 @@ fn field_error(section: &'static str) -> impl Fn(String) -> BuildError {
 
 fn build<M: Named>(config: &Json, measurement: &Json) -> Result<Box<dyn Factor>, BuildError> {
     let mut c = object("config", config)?;
-    let noise = take::<NoiseModel>(&mut c, "noise").map_err(field_error("config"))?;
+    let noise = take::<Option<NoiseModel>>(&mut c, "noise")
+        .map_err(field_error("config"))?
+        .flatten();
     let robust = take::<Option<RobustKernel>>(&mut c, "robust").map_err(field_error("config"))?;
     let settings: M::Config = deserialize_section("config", &Json::Object(c))?;
     let mut m = object("measurement", measurement)?;
     let keys = take_keys::<M>(&mut m).map_err(field_error("measurement"))?;
-    let own_noise = take::<NoiseModel>(&mut m, "noise").map_err(field_error("measurement"))?;
+    let own_noise = take::<Option<NoiseModel>>(&mut m, "noise")
+        .map_err(field_error("measurement"))?
+        .flatten();
     let weight = take::<f64>(&mut m, "weight").map_err(field_error("measurement"))?;
+    // Only the documented fields: a model field the configuration sets (as a chart) is not
+    // the measurement's to give.
+    let fields = M::fields();
+    if let Some(k) = m
+        .keys()
+        .find(|k| !fields.iter().any(|f| f.name == k.as_str()))
+    {
+        let known: Vec<&str> = fields.iter().map(|f| f.name).collect();
+        return Err(BuildError::Field {
+            section: "measurement",
+            path: crate::text::clip(k).into(),
+            message: format!(
+                "unknown field, expected {}",
+                [keys_field::<M>()]
+                    .into_iter()
+                    .chain(known)
+                    .chain(["noise", "weight"])
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        });
+    }
     let mut model: M = deserialize_section("measurement", &Json::Object(m))?;
     model
         .configure(&settings)
@@ -415,7 +449,7 @@ fn load<M: Named>(v: Json) -> Result<Box<dyn Factor>, String> {
         return Err("expected an object of fields".into());
     };
     let keys = take_keys::<M>(&mut map)?;
-    let noise = take::<NoiseModel>(&mut map, "noise")?;
+    let noise = take::<Option<NoiseModel>>(&mut map, "noise")?.flatten();
     let robust = take::<Option<RobustKernel>>(&mut map, "robust")?;
     let weight = take::<f64>(&mut map, "weight")?;
     let model: M =
@@ -513,6 +547,9 @@ fn sample<M: Model>(rng: &mut dyn RngCore) -> FactorSample {
         Ok(Json::Object(map)) => map,
         _ => Map::new(),
     };
+    // The measurement's fields only (settings the configuration gives are not in it).
+    let fields = M::fields();
+    measurement.retain(|k, _| fields.iter().any(|f| f.name == k.as_str()));
     let keys = match keys.as_slice() {
         [k] => serde_json::to_value(k),
         ks => serde_json::to_value(ks),
@@ -526,8 +563,14 @@ fn sample<M: Model>(rng: &mut dyn RngCore) -> FactorSample {
 
 /// The registry entry of a named model.
 pub const fn plugin<M: Named>() -> FactorPlugin {
+    assert!(
+        M::SIGMAS.len() == M::Residual::DIM,
+        "a model's SIGMAS has one sigma per residual component"
+    );
     let mut capabilities = M::CAPABILITIES;
-    capabilities.pose3_counterpart = M::POSE3;
+    if M::POSE3.is_some() {
+        capabilities.pose3_counterpart = M::POSE3;
+    }
     FactorPlugin {
         name: M::NAME,
         description: M::DESCRIPTION,

@@ -1,4 +1,4 @@
-//! Pieces shared by the factor families: configurations, measurement wrappers, guards.
+//! Pieces shared by the factor families: the pose settings, guards.
 
 use fg_core::{FactorError, PoseChart};
 use serde::{Deserialize, Serialize};

@@ -1,11 +1,13 @@
-//! fg-factors: the FG-RCL factors as registered plugins, one file per family.
+//! fg-factors: the FG-RCL factors as registered plugins, one file per family; each family is
+//! one typed model ([`fg_core::Model`]) for every variable type it applies to ([`pose`]).
 //!
 //! | file | kinds |
 //! |---|---|
 //! | [`between`] | `between_pose3`, `between_pose2` (odometry, local state estimation) |
 //! | [`between_scaled`] | `between_pose2_scaled` (wheel odometry with an estimated scale) |
 //! | [`range`] | `range_pose3`, `range_pose2` (UWB) |
-//! | [`direction`] | `direction_world`, `direction_body` (visual detection) |
+//! | [`direction`] | `direction_world`, `direction_body`, `range_direction_pose3` (visual detection in 3-D) |
+//! | [`pose`] | what the models need of a variable type (`Pose`, `Position`, `Point`) |
 //! | [`prior`] | `prior_pose3`, `prior_pose2`, `prior_point2`, `prior_point3` |
 //! | [`range_bearing`] | `range_bearing_pose2`, `bearing_pose2`, `bearing_world_pose2`, `range_bearing_landmark2` |
 //! | [`linearized_prior`] | `linearized_prior` (what marginalisation leaves) |

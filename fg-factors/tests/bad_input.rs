@@ -147,3 +147,35 @@ fn non_positive_definite_covariance() {
         "{e}"
     );
 }
+
+#[test]
+fn a_setting_of_the_configuration_is_not_a_measurement_field() {
+    let z = json!({"t": [1.0, 0.0], "theta": 0.0});
+    let e = err(
+        "between_pose2",
+        json!({}),
+        json!({"keys": K, "z": z, "chart": "product"}),
+    );
+    assert!(
+        e.contains("measurement.chart") && e.contains("unknown field"),
+        "{e}"
+    );
+    // A null noise override is no override.
+    fg_factors::link();
+    build_factor(
+        "between_pose2",
+        &json!({"noise": null}),
+        &json!({"keys": K, "z": z, "noise": null}),
+    )
+    .unwrap();
+    // One-variable kinds take `key`; a one-key `keys` list (older graph files) loads too.
+    build_factor("prior_pose2", &json!({}), &json!({"key": "x0:0", "z": z})).unwrap();
+    build_factor(
+        "prior_pose2",
+        &json!({}),
+        &json!({"keys": ["x0:0"], "z": z}),
+    )
+    .unwrap();
+    let e = err("prior_pose2", json!({}), json!({"keys": K, "z": z}));
+    assert!(e.contains("2 keys") && e.contains("`key`"), "{e}");
+}
