@@ -1,0 +1,293 @@
+//! The registry entry of a named model: build from a configuration and a measurement, load a
+//! saved factor, schema, sample, and [`crate::register_model!`].
+
+use std::borrow::Cow;
+
+use rand::RngCore;
+use serde::de::DeserializeOwned;
+use serde_json::{Map, Value as Json};
+
+use super::{default_noise, keys_field, Model, Named, Residual, Typed, Vars};
+use crate::factor::{validate_factor, Factor};
+use crate::key::Key;
+use crate::noise::NoiseModel;
+use crate::registry::{
+    deserialize_section, path_message, BuildError, FactorPlugin, FactorSample, FieldDoc, Schema,
+};
+use crate::robust::RobustKernel;
+use crate::values::Values;
+
+/// Removes `field` from `map` and reads it, naming the field on failure.
+fn take<T: DeserializeOwned>(
+    map: &mut Map<String, Json>,
+    field: &str,
+) -> Result<Option<T>, String> {
+    match map.remove(field) {
+        None => Ok(None),
+        Some(v) => serde_json::from_value(v)
+            .map(Some)
+            .map_err(|e| format!("{field}: {e}")),
+    }
+}
+
+fn take_keys<M: Model>(map: &mut Map<String, Json>) -> Result<<M::Vars as Vars>::Keys, String> {
+    let field = keys_field::<M>();
+    let keys: Vec<Key> = match take::<Key>(map, "key") {
+        // One variable: `key`, or a one-key `keys` list (as graphs before format 1.1 saved it).
+        Ok(Some(k)) if M::Vars::N == 1 => vec![k],
+        Ok(Some(_)) => {
+            return Err(format!(
+                "key: this kind takes {} keys, as `keys`",
+                M::Vars::N
+            ))
+        }
+        Ok(None) => take::<Vec<Key>>(map, "keys")?.unwrap_or_default(),
+        Err(e) => return Err(e),
+    };
+    M::Vars::keys_from(&keys).ok_or_else(|| match keys.len() {
+        0 => format!("missing field `{field}`"),
+        n => format!("keys: {n} keys, this kind takes {} (`{field}`)", M::Vars::N),
+    })
+}
+
+fn object(section: &'static str, v: &Json) -> Result<Map<String, Json>, BuildError> {
+    match v {
+        Json::Object(m) => Ok(m.clone()),
+        Json::Null => Ok(Map::new()),
+        other => Err(BuildError::Field {
+            section,
+            path: String::new(),
+            message: format!("expected an object, got {other}"),
+        }),
+    }
+}
+
+fn field_error(section: &'static str) -> impl Fn(String) -> BuildError {
+    move |message| match message.split_once(": ") {
+        Some((path, m)) if !path.contains(' ') => BuildError::Field {
+            section,
+            path: path.into(),
+            message: m.into(),
+        },
+        _ => BuildError::Field {
+            section,
+            path: String::new(),
+            message,
+        },
+    }
+}
+
+fn build<M: Named>(config: &Json, measurement: &Json) -> Result<Box<dyn Factor>, BuildError> {
+    let mut c = object("config", config)?;
+    let noise = take::<Option<NoiseModel>>(&mut c, "noise")
+        .map_err(field_error("config"))?
+        .flatten();
+    let robust = take::<Option<RobustKernel>>(&mut c, "robust").map_err(field_error("config"))?;
+    let settings: M::Config = deserialize_section("config", &Json::Object(c))?;
+    let mut m = object("measurement", measurement)?;
+    let keys = take_keys::<M>(&mut m).map_err(field_error("measurement"))?;
+    let own_noise = take::<Option<NoiseModel>>(&mut m, "noise")
+        .map_err(field_error("measurement"))?
+        .flatten();
+    let weight = take::<f64>(&mut m, "weight").map_err(field_error("measurement"))?;
+    // Only the documented fields: a model field the configuration sets (as a chart) is not
+    // the measurement's to give.
+    let fields = M::fields();
+    if let Some(k) = m
+        .keys()
+        .find(|k| !fields.iter().any(|f| f.name == k.as_str()))
+    {
+        let known: Vec<&str> = fields.iter().map(|f| f.name).collect();
+        return Err(BuildError::Field {
+            section: "measurement",
+            path: crate::text::clip(k).into(),
+            message: format!(
+                "unknown field, expected {}",
+                [keys_field::<M>()]
+                    .into_iter()
+                    .chain(known)
+                    .chain(["noise", "weight"])
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        });
+    }
+    let mut model: M = deserialize_section("measurement", &Json::Object(m))?;
+    model
+        .configure(&settings)
+        .map_err(BuildError::from_factor)?;
+    let noise = match own_noise.or(noise) {
+        Some(n) => n,
+        None => default_noise::<M>().map_err(|e| BuildError::Field {
+            section: "config",
+            path: "noise".into(),
+            message: format!("the kind's default: {e}"),
+        })?,
+    };
+    let f = Typed::<M> {
+        keys,
+        model,
+        noise,
+        robust: robust.flatten(),
+        weight: weight.unwrap_or(1.0),
+    };
+    validate_factor(&f).map_err(BuildError::from_factor)?;
+    Ok(Box::new(f))
+}
+
+fn load<M: Named>(v: Json) -> Result<Box<dyn Factor>, String> {
+    let Json::Object(mut map) = v else {
+        return Err("expected an object of fields".into());
+    };
+    let keys = take_keys::<M>(&mut map)?;
+    let noise = take::<Option<NoiseModel>>(&mut map, "noise")?.flatten();
+    let robust = take::<Option<RobustKernel>>(&mut map, "robust")?;
+    let weight = take::<f64>(&mut map, "weight")?;
+    let model: M =
+        serde_path_to_error::deserialize(Json::Object(map)).map_err(|e| path_message(&e))?;
+    let noise = match noise {
+        Some(n) => n,
+        None => default_noise::<M>().map_err(|e| format!("noise: the kind's default: {e}"))?,
+    };
+    let f = Typed::<M> {
+        keys,
+        model,
+        noise,
+        robust: robust.flatten(),
+        weight: weight.unwrap_or(1.0),
+    };
+    validate_factor(&f).map_err(|e| e.to_string())?;
+    Ok(Box::new(f))
+}
+
+fn default_config<M: Model>() -> Json {
+    let mut map = match serde_json::to_value(M::Config::default()) {
+        Ok(Json::Object(m)) => m,
+        _ => Map::new(),
+    };
+    map.insert(
+        "noise".into(),
+        default_noise::<M>()
+            .ok()
+            .and_then(|n| serde_json::to_value(n).ok())
+            .unwrap_or(Json::Null),
+    );
+    map.insert("robust".into(), Json::Null);
+    Json::Object(map)
+}
+
+fn config_fields<M: Model>() -> Vec<FieldDoc> {
+    let noise = match default_noise::<M>() {
+        Ok(n) => serde_json::to_string(&n).unwrap_or_default(),
+        Err(e) => format!("\"invalid: {e}\""),
+    };
+    let mut v = vec![
+        FieldDoc {
+            name: "noise",
+            ty: "noise model",
+            default: Cow::Owned(noise),
+            doc: "noise of the residual",
+        },
+        FieldDoc {
+            name: "robust",
+            ty: "null | {type: huber|cauchy|tukey|geman_mcclure|dcs, k|c|phi}",
+            default: Cow::Borrowed("null"),
+            doc: "robust kernel on the whitened residual norm",
+        },
+    ];
+    v.extend(M::Config::fields());
+    v
+}
+
+fn measurement_fields<M: Model>() -> Vec<FieldDoc> {
+    let (name, ty) = match M::Vars::N {
+        1 => ("key", "key"),
+        2 => ("keys", "[key, key]"),
+        _ => ("keys", "[key, key, key]"),
+    };
+    let mut v = vec![FieldDoc {
+        name,
+        ty,
+        default: Cow::Borrowed("required"),
+        doc: "the variables, in the model's order",
+    }];
+    v.extend(M::fields());
+    v.push(FieldDoc {
+        name: "noise",
+        ty: "noise model",
+        default: Cow::Borrowed("null"),
+        doc: "overrides the configuration's noise for this measurement",
+    });
+    v.push(FieldDoc {
+        name: "weight",
+        ty: "f64 in [0, 1]",
+        default: Cow::Borrowed("1.0"),
+        doc: "association weight scaling the information",
+    });
+    v
+}
+
+fn sample<M: Model>(rng: &mut dyn RngCore) -> FactorSample {
+    let (m, x) = M::sample(rng);
+    let keys: Vec<Key> = (0..M::Vars::N as u16).map(|i| Key::pose(i, 7)).collect();
+    let mut values = Values::new();
+    if let Some(k) = M::Vars::keys_from(&keys) {
+        M::Vars::insert(&mut values, &k, x);
+    }
+    let mut measurement = match serde_json::to_value(m) {
+        Ok(Json::Object(map)) => map,
+        _ => Map::new(),
+    };
+    // The measurement's fields only (settings the configuration gives are not in it).
+    let fields = M::fields();
+    measurement.retain(|k, _| fields.iter().any(|f| f.name == k.as_str()));
+    let keys = match keys.as_slice() {
+        [k] => serde_json::to_value(k),
+        ks => serde_json::to_value(ks),
+    };
+    measurement.insert(keys_field::<M>().into(), keys.unwrap_or(Json::Null));
+    FactorSample {
+        measurement: Json::Object(measurement),
+        values,
+    }
+}
+
+/// The registry entry of a named model.
+pub const fn plugin<M: Named>() -> FactorPlugin {
+    assert!(
+        M::SIGMAS.len() == M::Residual::DIM,
+        "a model's SIGMAS has one sigma per residual component"
+    );
+    let mut capabilities = M::CAPABILITIES;
+    if M::POSE3.is_some() {
+        capabilities.pose3_counterpart = M::POSE3;
+    }
+    FactorPlugin {
+        name: M::NAME,
+        description: M::DESCRIPTION,
+        config_fields: config_fields::<M>,
+        measurement_fields: measurement_fields::<M>,
+        capabilities,
+        default_config: default_config::<M>,
+        build: build::<M>,
+        load: load::<M>,
+        sample: sample::<M>,
+    }
+}
+
+/// Names and registers a [`Model`]: `fg_core::register_model!("compass_pose3" => Compass);`,
+/// or with the kind taking a planar kind's place in a Pose3 state,
+/// `fg_core::register_model!("range_pose2" => Range<Pose2>, pose3: "range_pose3");`.
+#[macro_export]
+macro_rules! register_model {
+    ($name:literal => $ty:ty $(, pose3: $p3:literal)?) => {
+        impl $crate::typed::Named for $ty {
+            const NAME: &'static str = $name;
+            $(const POSE3: Option<&'static str> = Some($p3);)?
+        }
+        impl $crate::registry::KindName for $ty {
+            const KIND: &'static str = $name;
+        }
+        $crate::inventory::submit! { $crate::typed::plugin::<$ty>() }
+    };
+}
