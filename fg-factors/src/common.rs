@@ -18,6 +18,17 @@ pub struct PoseSettings {
     pub chart: PoseChart,
 }
 
+/// A measured range must be finite and non-negative.
+pub(crate) fn check_range(range: f64) -> Result<(), FactorError> {
+    match range.is_finite() && range >= 0.0 {
+        true => Ok(()),
+        false => Err(FactorError::Invalid {
+            field: "measurement.range".into(),
+            reason: format!("must be finite and non-negative, got {range}"),
+        }),
+    }
+}
+
 /// A unit 3-vector from a measured direction: finite, and of norm 1 to 1e-3 (renormalised).
 pub(crate) fn unit_direction(
     field: &str,

@@ -25,7 +25,7 @@ use nalgebra::{Matrix3, SMatrix, Vector3, Vector4};
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
 
-use crate::common::{unit_direction, MIN_DISTANCE};
+use crate::common::{check_range, unit_direction, MIN_DISTANCE};
 use crate::range::unit3;
 
 /// `σ = √0.1 ≈ 0.316` per component (the paper's simulation, covariance 0.1).
@@ -200,16 +200,6 @@ pub struct RangeDirection {
     pub z: Vector3<f64>,
     /// Distance (m), non-negative.
     pub range: f64,
-}
-
-fn check_range(range: f64) -> Result<(), FactorError> {
-    match range.is_finite() && range >= 0.0 {
-        true => Ok(()),
-        false => Err(FactorError::Invalid {
-            field: "measurement.range".into(),
-            reason: format!("must be finite and non-negative, got {range}"),
-        }),
-    }
 }
 
 impl Model for RangeDirection {

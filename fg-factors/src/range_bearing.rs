@@ -21,7 +21,7 @@ use nalgebra::{Matrix2, SMatrix, Vector1, Vector2};
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
 
-use crate::common::MIN_DISTANCE;
+use crate::common::{check_range, MIN_DISTANCE};
 
 /// What a planar detection sees of its target: a position and the frame its tangent moves it
 /// in (`R_j` for a Pose2, `I` for a landmark).
@@ -82,16 +82,6 @@ fn body_target<T: Target>(
     let q = rit * (tj - xi.t);
     let dqi = SMatrix::<f64, 2, 3>::new(-1.0, 0.0, q.y, 0.0, -1.0, -q.x);
     (q, dqi, rit * rj)
-}
-
-fn check_range(z: f64) -> Result<(), FactorError> {
-    match z.is_finite() && z >= 0.0 {
-        true => Ok(()),
-        false => Err(FactorError::Invalid {
-            field: "measurement.range".into(),
-            reason: format!("must be finite and non-negative, got {z}"),
-        }),
-    }
 }
 
 /// A body-frame bearing of `xj` from `xi` with noise, and the range with noise.
