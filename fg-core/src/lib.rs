@@ -1,7 +1,7 @@
 //! fg-core: the foundation of the factor-graph framework.
 //!
-//! - [`manifold`]: variables ([`Rot3`], [`Pose3`], [`Pose2`], points, vectors) with their
-//!   retractions and charts;
+//! - [`manifold`]: variables ([`Rot3`], [`Pose3`], [`Pose2`], points, vectors, and plugins'
+//!   [`Manifold`] types) with their retractions and charts;
 //! - [`key`]: variable names (`x2:15`, `l7`, plain integers);
 //! - [`values`]: the estimate, with typed access;
 //! - [`factor`]: the object-safe [`Factor`] trait, linearisation into caller buffers;
@@ -39,7 +39,9 @@ pub use graph::{FactorGraph, FactorId, GraphError};
 pub use jacobian_check::{check_jacobians, CheckOptions, JacobianReport};
 pub use key::Key;
 pub use key_index::KeyIndex;
-pub use manifold::{Point2, Point3, Pose2, Pose3, PoseChart, Rot3, Variable, VariableKind};
+pub use manifold::{
+    CustomValue, Manifold, Point2, Point3, Pose2, Pose3, PoseChart, Rot3, Variable, VariableKind,
+};
 pub use noise::{NoiseError, NoiseModel, NoiseSpec};
 pub use registry::{
     BuildError, Capabilities, FactorKind, FactorPlugin, FieldDoc, Plugin, RegistryError, Schema,
@@ -50,5 +52,7 @@ pub use values::{KeyMap, Value, Values, ValuesError};
 
 #[doc(hidden)]
 pub use inventory;
+#[doc(hidden)]
+pub use nalgebra;
 #[doc(hidden)]
 pub use serde_json;

@@ -8,7 +8,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::key::Key;
 use crate::key_index::KeyIndex;
-use crate::manifold::{Point2, Point3, Pose2, Pose3, Rot3, Variable, VariableKind};
+use crate::manifold::{
+    variable_plugin, CustomValue, Point2, Point3, Pose2, Pose3, Rot3, Variable, VariableKind,
+};
 
 /// One variable of any supported type.
 #[derive(Clone, Debug, PartialEq)]
@@ -19,6 +21,8 @@ pub enum Value {
     Point2(Point2),
     Point3(Point3),
     Vector(DVector<f64>),
+    /// A plugin's variable type ([`crate::Manifold`]).
+    Custom(CustomValue),
 }
 
 /// Errors of typed access to [`Values`].
@@ -51,6 +55,7 @@ impl Value {
             Self::Point2(_) => VariableKind::Point2,
             Self::Point3(_) => VariableKind::Point3,
             Self::Vector(_) => VariableKind::Vector,
+            Self::Custom(c) => VariableKind::Custom(c.name()),
         }
     }
 
@@ -63,6 +68,7 @@ impl Value {
             Self::Point2(x) => x.dim(),
             Self::Point3(x) => x.dim(),
             Self::Vector(x) => x.dim(),
+            Self::Custom(x) => x.dim(),
         }
     }
 
@@ -75,6 +81,7 @@ impl Value {
             Self::Point2(x) => Self::Point2(x.retract(d)),
             Self::Point3(x) => Self::Point3(x.retract(d)),
             Self::Vector(x) => Self::Vector(x.retract(d)),
+            Self::Custom(x) => Self::Custom(x.retract(d)),
         }
     }
 
@@ -89,13 +96,19 @@ impl Value {
             (Self::Point2(a), Self::Point2(b)) => a.local(b, o),
             (Self::Point3(a), Self::Point3(b)) => a.local(b, o),
             (Self::Vector(a), Self::Vector(b)) if a.len() == b.len() => a.local(b, o),
+            (Self::Custom(a), Self::Custom(b)) => {
+                if !a.local(b, o) {
+                    return None;
+                }
+            }
             _ => return None,
         }
         Some(out)
     }
 
     /// `∂ local(self, y ⊕ d) / ∂d` at `d = 0`: `Jr⁻¹(local(self, y))` for rotations and poses
-    /// (right perturbations), the identity for points and vectors. `None` when the types differ.
+    /// (right perturbations), the identity for points and vectors, the type's own for a plugin's
+    /// type. `None` when the types differ.
     pub fn local_jacobian(&self, y: &Value) -> Option<nalgebra::DMatrix<f64>> {
         use crate::manifold::{right_jacobian_inv, se2_right_jacobian_inv, se3_right_jacobian_inv};
         let d = self.local(y)?;
@@ -112,6 +125,14 @@ impl Value {
                 let m = se3_right_jacobian_inv(&nalgebra::Vector6::from_column_slice(d.as_slice()));
                 nalgebra::DMatrix::from_column_slice(6, 6, m.as_slice())
             }
+            Self::Custom(a) => {
+                let Value::Custom(b) = y else { return None };
+                let mut m = nalgebra::DMatrix::zeros(d.len(), d.len());
+                if !a.local_jacobian(b, m.as_mut_slice()) {
+                    return None;
+                }
+                m
+            }
             _ => nalgebra::DMatrix::identity(d.len(), d.len()),
         })
     }
@@ -127,6 +148,7 @@ impl Value {
             Self::Point2(p) => p.iter().all(|c| c.is_finite()),
             Self::Point3(p) => p.iter().all(|c| c.is_finite()),
             Self::Vector(v) => v.iter().all(|c| c.is_finite()),
+            Self::Custom(c) => c.is_finite(),
         }
     }
 }
@@ -306,6 +328,7 @@ enum ValueRepr {
 
 impl Serialize for Value {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::Error;
         let repr = match self {
             Value::Rot3(r) => ValueRepr::Rot3 { q: *r },
             Value::Pose2(p) => ValueRepr::Pose2 { pose: *p },
@@ -315,15 +338,41 @@ impl Serialize for Value {
             Value::Vector(v) => ValueRepr::Vector {
                 v: v.as_slice().to_vec(),
             },
+            Value::Custom(c) => {
+                let Ok(serde_json::Value::Object(mut map)) = c.fields() else {
+                    return Err(S::Error::custom(format!(
+                        "variable type {} is not saved as an object of fields",
+                        c.name()
+                    )));
+                };
+                map.insert("type".into(), c.name().into());
+                return map.serialize(s);
+            }
         };
         repr.serialize(s)
     }
 }
 
+const BUILT_IN: [&str; 6] = ["rot3", "pose2", "pose3", "point2", "point3", "vector"];
+
 impl<'de> Deserialize<'de> for Value {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         use serde::de::Error;
-        let v = match ValueRepr::deserialize(d)? {
+        let mut map = serde_json::Map::<String, serde_json::Value>::deserialize(d)?;
+        let ty = match map.get("type") {
+            Some(serde_json::Value::String(t)) => t.clone(),
+            Some(other) => return Err(D::Error::custom(format!("type: {other} is not a string"))),
+            None => return Err(D::Error::missing_field("type")),
+        };
+        if !BUILT_IN.contains(&ty.as_str()) {
+            map.remove("type");
+            let plugin = variable_plugin(&ty).map_err(D::Error::custom)?;
+            return (plugin.load)(serde_json::Value::Object(map))
+                .map_err(|e| D::Error::custom(format!("{ty}: {e}")));
+        }
+        let repr =
+            ValueRepr::deserialize(serde_json::Value::Object(map)).map_err(D::Error::custom)?;
+        let v = match repr {
             ValueRepr::Rot3 { q } => Value::Rot3(q),
             ValueRepr::Pose2 { pose } => Value::Pose2(pose),
             ValueRepr::Pose3 { pose } => Value::Pose3(pose),

@@ -52,6 +52,11 @@ pub fn value_to_py<'py>(py: Python<'py>, v: &Value) -> PyResult<Bound<'py, PyAny
         Value::Point2(p) => array1(py, p.as_slice()).into_any(),
         Value::Point3(p) => array1(py, p.as_slice()).into_any(),
         Value::Vector(x) => array1(py, x.as_slice()).into_any(),
+        // A plugin's variable type: the dict it is saved as (its fields and `type`).
+        Value::Custom(_) => {
+            let text = serde_json::to_string(v).map_err(crate::convert::input_err)?;
+            py.import("json")?.call_method1("loads", (text,))?
+        }
     })
 }
 

@@ -16,6 +16,7 @@ fn a_declared_kind_that_is_not_registered_fails_the_start_up_check() {
     static GHOST: fg_core::registry::PluginCrate = fg_core::registry::PluginCrate {
         name: "ghost-plugins",
         factors: &["ghost_pose3"],
+        variables: &[],
     };
     let e = fg_core::registry::check_linked(&[&fg_factors::PLUGINS, &GHOST]).unwrap_err();
     assert!(
@@ -38,6 +39,25 @@ fn third_party_plugin_is_registered_next_to_the_shipped_kinds() {
         factor_plugins().len(),
         fg_factors::SHIPPED_KINDS.len() + plugin_compass::PLUGINS.factors.len()
     );
+    let listing = fgrcl_app::commands::plugins::listing();
+    let variables = listing["variables"].as_array().unwrap();
+    assert_eq!(variables.len(), 1, "{variables:?}");
+    assert_eq!(variables[0]["name"], "range_bias");
+    assert_eq!(variables[0]["dim"], 1);
+    assert_eq!(variables[0]["fields"][0]["name"], "b");
+}
+
+#[test]
+fn a_declared_variable_type_that_is_not_registered_fails_the_start_up_check() {
+    static GHOST: fg_core::registry::PluginCrate = fg_core::registry::PluginCrate {
+        name: "ghost-variables",
+        factors: &[],
+        variables: &["clock_offset"],
+    };
+    let e = fg_core::registry::check_linked(&[&GHOST])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("variable `clock_offset`"), "{e}");
 }
 
 proptest! {
@@ -131,6 +151,9 @@ fn every_documented_default_is_the_actual_default() {
     let mut checked = 0;
     let mut wrong = Vec::new();
     for (category, entries) in listing.as_object().unwrap() {
+        if category == "variables" {
+            continue; // stored fields, no configuration
+        }
         for e in entries.as_array().unwrap() {
             let name = e["name"].as_str().unwrap();
             for f in e["config_fields"].as_array().unwrap() {

@@ -3,3 +3,4 @@
 mod autodiff;
 mod binary;
 mod compass;
+mod range_bias;

@@ -5,6 +5,7 @@
 //! vectors addition. Factors give their Jacobians with respect to this retraction.
 
 mod coefficients;
+mod custom;
 pub mod se2;
 pub mod se3;
 mod serde_impls;
@@ -12,6 +13,7 @@ pub mod so3;
 
 use nalgebra::{DVector, Vector2, Vector3, Vector6};
 
+pub use custom::{variable_plugin, CustomValue, Manifold, VariablePlugin};
 pub use se2::{adjoint2, rot2, se2_right_jacobian_inv, wrap_angle, Pose2};
 pub use se3::{adjoint, se3_left_jacobian, se3_right_jacobian_inv, Pose3, PoseChart};
 pub use so3::{left_jacobian, left_jacobian_inv, right_jacobian, right_jacobian_inv, skew, Rot3};
@@ -23,9 +25,8 @@ pub type Point2 = Vector2<f64>;
 /// A 3-D point (retraction: `p + δ`).
 pub type Point3 = Vector3<f64>;
 
-/// What kind of variable a [`Value`] holds.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
+/// What kind of variable a [`Value`] holds; saved as its name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum VariableKind {
     Rot3,
     Pose2,
@@ -33,6 +34,14 @@ pub enum VariableKind {
     Point2,
     Point3,
     Vector,
+    /// A plugin's [`Manifold`], by its registered name.
+    Custom(&'static str),
+}
+
+impl serde::Serialize for VariableKind {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
 }
 
 impl VariableKind {
@@ -44,6 +53,7 @@ impl VariableKind {
             Self::Point2 => "point2",
             Self::Point3 => "point3",
             Self::Vector => "vector",
+            Self::Custom(name) => name,
         }
     }
 
@@ -53,7 +63,7 @@ impl VariableKind {
     pub fn default_step(self) -> f64 {
         match self {
             Self::Rot3 | Self::Pose2 | Self::Pose3 => 1e-5,
-            Self::Point2 | Self::Point3 | Self::Vector => 1e-5,
+            Self::Point2 | Self::Point3 | Self::Vector | Self::Custom(_) => 1e-5,
         }
     }
 }

@@ -2,6 +2,7 @@
 
 use std::process::ExitCode;
 
+use fg_core::manifold::VariablePlugin;
 use fg_core::registry::{factor_plugins, Plugin};
 use serde_json::{json, Value};
 
@@ -42,7 +43,11 @@ pub fn listing() -> Value {
         .into_iter()
         .map(entry)
         .collect();
-    json!({ "factors": factors, "associators": associators, "solvers": solvers, "constraints": constraints, "sources": sources })
+    let variables: Vec<Value> = fg_core::registry::plugins::<VariablePlugin>()
+        .into_iter()
+        .map(|p| json!({ "name": p.name, "description": p.description, "dim": p.dim, "fields": (p.fields)() }))
+        .collect();
+    json!({ "factors": factors, "variables": variables, "associators": associators, "solvers": solvers, "constraints": constraints, "sources": sources })
 }
 
 pub fn run(as_json: bool) -> ExitCode {
@@ -53,6 +58,7 @@ pub fn run(as_json: bool) -> ExitCode {
     }
     for (section, title) in [
         ("factors", "Factors"),
+        ("variables", "Variable types from plugins"),
         ("associators", "Associators"),
         ("solvers", "Solvers"),
         ("constraints", "Constraints (for the constrained solver)"),

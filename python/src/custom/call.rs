@@ -26,6 +26,8 @@ pub(super) fn slot_of(v: &Value) -> Slot {
         Value::Point2(_) => (2, 2),
         Value::Point3(_) => (3, 3),
         Value::Vector(x) => (x.len(), x.len()),
+        // Refused before a call (`Batch::evaluate`): Python sees built-in types only.
+        Value::Custom(x) => (0, x.dim()),
     };
     Slot {
         kind: v.kind(),
@@ -62,6 +64,7 @@ pub(super) fn push_ambient(v: &Value, out: &mut Vec<f64>) {
         Value::Point2(p) => out.extend_from_slice(p.as_slice()),
         Value::Point3(p) => out.extend_from_slice(p.as_slice()),
         Value::Vector(x) => out.extend_from_slice(x.as_slice()),
+        Value::Custom(_) => {}
     }
 }
 

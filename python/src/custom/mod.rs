@@ -23,7 +23,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 use fg_core::factor::FactorError;
-use fg_core::{Key, NoiseModel, RobustKernel, Values};
+use fg_core::{Key, NoiseModel, RobustKernel, Values, VariableKind};
 use pyo3::prelude::*;
 use serde::Serialize;
 
@@ -148,6 +148,18 @@ impl Batch {
             .iter()
             .map(|k| values.value(*k).map(slot_of))
             .collect::<Result<_, _>>()?;
+        if let Some(s) = own
+            .iter()
+            .find(|s| matches!(s.kind, VariableKind::Custom(_)))
+        {
+            return Err(self.fail(
+                i,
+                format!(
+                    "a custom factor reads built-in variable types; a key holds a `{}`",
+                    s.kind
+                ),
+            ));
+        }
         let cols: usize = own.iter().map(|s| s.tangent).sum();
         if self.dim.saturating_mul(cols) > MAX_JACOBIAN {
             return Err(self.fail(
