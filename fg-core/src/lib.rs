@@ -8,7 +8,8 @@
 //! - [`noise`] and [`robust`]: noise models and robust kernels;
 //! - [`graph`]: the factor graph, its cost and structure, versioned JSON;
 //! - [`typed`]: typed measurement models and the container that makes them factors;
-//! - [`registry`]: plugin registries on `inventory`;
+//! - [`registry`]: plugin registries on `inventory`; [`builder`]: a kind configured once,
+//!   then a factor per measurement;
 //! - [`jacobian_check`]: the public Jacobian checker;
 //! - [`random`] (and [`strategies`] with the `proptest` feature): random test inputs.
 
@@ -17,6 +18,7 @@ extern crate self as fg_core;
 
 #[cfg(feature = "autodiff")]
 pub mod autodiff;
+pub mod builder;
 pub mod factor;
 pub mod graph;
 pub mod jacobian_check;
@@ -33,6 +35,7 @@ pub mod text;
 pub mod typed;
 pub mod values;
 
+pub use builder::{FactorBuilder, Measured, Reading};
 pub use factor::{Factor, FactorError};
 pub use fg_derive::Schema;
 pub use graph::{FactorGraph, FactorId, GraphError};

@@ -316,3 +316,13 @@ fn non_finite_residuals_name_the_factor() {
         "{e}"
     );
 }
+
+#[test]
+fn a_plugin_variable_does_not_grow_the_built_in_values() {
+    // A plugin's value is boxed: `Value` stays the size its largest built-in (Pose3) makes it.
+    assert!(
+        std::mem::size_of::<fg_core::Value>() <= std::mem::size_of::<Pose3>() + 8,
+        "{} bytes",
+        std::mem::size_of::<fg_core::Value>()
+    );
+}

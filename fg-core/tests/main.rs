@@ -3,4 +3,5 @@
 mod core_types;
 mod key_index;
 mod manifold_laws;
+mod registry;
 mod text;

@@ -63,6 +63,23 @@ fn wrong_dimensions() {
         e.contains("config.noise") && e.contains("dimension 2") && e.contains("has 1"),
         "{e}"
     );
+    // A measurement's override of the wrong dimension is the measurement's error.
+    let e = err(
+        "range_pose3",
+        json!({}),
+        json!({"keys": K, "range": 1.0, "noise": {"type": "diagonal", "sigmas": [0.1, 0.1]}}),
+    );
+    assert!(
+        e.contains("measurement.noise") && e.contains("dimension 2"),
+        "{e}"
+    );
+    // A kernel's bad parameter is the configuration's.
+    let e = err(
+        "range_pose3",
+        json!({"robust": {"type": "huber", "k": -1.0}}),
+        json!({"keys": K, "range": 1.0}),
+    );
+    assert!(e.starts_with("config.robust"), "{e}");
     let e = err(
         "between_pose3",
         json!({}),

@@ -4,7 +4,7 @@
 
 use fg_core::jacobian_check::{check_jacobians, check_plugin_case, CheckOptions};
 use fg_core::registry::{check_unique, factor_plugin, factor_plugins, FactorPlugin};
-use fg_core::{factor, strategies, FactorGraph, Key, Pose2, Pose3, Values};
+use fg_core::{factor, strategies, FactorGraph, Key, Measured, Pose2, Pose3, Reading, Values};
 use fg_factors::SHIPPED_KINDS;
 use proptest::prelude::*;
 use rand::rngs::StdRng;
@@ -235,4 +235,108 @@ fn association_weight_scales_the_cost_of_every_kind() {
             "{kind}: {e}"
         );
     }
+}
+
+/// A sampled measurement document as a reading: numbers, number lists and poses by field.
+fn reading_fields(
+    m: &serde_json::Map<String, serde_json::Value>,
+) -> Vec<(&'static str, Measured<'static>)> {
+    m.iter()
+        .filter(|(k, _)| !["key", "keys", "noise", "weight"].contains(&k.as_str()))
+        .map(|(k, v)| {
+            let name: &'static str = Box::leak(k.clone().into_boxed_str());
+            let x = if let Some(x) = v.as_f64() {
+                Measured::Scalar(x)
+            } else if let Ok(p) = serde_json::from_value::<Pose2>(v.clone()) {
+                Measured::Pose2(p)
+            } else if let Ok(p) = serde_json::from_value::<Pose3>(v.clone()) {
+                Measured::Pose3(p)
+            } else {
+                let xs: Vec<f64> = serde_json::from_value(v.clone()).unwrap();
+                Measured::Vector(Box::leak(xs.into_boxed_slice()))
+            };
+            (name, x)
+        })
+        .collect()
+}
+
+#[test]
+fn a_configured_builder_makes_the_factor_the_document_makes() {
+    let mut rng = StdRng::seed_from_u64(11);
+    let mut built = 0;
+    // `linearized_prior`'s measurement (a blanket of keys and a dense system) is no reading.
+    for p in shipped()
+        .into_iter()
+        .filter(|p| p.name != "linearized_prior")
+    {
+        let config = (p.default_config)();
+        let builder = (p.configure)(&config).unwrap();
+        assert_eq!(builder.kind(), p.name);
+        for _ in 0..8 {
+            let s = (p.sample)(&mut rng);
+            let m = s.measurement.as_object().unwrap();
+            let keys: Vec<Key> = match (m.get("key"), m.get("keys")) {
+                (Some(k), _) => vec![serde_json::from_value(k.clone()).unwrap()],
+                (_, Some(ks)) => serde_json::from_value(ks.clone()).unwrap(),
+                _ => panic!("{}: sample without keys", p.name),
+            };
+            let fields = reading_fields(m);
+            let r = Reading {
+                keys: &keys,
+                fields: &fields,
+                noise: None,
+                weight: 0.5,
+            };
+            let a = builder.build(&r).unwrap();
+            let mut doc = s.measurement.clone();
+            doc["weight"] = 0.5.into();
+            let b = (p.build)(&config, &doc).unwrap();
+            assert_eq!(
+                serde_json::to_value(a.as_ref()).unwrap(),
+                serde_json::to_value(b.as_ref()).unwrap(),
+                "{}",
+                p.name
+            );
+            built += 1;
+        }
+    }
+    assert!(built >= 8 * 15, "{built}");
+}
+
+#[test]
+fn a_bad_reading_names_the_field() {
+    let b = fg_core::registry::configure_factor("range_pose2", &serde_json::json!({})).unwrap();
+    let keys = [Key::pose(0, 0), Key::pose(1, 0)];
+    let build = |keys: &[Key], fields: &[(&'static str, Measured<'_>)]| {
+        let r = Reading {
+            keys,
+            fields,
+            noise: None,
+            weight: 1.0,
+        };
+        b.build(&r).unwrap_err().to_string()
+    };
+    let e = build(&keys, &[("range", Measured::Vector(&[1.0]))]);
+    assert!(e.starts_with("measurement.range:"), "{e}");
+    let e = build(
+        &keys,
+        &[
+            ("range", Measured::Scalar(1.0)),
+            ("bearing", Measured::Scalar(0.0)),
+        ],
+    );
+    assert!(e.starts_with("measurement.bearing: unknown field"), "{e}");
+    let e = build(&keys[..1], &[("range", Measured::Scalar(1.0))]);
+    assert!(
+        e.contains("measurement.keys") && e.contains("1 keys"),
+        "{e}"
+    );
+    let e = build(&keys, &[("range", Measured::Scalar(f64::NAN))]);
+    assert!(e.contains("measurement.range"), "{e}");
+    let e = build(&keys, &[]);
+    assert!(e.contains("range"), "{e}");
+    let e = fg_core::registry::configure_factor("range_pose2", &serde_json::json!({"noise": 3}))
+        .unwrap_err()
+        .to_string();
+    assert!(e.starts_with("config.noise"), "{e}");
 }

@@ -8,6 +8,7 @@ use serde::de::DeserializeOwned;
 use serde_json::{Map, Value as Json};
 
 use super::{default_noise, keys_field, Model, Named, Residual, Typed, Vars};
+use crate::builder::{deserialize_fields, FactorBuilder, Reading};
 use crate::factor::{validate_factor, Factor};
 use crate::key::Key;
 use crate::noise::NoiseModel;
@@ -77,46 +78,30 @@ fn field_error(section: &'static str) -> impl Fn(String) -> BuildError {
     }
 }
 
-fn build<M: Named>(config: &Json, measurement: &Json) -> Result<Box<dyn Factor>, BuildError> {
+/// A typed kind with its configuration read.
+pub(crate) struct TypedBuilder<M: Model> {
+    settings: M::Config,
+    noise: NoiseModel,
+    robust: Option<RobustKernel>,
+}
+
+impl<M: Model> std::fmt::Debug for TypedBuilder<M> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TypedBuilder")
+            .field("noise", &self.noise)
+            .field("robust", &self.robust)
+            .finish_non_exhaustive()
+    }
+}
+
+fn configure<M: Named>(config: &Json) -> Result<TypedBuilder<M>, BuildError> {
     let mut c = object("config", config)?;
     let noise = take::<Option<NoiseModel>>(&mut c, "noise")
         .map_err(field_error("config"))?
         .flatten();
     let robust = take::<Option<RobustKernel>>(&mut c, "robust").map_err(field_error("config"))?;
     let settings: M::Config = deserialize_section("config", &Json::Object(c))?;
-    let mut m = object("measurement", measurement)?;
-    let keys = take_keys::<M>(&mut m).map_err(field_error("measurement"))?;
-    let own_noise = take::<Option<NoiseModel>>(&mut m, "noise")
-        .map_err(field_error("measurement"))?
-        .flatten();
-    let weight = take::<f64>(&mut m, "weight").map_err(field_error("measurement"))?;
-    // Only the documented fields: a model field the configuration sets (as a chart) is not
-    // the measurement's to give.
-    let fields = M::fields();
-    if let Some(k) = m
-        .keys()
-        .find(|k| !fields.iter().any(|f| f.name == k.as_str()))
-    {
-        let known: Vec<&str> = fields.iter().map(|f| f.name).collect();
-        return Err(BuildError::Field {
-            section: "measurement",
-            path: crate::text::clip(k).into(),
-            message: format!(
-                "unknown field, expected {}",
-                [keys_field::<M>()]
-                    .into_iter()
-                    .chain(known)
-                    .chain(["noise", "weight"])
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ),
-        });
-    }
-    let mut model: M = deserialize_section("measurement", &Json::Object(m))?;
-    model
-        .configure(&settings)
-        .map_err(BuildError::from_factor)?;
-    let noise = match own_noise.or(noise) {
+    let noise = match noise {
         Some(n) => n,
         None => default_noise::<M>().map_err(|e| BuildError::Field {
             section: "config",
@@ -124,15 +109,113 @@ fn build<M: Named>(config: &Json, measurement: &Json) -> Result<Box<dyn Factor>,
             message: format!("the kind's default: {e}"),
         })?,
     };
-    let f = Typed::<M> {
-        keys,
-        model,
-        noise,
-        robust: robust.flatten(),
-        weight: weight.unwrap_or(1.0),
+    let bad = |path: &str, message: String| BuildError::Field {
+        section: "config",
+        path: path.into(),
+        message,
     };
-    validate_factor(&f).map_err(BuildError::from_factor)?;
-    Ok(Box::new(f))
+    noise
+        .check_dim(M::Residual::DIM)
+        .map_err(|e| bad("noise", e.to_string()))?;
+    let robust = robust.flatten();
+    if let Some(k) = &robust {
+        k.validate().map_err(|m| bad("robust", m))?;
+    }
+    Ok(TypedBuilder {
+        settings,
+        noise,
+        robust,
+    })
+}
+
+/// Only the documented fields: a model field the configuration sets (as a chart) is not the
+/// measurement's to give.
+fn check_fields<'a, M: Model>(mut names: impl Iterator<Item = &'a str>) -> Result<(), BuildError> {
+    let fields = M::fields();
+    let Some(k) = names.find(|k| !fields.iter().any(|f| f.name == *k)) else {
+        return Ok(());
+    };
+    let known: Vec<&str> = fields.iter().map(|f| f.name).collect();
+    Err(BuildError::Field {
+        section: "measurement",
+        path: crate::text::clip(k).into(),
+        message: format!(
+            "unknown field, expected {}",
+            [keys_field::<M>()]
+                .into_iter()
+                .chain(known)
+                .chain(["noise", "weight"])
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    })
+}
+
+impl<M: Named> TypedBuilder<M> {
+    fn finish(
+        &self,
+        keys: <M::Vars as Vars>::Keys,
+        mut model: M,
+        noise: Option<NoiseModel>,
+        weight: f64,
+    ) -> Result<Box<dyn Factor>, BuildError> {
+        if let Some(n) = &noise {
+            n.check_dim(M::Residual::DIM)
+                .map_err(|e| BuildError::Field {
+                    section: "measurement",
+                    path: "noise".into(),
+                    message: e.to_string(),
+                })?;
+        }
+        model
+            .configure(&self.settings)
+            .map_err(BuildError::from_factor)?;
+        let f = Typed::<M> {
+            keys,
+            model,
+            noise: noise.unwrap_or_else(|| self.noise.clone()),
+            robust: self.robust,
+            weight,
+        };
+        validate_factor(&f).map_err(BuildError::from_factor)?;
+        Ok(Box::new(f))
+    }
+
+    fn build_document(&self, measurement: &Json) -> Result<Box<dyn Factor>, BuildError> {
+        let mut m = object("measurement", measurement)?;
+        let keys = take_keys::<M>(&mut m).map_err(field_error("measurement"))?;
+        let noise = take::<Option<NoiseModel>>(&mut m, "noise")
+            .map_err(field_error("measurement"))?
+            .flatten();
+        let weight = take::<f64>(&mut m, "weight").map_err(field_error("measurement"))?;
+        check_fields::<M>(m.keys().map(String::as_str))?;
+        let model: M = deserialize_section("measurement", &Json::Object(m))?;
+        self.finish(keys, model, noise, weight.unwrap_or(1.0))
+    }
+}
+
+impl<M: Named> FactorBuilder for TypedBuilder<M> {
+    fn kind(&self) -> &'static str {
+        M::NAME
+    }
+    fn build(&self, r: &Reading<'_>) -> Result<Box<dyn Factor>, BuildError> {
+        let keys = M::Vars::keys_from(r.keys).ok_or_else(|| BuildError::Field {
+            section: "measurement",
+            path: keys_field::<M>().into(),
+            message: format!("{} keys, this kind takes {}", r.keys.len(), M::Vars::N),
+        })?;
+        check_fields::<M>(r.fields.iter().map(|(k, _)| *k))?;
+        let model: M = deserialize_fields(r.fields)?;
+        self.finish(keys, model, r.noise.clone(), r.weight)
+    }
+}
+
+fn build<M: Named>(config: &Json, measurement: &Json) -> Result<Box<dyn Factor>, BuildError> {
+    configure::<M>(config)?.build_document(measurement)
+}
+
+fn configure_boxed<M: Named>(config: &Json) -> Result<Box<dyn FactorBuilder>, BuildError> {
+    Ok(Box::new(configure::<M>(config)?))
 }
 
 fn load<M: Named>(v: Json) -> Result<Box<dyn Factor>, String> {
@@ -270,6 +353,7 @@ pub const fn plugin<M: Named>() -> FactorPlugin {
         capabilities,
         default_config: default_config::<M>,
         build: build::<M>,
+        configure: configure_boxed::<M>,
         load: load::<M>,
         sample: sample::<M>,
     }

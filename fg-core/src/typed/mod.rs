@@ -158,7 +158,7 @@ pub trait Model:
     /// The residual, e.g. `Vector1<f64>`.
     type Residual: Residual;
     /// Settings shared by many measurements, besides noise and kernel ([`NoConfig`] if none).
-    type Config: Serialize + DeserializeOwned + Default + Schema;
+    type Config: Serialize + DeserializeOwned + Default + Schema + Send + Sync + 'static;
     const DESCRIPTION: &'static str;
     /// The default noise: `σ` per residual component (diagonal).
     const SIGMAS: &'static [f64];

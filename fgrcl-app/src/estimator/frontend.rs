@@ -19,9 +19,11 @@
 //! and z, and a bearing `b` becomes the unit direction `(cos b, sin b, 0)` (with its range for
 //! `range_direction_pose3`, the 3-D counterpart of `range_bearing_pose2`).
 
+use std::sync::Arc;
+
 use fg_core::factor::Factor;
-use fg_core::registry::{factor_plugin, BuildError, Capabilities};
-use fg_core::{Key, Pose2, Pose3, Rot3};
+use fg_core::registry::{configure_factor, factor_plugin, BuildError, Capabilities};
+use fg_core::{FactorBuilder, Key, Measured, NoiseModel, NoiseSpec, Pose2, Pose3, Reading, Rot3};
 use nalgebra::{Matrix3, Vector3};
 use serde_json::{json, Value as Json};
 
@@ -83,13 +85,25 @@ fn rows3(c: &Matrix3<f64>) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// One sensor role's factor kind and its merged settings.
+/// One sensor role's factor kind, its merged settings, and the builder they configure.
 #[derive(Clone, Debug)]
 pub struct Role {
     pub enabled: bool,
     pub kind: String,
     pub config: Json,
+    builder: Arc<dyn FactorBuilder>,
     path: &'static str,
+}
+
+/// A builder of a fixed kind and configuration; a bad setting names `path`.
+fn fixed(
+    kind: &str,
+    config: Json,
+    path: &'static str,
+) -> Result<Arc<dyn FactorBuilder>, ConfigError> {
+    configure_factor(kind, &config)
+        .map(Arc::from)
+        .map_err(|e| field(path, e.to_string()))
 }
 
 /// The factor makers of a configuration.
@@ -105,9 +119,14 @@ pub struct FrontEnd {
     pub detection_range: bool,
     /// The odometry kind takes the robot's scale variable.
     pub odometry_scaled: bool,
-    scale_prior: Json,
-    prior: Json,
-    probe: Json,
+    /// `prior_point2` on the odometry scale.
+    scale_prior: Arc<dyn FactorBuilder>,
+    /// `prior_point2` on map landmarks (noise given per landmark).
+    landmark_prior: Arc<dyn FactorBuilder>,
+    /// `prior_pose2` or `prior_pose3`.
+    prior: Arc<dyn FactorBuilder>,
+    /// `bearing_pose2`, or `range_bearing_pose2` when detections carry ranges.
+    probe: Arc<dyn FactorBuilder>,
     pose3: bool,
     oop: f64,
 }
@@ -134,10 +153,17 @@ fn merged(
         config["noise"] = json!({"type": "diagonal", "sigmas": noise_sigmas});
     }
     factor_plugin(kind).map_err(|e| field(format!("{path}.kind"), e.to_string()))?;
+    let builder = configure_factor(kind, &config).map_err(|e| match e {
+        BuildError::Field {
+            path: p, message, ..
+        } => field(format!("{path}.config.{p}"), message),
+        e => plugin_error(path, "config", e),
+    })?;
     Ok(Role {
         enabled: role.enabled,
         kind: kind.to_string(),
         config,
+        builder: Arc::from(builder),
         path,
     })
 }
@@ -182,6 +208,11 @@ impl FrontEnd {
         } else {
             detection.config["noise"].clone()
         };
+        let probe_kind = if ranged {
+            "range_bearing_pose2"
+        } else {
+            "bearing_pose2"
+        };
         let odometry_kind = if fe.odometry.kind.is_empty() {
             "between_pose2"
         } else {
@@ -194,9 +225,15 @@ impl FrontEnd {
                 format!("{odometry_kind} has no Pose3 counterpart; use back_end.state = \"pose2\""),
             ));
         }
+        let diagonal = |sigmas: &[f64]| json!({"noise": {"type": "diagonal", "sigmas": sigmas}});
         let this = Self {
             odometry_scaled,
-            scale_prior: json!({"noise": {"type": "diagonal", "sigmas": fe.odometry_scale_sigmas}}),
+            scale_prior: fixed(
+                "prior_point2",
+                diagonal(&fe.odometry_scale_sigmas),
+                "front_end.odometry_scale_sigmas",
+            )?,
+            landmark_prior: fixed("prior_point2", json!({}), "source.mrclam.path")?,
             odometry: merged(
                 &fe.odometry,
                 pose3,
@@ -214,9 +251,17 @@ impl FrontEnd {
             )?,
             detection_range: ranged,
             detection_world: world,
-            probe: json!({ "noise": probe_noise }),
+            probe: fixed(
+                probe_kind,
+                json!({ "noise": probe_noise }),
+                "front_end.detection.config.noise",
+            )?,
             detection,
-            prior: json!({"noise": {"type": "diagonal", "sigmas": prior_sigmas}}),
+            prior: fixed(
+                if pose3 { "prior_pose3" } else { "prior_pose2" },
+                diagonal(&prior_sigmas),
+                "front_end.start_prior_sigmas",
+            )?,
             pose3,
             oop,
         };
@@ -239,24 +284,21 @@ impl FrontEnd {
         self.pose3
     }
 
-    /// A planar covariance as the rows of the state's covariance.
-    fn rows(&self, c: &Matrix3<f64>) -> Vec<Vec<f64>> {
-        if self.pose3 {
+    /// A planar covariance as the state's noise model.
+    fn covariance(&self, c: &Matrix3<f64>, path: &str) -> Result<NoiseModel, ConfigError> {
+        let matrix = if self.pose3 {
             embed(c, self.oop)
         } else {
             rows3(c)
-        }
+        };
+        NoiseModel::new(NoiseSpec::Covariance { matrix })
+            .map_err(|e| field(format!("{path}.measurement.noise"), e.to_string()))
     }
 
-    fn build(role: &Role, m: Json) -> Result<Box<dyn Factor>, ConfigError> {
-        fg_core::registry::build_factor(&role.kind, &role.config, &m).map_err(|e| match e {
-            BuildError::Field {
-                section: "config",
-                path,
-                message,
-            } => field(format!("{}.config.{path}", role.path), message),
-            e => plugin_error(role.path, "measurement", e),
-        })
+    fn build(role: &Role, r: &Reading<'_>) -> Result<Box<dyn Factor>, ConfigError> {
+        role.builder
+            .build(r)
+            .map_err(|e| plugin_error(role.path, "measurement", e))
     }
 
     /// Odometry `z` from `a` to `b`, with its covariance when it differs from the config's.
@@ -267,22 +309,24 @@ impl FrontEnd {
         z: &Pose2,
         cov: Option<&Matrix3<f64>>,
     ) -> Result<Box<dyn Factor>, ConfigError> {
-        let mut m = if self.pose3 {
-            json!({"keys": [a, b], "z": lift(z)})
+        let noise = cov
+            .map(|c| self.covariance(c, self.odometry.path))
+            .transpose()?;
+        let c = scale_key(a.robot().unwrap_or_default());
+        let (keys, z): (&[Key], _) = if self.pose3 {
+            (&[a, b], Measured::Pose3(lift(z)))
         } else if self.odometry_scaled {
-            let c = scale_key(a.robot().unwrap_or_default());
-            json!({"keys": [a, b, c], "z": z})
+            (&[a, b, c], Measured::Pose2(*z))
         } else {
-            json!({"keys": [a, b], "z": z})
+            (&[a, b], Measured::Pose2(*z))
         };
-        if let Some(c) = cov {
-            m["noise"] = json!({"type": "covariance", "matrix": self.rows(c)});
-        }
-        Self::build(&self.odometry, m)
+        let fields = [("z", z)];
+        Self::build(&self.odometry, &reading(keys, &fields, noise, 1.0))
     }
 
     pub fn uwb(&self, a: Key, b: Key, range: f64) -> Result<Box<dyn Factor>, ConfigError> {
-        Self::build(&self.uwb, json!({"keys": [a, b], "range": range}))
+        let fields = [("range", Measured::Scalar(range))];
+        Self::build(&self.uwb, &reading(&[a, b], &fields, None, 1.0))
     }
 
     /// A detection; the range is used when the kind takes one.
@@ -294,19 +338,17 @@ impl FrontEnd {
         range: Option<f64>,
         weight: f64,
     ) -> Result<Box<dyn Factor>, ConfigError> {
-        if self.pose3 {
-            let z = [bearing.cos(), bearing.sin(), 0.0];
-            let mut m = json!({"keys": [observer, target], "z": z, "weight": weight});
-            if self.detection_range {
-                m["range"] = json!(range.unwrap_or(0.0));
-            }
-            return Self::build(&self.detection, m);
-        }
-        let mut m = json!({"keys": [observer, target], "bearing": bearing, "weight": weight});
-        if self.detection_range {
-            m["range"] = json!(range.unwrap_or(0.0));
-        }
-        Self::build(&self.detection, m)
+        let z = [bearing.cos(), bearing.sin(), 0.0];
+        let seen = if self.pose3 {
+            ("z", Measured::Vector(&z))
+        } else {
+            ("bearing", Measured::Scalar(bearing))
+        };
+        let range = ("range", Measured::Scalar(range.unwrap_or(0.0)));
+        let fields = [seen, range];
+        let n = if self.detection_range { 2 } else { 1 };
+        let keys = [observer, target];
+        Self::build(&self.detection, &reading(&keys, &fields[..n], None, weight))
     }
 
     pub fn landmark(
@@ -316,20 +358,22 @@ impl FrontEnd {
         range: f64,
         bearing: f64,
     ) -> Result<Box<dyn Factor>, ConfigError> {
+        let fields = [
+            ("range", Measured::Scalar(range)),
+            ("bearing", Measured::Scalar(bearing)),
+        ];
         Self::build(
             &self.landmark,
-            json!({"keys": [observer, landmark], "range": range, "bearing": bearing}),
+            &reading(&[observer, landmark], &fields, None, 1.0),
         )
     }
 
     /// The prior `N(1, σ²)` on robot `r`'s odometry scale `[s_forward, s_yaw]`.
     pub fn scale_prior(&self, r: u16) -> Result<Box<dyn Factor>, ConfigError> {
-        fg_core::registry::build_factor(
-            "prior_point2",
-            &self.scale_prior,
-            &json!({"key": scale_key(r), "z": [1.0, 1.0]}),
-        )
-        .map_err(|e| field("front_end.odometry_scale_sigmas", e.to_string()))
+        let fields = [("z", Measured::Vector(&[1.0, 1.0]))];
+        self.scale_prior
+            .build(&reading(&[scale_key(r)], &fields, None, 1.0))
+            .map_err(|e| field("front_end.odometry_scale_sigmas", e.to_string()))
     }
 
     /// A prior on a map landmark.
@@ -340,30 +384,25 @@ impl FrontEnd {
         y: f64,
         sigmas: [f64; 2],
     ) -> Result<Box<dyn Factor>, ConfigError> {
-        fg_core::registry::build_factor(
-            "prior_point2",
-            &json!({"noise": {"type": "diagonal", "sigmas": sigmas}}),
-            &json!({"key": key, "z": [x, y]}),
-        )
-        .map_err(|e| field("source.mrclam.path", format!("landmark map: {e}")))
+        let bad = |e: String| field("source.mrclam.path", format!("landmark map: {e}"));
+        let noise = NoiseModel::diagonal(&sigmas).map_err(|e| bad(e.to_string()))?;
+        let fields = [("z", Measured::Vector(&[x, y]))];
+        self.landmark_prior
+            .build(&reading(&[key], &fields, Some(noise), 1.0))
+            .map_err(|e| bad(e.to_string()))
     }
 
     /// A body-frame factor (`bearing_pose2`, or `range_bearing_pose2` when detections carry
     /// ranges) with the detection noise at a zero measurement: its residual and Jacobian are
     /// the predicted measurement and `H` for association.
     pub fn body_probe(&self, observer: Key, target: Key) -> Result<Box<dyn Factor>, ConfigError> {
-        let (kind, m) = if self.detection_range {
-            (
-                "range_bearing_pose2",
-                json!({"keys": [observer, target], "range": 0.0, "bearing": 0.0, "weight": 1.0}),
-            )
-        } else {
-            (
-                "bearing_pose2",
-                json!({"keys": [observer, target], "bearing": 0.0, "weight": 1.0}),
-            )
-        };
-        fg_core::registry::build_factor(kind, &self.probe, &m)
+        let fields = [
+            ("bearing", Measured::Scalar(0.0)),
+            ("range", Measured::Scalar(0.0)),
+        ];
+        let n = if self.detection_range { 2 } else { 1 };
+        self.probe
+            .build(&reading(&[observer, target], &fields[..n], None, 1.0))
             .map_err(|e| field("front_end.detection.config.noise", e.to_string()))
     }
 
@@ -374,15 +413,30 @@ impl FrontEnd {
         z: &Pose2,
         cov: Option<&Matrix3<f64>>,
     ) -> Result<Box<dyn Factor>, ConfigError> {
-        let (kind, mut m) = if self.pose3 {
-            ("prior_pose3", json!({"key": key, "z": lift(z)}))
+        let noise = cov
+            .map(|c| self.covariance(c, "front_end.start_prior_sigmas"))
+            .transpose()?;
+        let z = if self.pose3 {
+            Measured::Pose3(lift(z))
         } else {
-            ("prior_pose2", json!({"key": key, "z": z}))
+            Measured::Pose2(*z)
         };
-        if let Some(c) = cov {
-            m["noise"] = json!({"type": "covariance", "matrix": self.rows(c)});
-        }
-        fg_core::registry::build_factor(kind, &self.prior, &m)
+        self.prior
+            .build(&reading(&[key], &[("z", z)], noise, 1.0))
             .map_err(|e| field("front_end.start_prior_sigmas", e.to_string()))
+    }
+}
+
+fn reading<'a>(
+    keys: &'a [Key],
+    fields: &'a [(&'static str, Measured<'a>)],
+    noise: Option<NoiseModel>,
+    weight: f64,
+) -> Reading<'a> {
+    Reading {
+        keys,
+        fields,
+        noise,
+        weight,
     }
 }

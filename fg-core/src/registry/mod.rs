@@ -12,8 +12,12 @@ use rand::RngCore;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
+use crate::builder::{DocumentBuilder, FactorBuilder};
 use crate::factor::{validate_factor, Factor, FactorError};
 use crate::values::Values;
+
+mod linked;
+pub use linked::{check_linked, same_name, KindName, PluginCrate};
 
 /// One documented field of a configuration or measurement.
 #[derive(Clone, Debug, Serialize)]
@@ -72,93 +76,12 @@ pub enum RegistryError {
         category: &'static str,
         kind: &'static str,
     },
-}
-
-/// The registered name of a factor or variable type; `register_model!`, `register_factor!`
-/// and `register_variable!` implement it.
-pub trait KindName {
-    /// `"factor"` or `"variable"`.
-    const CATEGORY: &'static str = "factor";
-    const KIND: &'static str;
-}
-
-/// `a == b`, in a constant.
-#[doc(hidden)]
-pub const fn same_name(a: &str, b: &str) -> bool {
-    let (a, b) = (a.as_bytes(), b.as_bytes());
-    if a.len() != b.len() {
-        return false;
-    }
-    let mut i = 0;
-    while i < a.len() {
-        if a[i] != b[i] {
-            return false;
-        }
-        i += 1;
-    }
-    true
-}
-
-/// What a plugin crate registers, declared once with [`crate::plugin_crate!`]. A binary names
-/// the crates it links (`fgrcl_app::main_with(&[&my_crate::PLUGINS])`): naming the declaration
-/// links it, and [`check_linked`] finds at start-up whatever the linker dropped.
-#[derive(Debug)]
-pub struct PluginCrate {
-    pub name: &'static str,
-    /// The factor kinds the crate registers.
-    pub factors: &'static [&'static str],
-    /// The variable types the crate registers.
-    pub variables: &'static [&'static str],
-}
-
-/// Start-up check: every factor kind and variable type the linked crates declare is
-/// registered, and no name of either registry is registered twice.
-pub fn check_linked(crates: &[&PluginCrate]) -> Result<(), RegistryError> {
-    use crate::manifold::{variable_plugin, VariablePlugin};
-    for c in crates {
-        let factors = c
-            .factors
-            .iter()
-            .map(|&k| ("factor", k, factor_plugin(k).is_ok()));
-        let variables = c
-            .variables
-            .iter()
-            .map(|&k| ("variable", k, variable_plugin(k).is_ok()));
-        if let Some((category, kind, _)) = factors.chain(variables).find(|e| !e.2) {
-            return Err(RegistryError::Missing {
-                krate: c.name,
-                category,
-                kind,
-            });
-        }
-    }
-    check_unique::<FactorPlugin>()?;
-    check_unique::<VariablePlugin>()
-}
-
-/// Declares what a plugin crate registers, by the types that registered it (the names come
-/// from their registrations, not written again):
-/// `fg_core::plugin_crate!(pub static PLUGINS = [Compass, Height], variables = [RangeBias]);`
-/// (the `variables` list is optional). A type in the wrong list does not compile.
-#[macro_export]
-macro_rules! plugin_crate {
-    ($(#[$m:meta])* $vis:vis static $name:ident = [$($ty:ty),* $(,)?]
-        $(, variables = [$($var:ty),* $(,)?])? $(,)?;) => {
-        $(#[$m])*
-        $vis static $name: $crate::registry::PluginCrate = $crate::registry::PluginCrate {
-            name: env!("CARGO_PKG_NAME"),
-            factors: &[$(<$ty as $crate::registry::KindName>::KIND),*],
-            variables: &[$($(<$var as $crate::registry::KindName>::KIND),*)?],
-        };
-        $(const _: () = assert!(
-            $crate::registry::same_name(<$ty as $crate::registry::KindName>::CATEGORY, "factor"),
-            "a variable type in the factor list of plugin_crate!"
-        );)*
-        $($(const _: () = assert!(
-            $crate::registry::same_name(<$var as $crate::registry::KindName>::CATEGORY, "variable"),
-            "a factor type in the variables list of plugin_crate!"
-        );)*)?
-    };
+    #[error("factor `{kind}` has a {section} field `{field}` that the container reads itself")]
+    Reserved {
+        kind: &'static str,
+        section: &'static str,
+        field: &'static str,
+    },
 }
 
 /// All registered plugins of a category, sorted by name.
@@ -298,6 +221,9 @@ pub struct FactorSample {
 pub type BuildFn =
     fn(&serde_json::Value, &serde_json::Value) -> Result<Box<dyn Factor>, BuildError>;
 
+/// Reads a configuration once into a builder of factors.
+pub type ConfigureFn = fn(&serde_json::Value) -> Result<Box<dyn FactorBuilder>, BuildError>;
+
 /// Loads a saved factor (its fields, without `kind`).
 pub type LoadFn = fn(serde_json::Value) -> Result<Box<dyn Factor>, String>;
 
@@ -311,6 +237,8 @@ pub struct FactorPlugin {
     pub default_config: fn() -> serde_json::Value,
     /// Builds a validated factor from a (possibly partial) configuration and a measurement.
     pub build: BuildFn,
+    /// Reads a configuration once; the builder makes a factor per [`crate::Reading`].
+    pub configure: ConfigureFn,
     /// Loads what the factor's `Serialize` wrote, validated.
     pub load: LoadFn,
     /// A random measurement and random values for its keys.
@@ -371,6 +299,17 @@ fn build_kind<K: FactorKind>(
     Ok(Box::new(f))
 }
 
+fn configure_kind<K: FactorKind>(
+    config: &serde_json::Value,
+) -> Result<Box<dyn FactorBuilder>, BuildError> {
+    deserialize_section::<K::Config>("config", config)?;
+    Ok(Box::new(DocumentBuilder {
+        kind: K::NAME,
+        config: config.clone(),
+        build: build_kind::<K>,
+    }))
+}
+
 fn load_kind<K: FactorKind>(v: serde_json::Value) -> Result<Box<dyn Factor>, String> {
     let f: K = serde_path_to_error::deserialize(v).map_err(|e| path_message(&e))?;
     validate_factor(&f).map_err(|e| e.to_string())?;
@@ -408,6 +347,7 @@ impl FactorPlugin {
             capabilities: K::CAPABILITIES,
             default_config: default_config_kind::<K>,
             build: build_kind::<K>,
+            configure: configure_kind::<K>,
             load: load_kind::<K>,
             sample: sample_kind::<K>,
         }
@@ -430,6 +370,14 @@ pub fn factor_plugins() -> Vec<&'static FactorPlugin> {
 /// The factor kind registered under `name`.
 pub fn factor_plugin(name: &str) -> Result<&'static FactorPlugin, RegistryError> {
     find_plugin::<FactorPlugin>(name)
+}
+
+/// A builder of factors of a registered kind, its configuration read once.
+pub fn configure_factor(
+    kind: &str,
+    config: &serde_json::Value,
+) -> Result<Box<dyn FactorBuilder>, BuildError> {
+    (factor_plugin(kind)?.configure)(config)
 }
 
 /// Builds a factor of a registered kind.
