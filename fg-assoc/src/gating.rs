@@ -101,99 +101,15 @@ impl Hypotheses {
     }
 }
 
-/// Regularised lower incomplete gamma `P(a, x)` (series below `a + 1`, continued fraction above).
-pub fn gamma_p(a: f64, x: f64) -> f64 {
-    if x <= 0.0 {
-        return 0.0;
-    }
-    let gln = ln_gamma(a);
-    if x < a + 1.0 {
-        let (mut sum, mut del, mut ap) = (1.0 / a, 1.0 / a, a);
-        for _ in 0..1000 {
-            ap += 1.0;
-            del *= x / ap;
-            sum += del;
-            if del.abs() < sum.abs() * 1e-16 {
-                break;
-            }
-        }
-        (sum.ln() - x + a * x.ln() - gln).exp()
-    } else {
-        let tiny = 1e-300;
-        let mut b = x + 1.0 - a;
-        let mut c = 1.0 / tiny;
-        let mut d = 1.0 / b;
-        let mut h = d;
-        for i in 1..1000 {
-            let an = -(i as f64) * (i as f64 - a);
-            b += 2.0;
-            d = an * d + b;
-            if d.abs() < tiny {
-                d = tiny;
-            }
-            c = b + an / c;
-            if c.abs() < tiny {
-                c = tiny;
-            }
-            d = 1.0 / d;
-            let del = d * c;
-            h *= del;
-            if (del - 1.0).abs() < 1e-16 {
-                break;
-            }
-        }
-        1.0 - (-x + a * x.ln() - gln).exp() * h
-    }
-}
-
-/// `ln Γ(a)` (Lanczos, g = 7), accurate to about 1e-15 for `a > 0`.
-pub fn ln_gamma(a: f64) -> f64 {
-    const G: [f64; 9] = [
-        0.999_999_999_999_809_9,
-        676.520_368_121_885_1,
-        -1_259.139_216_722_402_8,
-        771.323_428_777_653_1,
-        -176.615_029_162_140_6,
-        12.507_343_278_686_905,
-        -0.138_571_095_265_720_12,
-        9.984_369_578_019_572e-6,
-        1.505_632_735_149_311_6e-7,
-    ];
-    if a < 0.5 {
-        return (std::f64::consts::PI / (std::f64::consts::PI * a).sin()).ln() - ln_gamma(1.0 - a);
-    }
-    let a = a - 1.0;
-    let mut x = G[0];
-    for (i, g) in G.iter().enumerate().skip(1) {
-        x += g / (a + i as f64);
-    }
-    let t = a + 7.5;
-    0.5 * (2.0 * std::f64::consts::PI).ln() + (a + 0.5) * t.ln() - t + x.ln()
-}
-
-/// The `p` quantile of the chi-square distribution with `k` degrees of freedom (bisection on
-/// `P(k/2, x/2)` to 1e-12 relative).
+/// The `p` quantile of the chi-square distribution with `k` degrees of freedom (statrs), the
+/// gate `γ` with `P(d² ≤ γ) = p`; `p ≤ 0` is 0, `p ≥ 1` (or `k ≤ 0`) no gate (`∞`).
 pub fn chi2_quantile(p: f64, k: f64) -> f64 {
-    let cdf = |x: f64| gamma_p(0.5 * k, 0.5 * x);
-    let (mut lo, mut hi) = (0.0, 1.0);
-    while cdf(hi) < p {
-        hi *= 2.0;
-        if hi > 1e6 {
-            return f64::INFINITY;
-        }
+    use statrs::distribution::{ChiSquared, ContinuousCDF};
+    match ChiSquared::new(k) {
+        Ok(d) if p > 0.0 && p < 1.0 => d.inverse_cdf(p),
+        Ok(_) if p <= 0.0 => 0.0,
+        _ => f64::INFINITY,
     }
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if cdf(mid) < p {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-        if hi - lo <= 1e-13 * hi {
-            break;
-        }
-    }
-    0.5 * (lo + hi)
 }
 
 /// Clusters of targets linked through shared gated detections (union-find); each cluster lists

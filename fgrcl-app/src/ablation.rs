@@ -153,7 +153,7 @@ fn mean_scale(scales: impl Iterator<Item = Option<[f64; 2]>>) -> Option<[f64; 2]
 }
 
 /// One row of the summary: a case and a robot over all seeds.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Default, Serialize)]
 pub struct Row {
     pub case: String,
     pub robot: usize,

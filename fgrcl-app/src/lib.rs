@@ -134,6 +134,32 @@ fn code_number(code: ExitCode) -> i32 {
         .map_or(1, i32::from)
 }
 
+/// Diagnostics (a solve that failed, a message rejected, with the robot, keyframe and
+/// reason as fields) go to standard error at the levels `FGRCL_LOG` names, as
+/// `warn` or `fgrcl_app::team=debug,warn`; without it only errors (none today) are shown.
+fn init_logging(filter: Option<&str>) -> Result<(), String> {
+    use tracing_subscriber::filter::{LevelFilter, Targets};
+    use tracing_subscriber::prelude::*;
+    let targets = match filter {
+        None => Targets::new().with_default(LevelFilter::ERROR),
+        Some(text) => text.parse::<Targets>().map_err(|e| {
+            format!(
+                "FGRCL_LOG={}: {e} (expected levels as `warn` or `fgrcl_app::team=debug,warn`)",
+                fg_core::text::clip(text)
+            )
+        })?,
+    };
+    let fmt = tracing_subscriber::fmt::layer()
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .without_time();
+    // A subscriber set before (a test harness) is kept.
+    let _ = tracing_subscriber::registry()
+        .with(fmt.with_filter(targets))
+        .try_init();
+    Ok(())
+}
+
 /// Every registry whole and free of duplicate names.
 fn check_registries(plugins: &[&PluginCrate]) -> Result<(), fg_core::RegistryError> {
     let mut crates = vec![&fg_factors::PLUGINS];
@@ -155,6 +181,10 @@ fn run_command(plugins: &[&PluginCrate]) -> ExitCode {
     }
     fg_solvers::link();
     fg_assoc::link();
+    if let Err(e) = init_logging(std::env::var("FGRCL_LOG").ok().as_deref()) {
+        eprintln!("error: {e}");
+        return ExitCode::from(EXIT_BAD_INPUT);
+    }
     if let Err(e) = check_registries(plugins) {
         eprintln!("error: {e}");
         return ExitCode::from(EXIT_BAD_INPUT);
@@ -207,5 +237,16 @@ mod tests {
         }
         assert_eq!(code_number(ExitCode::SUCCESS), 0);
         assert_eq!(code_number(ExitCode::FAILURE), 1);
+    }
+
+    #[test]
+    fn a_bad_log_filter_is_refused_naming_the_variable() {
+        let e = init_logging(Some("fgrcl_app=loud")).unwrap_err();
+        assert!(
+            e.starts_with("FGRCL_LOG=fgrcl_app=loud:") && e.contains("warn"),
+            "{e}"
+        );
+        init_logging(Some("fgrcl_app::team=debug,warn")).unwrap();
+        init_logging(None).unwrap();
     }
 }

@@ -628,6 +628,7 @@ mod team {
                 "--out",
                 &o_s,
             ])
+            .env("FGRCL_LOG", "warn")
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::piped())
             .spawn()
@@ -731,6 +732,13 @@ mod team {
         drop((team_pub, sensor_pub));
         let _ = session.close().wait();
         assert!(sent >= 3, "injected {sent} times");
+        // With FGRCL_LOG=warn each rejection is also a diagnostic (in the node's log), its
+        // reason a field.
+        let log = std::fs::read_to_string(out.join("nodes/robot0.log")).unwrap();
+        assert!(
+            log.contains("message rejected") && log.contains("message.rejected.other_team"),
+            "{log}"
+        );
         let t = std::fs::read_to_string(out.join("nodes/robot0.json")).unwrap();
         let got: NodeOutput = serde_json::from_str(&t).unwrap();
         let counts = &got.track.counts;

@@ -10,7 +10,7 @@ use fg_core::Key;
 use nalgebra::{DMatrix, DVector};
 
 use super::inputs::RobotStream;
-use super::{pose, warn, RobotEstimator};
+use super::{pose, RobotEstimator};
 use crate::config::ConfigError;
 use crate::team::message::DetectionFactor;
 use fg_solvers::Covariances;
@@ -141,7 +141,7 @@ impl RobotEstimator {
                 self.track
                     .counts
                     .add("detection.rejected.association_failed", dets.len());
-                warn(&format!("robot {me} keyframe {u}: {e}"));
+                tracing::warn!(robot = me, keyframe = u, error = %e, "association failed");
                 return Ok(false);
             }
         };

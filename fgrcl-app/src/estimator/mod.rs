@@ -332,7 +332,7 @@ impl RobotEstimator {
         // Inserting values and factors whose keys are present cannot fail.
         if let Err(e) = self.smoother.insert(step, vec![(key, v)], factors) {
             self.track.counts.add("estimator.insert_failed", 1);
-            warn(&format!("robot {} step {step}: {e}", self.id));
+            tracing::warn!(robot = self.id, step, error = %e, "insert failed");
         }
     }
 
@@ -482,7 +482,7 @@ impl RobotEstimator {
         }
         if let Err(e) = self.smoother.advance(k) {
             self.track.counts.add("estimator.marginalization_failed", 1);
-            warn(&format!("robot {me} keyframe {k}: {e}"));
+            tracing::warn!(robot = me, keyframe = k, error = %e, "marginalization failed");
         }
         self.solve();
         // Scans ready for association.
@@ -582,14 +582,8 @@ impl RobotEstimator {
 
     fn solve(&mut self) {
         if let Err(e) = self.smoother.solve() {
-            warn(&format!("robot {}: solve failed: {e}", self.id));
+            tracing::warn!(robot = self.id, error = %e, "solve failed");
             self.track.solve_failures += 1;
         }
-    }
-}
-
-pub(crate) fn warn(msg: &str) {
-    if std::env::var_os("FGRCL_VERBOSE").is_some() {
-        eprintln!("warning: {msg}");
     }
 }

@@ -65,42 +65,85 @@ pub fn read_tum(text: &str) -> Vec<(f64, f64, f64, f64)> {
         .collect()
 }
 
-const CSV_HEADER: &str = "case,robot,seeds,position_rmse_mean,position_rmse_std,position_rmse_min,position_rmse_max,aligned_position_rmse_mean,formation_rmse_mean,relative_position_rmse_mean,smoothed_position_rmse_mean,smoothed_heading_rmse_deg_mean,smoothed_formation_rmse_mean,heading_rmse_deg_mean,heading_rmse_deg_std,heading_rmse_deg_min,heading_rmse_deg_max,max_position_error,step_ms_median,step_ms_p99,detections_total,detections_validated,correct,wrong_target,clutter_accepted,missed,clutter_rejected,solve_failures,all_finite";
+const CSV_HEADER: [&str; 29] = [
+    "case",
+    "robot",
+    "seeds",
+    "position_rmse_mean",
+    "position_rmse_std",
+    "position_rmse_min",
+    "position_rmse_max",
+    "aligned_position_rmse_mean",
+    "formation_rmse_mean",
+    "relative_position_rmse_mean",
+    "smoothed_position_rmse_mean",
+    "smoothed_heading_rmse_deg_mean",
+    "smoothed_formation_rmse_mean",
+    "heading_rmse_deg_mean",
+    "heading_rmse_deg_std",
+    "heading_rmse_deg_min",
+    "heading_rmse_deg_max",
+    "max_position_error",
+    "step_ms_median",
+    "step_ms_p99",
+    "detections_total",
+    "detections_validated",
+    "correct",
+    "wrong_target",
+    "clutter_accepted",
+    "missed",
+    "clutter_rejected",
+    "solve_failures",
+    "all_finite",
+];
 
-fn csv_row(r: &Row) -> String {
+/// One row of `summary.csv`, in the header's order (fixed decimals, as printed before).
+fn csv_row(r: &Row) -> [String; CSV_HEADER.len()] {
     let i = &r.identity;
-    format!(
-        "{},{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.6},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{},{},{},{},{},{},{},{}",
-        r.case,
-        r.robot,
-        r.seeds,
-        r.position_rmse.mean,
-        r.position_rmse.std,
-        r.position_rmse.min,
-        r.position_rmse.max,
-        r.aligned_position_rmse.mean,
-        r.formation_rmse.mean,
-        r.relative_position_rmse.mean,
-        r.smoothed_position_rmse.mean,
-        r.smoothed_heading_rmse_deg.mean,
-        r.smoothed_formation_rmse.mean,
-        r.heading_rmse_deg.mean,
-        r.heading_rmse_deg.std,
-        r.heading_rmse_deg.min,
-        r.heading_rmse_deg.max,
-        r.max_position_error,
-        r.step_ms_median,
-        r.step_ms_p99,
-        r.detections_total,
-        r.detections_validated,
-        i.correct,
-        i.wrong_target,
-        i.clutter_accepted,
-        i.missed,
-        i.clutter_rejected,
-        r.solve_failures,
-        r.all_finite
-    )
+    let f6 = |x: f64| format!("{x:.6}");
+    let f4 = |x: f64| format!("{x:.4}");
+    [
+        r.case.clone(),
+        r.robot.to_string(),
+        r.seeds.to_string(),
+        f6(r.position_rmse.mean),
+        f6(r.position_rmse.std),
+        f6(r.position_rmse.min),
+        f6(r.position_rmse.max),
+        f6(r.aligned_position_rmse.mean),
+        f6(r.formation_rmse.mean),
+        f6(r.relative_position_rmse.mean),
+        f6(r.smoothed_position_rmse.mean),
+        f4(r.smoothed_heading_rmse_deg.mean),
+        f6(r.smoothed_formation_rmse.mean),
+        f4(r.heading_rmse_deg.mean),
+        f4(r.heading_rmse_deg.std),
+        f4(r.heading_rmse_deg.min),
+        f4(r.heading_rmse_deg.max),
+        f4(r.max_position_error),
+        f4(r.step_ms_median),
+        f4(r.step_ms_p99),
+        r.detections_total.to_string(),
+        r.detections_validated.to_string(),
+        i.correct.to_string(),
+        i.wrong_target.to_string(),
+        i.clutter_accepted.to_string(),
+        i.missed.to_string(),
+        i.clutter_rejected.to_string(),
+        r.solve_failures.to_string(),
+        r.all_finite.to_string(),
+    ]
+}
+
+/// `summary.csv`: the header and one row per case and robot (fields quoted as CSV needs).
+fn summary_csv(rows: &[Row]) -> Result<String, csv::Error> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(CSV_HEADER)?;
+    for r in rows {
+        w.write_record(csv_row(r))?;
+    }
+    let bytes = w.into_inner().map_err(|e| e.into_error())?;
+    Ok(String::from_utf8_lossy(&bytes).into_owned())
 }
 
 /// The table printed and put in the report.
@@ -166,13 +209,8 @@ pub fn write_all(a: &Ablation, dir: &Path) -> Result<Vec<PathBuf>, ConfigError> 
         &p,
         &serde_json::to_string_pretty(&summary).map_err(|e| io(&p, e))?,
     )?;
-    let mut csv = String::from(CSV_HEADER);
-    csv.push('\n');
-    for r in &a.rows {
-        csv.push_str(&csv_row(r));
-        csv.push('\n');
-    }
-    write(&dir.join("summary.csv"), &csv)?;
+    let p = dir.join("summary.csv");
+    write(&p, &summary_csv(&a.rows).map_err(|e| io(&p, e))?)?;
     if a.base.output.tum {
         for (case, per) in a.cases.iter().zip(&a.runs) {
             for run in per {
@@ -259,5 +297,25 @@ mod tests {
             assert!(fg_core::manifold::wrap_angle(b.3 - p.theta).abs() < 1e-9);
         }
         assert_eq!(slug("a=b,c"), "a_b_c");
+    }
+
+    #[test]
+    fn a_case_label_with_commas_and_quotes_stays_one_csv_field() {
+        let label = "gate=\"0.9,0.99\"";
+        let row = Row {
+            case: label.into(),
+            robot: 2,
+            ..Default::default()
+        };
+        let text = summary_csv(&[row]).unwrap();
+        let mut r = csv::Reader::from_reader(text.as_bytes());
+        assert_eq!(r.headers().unwrap().len(), CSV_HEADER.len());
+        let rows: Vec<csv::StringRecord> = r.records().map(Result::unwrap).collect();
+        assert_eq!(rows.len(), 1);
+        assert_eq!(rows[0].len(), CSV_HEADER.len());
+        assert_eq!(
+            (&rows[0][0], &rows[0][1], &rows[0][3]),
+            (label, "2", "0.000000")
+        );
     }
 }

@@ -133,7 +133,7 @@ impl Inbox {
         match TeamMessage::decode(bytes, self.encoding, &self.rx) {
             Err(e) => {
                 self.counts.add(e.reason(), 1);
-                crate::estimator::warn(&format!("robot {}: message rejected: {e}", self.rx.me));
+                tracing::warn!(robot = self.rx.me, reason = e.reason(), error = %e, "message rejected");
             }
             Ok(m) => {
                 let (j, s) = (m.sender(), m.step());
