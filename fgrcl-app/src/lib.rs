@@ -136,15 +136,16 @@ fn code_number(code: ExitCode) -> i32 {
 
 /// Diagnostics (a solve that failed, a message rejected, with the robot, keyframe and
 /// reason as fields) go to standard error at the levels `FGRCL_LOG` names, as
-/// `warn` or `fgrcl_app::team=debug,warn`; without it only errors (none today) are shown.
+/// `fgrcl_app=warn` (ours) or `warn` (Zenoh's too); without it nothing is shown (the counts
+/// in the outputs hold every outcome).
 fn init_logging(filter: Option<&str>) -> Result<(), String> {
     use tracing_subscriber::filter::{LevelFilter, Targets};
     use tracing_subscriber::prelude::*;
     let targets = match filter {
-        None => Targets::new().with_default(LevelFilter::ERROR),
+        None => Targets::new().with_default(LevelFilter::OFF),
         Some(text) => text.parse::<Targets>().map_err(|e| {
             format!(
-                "FGRCL_LOG={}: {e} (expected levels as `warn` or `fgrcl_app::team=debug,warn`)",
+                "FGRCL_LOG={}: {e} (expected levels as `fgrcl_app=warn` or `fgrcl_app::team=debug,warn`)",
                 fg_core::text::clip(text)
             )
         })?,

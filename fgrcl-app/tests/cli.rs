@@ -628,7 +628,7 @@ mod team {
                 "--out",
                 &o_s,
             ])
-            .env("FGRCL_LOG", "warn")
+            .env("FGRCL_LOG", "fgrcl_app=warn")
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::piped())
             .spawn()
