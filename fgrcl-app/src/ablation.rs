@@ -2,9 +2,9 @@
 //! `--case`s) crossed with seeds, run on both cores, summarised per case and robot.
 
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
-use std::sync::Mutex;
 
 use fg_assoc::metrics::IdentityMetrics;
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::config::{field, Config, ConfigError};
@@ -282,15 +282,14 @@ pub fn ablate(
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     bar.set_message(format!("0/{} runs", jobs.len()));
-    let next = AtomicUsize::new(0);
     let finished = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<Result<RunResult, ConfigError>>>> =
-        Mutex::new((0..jobs.len()).map(|_| None).collect());
-    std::thread::scope(|scope| {
-        for _ in 0..threads.max(1) {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(&(c, s)) = jobs.get(i) else { break };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build()
+        .map_err(|e| field("--threads", e.to_string()))?;
+    let results: Vec<Result<RunResult, ConfigError>> = pool.install(|| {
+        jobs.par_iter()
+            .map(|&(c, s)| {
                 let mut cfg = configs[c].clone();
                 cfg.set_seed(seeds[s]);
                 let t = std::time::Instant::now();
@@ -319,22 +318,17 @@ pub fn ablate(
                         t.elapsed().as_secs_f64()
                     );
                 }
-                if let Ok(mut v) = results.lock() {
-                    v[i] = Some(r);
-                }
-            });
-        }
+                r
+            })
+            .collect()
     });
     bar.finish_and_clear();
-    let mut flat = results
-        .into_inner()
-        .map_err(|_| field("", "a run thread panicked"))?
-        .into_iter();
+    let mut flat = results.into_iter();
     let mut runs = Vec::new();
     for _ in &cases {
         let mut per = Vec::new();
         for _ in &seeds {
-            match flat.next().flatten() {
+            match flat.next() {
                 Some(r) => per.push(r?),
                 None => return Err(field("", "a run did not finish")),
             }

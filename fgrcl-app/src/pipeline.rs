@@ -105,7 +105,9 @@ pub fn run_with_progress(
         })
         .collect::<Result<_, _>>()?;
     // The robots' keyframe updates only read what was sent before them, so they run in
-    // parallel: each worker keeps its robots for the whole run.
+    // parallel: each worker keeps its robots for the whole run. The workers meet at a barrier
+    // every keyframe, so each is its own thread (scoped, not a pool's task: tasks waiting at a
+    // barrier could hold every thread of a pool while the task they wait for is queued).
     let per = n.div_ceil(robot_threads.clamp(1, n));
     let workers = n.div_ceil(per);
     let barrier = Barrier::new(workers);

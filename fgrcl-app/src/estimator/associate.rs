@@ -4,8 +4,8 @@
 use fg_assoc::gating::chi2_quantile;
 use fg_assoc::metrics::{decisions, identity_metrics};
 use fg_assoc::problem::{Scan, Space, Target};
-use fg_assoc::weights::factor_weights;
-use fg_assoc::Hypotheses;
+use fg_assoc::weights::{factor_weights, WeightedMeasurement};
+use fg_assoc::{Association, Hypotheses};
 use fg_core::Key;
 use nalgebra::{DMatrix, DVector};
 
@@ -25,6 +25,13 @@ fn gate(p_g: f64, dim: usize) -> f64 {
     }
 }
 
+/// The team mates predicted in view of one scan: their predicted measurements and
+/// innovation covariances, and their robot ids.
+struct Predicted {
+    targets: Vec<Target>,
+    ids: Vec<usize>,
+}
+
 impl RobotEstimator {
     /// Associates the own scan of keyframe `u`; adds its detection factors. Returns whether
     /// any was added.
@@ -35,11 +42,50 @@ impl RobotEstimator {
         own: &RobotStream,
         marginals: &mut Covariances,
     ) -> Result<bool, ConfigError> {
-        let me = self.id;
         let dets = &own.detections[u];
-        let a = self.assoc.clone();
-        let mut targets = Vec::new();
-        let mut ids = Vec::new();
+        let Predicted { targets, ids } = self.predict(u, k, marginals)?;
+        if targets.is_empty() {
+            self.track
+                .counts
+                .add("detection.rejected.no_target_in_view", dets.len());
+            return Ok(false);
+        }
+        let truth: Vec<Option<usize>> = dets
+            .iter()
+            .map(|d| d.truth.and_then(|t| ids.iter().position(|&j| j == t)))
+            .collect();
+        let scan = self.scan(own, u, targets, truth.clone());
+        let assoc = match self.associator.associate(&scan) {
+            Ok(x) => x,
+            Err(e) => {
+                self.track
+                    .counts
+                    .add("detection.rejected.association_failed", dets.len());
+                tracing::warn!(robot = self.id, keyframe = u, error = %e, "association failed");
+                return Ok(false);
+            }
+        };
+        self.count_decisions(u, &scan, &assoc, ids.len());
+        self.track.identity.add(&identity_metrics(&assoc, &truth));
+        let a = &self.assoc;
+        let weighted = factor_weights(&scan, &assoc, a.weight_rule, a.min_weight);
+        self.add_weighted(u, &ids, weighted)
+    }
+
+    /// Prediction: every team mate available at `k` with an estimate at `u`, its predicted
+    /// body-frame measurement `ẑ` and innovation covariance `S = H P Hᵀ + R`, kept when it is
+    /// within the field of view and range by the margin of `fov_margin_sigmas` σ.
+    fn predict(
+        &self,
+        u: usize,
+        k: usize,
+        marginals: &mut Covariances,
+    ) -> Result<Predicted, ConfigError> {
+        let (me, margin) = (self.id, self.assoc.fov_margin_sigmas);
+        let mut out = Predicted {
+            targets: Vec::new(),
+            ids: Vec::new(),
+        };
         let ki = pose(me, u);
         let candidates: Vec<usize> = (0..self.n)
             .filter(|&j| j != me && self.available(j, k) && self.estimate(j, u).is_some())
@@ -87,34 +133,37 @@ impl RobotEstimator {
             // The bearing is the last component.
             let sd = s[(d - 1, d - 1)].max(0.0).sqrt();
             let dist = (xj.t - xi.t).norm();
-            if r[d - 1].abs() > self.half_fov + a.fov_margin_sigmas * sd
-                || dist > self.detection_range + a.fov_margin_sigmas * sd * dist.max(1.0)
+            if r[d - 1].abs() > self.half_fov + margin * sd
+                || dist > self.detection_range + margin * sd * dist.max(1.0)
             {
                 continue;
             }
-            targets.push(Target {
+            out.targets.push(Target {
                 id: None,
                 zhat: DVector::from_vec(r),
                 s,
             });
-            ids.push(j);
+            out.ids.push(j);
         }
-        if targets.is_empty() {
-            self.track
-                .counts
-                .add("detection.rejected.no_target_in_view", dets.len());
-            return Ok(false);
-        }
-        let truth: Vec<Option<usize>> = dets
-            .iter()
-            .map(|d| d.truth.and_then(|t| ids.iter().position(|&j| j == t)))
-            .collect();
+        Ok(out)
+    }
+
+    /// The scan: the detections of keyframe `u` (range and bearing when detections carry
+    /// ranges, else the bearing) against the predicted targets, gated at the χ² quantile.
+    fn scan(
+        &self,
+        own: &RobotStream,
+        u: usize,
+        targets: Vec<Target>,
+        truth: Vec<Option<usize>>,
+    ) -> Scan {
+        let a = &self.assoc;
         let ranged = self.front.detection_range;
         let d = if ranged { 2 } else { 1 };
-        let scan = Scan {
+        Scan {
             d,
             targets,
-            detections: dets
+            detections: own.detections[u]
                 .iter()
                 .map(|d| {
                     if ranged {
@@ -133,22 +182,16 @@ impl RobotEstimator {
             } else {
                 Space::Bearing
             },
-            truth: Some(truth.clone()),
-        };
-        let assoc = match self.associator.associate(&scan) {
-            Ok(x) => x,
-            Err(e) => {
-                self.track
-                    .counts
-                    .add("detection.rejected.association_failed", dets.len());
-                tracing::warn!(robot = me, keyframe = u, error = %e, "association failed");
-                return Ok(false);
-            }
-        };
-        let hyp = Hypotheses::new(&scan);
-        let decided = decisions(&assoc);
+            truth: Some(truth),
+        }
+    }
+
+    /// Counts each detection's outcome (validated, gated out, rejected as clutter).
+    fn count_decisions(&mut self, u: usize, scan: &Scan, assoc: &Association, targets: usize) {
+        let hyp = Hypotheses::new(scan);
+        let decided = decisions(assoc);
         for (jd, d) in decided.iter().enumerate() {
-            let gated = (0..ids.len()).any(|t| hyp.gated(jd, t));
+            let gated = (0..targets).any(|t| hyp.gated(jd, t));
             let why = match (d, gated) {
                 (Some(_), _) => "detection.validated",
                 (None, false) => "detection.gated_out",
@@ -160,10 +203,20 @@ impl RobotEstimator {
         if let Some(v) = self.track.detections_validated.get_mut(u) {
             *v = validated;
         }
-        self.track.identity.add(&identity_metrics(&assoc, &truth));
-        let weighted = factor_weights(&scan, &assoc, a.weight_rule, a.min_weight);
-        let mut added = false;
+    }
+
+    /// Weighting: one detection factor per weighted pairing, its information scaled by the
+    /// association weight; world-frame kinds take the bearing plus the observer's heading.
+    fn add_weighted(
+        &mut self,
+        u: usize,
+        ids: &[usize],
+        weighted: Vec<WeightedMeasurement>,
+    ) -> Result<bool, ConfigError> {
+        let me = self.id;
+        let ranged = self.front.detection_range;
         let heading = self.estimate(me, u).map_or(0.0, |x| x.theta);
+        let mut added = false;
         for w in weighted {
             let target = ids[w.target];
             let (range, body) = if ranged {

@@ -24,6 +24,7 @@ mod counts;
 mod cpu;
 pub mod frontend;
 pub mod inputs;
+mod keyframe;
 pub mod live;
 mod messages;
 
@@ -33,9 +34,8 @@ use std::time::Instant;
 use fg_assoc::metrics::IdentityMetrics;
 use fg_assoc::Associator;
 use fg_core::factor::Factor;
-use fg_core::manifold::se2::adjoint2;
 use fg_core::{Key, Pose2, Value};
-use fg_solvers::{Covariances, FixedLagSmoother, IncrementalSmoother, Smoother};
+use fg_solvers::{FixedLagSmoother, IncrementalSmoother, Smoother};
 use nalgebra::{DMatrix, Matrix3};
 use serde::Serialize;
 
@@ -429,128 +429,6 @@ impl RobotEstimator {
                         vec![f],
                     )
                     .map_err(|e| crate::config::field("estimator", e.to_string()))?;
-            }
-        }
-        Ok(())
-    }
-
-    /// Own ranges and landmarks, the window moved and solved, own scans associated, the own
-    /// estimate recorded.
-    fn own_measurements(
-        &mut self,
-        k: usize,
-        own: &RobotStream,
-        (start, cpu): (Instant, f64),
-    ) -> Result<(), ConfigError> {
-        let me = self.id;
-        // Own ranges.
-        for r in &own.ranges[k] {
-            let other = match (r.a == me, r.b == me) {
-                (true, _) => r.b,
-                (_, true) => r.a,
-                _ => continue,
-            };
-            if !self.available(other, k) {
-                self.track.counts.add("uwb.rejected.unavailable", 1);
-                continue;
-            }
-            let f = self.front.uwb(pose(r.a, k), pose(r.b, k), r.range)?;
-            self.add_or_wait(k, vec![pose(r.a, k), pose(r.b, k)], f, UWB)?;
-        }
-        // Own observations of known landmarks.
-        for o in &own.landmark_observations[k] {
-            let key = Key::landmark(o.landmark as u64);
-            if !self.has(key) {
-                self.track.counts.add("landmark.rejected.not_in_map", 1);
-                continue;
-            }
-            let f = self.front.landmark(pose(me, k), key, o.range, o.bearing)?;
-            self.add_or_wait(k, vec![pose(me, k), key], f, LANDMARK)?;
-        }
-        self.scans.push(k);
-        self.track.detections_total.push(own.detections[k].len());
-        self.track.detections_validated.push(0);
-        // Pending factors whose poses arrived, or that fell out of the window.
-        let first = self.first_kept(k);
-        let pending = std::mem::take(&mut self.pending);
-        for p in pending {
-            if p.step < first {
-                self.track.counts.add(p.stream.late, 1);
-            } else {
-                self.add_or_wait(p.step, p.keys, p.factor, p.stream)?;
-            }
-        }
-        if let Err(e) = self.smoother.advance(k) {
-            self.track.counts.add("estimator.marginalization_failed", 1);
-            tracing::warn!(robot = me, keyframe = k, error = %e, "marginalization failed");
-        }
-        self.solve();
-        // Scans ready for association.
-        let mut marginals: Option<Covariances> = None;
-        let mut added = false;
-        let scans = std::mem::take(&mut self.scans);
-        for u in scans {
-            let dets = &own.detections[u];
-            if u < first {
-                self.track.counts.add("detection.rejected.late", dets.len());
-                continue;
-            }
-            let waiting =
-                (0..self.n).any(|j| j != me && self.available(j, k) && !self.has(pose(j, u)));
-            if waiting && u > first {
-                self.scans.push(u);
-                continue;
-            }
-            if dets.is_empty() {
-                continue;
-            }
-            if marginals.is_none() {
-                marginals = self.smoother.covariances().ok();
-            }
-            match marginals.as_mut() {
-                Some(m) => added |= self.associate(u, k, own, m)?,
-                None => self
-                    .track
-                    .counts
-                    .add("detection.rejected.no_covariance", dets.len()),
-            }
-        }
-        if added {
-            self.solve();
-        }
-        // Own estimate and its covariance for the broadcast: the marginal of this keyframe's
-        // association (before its detections: conservative), else a fresh one once per window,
-        // else the last one propagated through the odometry (`Ad P Adᵀ + Q`, conservative).
-        let x = self.estimate(me, k).unwrap_or_else(Pose2::identity);
-        if marginals.is_none() && k.is_multiple_of(self.smoother.lag()) {
-            marginals = self.smoother.covariances().ok();
-        }
-        match marginals
-            .as_mut()
-            .and_then(|m| self.smoother.joint_covariance(m, &[pose(me, k)]).ok())
-        {
-            Some(c) => self.own_cov = to_matrix3(&self.planar(c, 1)),
-            None => {
-                if let Some(odo) = &own.odometry[k] {
-                    let ad = adjoint2(&self.scaled(me, &odo.z).inverse());
-                    self.own_cov = ad * self.own_cov * ad.transpose() + odo.cov;
-                }
-            }
-        }
-        self.track.estimate.push(x);
-        self.track.odometry_scale = self
-            .front
-            .odometry_scaled
-            .then(|| self.scale_estimate(me))
-            .flatten();
-        self.track.step_seconds.push(start.elapsed().as_secs_f64());
-        self.track.step_cpu_seconds.push(thread_cpu_seconds() - cpu);
-        // The fixed-lag estimates of the keyframes still in the window.
-        self.track.smoothed.push(x);
-        let f = self.track.first_keyframe;
-        for u in self.first_kept(k).max(f)..k {
-            if let Some(p) = self.estimate(me, u) {
-                self.track.smoothed[u - f] = p;
             }
         }
         Ok(())

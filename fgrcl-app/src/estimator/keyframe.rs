@@ -1,0 +1,164 @@
+//! Steps 2-5 of a keyframe after the own motion: own ranges and landmark observations, the
+//! pending factors released, the window moved and solved, the ready scans associated, and
+//! the own estimate recorded.
+
+use std::time::Instant;
+
+use fg_core::manifold::se2::adjoint2;
+use fg_core::{Key, Pose2};
+use fg_solvers::Covariances;
+
+use super::cpu::thread_cpu_seconds;
+use super::inputs::RobotStream;
+use super::{pose, to_matrix3, RobotEstimator, LANDMARK, UWB};
+use crate::config::ConfigError;
+
+impl RobotEstimator {
+    /// Own ranges and landmarks, the window moved and solved, own scans associated, the own
+    /// estimate recorded.
+    pub(super) fn own_measurements(
+        &mut self,
+        k: usize,
+        own: &RobotStream,
+        (start, cpu): (Instant, f64),
+    ) -> Result<(), ConfigError> {
+        self.own_ranges_and_landmarks(k, own)?;
+        self.scans.push(k);
+        self.track.detections_total.push(own.detections[k].len());
+        self.track.detections_validated.push(0);
+        self.release_pending(k)?;
+        if let Err(e) = self.smoother.advance(k) {
+            self.track.counts.add("estimator.marginalization_failed", 1);
+            tracing::warn!(robot = self.id, keyframe = k, error = %e, "marginalization failed");
+        }
+        self.solve();
+        let (marginals, added) = self.associate_ready_scans(k, own)?;
+        if added {
+            self.solve();
+        }
+        self.record_estimate(k, own, marginals);
+        self.track.step_seconds.push(start.elapsed().as_secs_f64());
+        self.track.step_cpu_seconds.push(thread_cpu_seconds() - cpu);
+        Ok(())
+    }
+
+    /// The own UWB ranges to available team mates and the own observations of known
+    /// landmarks, as factors (or waiting for the team mate's pose).
+    fn own_ranges_and_landmarks(&mut self, k: usize, own: &RobotStream) -> Result<(), ConfigError> {
+        let me = self.id;
+        for r in &own.ranges[k] {
+            let other = match (r.a == me, r.b == me) {
+                (true, _) => r.b,
+                (_, true) => r.a,
+                _ => continue,
+            };
+            if !self.available(other, k) {
+                self.track.counts.add("uwb.rejected.unavailable", 1);
+                continue;
+            }
+            let f = self.front.uwb(pose(r.a, k), pose(r.b, k), r.range)?;
+            self.add_or_wait(k, vec![pose(r.a, k), pose(r.b, k)], f, UWB)?;
+        }
+        for o in &own.landmark_observations[k] {
+            let key = Key::landmark(o.landmark as u64);
+            if !self.has(key) {
+                self.track.counts.add("landmark.rejected.not_in_map", 1);
+                continue;
+            }
+            let f = self.front.landmark(pose(me, k), key, o.range, o.bearing)?;
+            self.add_or_wait(k, vec![pose(me, k), key], f, LANDMARK)?;
+        }
+        Ok(())
+    }
+
+    /// Pending factors whose poses arrived are added; those that fell out of the window are
+    /// counted late.
+    fn release_pending(&mut self, k: usize) -> Result<(), ConfigError> {
+        let first = self.first_kept(k);
+        for p in std::mem::take(&mut self.pending) {
+            if p.step < first {
+                self.track.counts.add(p.stream.late, 1);
+            } else {
+                self.add_or_wait(p.step, p.keys, p.factor, p.stream)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The own scans ready for association (every available team mate's pose of that keyframe
+    /// present, or the scan about to leave the window) associated with one set of marginals.
+    /// Returns the marginals (if computed) and whether a detection factor was added.
+    fn associate_ready_scans(
+        &mut self,
+        k: usize,
+        own: &RobotStream,
+    ) -> Result<(Option<Covariances>, bool), ConfigError> {
+        let (me, first) = (self.id, self.first_kept(k));
+        let mut marginals: Option<Covariances> = None;
+        let mut added = false;
+        for u in std::mem::take(&mut self.scans) {
+            let dets = &own.detections[u];
+            if u < first {
+                self.track.counts.add("detection.rejected.late", dets.len());
+                continue;
+            }
+            let waiting =
+                (0..self.n).any(|j| j != me && self.available(j, k) && !self.has(pose(j, u)));
+            if waiting && u > first {
+                self.scans.push(u);
+                continue;
+            }
+            if dets.is_empty() {
+                continue;
+            }
+            if marginals.is_none() {
+                marginals = self.smoother.covariances().ok();
+            }
+            match marginals.as_mut() {
+                Some(m) => added |= self.associate(u, k, own, m)?,
+                None => self
+                    .track
+                    .counts
+                    .add("detection.rejected.no_covariance", dets.len()),
+            }
+        }
+        Ok((marginals, added))
+    }
+
+    /// The own estimate of keyframe `k` and its covariance for the broadcast: the marginal of
+    /// this keyframe's association (before its detections: conservative), else a fresh one
+    /// once per window, else the last one propagated through the odometry (`Ad P Adᵀ + Q`,
+    /// conservative); and the fixed-lag estimates of the keyframes still in the window.
+    fn record_estimate(&mut self, k: usize, own: &RobotStream, mut marginals: Option<Covariances>) {
+        let me = self.id;
+        let x = self.estimate(me, k).unwrap_or_else(Pose2::identity);
+        if marginals.is_none() && k.is_multiple_of(self.smoother.lag()) {
+            marginals = self.smoother.covariances().ok();
+        }
+        match marginals
+            .as_mut()
+            .and_then(|m| self.smoother.joint_covariance(m, &[pose(me, k)]).ok())
+        {
+            Some(c) => self.own_cov = to_matrix3(&self.planar(c, 1)),
+            None => {
+                if let Some(odo) = &own.odometry[k] {
+                    let ad = adjoint2(&self.scaled(me, &odo.z).inverse());
+                    self.own_cov = ad * self.own_cov * ad.transpose() + odo.cov;
+                }
+            }
+        }
+        self.track.estimate.push(x);
+        self.track.odometry_scale = self
+            .front
+            .odometry_scaled
+            .then(|| self.scale_estimate(me))
+            .flatten();
+        self.track.smoothed.push(x);
+        let f = self.track.first_keyframe;
+        for u in self.first_kept(k).max(f)..k {
+            if let Some(p) = self.estimate(me, u) {
+                self.track.smoothed[u - f] = p;
+            }
+        }
+    }
+}
