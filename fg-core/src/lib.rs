@@ -47,7 +47,8 @@ pub use manifold::{
 };
 pub use noise::{NoiseError, NoiseModel, NoiseSpec};
 pub use registry::{
-    BuildError, Capabilities, FactorKind, FactorPlugin, FieldDoc, Plugin, RegistryError, Schema,
+    BuildError, Capabilities, FactorKind, FactorPlugin, FieldDoc, FieldError, Plugin,
+    RegistryError, Schema,
 };
 pub use robust::RobustKernel;
 pub use typed::{Inputs, Jacobians, Model, NoConfig, Typed};

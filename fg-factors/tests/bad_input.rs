@@ -196,3 +196,25 @@ fn a_setting_of_the_configuration_is_not_a_measurement_field() {
     let e = err("prior_pose2", json!({}), json!({"keys": K, "z": z}));
     assert!(e.contains("2 keys") && e.contains("`key`"), "{e}");
 }
+
+#[test]
+fn a_bad_value_inside_a_container_field_is_named_by_its_path() {
+    let e = err(
+        "range_pose2",
+        json!({}),
+        json!({"keys": K, "range": 1.0, "weight": "high"}),
+    );
+    assert!(e.starts_with("measurement.weight:"), "{e}");
+    let e = err(
+        "range_pose2",
+        json!({}),
+        json!({"keys": ["x0:0", 7.5], "range": 1.0}),
+    );
+    assert!(e.starts_with("measurement.keys[1]:"), "{e}");
+    let e = err(
+        "range_pose2",
+        json!({"robust": {"type": "huber", "k": "wide"}}),
+        json!({"keys": K, "range": 1.0}),
+    );
+    assert!(e.starts_with("config.robust"), "{e}");
+}

@@ -19,8 +19,8 @@
 //! factors), and [`Gnc::weights`] keeps the final weights.
 
 use fg_core::factor::{Factor, FactorError};
-use fg_core::Schema;
 use fg_core::{FactorGraph, Key, NoiseModel, RobustKernel, Values};
+use fg_core::{FieldError, Schema};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SolveError;
@@ -91,21 +91,25 @@ impl Default for GncSettings {
 }
 
 impl GncSettings {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         if !(self.mu_step.is_finite() && self.mu_step > 1.0) {
-            return Err(format!("mu_step: must be above 1, got {}", self.mu_step));
+            return Err(FieldError::new(
+                "mu_step",
+                format!("must be above 1, got {}", self.mu_step),
+            ));
         }
         if self.max_iterations == 0 {
-            return Err("max_iterations: must be at least 1".into());
+            return Err(FieldError::new("max_iterations", "must be at least 1"));
         }
         if let Some(t) = self.inlier_threshold {
             if !(t.is_finite() && t > 0.0) {
-                return Err(format!(
-                    "inlier_threshold: must be finite and positive, got {t}"
+                return Err(FieldError::new(
+                    "inlier_threshold",
+                    format!("must be finite and positive, got {t}"),
                 ));
             }
         }
-        self.inner.validate().map_err(|e| format!("inner.{e}"))
+        self.inner.validate().map_err(|e| e.under("inner"))
     }
 }
 

@@ -9,8 +9,8 @@
 
 use std::time::Instant;
 
-use fg_core::Schema;
 use fg_core::{FactorGraph, Values};
+use fg_core::{FieldError, Schema};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SolveError;
@@ -77,13 +77,16 @@ impl Default for LevenbergMarquardtSettings {
 }
 
 impl LevenbergMarquardtSettings {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         self.stopping.validate()?;
         let pos = |name: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(format!("{name}: must be finite and positive, got {v}"))
+                Err(FieldError::new(
+                    name,
+                    format!("must be finite and positive, got {v}"),
+                ))
             }
         };
         pos("lambda_initial", self.lambda_initial)?;
@@ -91,21 +94,21 @@ impl LevenbergMarquardtSettings {
         pos("min_diagonal", self.min_diagonal)?;
         pos("max_diagonal", self.max_diagonal)?;
         if !(self.lambda_factor.is_finite() && self.lambda_factor > 1.0) {
-            return Err(format!(
-                "lambda_factor: must be greater than 1, got {}",
-                self.lambda_factor
+            return Err(FieldError::new(
+                "lambda_factor",
+                format!("must be greater than 1, got {}", self.lambda_factor),
             ));
         }
         if !(self.min_gain_ratio.is_finite() && (0.0..1.0).contains(&self.min_gain_ratio)) {
-            return Err(format!(
-                "min_gain_ratio: must be in [0, 1), got {}",
-                self.min_gain_ratio
+            return Err(FieldError::new(
+                "min_gain_ratio",
+                format!("must be in [0, 1), got {}", self.min_gain_ratio),
             ));
         }
         if !(self.lambda_min >= 0.0 && self.lambda_min <= self.lambda_initial) {
-            return Err(format!(
-                "lambda_min: must be in [0, lambda_initial], got {}",
-                self.lambda_min
+            return Err(FieldError::new(
+                "lambda_min",
+                format!("must be in [0, lambda_initial], got {}", self.lambda_min),
             ));
         }
         Ok(())

@@ -79,19 +79,8 @@ pub fn solver_plugin(name: &str) -> Result<&'static SolverPlugin, RegistryError>
     SolverPlugin::find(name)
 }
 
-fn invalid(message: String) -> BuildError {
-    match message.split_once(": ") {
-        Some((path, m)) => BuildError::Field {
-            section: "config",
-            path: path.into(),
-            message: m.into(),
-        },
-        None => BuildError::Field {
-            section: "config",
-            path: String::new(),
-            message,
-        },
-    }
+fn invalid(e: fg_core::FieldError) -> BuildError {
+    e.in_section("config")
 }
 
 fn build_gn(v: &serde_json::Value) -> Result<Box<dyn Optimizer>, BuildError> {

@@ -1,6 +1,6 @@
 //! Stopping rules shared by the solvers.
 
-use fg_core::Schema;
+use fg_core::{FieldError, Schema};
 use serde::{Deserialize, Serialize};
 
 use crate::linear::Factorization;
@@ -43,7 +43,7 @@ impl Default for Stopping {
 }
 
 impl Stopping {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         for (name, v) in [
             ("relative_tolerance", self.relative_tolerance),
             ("absolute_tolerance", self.absolute_tolerance),
@@ -52,11 +52,14 @@ impl Stopping {
             ("rank_tolerance", self.rank_tolerance),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{name}: must be finite and non-negative, got {v}"));
+                return Err(FieldError::new(
+                    name,
+                    format!("must be finite and non-negative, got {v}"),
+                ));
             }
         }
         if self.max_iterations == 0 {
-            return Err("max_iterations: must be at least 1".into());
+            return Err(FieldError::new("max_iterations", "must be at least 1"));
         }
         Ok(())
     }

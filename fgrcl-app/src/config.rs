@@ -6,6 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use fg_core::text::clip_words;
+use fg_core::FieldError;
 use serde::{Deserialize, Serialize};
 
 use crate::scenario::mrclam::MrclamConfig;
@@ -30,11 +31,12 @@ pub enum ConfigError {
 pub const MAX_SIGMA: f64 = 1e3;
 
 /// A standard deviation: finite, positive and at most [`MAX_SIGMA`].
-pub(crate) fn check_sigma(name: &str, v: f64) -> Result<(), String> {
+pub(crate) fn check_sigma(name: &str, v: f64) -> Result<(), FieldError> {
     match v.is_finite() && v > 0.0 && v <= MAX_SIGMA {
         true => Ok(()),
-        false => Err(format!(
-            "{name}: must be positive and at most {MAX_SIGMA:e} (a standard deviation), got {v}"
+        false => Err(FieldError::new(
+            name,
+            format!("must be positive and at most {MAX_SIGMA:e} (a standard deviation), got {v}"),
         )),
     }
 }

@@ -119,6 +119,42 @@ pub fn check_unique<P: Plugin + inventory::Collect>() -> Result<(), RegistryErro
     Ok(())
 }
 
+/// A bad value at a field path inside one section (`max_iterations`, `inner.mu_step`);
+/// printed `path: message`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}", if path.is_empty() { message.clone() } else { format!("{path}: {message}") })]
+pub struct FieldError {
+    pub path: String,
+    pub message: String,
+}
+
+impl FieldError {
+    pub fn new(path: impl Into<String>, message: impl Into<String>) -> Self {
+        Self {
+            path: path.into(),
+            message: message.into(),
+        }
+    }
+
+    /// The same error one level down: `inner` + `mu_step` is `inner.mu_step`.
+    pub fn under(self, parent: &str) -> Self {
+        let path = match self.path.is_empty() {
+            true => parent.to_string(),
+            false => format!("{parent}.{}", self.path),
+        };
+        Self { path, ..self }
+    }
+
+    /// The error as a plugin's build error in `section`.
+    pub fn in_section(self, section: &'static str) -> BuildError {
+        BuildError::Field {
+            section,
+            path: self.path,
+            message: self.message,
+        }
+    }
+}
+
 /// Why a plugin could not be built from its configuration.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum BuildError {

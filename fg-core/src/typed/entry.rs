@@ -13,41 +13,49 @@ use crate::factor::{validate_factor, Factor};
 use crate::key::Key;
 use crate::noise::NoiseModel;
 use crate::registry::{
-    deserialize_section, path_message, BuildError, FactorPlugin, FactorSample, FieldDoc, Schema,
+    deserialize_section, path_message, BuildError, FactorPlugin, FactorSample, FieldDoc,
+    FieldError, Schema,
 };
 use crate::robust::RobustKernel;
 use crate::values::Values;
 
-/// Removes `field` from `map` and reads it, naming the field on failure.
+/// Removes `field` from `map` and reads it, naming the field (and the path inside it) on
+/// failure.
 fn take<T: DeserializeOwned>(
     map: &mut Map<String, Json>,
     field: &str,
-) -> Result<Option<T>, String> {
-    match map.remove(field) {
-        None => Ok(None),
-        Some(v) => serde_json::from_value(v)
-            .map(Some)
-            .map_err(|e| format!("{field}: {e}")),
-    }
+) -> Result<Option<T>, FieldError> {
+    let Some(v) = map.remove(field) else {
+        return Ok(None);
+    };
+    serde_path_to_error::deserialize(v).map(Some).map_err(|e| {
+        let inner = e.path().to_string();
+        let path = match inner.as_str() {
+            "." => field.to_string(),
+            p if p.starts_with('[') => format!("{field}{p}"),
+            p => format!("{field}.{p}"),
+        };
+        FieldError::new(path, e.into_inner().to_string())
+    })
 }
 
-fn take_keys<M: Model>(map: &mut Map<String, Json>) -> Result<<M::Vars as Vars>::Keys, String> {
+fn take_keys<M: Model>(map: &mut Map<String, Json>) -> Result<<M::Vars as Vars>::Keys, FieldError> {
     let field = keys_field::<M>();
-    let keys: Vec<Key> = match take::<Key>(map, "key") {
+    let keys: Vec<Key> = match take::<Key>(map, "key")? {
         // One variable: `key`, or a one-key `keys` list (as graphs before format 1.1 saved it).
-        Ok(Some(k)) if M::Vars::N == 1 => vec![k],
-        Ok(Some(_)) => {
-            return Err(format!(
-                "key: this kind takes {} keys, as `keys`",
-                M::Vars::N
-            ))
+        Some(k) if M::Vars::N == 1 => vec![k],
+        Some(_) => {
+            let m = format!("this kind takes {} keys, as `keys`", M::Vars::N);
+            return Err(FieldError::new("key", m));
         }
-        Ok(None) => take::<Vec<Key>>(map, "keys")?.unwrap_or_default(),
-        Err(e) => return Err(e),
+        None => take::<Vec<Key>>(map, "keys")?.unwrap_or_default(),
     };
     M::Vars::keys_from(&keys).ok_or_else(|| match keys.len() {
-        0 => format!("missing field `{field}`"),
-        n => format!("keys: {n} keys, this kind takes {} (`{field}`)", M::Vars::N),
+        0 => FieldError::new("", format!("missing field `{field}`")),
+        n => FieldError::new(
+            "keys",
+            format!("{n} keys, this kind takes {} (`{field}`)", M::Vars::N),
+        ),
     })
 }
 
@@ -63,19 +71,8 @@ fn object(section: &'static str, v: &Json) -> Result<Map<String, Json>, BuildErr
     }
 }
 
-fn field_error(section: &'static str) -> impl Fn(String) -> BuildError {
-    move |message| match message.split_once(": ") {
-        Some((path, m)) if !path.contains(' ') => BuildError::Field {
-            section,
-            path: path.into(),
-            message: m.into(),
-        },
-        _ => BuildError::Field {
-            section,
-            path: String::new(),
-            message,
-        },
-    }
+fn field_error(section: &'static str) -> impl Fn(FieldError) -> BuildError {
+    move |e| e.in_section(section)
 }
 
 /// A typed kind with its configuration read.
@@ -222,10 +219,13 @@ fn load<M: Named>(v: Json) -> Result<Box<dyn Factor>, String> {
     let Json::Object(mut map) = v else {
         return Err("expected an object of fields".into());
     };
-    let keys = take_keys::<M>(&mut map)?;
-    let noise = take::<Option<NoiseModel>>(&mut map, "noise")?.flatten();
-    let robust = take::<Option<RobustKernel>>(&mut map, "robust")?;
-    let weight = take::<f64>(&mut map, "weight")?;
+    let text = |e: FieldError| e.to_string();
+    let keys = take_keys::<M>(&mut map).map_err(text)?;
+    let noise = take::<Option<NoiseModel>>(&mut map, "noise")
+        .map_err(text)?
+        .flatten();
+    let robust = take::<Option<RobustKernel>>(&mut map, "robust").map_err(text)?;
+    let weight = take::<f64>(&mut map, "weight").map_err(text)?;
     let model: M =
         serde_path_to_error::deserialize(Json::Object(map)).map_err(|e| path_message(&e))?;
     let noise = match noise {

@@ -17,8 +17,8 @@ use std::time::Instant;
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
-use fg_core::Schema;
 use fg_core::{FactorGraph, Values};
+use fg_core::{FieldError, Schema};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SolveError;
@@ -65,7 +65,7 @@ impl Default for ConstrainedSettings {
 }
 
 impl ConstrainedSettings {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         self.stopping.validate()?;
         for (name, v) in [
             ("trust_radius_initial", self.trust_radius_initial),
@@ -74,13 +74,16 @@ impl ConstrainedSettings {
             ("qp_tolerance", self.qp_tolerance),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name}: must be finite and positive, got {v}"));
+                return Err(FieldError::new(
+                    name,
+                    format!("must be finite and positive, got {v}"),
+                ));
             }
         }
         if !(0.0..1.0).contains(&self.acceptance) {
-            return Err(format!(
-                "acceptance: must be in [0, 1), got {}",
-                self.acceptance
+            return Err(FieldError::new(
+                "acceptance",
+                format!("must be in [0, 1), got {}", self.acceptance),
             ));
         }
         Ok(())

@@ -12,10 +12,7 @@ impl Config {
             "simulation" => ("simulation", self.source.simulation.validate()),
             _ => ("settings", Ok(())),
         };
-        check.map_err(|m| {
-            let (p, msg) = m.split_once(": ").unwrap_or(("", &m));
-            field(format!("source.{name}.{p}"), msg)
-        })?;
+        check.map_err(|e| field(format!("source.{name}.{}", e.path), e.message))?;
         let fe = &self.front_end;
         if fe.keyframe_every == 0 {
             return Err(field("front_end.keyframe_every", "must be at least 1"));
@@ -35,10 +32,7 @@ impl Config {
             fe.out_of_plane_sigma,
         ));
         for (path, s) in sigmas.chain(scale).chain(oop) {
-            check_sigma(&path, s).map_err(|m| {
-                let (p, msg) = m.split_once(": ").unwrap_or(("", &m));
-                field(p, msg)
-            })?;
+            check_sigma(&path, s).map_err(|e| field(e.path, e.message))?;
         }
         let a = &self.association;
         for (name, p, lo_open) in [("p_d", a.p_d, true), ("p_g", a.p_g, true)] {

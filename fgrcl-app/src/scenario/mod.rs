@@ -27,7 +27,7 @@ pub fn recording_of(c: &Config) -> Result<recording::Recording, ConfigError> {
 fn build_simulation(c: &Config) -> Result<recording::Recording, ConfigError> {
     simulation::Simulation::generate(&c.source.simulation)
         .map(|s| s.recording())
-        .map_err(|m| field("source.simulation", m))
+        .map_err(|e| field(format!("source.simulation.{}", e.path), e.message))
 }
 
 fn build_mrclam(c: &Config) -> Result<recording::Recording, ConfigError> {

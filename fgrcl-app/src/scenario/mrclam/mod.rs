@@ -7,6 +7,7 @@
 
 use std::path::PathBuf;
 
+use fg_core::FieldError;
 use serde::{Deserialize, Serialize};
 
 use fg_core::manifold::wrap_angle;
@@ -116,7 +117,7 @@ impl MrclamConfig {
     }
 
     /// The dataset folder exists and holds the files of the configured robots.
-    fn check_folder(&self) -> Result<(), String> {
+    fn check_folder(&self) -> Result<(), FieldError> {
         let mut files = vec![
             "Barcodes.dat".to_string(),
             "Landmark_Groundtruth.dat".to_string(),
@@ -139,20 +140,26 @@ impl MrclamConfig {
         } else {
             format!("no folder `{}`", self.path.display())
         };
-        Err(format!(
-            "path: {what}; download MRCLAM_Dataset6.zip from the UTIAS MRCLAM page \
+        Err(FieldError::new(
+            "path",
+            format!(
+                "{what}; download MRCLAM_Dataset6.zip from the UTIAS MRCLAM page \
              (http://asrl.utias.utoronto.ca/datasets/mrclam/), unpack it and set \
              source.mrclam.path to its folder (in a config file, relative to the file's folder)"
+            ),
         ))
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         let mut seen = self.robots.clone();
         seen.sort_unstable();
         if let Some(w) = seen.windows(2).find(|w| w[0] == w[1]) {
-            return Err(format!(
-                "robots: subject {} is listed twice in {:?}; each robot once",
-                w[0], self.robots
+            return Err(FieldError::new(
+                "robots",
+                format!(
+                    "subject {} is listed twice in {:?}; each robot once",
+                    w[0], self.robots
+                ),
             ));
         }
         for (name, rate, bound, why) in [
@@ -170,27 +177,39 @@ impl MrclamConfig {
             ),
         ] {
             if rate > bound {
-                return Err(format!("{name}: at most {bound} Hz ({why}), got {rate}"));
+                return Err(FieldError::new(
+                    name,
+                    format!("at most {bound} Hz ({why}), got {rate}"),
+                ));
             }
         }
         if self.robots.len() < 2 || self.robots.iter().any(|r| !(1..=5).contains(r)) {
-            return Err(format!(
-                "robots: at least 2 subjects in 1..=5 are needed, got {:?}",
-                self.robots
+            return Err(FieldError::new(
+                "robots",
+                format!(
+                    "at least 2 subjects in 1..=5 are needed, got {:?}",
+                    self.robots
+                ),
             ));
         }
         if self.keyframe_rate_hz < MIN_KEYFRAME_RATE_HZ {
-            return Err(format!(
-                "keyframe_rate_hz: at least {MIN_KEYFRAME_RATE_HZ} Hz (keyframes further apart \
+            return Err(FieldError::new(
+                "keyframe_rate_hz",
+                format!(
+                    "at least {MIN_KEYFRAME_RATE_HZ} Hz (keyframes further apart \
                  integrate odometry beyond its noise model), got {}",
-                self.keyframe_rate_hz
+                    self.keyframe_rate_hz
+                ),
             ));
         }
         if self.odometry_lag.is_nan() || self.odometry_lag.abs() > MAX_ODOMETRY_LAG {
-            return Err(format!(
-                "odometry_lag: at most {MAX_ODOMETRY_LAG} s either way (the measured lag is \
+            return Err(FieldError::new(
+                "odometry_lag",
+                format!(
+                    "at most {MAX_ODOMETRY_LAG} s either way (the measured lag is \
                  0.14 s), got {}",
-                self.odometry_lag
+                    self.odometry_lag
+                ),
             ));
         }
         for (name, v) in [
@@ -214,7 +233,10 @@ impl MrclamConfig {
             ("uwb_sigma", self.uwb_sigma),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name}: must be finite and positive, got {v}"));
+                return Err(FieldError::new(
+                    name,
+                    format!("must be finite and positive, got {v}"),
+                ));
             }
         }
         for (name, v) in [
@@ -223,7 +245,10 @@ impl MrclamConfig {
             ("odometry_lag", self.odometry_lag.abs()),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{name}: must be finite and non-negative, got {v}"));
+                return Err(FieldError::new(
+                    name,
+                    format!("must be finite and non-negative, got {v}"),
+                ));
             }
         }
         for (i, (a, b)) in self
@@ -233,13 +258,15 @@ impl MrclamConfig {
             .enumerate()
         {
             if !(a.is_finite() && *a > 0.0) {
-                return Err(format!(
-                    "odometry_sigma_floor[{i}]: must be positive, got {a}"
+                return Err(FieldError::new(
+                    format!("odometry_sigma_floor[{i}]"),
+                    format!("must be positive, got {a}"),
                 ));
             }
             if !(b.is_finite() && *b >= 0.0) {
-                return Err(format!(
-                    "odometry_sigma_fraction[{i}]: must be non-negative, got {b}"
+                return Err(FieldError::new(
+                    format!("odometry_sigma_fraction[{i}]"),
+                    format!("must be non-negative, got {b}"),
                 ));
             }
         }

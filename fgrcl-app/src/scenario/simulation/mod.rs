@@ -16,7 +16,7 @@
 //! settings.
 
 use fg_core::manifold::wrap_angle;
-use fg_core::{random, Pose2};
+use fg_core::{random, FieldError, Pose2};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -102,36 +102,48 @@ impl SimulationConfig {
     }
 
     /// Checks every setting, naming the first bad one.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         let pos = |name: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(format!("{name}: must be finite and positive, got {v}"))
+                Err(FieldError::new(
+                    name,
+                    format!("must be finite and positive, got {v}"),
+                ))
             }
         };
         if self.robots < 2 {
-            return Err(format!(
-                "robots: at least 2 are needed, got {}",
-                self.robots
+            return Err(FieldError::new(
+                "robots",
+                format!("at least 2 are needed, got {}", self.robots),
             ));
         }
         if self.steps < 2 {
-            return Err(format!("steps: at least 2 are needed, got {}", self.steps));
+            return Err(FieldError::new(
+                "steps",
+                format!("at least 2 are needed, got {}", self.steps),
+            ));
         }
         pos("vo_rate_hz", self.vo_rate_hz)?;
         if self.vo_rate_hz < MIN_VO_RATE_HZ {
-            return Err(format!(
-                "vo_rate_hz: at least {MIN_VO_RATE_HZ} Hz (one odometry step is one keyframe; \
+            return Err(FieldError::new(
+                "vo_rate_hz",
+                format!(
+                    "at least {MIN_VO_RATE_HZ} Hz (one odometry step is one keyframe; \
                  slower, a step spans more than a minute of motion), got {}",
-                self.vo_rate_hz
+                    self.vo_rate_hz
+                ),
             ));
         }
         pos("uwb_rate_hz", self.uwb_rate_hz)?;
         if self.uwb_rate_hz < self.vo_rate_hz {
-            return Err(format!(
-                "uwb_rate_hz: must be at least vo_rate_hz ({}), got {}",
-                self.vo_rate_hz, self.uwb_rate_hz
+            return Err(FieldError::new(
+                "uwb_rate_hz",
+                format!(
+                    "must be at least vo_rate_hz ({}), got {}",
+                    self.vo_rate_hz, self.uwb_rate_hz
+                ),
             ));
         }
         for (name, v) in [
@@ -146,21 +158,24 @@ impl SimulationConfig {
         pos("speed", self.speed)?;
         pos("spacing", self.spacing)?;
         if !(self.field_of_view_deg > 0.0 && self.field_of_view_deg <= 360.0) {
-            return Err(format!(
-                "field_of_view_deg: must be in (0, 360], got {}",
-                self.field_of_view_deg
+            return Err(FieldError::new(
+                "field_of_view_deg",
+                format!("must be in (0, 360], got {}", self.field_of_view_deg),
             ));
         }
         if !(0.0..=MAX_FALSE_FRACTION).contains(&self.false_fraction) {
-            return Err(format!(
-                "false_fraction: must be in [0, {MAX_FALSE_FRACTION}] (the share of detections that are false), got {}",
+            return Err(FieldError::new("false_fraction", format!(
+                "must be in [0, {MAX_FALSE_FRACTION}] (the share of detections that are false), got {}",
                 self.false_fraction
-            ));
+            )));
         }
         if self.detections_min > self.detections_max {
-            return Err(format!(
-                "detections_min: must not exceed detections_max ({}), got {}",
-                self.detections_max, self.detections_min
+            return Err(FieldError::new(
+                "detections_min",
+                format!(
+                    "must not exceed detections_max ({}), got {}",
+                    self.detections_max, self.detections_min
+                ),
             ));
         }
         self.check_size()
@@ -178,7 +193,7 @@ impl SimulationConfig {
     /// The run's size before anything is allocated: at most [`MAX_MEASUREMENTS`] measurements
     /// (about 100 bytes each in the recording and again in the keyframe inputs) and positions
     /// within [`MAX_EXTENT`] of the origin.
-    fn check_size(&self) -> Result<(), String> {
+    fn check_size(&self) -> Result<(), FieldError> {
         let uwb_per_step = (self.uwb_rate_hz / self.vo_rate_hz).round().max(1.0);
         let (n, k) = (self.robots as f64, self.steps as f64);
         let per_step = 1.0 + uwb_per_step * (n - 1.0) + self.detections_per_step();
@@ -199,10 +214,13 @@ impl SimulationConfig {
             } else {
                 ("detections_max", self.detections_max.to_string())
             };
-            return Err(format!(
-                "{path}: the run would hold {total:.3e} measurements (robots × steps × (1 + UWB \
+            return Err(FieldError::new(
+                path,
+                format!(
+                    "the run would hold {total:.3e} measurements (robots × steps × (1 + UWB \
                  ranges per step × (robots − 1) + detections_max)), above the bound of \
                  {MAX_MEASUREMENTS:e} (about 100 bytes each, held twice); got {got}"
+                ),
             ));
         }
         for (path, extent, what) in [
@@ -214,9 +232,12 @@ impl SimulationConfig {
             ("spacing", self.spacing * n, "spacing × robots"),
         ] {
             if !extent.is_finite() || extent > MAX_EXTENT {
-                return Err(format!(
-                    "{path}: the robots would be up to {extent:.3e} m ({what}) from the origin, \
+                return Err(FieldError::new(
+                    path,
+                    format!(
+                        "the robots would be up to {extent:.3e} m ({what}) from the origin, \
                      above the bound of {MAX_EXTENT:e} m"
+                    ),
                 ));
             }
         }
@@ -246,7 +267,7 @@ fn gauss(rng: &mut StdRng, sigma: f64) -> f64 {
 }
 
 impl Simulation {
-    pub fn generate(config: &SimulationConfig) -> Result<Self, String> {
+    pub fn generate(config: &SimulationConfig) -> Result<Self, FieldError> {
         config.validate()?;
         let c = config;
         let mut rng = StdRng::seed_from_u64(c.seed);

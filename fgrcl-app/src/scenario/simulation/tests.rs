@@ -166,7 +166,7 @@ fn bad_settings_are_named() {
         ),
     ] {
         assert!(
-            Simulation::generate(&c).unwrap_err().starts_with(want),
+            Simulation::generate(&c).unwrap_err().path == want,
             "{want}"
         );
     }
