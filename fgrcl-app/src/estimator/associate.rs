@@ -10,8 +10,8 @@ use fg_core::Key;
 use nalgebra::{DMatrix, DVector};
 
 use super::inputs::RobotStream;
+use super::EstimatorError;
 use super::{pose, RobotEstimator};
-use crate::config::ConfigError;
 use crate::team::message::DetectionFactor;
 use fg_solvers::Covariances;
 
@@ -41,7 +41,7 @@ impl RobotEstimator {
         k: usize,
         own: &RobotStream,
         marginals: &mut Covariances,
-    ) -> Result<bool, ConfigError> {
+    ) -> Result<bool, EstimatorError> {
         let dets = &own.detections[u];
         let Predicted { targets, ids } = self.predict(u, k, marginals)?;
         if targets.is_empty() {
@@ -80,7 +80,7 @@ impl RobotEstimator {
         u: usize,
         k: usize,
         marginals: &mut Covariances,
-    ) -> Result<Predicted, ConfigError> {
+    ) -> Result<Predicted, EstimatorError> {
         let (me, margin) = (self.id, self.assoc.fov_margin_sigmas);
         let mut out = Predicted {
             targets: Vec::new(),
@@ -212,7 +212,7 @@ impl RobotEstimator {
         u: usize,
         ids: &[usize],
         weighted: Vec<WeightedMeasurement>,
-    ) -> Result<bool, ConfigError> {
+    ) -> Result<bool, EstimatorError> {
         let me = self.id;
         let ranged = self.front.detection_range;
         let heading = self.estimate(me, u).map_or(0.0, |x| x.theta);
@@ -234,7 +234,7 @@ impl RobotEstimator {
                 .detection(pose(me, u), pose(target, u), bearing, range, w.weight)?;
             self.smoother
                 .insert(u, Vec::new(), vec![f])
-                .map_err(|e| crate::config::field("estimator", e.to_string()))?;
+                .map_err(|error| EstimatorError::Smoother { robot: me, error })?;
             self.track.counts.add("detection_factors.added", 1);
             self.logged.push(DetectionFactor {
                 step: u as u32,

@@ -27,6 +27,7 @@ use fg_core::{FactorBuilder, Key, Measured, NoiseModel, NoiseSpec, Pose2, Pose3,
 use nalgebra::{Matrix3, Vector3};
 use serde_json::{json, Value as Json};
 
+use super::EstimatorError;
 use crate::config::{field, plugin_error, Config, ConfigError, FactorRole, StateKind};
 use crate::scenario::recording::SensorNoise;
 
@@ -285,20 +286,26 @@ impl FrontEnd {
     }
 
     /// A planar covariance as the state's noise model.
-    fn covariance(&self, c: &Matrix3<f64>, path: &str) -> Result<NoiseModel, ConfigError> {
+    fn covariance(&self, c: &Matrix3<f64>) -> Result<NoiseModel, BuildError> {
         let matrix = if self.pose3 {
             embed(c, self.oop)
         } else {
             rows3(c)
         };
-        NoiseModel::new(NoiseSpec::Covariance { matrix })
-            .map_err(|e| field(format!("{path}.measurement.noise"), e.to_string()))
+        NoiseModel::new(NoiseSpec::Covariance { matrix }).map_err(|e| BuildError::Field {
+            section: "measurement",
+            path: "noise".into(),
+            message: e.to_string(),
+        })
     }
 
-    fn build(role: &Role, r: &Reading<'_>) -> Result<Box<dyn Factor>, ConfigError> {
+    fn build(role: &Role, r: &Reading<'_>) -> Result<Box<dyn Factor>, EstimatorError> {
         role.builder
             .build(r)
-            .map_err(|e| plugin_error(role.path, "measurement", e))
+            .map_err(|error| EstimatorError::Measurement {
+                role: role.path,
+                error,
+            })
     }
 
     /// Odometry `z` from `a` to `b`, with its covariance when it differs from the config's.
@@ -308,10 +315,14 @@ impl FrontEnd {
         b: Key,
         z: &Pose2,
         cov: Option<&Matrix3<f64>>,
-    ) -> Result<Box<dyn Factor>, ConfigError> {
+    ) -> Result<Box<dyn Factor>, EstimatorError> {
         let noise = cov
-            .map(|c| self.covariance(c, self.odometry.path))
-            .transpose()?;
+            .map(|c| self.covariance(c))
+            .transpose()
+            .map_err(|error| EstimatorError::Measurement {
+                role: self.odometry.path,
+                error,
+            })?;
         let c = scale_key(a.robot().unwrap_or_default());
         let (keys, z): (&[Key], _) = if self.pose3 {
             (&[a, b], Measured::Pose3(lift(z)))
@@ -324,7 +335,7 @@ impl FrontEnd {
         Self::build(&self.odometry, &reading(keys, &fields, noise, 1.0))
     }
 
-    pub fn uwb(&self, a: Key, b: Key, range: f64) -> Result<Box<dyn Factor>, ConfigError> {
+    pub fn uwb(&self, a: Key, b: Key, range: f64) -> Result<Box<dyn Factor>, EstimatorError> {
         let fields = [("range", Measured::Scalar(range))];
         Self::build(&self.uwb, &reading(&[a, b], &fields, None, 1.0))
     }
@@ -337,7 +348,7 @@ impl FrontEnd {
         bearing: f64,
         range: Option<f64>,
         weight: f64,
-    ) -> Result<Box<dyn Factor>, ConfigError> {
+    ) -> Result<Box<dyn Factor>, EstimatorError> {
         let z = [bearing.cos(), bearing.sin(), 0.0];
         let seen = if self.pose3 {
             ("z", Measured::Vector(&z))
@@ -357,7 +368,7 @@ impl FrontEnd {
         landmark: Key,
         range: f64,
         bearing: f64,
-    ) -> Result<Box<dyn Factor>, ConfigError> {
+    ) -> Result<Box<dyn Factor>, EstimatorError> {
         let fields = [
             ("range", Measured::Scalar(range)),
             ("bearing", Measured::Scalar(bearing)),
@@ -369,11 +380,11 @@ impl FrontEnd {
     }
 
     /// The prior `N(1, σ²)` on robot `r`'s odometry scale `[s_forward, s_yaw]`.
-    pub fn scale_prior(&self, r: u16) -> Result<Box<dyn Factor>, ConfigError> {
+    pub fn scale_prior(&self, r: u16) -> Result<Box<dyn Factor>, EstimatorError> {
         let fields = [("z", Measured::Vector(&[1.0, 1.0]))];
         self.scale_prior
             .build(&reading(&[scale_key(r)], &fields, None, 1.0))
-            .map_err(|e| field("front_end.odometry_scale_sigmas", e.to_string()))
+            .map_err(|e| fixed_error("front_end.odometry_scale_sigmas", e))
     }
 
     /// A prior on a map landmark.
@@ -383,8 +394,11 @@ impl FrontEnd {
         x: f64,
         y: f64,
         sigmas: [f64; 2],
-    ) -> Result<Box<dyn Factor>, ConfigError> {
-        let bad = |e: String| field("source.mrclam.path", format!("landmark map: {e}"));
+    ) -> Result<Box<dyn Factor>, EstimatorError> {
+        let bad = |e: String| EstimatorError::Fixed {
+            path: "source.mrclam.path",
+            message: format!("landmark map: {e}"),
+        };
         let noise = NoiseModel::diagonal(&sigmas).map_err(|e| bad(e.to_string()))?;
         let fields = [("z", Measured::Vector(&[x, y]))];
         self.landmark_prior
@@ -395,7 +409,11 @@ impl FrontEnd {
     /// A body-frame factor (`bearing_pose2`, or `range_bearing_pose2` when detections carry
     /// ranges) with the detection noise at a zero measurement: its residual and Jacobian are
     /// the predicted measurement and `H` for association.
-    pub fn body_probe(&self, observer: Key, target: Key) -> Result<Box<dyn Factor>, ConfigError> {
+    pub fn body_probe(
+        &self,
+        observer: Key,
+        target: Key,
+    ) -> Result<Box<dyn Factor>, EstimatorError> {
         let fields = [
             ("bearing", Measured::Scalar(0.0)),
             ("range", Measured::Scalar(0.0)),
@@ -403,7 +421,7 @@ impl FrontEnd {
         let n = if self.detection_range { 2 } else { 1 };
         self.probe
             .build(&reading(&[observer, target], &fields[..n], None, 1.0))
-            .map_err(|e| field("front_end.detection.config.noise", e.to_string()))
+            .map_err(|e| fixed_error("front_end.detection.config.noise", e))
     }
 
     /// A prior on a pose: the start prior, or a received estimate with its covariance.
@@ -412,10 +430,11 @@ impl FrontEnd {
         key: Key,
         z: &Pose2,
         cov: Option<&Matrix3<f64>>,
-    ) -> Result<Box<dyn Factor>, ConfigError> {
+    ) -> Result<Box<dyn Factor>, EstimatorError> {
         let noise = cov
-            .map(|c| self.covariance(c, "front_end.start_prior_sigmas"))
-            .transpose()?;
+            .map(|c| self.covariance(c))
+            .transpose()
+            .map_err(|e| fixed_error("front_end.start_prior_sigmas", e))?;
         let z = if self.pose3 {
             Measured::Pose3(lift(z))
         } else {
@@ -423,7 +442,7 @@ impl FrontEnd {
         };
         self.prior
             .build(&reading(&[key], &[("z", z)], noise, 1.0))
-            .map_err(|e| field("front_end.start_prior_sigmas", e.to_string()))
+            .map_err(|e| fixed_error("front_end.start_prior_sigmas", e))
     }
 }
 
@@ -438,5 +457,12 @@ fn reading<'a>(
         fields,
         noise,
         weight,
+    }
+}
+
+fn fixed_error(path: &'static str, e: BuildError) -> EstimatorError {
+    EstimatorError::Fixed {
+        path,
+        message: e.to_string(),
     }
 }

@@ -10,8 +10,8 @@ use fg_solvers::Covariances;
 
 use super::cpu::thread_cpu_seconds;
 use super::inputs::RobotStream;
+use super::EstimatorError;
 use super::{pose, to_matrix3, RobotEstimator, LANDMARK, UWB};
-use crate::config::ConfigError;
 
 impl RobotEstimator {
     /// Own ranges and landmarks, the window moved and solved, own scans associated, the own
@@ -21,7 +21,7 @@ impl RobotEstimator {
         k: usize,
         own: &RobotStream,
         (start, cpu): (Instant, f64),
-    ) -> Result<(), ConfigError> {
+    ) -> Result<(), EstimatorError> {
         self.own_ranges_and_landmarks(k, own)?;
         self.scans.push(k);
         self.track.detections_total.push(own.detections[k].len());
@@ -44,7 +44,11 @@ impl RobotEstimator {
 
     /// The own UWB ranges to available team mates and the own observations of known
     /// landmarks, as factors (or waiting for the team mate's pose).
-    fn own_ranges_and_landmarks(&mut self, k: usize, own: &RobotStream) -> Result<(), ConfigError> {
+    fn own_ranges_and_landmarks(
+        &mut self,
+        k: usize,
+        own: &RobotStream,
+    ) -> Result<(), EstimatorError> {
         let me = self.id;
         for r in &own.ranges[k] {
             let other = match (r.a == me, r.b == me) {
@@ -73,7 +77,7 @@ impl RobotEstimator {
 
     /// Pending factors whose poses arrived are added; those that fell out of the window are
     /// counted late.
-    fn release_pending(&mut self, k: usize) -> Result<(), ConfigError> {
+    fn release_pending(&mut self, k: usize) -> Result<(), EstimatorError> {
         let first = self.first_kept(k);
         for p in std::mem::take(&mut self.pending) {
             if p.step < first {
@@ -92,7 +96,7 @@ impl RobotEstimator {
         &mut self,
         k: usize,
         own: &RobotStream,
-    ) -> Result<(Option<Covariances>, bool), ConfigError> {
+    ) -> Result<(Option<Covariances>, bool), EstimatorError> {
         let (me, first) = (self.id, self.first_kept(k));
         let mut marginals: Option<Covariances> = None;
         let mut added = false;

@@ -5,8 +5,8 @@ use fg_core::manifold::se2::adjoint2;
 use fg_core::Pose2;
 
 use super::inputs::RobotStream;
+use super::EstimatorError;
 use super::{pose, RobotEstimator, RECEIVED_DETECTION, RECEIVED_UWB};
-use crate::config::ConfigError;
 use crate::team::message::{
     symmetric, upper, Header, OdometryIncrement, PoseEstimate, RangeMeasurement, Recall, Slot,
     TeamMessage, SCHEMA,
@@ -99,7 +99,7 @@ impl RobotEstimator {
     /// chains rejoin from their messages, and the own pose comes back from a team mate's
     /// recall of the own last estimate, predicted to the current keyframe by the own
     /// odometry. The own measurements before `k0` are counted as `rejected.node_down`.
-    pub fn restart(&mut self, k0: usize, own: &RobotStream) -> Result<(), ConfigError> {
+    pub fn restart(&mut self, k0: usize, own: &RobotStream) -> Result<(), EstimatorError> {
         self.static_variables()?;
         self.relocalizing = true;
         self.chain.iter_mut().for_each(|c| *c = None);
@@ -135,7 +135,7 @@ impl RobotEstimator {
         k: usize,
         own: &RobotStream,
         delivered: &[TeamMessage],
-    ) -> Result<bool, ConfigError> {
+    ) -> Result<bool, EstimatorError> {
         let me = self.id;
         for m in delivered {
             self.receive(m, k)?;
@@ -179,7 +179,7 @@ impl RobotEstimator {
     /// up to `s` (or, when the chain left the window or a slot is missing, a rejoin prior
     /// from `j`'s own estimate predicted to `s`), its ranges up to `s` and the detection
     /// factors it associated before `s`.
-    pub(super) fn receive(&mut self, m: &TeamMessage, k: usize) -> Result<(), ConfigError> {
+    pub(super) fn receive(&mut self, m: &TeamMessage, k: usize) -> Result<(), EstimatorError> {
         let (j, s) = (m.sender(), m.step());
         self.track.counts.add("message.used", 1);
         if let Some(e) = &m.estimate {

@@ -22,6 +22,7 @@
 mod associate;
 mod counts;
 mod cpu;
+mod error;
 pub mod frontend;
 pub mod inputs;
 mod keyframe;
@@ -41,6 +42,7 @@ use serde::Serialize;
 
 use crate::config::{AssociationConfig, Config, ConfigError, Initialization, SmootherKind};
 use crate::team::message::{DetectionFactor, Slot, TeamMessage};
+pub use error::EstimatorError;
 use frontend::FrontEnd;
 use inputs::{RobotStream, TeamSetup};
 
@@ -306,11 +308,14 @@ impl RobotEstimator {
         keys: Vec<Key>,
         factor: Box<dyn Factor>,
         stream: Stream,
-    ) -> Result<(), ConfigError> {
+    ) -> Result<(), EstimatorError> {
         if keys.iter().all(|&k| self.has(k)) {
             self.smoother
                 .insert(step, Vec::new(), vec![factor])
-                .map_err(|e| crate::config::field("estimator", e.to_string()))?;
+                .map_err(|error| EstimatorError::Smoother {
+                    robot: self.id,
+                    error,
+                })?;
             self.track.counts.add(stream.used, 1);
         } else {
             self.pending.push(Pending {
@@ -342,7 +347,7 @@ impl RobotEstimator {
         r: usize,
         u: usize,
         odo: &inputs::Odometry,
-    ) -> Result<(), ConfigError> {
+    ) -> Result<(), EstimatorError> {
         let x = self.initial(r, self.estimate(r, u - 1), &odo.z);
         let f = self.front.odometry(
             pose(r, u - 1),
@@ -361,7 +366,7 @@ impl RobotEstimator {
         k: usize,
         own: &RobotStream,
         delivered: &[TeamMessage],
-    ) -> Result<(), ConfigError> {
+    ) -> Result<(), EstimatorError> {
         let start = (Instant::now(), thread_cpu_seconds());
         if self.relocalizing {
             // The messages first: the own pose comes back through them.
@@ -379,7 +384,7 @@ impl RobotEstimator {
 
     /// The gauge at keyframe 0 (every start pose, the scale variables, the map), else the own
     /// odometry into `k`.
-    fn own_motion(&mut self, k: usize, own: &RobotStream) -> Result<(), ConfigError> {
+    fn own_motion(&mut self, k: usize, own: &RobotStream) -> Result<(), EstimatorError> {
         let me = self.id;
         if k == 0 {
             // Every robot's known start pose: the gauge.
@@ -400,7 +405,7 @@ impl RobotEstimator {
 
     /// The variables that never leave the window: the odometry scales (self-calibration)
     /// and the known map.
-    fn static_variables(&mut self) -> Result<(), ConfigError> {
+    fn static_variables(&mut self) -> Result<(), EstimatorError> {
         // Odometry scale variables (self-calibration): never marginalised.
         if self.front.odometry_scaled {
             for r in 0..self.n {
@@ -414,7 +419,10 @@ impl RobotEstimator {
                         )],
                         vec![f],
                     )
-                    .map_err(|e| crate::config::field("estimator", e.to_string()))?;
+                    .map_err(|error| EstimatorError::Smoother {
+                        robot: self.id,
+                        error,
+                    })?;
             }
         }
         // The known map, if the source has one: never marginalised.
@@ -428,7 +436,10 @@ impl RobotEstimator {
                         vec![(key, Value::Point2(nalgebra::Vector2::new(m.x, m.y)))],
                         vec![f],
                     )
-                    .map_err(|e| crate::config::field("estimator", e.to_string()))?;
+                    .map_err(|error| EstimatorError::Smoother {
+                        robot: self.id,
+                        error,
+                    })?;
             }
         }
         Ok(())

@@ -83,7 +83,7 @@ impl Node {
 
     /// Starts over at keyframe `k0` without state (a restarted node).
     pub fn restart(&mut self, k0: usize) -> Result<(), ConfigError> {
-        self.estimator.restart(k0, &self.stream)
+        Ok(self.estimator.restart(k0, &self.stream)?)
     }
 
     /// The own message of keyframe `k`, encoded; call before [`Node::step`] at `k`.
@@ -126,7 +126,7 @@ impl Node {
     /// The update at keyframe `k` with the messages due now.
     pub fn step(&mut self, k: usize) -> Result<(), ConfigError> {
         let due = self.inbox.due(k);
-        self.estimator.step(k, &self.stream, &due)
+        Ok(self.estimator.step(k, &self.stream, &due)?)
     }
 
     /// Ends the run: the track with every count.

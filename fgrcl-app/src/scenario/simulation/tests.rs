@@ -165,9 +165,6 @@ fn bad_settings_are_named() {
             "uwb_rate_hz",
         ),
     ] {
-        assert!(
-            Simulation::generate(&c).unwrap_err().path == want,
-            "{want}"
-        );
+        assert!(Simulation::generate(&c).unwrap_err().path == want, "{want}");
     }
 }
