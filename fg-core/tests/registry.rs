@@ -40,3 +40,77 @@ fn a_field_under_a_reserved_name_fails_the_start_up_check() {
         "{e}"
     );
 }
+
+/// Settings without `#[serde(default)]`: a partial configuration is read over the default.
+#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
+#[serde(deny_unknown_fields)]
+struct Offsets {
+    /// First offset.
+    a: f64,
+    /// Second offset.
+    b: f64,
+}
+
+impl Default for Offsets {
+    fn default() -> Self {
+        Self { a: 1.0, b: 2.0 }
+    }
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
+struct Shifted {
+    #[serde(default)]
+    #[schema(skip)]
+    shift: f64,
+}
+
+impl Model for Shifted {
+    type Vars = (Point2,);
+    type Residual = Vector1<f64>;
+    type Config = Offsets;
+    const DESCRIPTION: &'static str = "test: settings read over their default";
+    const SIGMAS: &'static [f64] = &[1.0];
+    fn residual(&self, (p,): Inputs<'_, Self>, j: Option<&mut Jacobians<Self>>) -> Vector1<f64> {
+        if let Some((h,)) = j {
+            h[0] = 1.0;
+        }
+        Vector1::new(p.x - self.shift)
+    }
+    fn configure(&mut self, c: &Offsets) -> Result<(), fg_core::FactorError> {
+        self.shift = c.a + c.b;
+        Ok(())
+    }
+    fn sample(_: &mut dyn rand::RngCore) -> (Self, (Point2,)) {
+        (Self { shift: 0.0 }, (Point2::zeros(),))
+    }
+}
+
+fg_core::register_model!("partial_config_test" => Shifted);
+
+#[test]
+fn a_partial_configuration_is_read_over_the_default() {
+    use fg_core::registry::build_factor;
+    use serde_json::json;
+    let f = build_factor(
+        "partial_config_test",
+        &json!({"a": 5.0}),
+        &json!({"key": "p0"}),
+    )
+    .unwrap();
+    let mut v = fg_core::Values::new();
+    v.set("p0".parse().unwrap(), Point2::new(10.0, 0.0));
+    let mut r = [0.0];
+    f.evaluate(&v, &mut r, None).unwrap();
+    assert_eq!(r[0], 10.0 - 5.0 - 2.0);
+    let e = build_factor(
+        "partial_config_test",
+        &json!({"c": 1.0}),
+        &json!({"key": "p0"}),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("config") && e.contains("unknown field `c`"),
+        "{e}"
+    );
+}

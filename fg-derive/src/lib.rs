@@ -82,12 +82,23 @@ fn skip_value(meta: &syn::meta::ParseNestedMeta<'_>) -> syn::Result<()> {
     Ok(())
 }
 
-/// Whether the container says `#[serde(default)]`.
+/// Whether the container says `#[serde(default)]`. Container attributes that change the
+/// field names or defaults in ways the schema does not follow (`rename_all`, `default = "f"`)
+/// are a compile error, not a silently wrong schema.
 fn container_default(attrs: &[Attribute]) -> syn::Result<bool> {
     let mut yes = false;
     for attr in attrs.iter().filter(|a| a.path().is_ident("serde")) {
         attr.parse_nested_meta(|meta| {
-            if meta.path.is_ident("default") && !meta.input.peek(syn::Token![=]) {
+            let unsupported = meta.path.is_ident("rename_all")
+                || meta.path.is_ident("rename_all_fields")
+                || (meta.path.is_ident("default") && meta.input.peek(syn::Token![=]));
+            if unsupported {
+                return Err(meta.error(
+                    "#[derive(Schema)] does not follow this container attribute; name the \
+                     fields with #[serde(rename)] and give #[serde(default)] with a Default impl",
+                ));
+            }
+            if meta.path.is_ident("default") {
                 yes = true;
             } else {
                 skip_value(&meta)?;
@@ -181,4 +192,30 @@ fn expand(input: &DeriveInput) -> syn::Result<Tokens> {
             }
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::container_default;
+    use syn::{parse_quote, Attribute};
+
+    #[test]
+    fn container_attributes_the_schema_cannot_follow_are_refused() {
+        let plain: Vec<Attribute> = vec![parse_quote!(#[serde(deny_unknown_fields)])];
+        assert!(!container_default(&plain).unwrap());
+        let default: Vec<Attribute> = vec![parse_quote!(#[serde(default, deny_unknown_fields)])];
+        assert!(container_default(&default).unwrap());
+        for bad in [
+            parse_quote!(#[serde(rename_all = "camelCase")]),
+            parse_quote!(#[serde(default = "defaults")]),
+            parse_quote!(#[serde(deny_unknown_fields, rename_all_fields = "UPPERCASE")]),
+        ] {
+            let attrs: Vec<Attribute> = vec![bad];
+            let e = container_default(&attrs).unwrap_err().to_string();
+            assert!(
+                e.contains("does not follow this container attribute"),
+                "{e}"
+            );
+        }
+    }
 }

@@ -218,3 +218,28 @@ fn a_bad_value_inside_a_container_field_is_named_by_its_path() {
     );
     assert!(e.starts_with("config.robust"), "{e}");
 }
+
+#[test]
+fn a_wrong_buffer_is_an_error_not_a_panic() {
+    let f = fg_core::registry::build_factor(
+        "range_pose2",
+        &json!({}),
+        &json!({"keys": K, "range": 1.0}),
+    )
+    .unwrap();
+    let mut v = fg_core::Values::new();
+    v.set("x0:0".parse().unwrap(), fg_core::Pose2::new(0.0, 0.0, 0.0));
+    v.set("x0:1".parse().unwrap(), fg_core::Pose2::new(1.0, 0.5, 0.2));
+    let (mut r, mut j) = (vec![0.0; 1], vec![0.0; 6]);
+    f.evaluate(&v, &mut r, Some(&mut j)).unwrap();
+    let e = f
+        .evaluate(&v, &mut r, Some(&mut j[..5]))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("jacobian") && e.contains("5 entries, expected 6"),
+        "{e}"
+    );
+    let e = f.evaluate(&v, &mut [0.0; 2], None).unwrap_err().to_string();
+    assert!(e.contains("residual") && e.contains("expected 1"), "{e}");
+}

@@ -97,7 +97,14 @@ fn configure<M: Named>(config: &Json) -> Result<TypedBuilder<M>, BuildError> {
         .map_err(field_error("config"))?
         .flatten();
     let robust = take::<Option<RobustKernel>>(&mut c, "robust").map_err(field_error("config"))?;
-    let settings: M::Config = deserialize_section("config", &Json::Object(c))?;
+    // A partial configuration is read over the default (whether or not the type says
+    // `#[serde(default)]`).
+    let mut full = match serde_json::to_value(M::Config::default()) {
+        Ok(Json::Object(d)) => d,
+        _ => Map::new(),
+    };
+    full.extend(c);
+    let settings: M::Config = deserialize_section("config", &Json::Object(full))?;
     let noise = match noise {
         Some(n) => n,
         None => default_noise::<M>().map_err(|e| BuildError::Field {

@@ -74,8 +74,10 @@ pub trait Vars: 'static {
     type Owned;
     fn fetch<'a>(values: &'a Values, keys: &Self::Keys) -> Result<Self::Refs<'a>, ValuesError>;
     fn zero_blocks<const R: usize>() -> Self::Blocks<R>;
-    /// Writes the blocks side by side into a column-major `R × Σ_k D_k` buffer.
-    fn write_blocks<const R: usize>(blocks: &Self::Blocks<R>, out: &mut [f64]);
+    /// Writes the blocks side by side into a column-major `R × Σ_k D_k` buffer; a buffer of
+    /// another length is left alone and its expected length returned.
+    fn write_blocks<const R: usize>(blocks: &Self::Blocks<R>, out: &mut [f64])
+        -> Result<(), usize>;
     fn keys_from(keys: &[Key]) -> Option<Self::Keys>;
     fn insert(values: &mut Values, keys: &Self::Keys, x: Self::Owned);
 }
@@ -97,14 +99,22 @@ macro_rules! vars {
             fn zero_blocks<const R: usize>() -> Self::Blocks<R> {
                 ($(<<$v as Fixed>::Block<R> as Block>::zeros(),)+)
             }
-            fn write_blocks<const R: usize>(blocks: &Self::Blocks<R>, out: &mut [f64]) {
+            fn write_blocks<const R: usize>(
+                blocks: &Self::Blocks<R>,
+                out: &mut [f64],
+            ) -> Result<(), usize> {
+                let total = 0 $(+ blocks.$i.entries().len())+;
+                if out.len() != total {
+                    return Err(total);
+                }
                 let mut at = 0;
                 $(
                     let b = blocks.$i.entries();
                     out[at..at + b.len()].copy_from_slice(b);
                     at += b.len();
                 )+
-                debug_assert_eq!(at, out.len());
+                debug_assert_eq!(at, total);
+                Ok(())
             }
             fn keys_from(keys: &[Key]) -> Option<[Key; $n]> {
                 keys.try_into().ok()
@@ -125,7 +135,7 @@ pub trait Residual: Clone + std::fmt::Debug + Send + Sync + 'static {
     /// The Jacobian blocks of this residual with respect to the variables `V`.
     type Blocks<V: Vars>: Clone + std::fmt::Debug;
     fn zero_blocks<V: Vars>() -> Self::Blocks<V>;
-    fn write_blocks<V: Vars>(blocks: &Self::Blocks<V>, out: &mut [f64]);
+    fn write_blocks<V: Vars>(blocks: &Self::Blocks<V>, out: &mut [f64]) -> Result<(), usize>;
     fn entries(&self) -> &[f64];
 }
 
@@ -135,7 +145,7 @@ impl<const R: usize> Residual for SVector<f64, R> {
     fn zero_blocks<V: Vars>() -> V::Blocks<R> {
         V::zero_blocks::<R>()
     }
-    fn write_blocks<V: Vars>(blocks: &V::Blocks<R>, out: &mut [f64]) {
+    fn write_blocks<V: Vars>(blocks: &V::Blocks<R>, out: &mut [f64]) -> Result<(), usize> {
         V::write_blocks::<R>(blocks, out)
     }
     fn entries(&self) -> &[f64] {
@@ -271,13 +281,27 @@ impl<M: Named> Factor for Typed<M> {
         j: Option<&mut [f64]>,
     ) -> Result<(), FactorError> {
         let x = M::Vars::fetch(values, &self.keys)?;
+        if r.len() != M::Residual::DIM {
+            return Err(FactorError::Buffer {
+                what: "residual",
+                expected: M::Residual::DIM,
+                found: r.len(),
+            });
+        }
         match j {
             None => r.copy_from_slice(self.model.residual(x, None).entries()),
             Some(j) => {
                 let mut blocks = M::Residual::zero_blocks::<M::Vars>();
                 let e = self.model.residual(x, Some(&mut blocks));
                 r.copy_from_slice(e.entries());
-                M::Residual::write_blocks::<M::Vars>(&blocks, j);
+                let found = j.len();
+                M::Residual::write_blocks::<M::Vars>(&blocks, j).map_err(|expected| {
+                    FactorError::Buffer {
+                        what: "jacobian",
+                        expected,
+                        found,
+                    }
+                })?;
             }
         }
         Ok(())
