@@ -113,27 +113,26 @@ impl GncSettings {
     }
 }
 
-/// `½ χ²_d(0.99)` for `d = 1..=6`, beyond by the Wilson-Hilferty approximation.
-fn default_threshold(d: usize) -> f64 {
-    const CHI2_99: [f64; 6] = [
-        6.634897, 9.210340, 11.344867, 13.276704, 15.086272, 16.811894,
-    ];
-    let chi2 = match d {
-        1..=6 => CHI2_99[d - 1],
-        _ => {
-            let k = d as f64;
-            let z = 2.326348; // the 0.99 normal quantile
-            k * (1.0 - 2.0 / (9.0 * k) + z * (2.0 / (9.0 * k)).sqrt()).powi(3)
-        }
-    };
-    0.5 * chi2
+/// `½ χ²_d(0.99)` (statrs), the cost `½ ‖W r‖²` below which a `d`-dimensional residual is an
+/// inlier with probability 0.99.
+pub fn default_threshold(d: usize) -> f64 {
+    use statrs::distribution::{ChiSquared, ContinuousCDF};
+    match ChiSquared::new(d.max(1) as f64) {
+        Ok(c) => 0.5 * c.inverse_cdf(0.99),
+        Err(_) => f64::INFINITY,
+    }
 }
 
-/// A factor with its information scaled by a GNC weight.
+/// The GNC weights of one solve, shared by the weighted graph's factors: the outer loop sets
+/// them in place (bits of an `f64` each), so the graph is built once.
+type SharedWeights = std::sync::Arc<[std::sync::atomic::AtomicU64]>;
+
+/// A factor with its information scaled by its GNC weight `weights[index]`.
 #[derive(Clone, Debug)]
 struct Weighted {
     inner: Box<dyn Factor>,
-    w: f64,
+    weights: SharedWeights,
+    index: usize,
 }
 
 /// Saved as the factor it wraps: the GNC weight is the solver's state, not the graph's.
@@ -160,7 +159,8 @@ impl Factor for Weighted {
         self.inner.robust()
     }
     fn weight(&self) -> f64 {
-        self.inner.weight() * self.w
+        let w = self.weights[self.index].load(std::sync::atomic::Ordering::Relaxed);
+        self.inner.weight() * f64::from_bits(w)
     }
     fn evaluate(
         &self,
@@ -237,15 +237,26 @@ impl Optimizer for Gnc {
                     .unwrap_or_else(|| default_threshold(f.dim()))
             })
             .collect();
+        let shared: SharedWeights = factors
+            .iter()
+            .map(|_| std::sync::atomic::AtomicU64::new(1f64.to_bits()))
+            .collect();
+        let mut weighted = FactorGraph::new();
+        for (index, f) in factors.iter().enumerate() {
+            weighted.add(Box::new(Weighted {
+                inner: f.clone_box(),
+                weights: shared.clone(),
+                index,
+            }))?;
+        }
         let solve = |inner: &mut LevenbergMarquardt, w: &[f64], values: &mut Values| {
-            let mut g = FactorGraph::new();
-            for (f, &w) in factors.iter().zip(w) {
-                g.add(Box::new(Weighted {
-                    inner: f.clone_box(),
-                    w: w.max(MIN_WEIGHT),
-                }))?;
+            for (slot, &w) in shared.iter().zip(w) {
+                slot.store(
+                    w.max(MIN_WEIGHT).to_bits(),
+                    std::sync::atomic::Ordering::Relaxed,
+                );
             }
-            inner.optimize(&g, values)
+            inner.optimize(&weighted, values)
         };
         let costs = |values: &Values| -> Result<Vec<f64>, SolveError> {
             factors

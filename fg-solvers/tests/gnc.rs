@@ -159,3 +159,17 @@ fn gnc_rejects_wrong_loop_closures() {
         assert!(d.norm() < 1e-9, "{k}: {d:?}");
     }
 }
+
+#[test]
+fn the_default_threshold_is_half_the_099_chi_square_quantile() {
+    // χ²(0.99) for 1, 3 and 6 degrees of freedom (tables), and 12.
+    for (d, chi2) in [
+        (1, 6.634897),
+        (3, 11.344867),
+        (6, 16.811894),
+        (12, 26.216967),
+    ] {
+        let t = fg_solvers::gnc::default_threshold(d);
+        assert!((t - 0.5 * chi2).abs() < 1e-5, "{d}: {t}");
+    }
+}
