@@ -79,77 +79,95 @@ pub fn solver_plugin(name: &str) -> Result<&'static SolverPlugin, RegistryError>
     SolverPlugin::find(name)
 }
 
-fn invalid(e: fg_core::FieldError) -> BuildError {
-    e.in_section("config")
+/// A solver type that registers itself: its settings (with their schema and defaults), its
+/// check of them, and its constructor; [`register_solver!`] submits the registry entry.
+pub trait SolverKind: Optimizer + Sized + 'static {
+    const NAME: &'static str;
+    const DESCRIPTION: &'static str;
+    type Settings: serde::Serialize + serde::de::DeserializeOwned + Default + fg_core::Schema;
+    fn check(settings: &Self::Settings) -> Result<(), fg_core::FieldError>;
+    fn new(settings: Self::Settings) -> Self;
 }
 
-fn build_gn(v: &serde_json::Value) -> Result<Box<dyn Optimizer>, BuildError> {
-    let s: GaussNewtonSettings = deserialize_section("config", v)?;
-    s.stopping.validate().map_err(invalid)?;
-    Ok(Box::new(GaussNewton::new(s)))
+fn build_kind<K: SolverKind>(v: &serde_json::Value) -> Result<Box<dyn Optimizer>, BuildError> {
+    let s: K::Settings = deserialize_section("config", v)?;
+    K::check(&s).map_err(|e| e.in_section("config"))?;
+    Ok(Box::new(K::new(s)))
 }
 
-fn build_lm(v: &serde_json::Value) -> Result<Box<dyn Optimizer>, BuildError> {
-    let s: LevenbergMarquardtSettings = deserialize_section("config", v)?;
-    s.validate().map_err(invalid)?;
-    Ok(Box::new(LevenbergMarquardt::new(s)))
+fn default_config_kind<K: SolverKind>() -> serde_json::Value {
+    serde_json::to_value(K::Settings::default()).unwrap_or(serde_json::Value::Null)
 }
 
-fn build_constrained(v: &serde_json::Value) -> Result<Box<dyn Optimizer>, BuildError> {
-    let s: ConstrainedSettings = deserialize_section("config", v)?;
-    s.validate().map_err(invalid)?;
-    Ok(Box::new(Constrained::new(s)))
-}
-
-fn build_gnc(v: &serde_json::Value) -> Result<Box<dyn Optimizer>, BuildError> {
-    let s: GncSettings = deserialize_section("config", v)?;
-    s.validate().map_err(invalid)?;
-    Ok(Box::new(Gnc::new(s)))
-}
-
-fn to_json<T: serde::Serialize + Default>() -> serde_json::Value {
-    serde_json::to_value(T::default()).unwrap_or(serde_json::Value::Null)
-}
-
-inventory::submit! {
-    SolverPlugin {
-        name: "gauss-newton",
-        description: "Gauss-Newton on sparse Cholesky (AMD order, symbolic reuse); stops when a step raises the cost",
-        config_fields: <GaussNewtonSettings as fg_core::Schema>::fields,
-        default_config: to_json::<GaussNewtonSettings>,
-        build: build_gn,
+impl SolverPlugin {
+    /// The registry entry of a [`SolverKind`].
+    pub const fn of<K: SolverKind>() -> Self {
+        Self {
+            name: K::NAME,
+            description: K::DESCRIPTION,
+            config_fields: <K::Settings as fg_core::Schema>::fields,
+            default_config: default_config_kind::<K>,
+            build: build_kind::<K>,
+        }
     }
 }
 
-inventory::submit! {
-    SolverPlugin {
-        name: "levenberg-marquardt",
-        description: "Levenberg-Marquardt trust region: GTSAM's scheme by default (lambda I, times or divided by 10); Nielsen update and Marquardt scaling as options",
-        config_fields: <LevenbergMarquardtSettings as fg_core::Schema>::fields,
-        default_config: to_json::<LevenbergMarquardtSettings>,
-        build: build_lm,
-    }
+/// Registers a [`SolverKind`]: `fg_solvers::register_solver!(GaussNewton);`.
+#[macro_export]
+macro_rules! register_solver {
+    ($ty:ty) => {
+        $crate::__inventory::submit! { $crate::SolverPlugin::of::<$ty>() }
+    };
 }
 
-inventory::submit! {
-    SolverPlugin {
-        name: "gnc",
-        description: "Graduated non-convexity (Geman-McClure or truncated least squares, as GTSAM's GncOptimizer) over Levenberg-Marquardt: outliers lose their weight",
-        config_fields: <GncSettings as fg_core::Schema>::fields,
-        default_config: to_json::<GncSettings>,
-        build: build_gnc,
-    }
+#[doc(hidden)]
+pub use fg_core::inventory as __inventory;
+
+macro_rules! solver_kind {
+    ($ty:ty, $settings:ty, $name:literal, $description:literal, $check:expr) => {
+        impl SolverKind for $ty {
+            const NAME: &'static str = $name;
+            const DESCRIPTION: &'static str = $description;
+            type Settings = $settings;
+            fn check(s: &$settings) -> Result<(), fg_core::FieldError> {
+                $check(s)
+            }
+            fn new(s: $settings) -> Self {
+                <$ty>::new(s)
+            }
+        }
+        register_solver!($ty);
+    };
 }
 
-inventory::submit! {
-    SolverPlugin {
-        name: "constrained",
-        description: "SQP on Clarabel: Gauss-Newton QP with linearised constraint plugins and a second-order-cone trust region",
-        config_fields: <ConstrainedSettings as fg_core::Schema>::fields,
-        default_config: to_json::<ConstrainedSettings>,
-        build: build_constrained,
-    }
-}
+solver_kind!(
+    GaussNewton,
+    GaussNewtonSettings,
+    "gauss-newton",
+    "Gauss-Newton on sparse Cholesky (AMD order, symbolic reuse); stops when a step raises the cost",
+    |s: &GaussNewtonSettings| s.stopping.validate()
+);
+solver_kind!(
+    LevenbergMarquardt,
+    LevenbergMarquardtSettings,
+    "levenberg-marquardt",
+    "Levenberg-Marquardt trust region: GTSAM's scheme by default (lambda I, times or divided by 10); Nielsen update and Marquardt scaling as options",
+    LevenbergMarquardtSettings::validate
+);
+solver_kind!(
+    Gnc,
+    GncSettings,
+    "gnc",
+    "Graduated non-convexity (Geman-McClure or truncated least squares, as GTSAM's GncOptimizer) over Levenberg-Marquardt: outliers lose their weight",
+    GncSettings::validate
+);
+solver_kind!(
+    Constrained,
+    ConstrainedSettings,
+    "constrained",
+    "SQP on Clarabel: Gauss-Newton QP with linearised constraint plugins and a second-order-cone trust region",
+    ConstrainedSettings::validate
+);
 
 /// All registered constraint kinds.
 pub fn constraint_plugins() -> Vec<&'static ConstraintPlugin> {
