@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::{field, ConfigError};
 use crate::estimator::inputs::RobotStream;
 use crate::estimator::live::Cutter;
-use crate::estimator::RobotTrack;
+use crate::estimator::{Outcome, RobotTrack};
 use crate::team::message::Encoding;
 use crate::team::sensors::{SensorMessage, SensorReceiver};
 use crate::team::zenoh::{ZenohOptions, ZenohTransport};
@@ -407,23 +407,21 @@ fn next_keyframe(
                 "robot {}: no sensor data for keyframe {k} within {timeout} s; the run ends",
                 rx.me
             );
-            cut.counts.add("estimator.sensor_timeout", 1);
+            cut.counts.add(Outcome::EstimatorSensorTimeout, 1);
             return Ok(false);
         }
         for (stream, bytes) in net.receive_sensors(poll(start + spin)).map_err(transport)? {
-            cut.counts.add("sensor.input", 1);
+            cut.counts.add(Outcome::SensorInput, 1);
             let Some(on) = stream else {
-                cut.counts.add("sensor.rejected.unknown_key", 1);
+                cut.counts.add(Outcome::SensorRejectedUnknownKey, 1);
                 continue;
             };
             match SensorMessage::decode(&bytes, node.inbox.encoding, on, rx) {
                 Ok(m) => {
-                    cut.counts.add("sensor.accepted", 1);
+                    cut.counts.add(Outcome::SensorAccepted, 1);
                     cut.push(on, m);
                 }
-                Err(e) => cut
-                    .counts
-                    .add(&e.reason().replacen("message.", "sensor.", 1), 1),
+                Err(e) => cut.counts.add(e.sensor_outcome(), 1),
             }
         }
     }

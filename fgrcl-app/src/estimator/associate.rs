@@ -11,7 +11,7 @@ use nalgebra::{DMatrix, DVector};
 
 use super::inputs::RobotStream;
 use super::EstimatorError;
-use super::{pose, RobotEstimator};
+use super::{pose, Outcome, RobotEstimator};
 use crate::team::message::DetectionFactor;
 use fg_solvers::Covariances;
 
@@ -47,7 +47,7 @@ impl RobotEstimator {
         if targets.is_empty() {
             self.track
                 .counts
-                .add("detection.rejected.no_target_in_view", dets.len());
+                .add(Outcome::DetectionRejectedNoTargetInView, dets.len());
             return Ok(false);
         }
         let truth: Vec<Option<usize>> = dets
@@ -60,7 +60,7 @@ impl RobotEstimator {
             Err(e) => {
                 self.track
                     .counts
-                    .add("detection.rejected.association_failed", dets.len());
+                    .add(Outcome::DetectionRejectedAssociationFailed, dets.len());
                 tracing::warn!(robot = self.id, keyframe = u, error = %e, "association failed");
                 return Ok(false);
             }
@@ -193,9 +193,9 @@ impl RobotEstimator {
         for (jd, d) in decided.iter().enumerate() {
             let gated = (0..targets).any(|t| hyp.gated(jd, t));
             let why = match (d, gated) {
-                (Some(_), _) => "detection.validated",
-                (None, false) => "detection.gated_out",
-                (None, true) => "detection.rejected.as_clutter",
+                (Some(_), _) => Outcome::DetectionValidated,
+                (None, false) => Outcome::DetectionGatedOut,
+                (None, true) => Outcome::DetectionRejectedAsClutter,
             };
             self.track.counts.add(why, 1);
         }
@@ -235,7 +235,7 @@ impl RobotEstimator {
             self.smoother
                 .insert(u, Vec::new(), vec![f])
                 .map_err(|error| EstimatorError::Smoother { robot: me, error })?;
-            self.track.counts.add("detection_factors.added", 1);
+            self.track.counts.add(Outcome::DetectionFactorsAdded, 1);
             self.logged.push(DetectionFactor {
                 step: u as u32,
                 target: target as u16,

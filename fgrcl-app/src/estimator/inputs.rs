@@ -8,7 +8,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
 use crate::config::{Config, Fault, Sensor, UwbAttach};
-use crate::estimator::Counts;
+use crate::estimator::{Counts, Outcome, Sensed, Why};
 use crate::scenario::recording::{
     Detection, LandmarkObservation, MapLandmark, Recording, SensorNoise,
 };
@@ -211,7 +211,7 @@ impl KeyframeInputs {
                         cov = ad * cov * ad.transpose() + ci;
                         z = z.compose(&zi);
                     }
-                    counts[r].add("odometry.input", w[1] - w[0]);
+                    counts[r].add(Outcome::OdometryInput, w[1] - w[0]);
                     out.push(Some(Odometry {
                         z,
                         cov,
@@ -219,9 +219,9 @@ impl KeyframeInputs {
                         explicit: rec.odometry_cov_explicit || w[1] - w[0] > 1,
                     }));
                 }
-                counts[r].add("odometry.input", steps - 1 - kf[kf.len() - 1]);
+                counts[r].add(Outcome::OdometryInput, steps - 1 - kf[kf.len() - 1]);
                 counts[r].add(
-                    "odometry.rejected.after_last_keyframe",
+                    Outcome::OdometryRejectedAfterLastKeyframe,
                     steps - 1 - kf[kf.len() - 1],
                 );
                 out
@@ -232,19 +232,19 @@ impl KeyframeInputs {
         let mut ranges = vec![Vec::new(); kf.len()];
         for r in &rec.ranges {
             for who in [r.a, r.b] {
-                counts[who].add("uwb.input", 1);
+                counts[who].add(Outcome::UwbInput, 1);
             }
             let k = nearest_keyframe(&times, r.time);
             let off = sensor_off(Sensor::Uwb, r.a, r.time) || sensor_off(Sensor::Uwb, r.b, r.time);
             let sync = (r.time - times[k]).abs() < 1e-9;
             let reason = if off {
-                Some("uwb.rejected.sensor_off")
+                Some(Outcome::UwbRejectedSensorOff)
             } else if c.front_end.uwb_attach == UwbAttach::Synchronous && !sync {
-                Some("uwb.rejected.not_synchronous")
+                Some(Outcome::UwbRejectedNotSynchronous)
             } else if !c.front_end.uwb.enabled {
-                Some("uwb.rejected.disabled")
+                Some(Outcome::UwbRejectedDisabled)
             } else if beyond_ends(&times, r.time) {
-                Some("uwb.rejected.after_last_keyframe")
+                Some(Outcome::UwbRejectedAfterLastKeyframe)
             } else {
                 None
             };
@@ -268,23 +268,23 @@ impl KeyframeInputs {
             for (step, mut d) in frames[r].iter().cloned().enumerate() {
                 let t = rec.times[step];
                 let mut l = rec.landmark_observations[r][step].clone();
-                counts[r].add("detection.input", d.len());
-                counts[r].add("landmark.input", l.len());
+                counts[r].add(Outcome::DetectionInput, d.len());
+                counts[r].add(Outcome::LandmarkInput, l.len());
                 let why = if step % every != 0 {
-                    Some("rejected.between_keyframes")
+                    Some(Why::BetweenKeyframes)
                 } else if sensor_off(Sensor::Camera, r, t) {
-                    Some("rejected.sensor_off")
+                    Some(Why::SensorOff)
                 } else {
                     None
                 };
-                let why_d = why.or((!c.front_end.detection.enabled).then_some("rejected.disabled"));
-                let why_l = why.or((!c.front_end.landmark.enabled).then_some("rejected.disabled"));
+                let why_d = why.or((!c.front_end.detection.enabled).then_some(Why::Disabled));
+                let why_l = why.or((!c.front_end.landmark.enabled).then_some(Why::Disabled));
                 if let Some(w) = why_d {
-                    counts[r].add(&format!("detection.{w}"), d.len());
+                    counts[r].add(Outcome::rejected(Sensed::Detection, w), d.len());
                     d.clear();
                 }
                 if let Some(w) = why_l {
-                    counts[r].add(&format!("landmark.{w}"), l.len());
+                    counts[r].add(Outcome::rejected(Sensed::Landmark, w), l.len());
                     l.clear();
                 }
                 if step % every == 0 {

@@ -11,7 +11,7 @@ use fg_solvers::Covariances;
 use super::cpu::thread_cpu_seconds;
 use super::inputs::RobotStream;
 use super::EstimatorError;
-use super::{pose, to_matrix3, RobotEstimator, LANDMARK, UWB};
+use super::{pose, to_matrix3, Outcome, RobotEstimator, LANDMARK, UWB};
 
 impl RobotEstimator {
     /// Own ranges and landmarks, the window moved and solved, own scans associated, the own
@@ -28,7 +28,9 @@ impl RobotEstimator {
         self.track.detections_validated.push(0);
         self.release_pending(k)?;
         if let Err(e) = self.smoother.advance(k) {
-            self.track.counts.add("estimator.marginalization_failed", 1);
+            self.track
+                .counts
+                .add(Outcome::EstimatorMarginalizationFailed, 1);
             tracing::warn!(robot = self.id, keyframe = k, error = %e, "marginalization failed");
         }
         self.solve();
@@ -57,7 +59,7 @@ impl RobotEstimator {
                 _ => continue,
             };
             if !self.available(other, k) {
-                self.track.counts.add("uwb.rejected.unavailable", 1);
+                self.track.counts.add(Outcome::UwbRejectedUnavailable, 1);
                 continue;
             }
             let f = self.front.uwb(pose(r.a, k), pose(r.b, k), r.range)?;
@@ -66,7 +68,7 @@ impl RobotEstimator {
         for o in &own.landmark_observations[k] {
             let key = Key::landmark(o.landmark as u64);
             if !self.has(key) {
-                self.track.counts.add("landmark.rejected.not_in_map", 1);
+                self.track.counts.add(Outcome::LandmarkRejectedNotInMap, 1);
                 continue;
             }
             let f = self.front.landmark(pose(me, k), key, o.range, o.bearing)?;
@@ -103,7 +105,9 @@ impl RobotEstimator {
         for u in std::mem::take(&mut self.scans) {
             let dets = &own.detections[u];
             if u < first {
-                self.track.counts.add("detection.rejected.late", dets.len());
+                self.track
+                    .counts
+                    .add(Outcome::DetectionRejectedLate, dets.len());
                 continue;
             }
             let waiting =
@@ -123,7 +127,7 @@ impl RobotEstimator {
                 None => self
                     .track
                     .counts
-                    .add("detection.rejected.no_covariance", dets.len()),
+                    .add(Outcome::DetectionRejectedNoCovariance, dets.len()),
             }
         }
         Ok((marginals, added))

@@ -11,7 +11,7 @@ use fg_core::Pose2;
 use nalgebra::Matrix3;
 
 use super::inputs::{beyond_ends, camera_frames, sensor_off, Odometry, Range, RobotStream};
-use super::Counts;
+use super::{Counts, Outcome, Sensed, Why};
 use crate::config::{Config, Sensor, UwbAttach};
 use crate::scenario::recording::{Detection, LandmarkObservation, Recording};
 use crate::team::message::{symmetric, upper};
@@ -56,8 +56,8 @@ pub fn recorded_streams(rec: &Recording, c: &Config) -> (Vec<Vec<Timed>>, Vec<Co
                 sensor_off(c, Sensor::Uwb, u.a, u.time) || sensor_off(c, Sensor::Uwb, u.b, u.time);
             for (me, peer) in [(u.a, u.b), (u.b, u.a)] {
                 if off {
-                    counts[me].add("uwb.input", 1);
-                    counts[me].add("uwb.rejected.sensor_off", 1);
+                    counts[me].add(Outcome::UwbInput, 1);
+                    counts[me].add(Outcome::UwbRejectedSensorOff, 1);
                     continue;
                 }
                 let body = SensorBody::Range {
@@ -82,9 +82,9 @@ pub fn recorded_streams(rec: &Recording, c: &Config) -> (Vec<Vec<Timed>>, Vec<Co
             let d = &frames[r][step];
             let l = &rec.landmark_observations[r][step];
             if step % every == 0 && sensor_off(c, Sensor::Camera, r, t) {
-                for (what, k) in [("detection", d.len()), ("landmark", l.len())] {
-                    counts[r].add(&format!("{what}.input"), k);
-                    counts[r].add(&format!("{what}.rejected.sensor_off"), k);
+                for (what, k) in [(Sensed::Detection, d.len()), (Sensed::Landmark, l.len())] {
+                    counts[r].add(Outcome::input(what), k);
+                    counts[r].add(Outcome::rejected(what, Why::SensorOff), k);
                 }
             } else {
                 let body = SensorBody::Frame {
@@ -201,8 +201,8 @@ impl Cutter {
                 explicit,
             } => {
                 if seq != self.next_seq {
-                    self.counts.add("odometry.input", 1);
-                    self.counts.add("odometry.rejected.out_of_order", 1);
+                    self.counts.add(Outcome::OdometryInput, 1);
+                    self.counts.add(Outcome::OdometryRejectedOutOfOrder, 1);
                     return;
                 }
                 self.next_seq += 1;
@@ -215,7 +215,7 @@ impl Cutter {
                 );
             }
             SensorBody::Range { peer, range } => {
-                self.counts.add("uwb.input", 1);
+                self.counts.add(Outcome::UwbInput, 1);
                 self.ranges.push((m.time, peer as usize, range));
             }
             SensorBody::Frame {
@@ -237,14 +237,14 @@ impl Cutter {
             SensorBody::Tick | SensorBody::End => 0,
         };
         let what = on.counted_as();
-        self.counts.add(&format!("{what}.input"), n);
-        self.counts.add(&format!("{what}.rejected.out_of_order"), n);
+        self.counts.add(Outcome::input(what), n);
+        self.counts.add(Outcome::rejected(what, Why::OutOfOrder), n);
     }
 
     fn odometry(&mut self, t: f64, seq: u32, z: Pose2, cov: Matrix3<f64>, explicit: bool) {
         if seq > 0 {
             // z = z1 z2, Σ = Ad(z2⁻¹) Σ1 Ad(z2⁻¹)ᵀ + Σ2.
-            self.counts.add("odometry.input", 1);
+            self.counts.add(Outcome::OdometryInput, 1);
             let (zc, cc, steps, ex) = &mut self.composing;
             let ad = adjoint2(&z.inverse());
             *cc = ad * *cc * ad.transpose() + cov;
@@ -275,26 +275,28 @@ impl Cutter {
     }
 
     fn frame(&mut self, seq: u32, d: Vec<SensedDetection>, l: Vec<SensedLandmark>) {
-        self.counts.add("detection.input", d.len());
-        self.counts.add("landmark.input", l.len());
+        self.counts.add(Outcome::DetectionInput, d.len());
+        self.counts.add(Outcome::LandmarkInput, l.len());
         let k = seq as usize / self.every;
         let why = if self.newest_frame.is_some_and(|f| seq <= f) {
-            Some("rejected.out_of_order")
+            Some(Why::OutOfOrder)
         } else if !(seq as usize).is_multiple_of(self.every) {
-            Some("rejected.between_keyframes")
+            Some(Why::BetweenKeyframes)
         } else if k < self.released {
-            Some("rejected.late")
+            Some(Why::Late)
         } else {
             None
         };
         self.newest_frame = Some(seq);
-        let why_d = why.or((!self.detection_enabled).then_some("rejected.disabled"));
-        let why_l = why.or((!self.landmark_enabled).then_some("rejected.disabled"));
+        let why_d = why.or((!self.detection_enabled).then_some(Why::Disabled));
+        let why_l = why.or((!self.landmark_enabled).then_some(Why::Disabled));
         if let Some(w) = why_d {
-            self.counts.add(&format!("detection.{w}"), d.len());
+            self.counts
+                .add(Outcome::rejected(Sensed::Detection, w), d.len());
         }
         if let Some(w) = why_l {
-            self.counts.add(&format!("landmark.{w}"), l.len());
+            self.counts
+                .add(Outcome::rejected(Sensed::Landmark, w), l.len());
         }
         if why.is_some() {
             return;
@@ -348,13 +350,13 @@ impl Cutter {
             }
             let k = super::inputs::nearest_keyframe(times, t);
             let why = if self.synchronous && (t - times[k]).abs() >= 1e-9 {
-                Some("uwb.rejected.not_synchronous")
+                Some(Outcome::UwbRejectedNotSynchronous)
             } else if !self.uwb_enabled {
-                Some("uwb.rejected.disabled")
+                Some(Outcome::UwbRejectedDisabled)
             } else if beyond_ends(times, t) {
-                Some("uwb.rejected.after_last_keyframe")
+                Some(Outcome::UwbRejectedAfterLastKeyframe)
             } else if k < self.released {
-                Some("uwb.rejected.late")
+                Some(Outcome::UwbRejectedLate)
             } else {
                 None
             };
@@ -415,16 +417,17 @@ impl Cutter {
     pub fn finish(&mut self) -> Counts {
         self.attach_ranges();
         let pending = self.ranges.len();
-        self.counts.add("uwb.rejected.after_last_keyframe", pending);
+        self.counts
+            .add(Outcome::UwbRejectedAfterLastKeyframe, pending);
         for (d, l) in std::mem::take(&mut self.frames).into_values() {
             self.counts
-                .add("detection.rejected.after_last_keyframe", d.len());
+                .add(Outcome::DetectionRejectedAfterLastKeyframe, d.len());
             self.counts
-                .add("landmark.rejected.after_last_keyframe", l.len());
+                .add(Outcome::LandmarkRejectedAfterLastKeyframe, l.len());
         }
         let steps = self.composing.2;
         self.counts
-            .add("odometry.rejected.after_last_keyframe", steps);
+            .add(Outcome::OdometryRejectedAfterLastKeyframe, steps);
         std::mem::take(&mut self.counts)
     }
 }

@@ -6,7 +6,7 @@ use fg_core::Pose2;
 
 use super::inputs::RobotStream;
 use super::EstimatorError;
-use super::{pose, RobotEstimator, RECEIVED_DETECTION, RECEIVED_UWB};
+use super::{pose, Outcome, RobotEstimator, Sensed, Why, RECEIVED_DETECTION, RECEIVED_UWB};
 use crate::team::message::{
     symmetric, upper, Header, OdometryIncrement, PoseEstimate, RangeMeasurement, Recall, Slot,
     TeamMessage, SCHEMA,
@@ -104,24 +104,24 @@ impl RobotEstimator {
         self.relocalizing = true;
         self.chain.iter_mut().for_each(|c| *c = None);
         for u in 0..k0.min(own.keyframes()) {
-            self.reject_own(u, own, "node_down");
+            self.reject_own(u, own, Why::NodeDown);
         }
         Ok(())
     }
 
     /// Counts the own measurements of keyframe `u` as `<sensor>.rejected.<why>`.
-    fn reject_own(&mut self, u: usize, own: &RobotStream, why: &str) {
+    fn reject_own(&mut self, u: usize, own: &RobotStream, why: Why) {
         let c = &mut self.track.counts;
         if let Some(o) = &own.odometry[u] {
-            c.add(&format!("odometry.rejected.{why}"), o.steps);
+            c.add(Outcome::rejected(Sensed::Odometry, why), o.steps);
         }
-        c.add(&format!("uwb.rejected.{why}"), own.ranges[u].len());
+        c.add(Outcome::rejected(Sensed::Uwb, why), own.ranges[u].len());
         c.add(
-            &format!("detection.rejected.{why}"),
+            Outcome::rejected(Sensed::Detection, why),
             own.detections[u].len(),
         );
         c.add(
-            &format!("landmark.rejected.{why}"),
+            Outcome::rejected(Sensed::Landmark, why),
             own.landmark_observations[u].len(),
         );
         self.track.detections_total.push(own.detections[u].len());
@@ -147,7 +147,7 @@ impl RobotEstimator {
             .map(|r| &r.estimate)
             .max_by_key(|e| e.step);
         let Some(e) = recall.cloned() else {
-            self.reject_own(k, own, "relocalizing");
+            self.reject_own(k, own, Why::Relocalizing);
             return Ok(false);
         };
         // The recalled pose predicted through the own odometry to k (what the robot's
@@ -168,9 +168,9 @@ impl RobotEstimator {
         self.chain[me] = Some(k);
         self.relocalizing = false;
         self.track.first_keyframe = k;
-        self.track.counts.add("estimator.relocalized", 1);
+        self.track.counts.add(Outcome::EstimatorRelocalized, 1);
         if let Some(o) = &own.odometry[k] {
-            self.track.counts.add("odometry.used", o.steps);
+            self.track.counts.add(Outcome::OdometryUsed, o.steps);
         }
         Ok(true)
     }
@@ -181,7 +181,7 @@ impl RobotEstimator {
     /// factors it associated before `s`.
     pub(super) fn receive(&mut self, m: &TeamMessage, k: usize) -> Result<(), EstimatorError> {
         let (j, s) = (m.sender(), m.step());
-        self.track.counts.add("message.used", 1);
+        self.track.counts.add(Outcome::MessageUsed, 1);
         if let Some(e) = &m.estimate {
             self.last_broadcast[j] = Some(e.clone());
         }
@@ -199,7 +199,7 @@ impl RobotEstimator {
             Some(h) if h >= first && self.has(pose(j, h)) => {
                 let complete = (h + 1..=s).all(|u| m.slot(u).is_some());
                 if !complete {
-                    self.track.counts.add("received.gap", 1);
+                    self.track.counts.add(Outcome::ReceivedGap, 1);
                 }
                 complete.then_some(h)
             }
@@ -211,7 +211,7 @@ impl RobotEstimator {
                     if let Some(odo) = m.slot(u).and_then(|x| x.odometry.as_ref()) {
                         let odo = odometry(odo);
                         self.extend_chain(j, u, &odo)?;
-                        self.track.counts.add("received.odometry.used", 1);
+                        self.track.counts.add(Outcome::ReceivedOdometryUsed, 1);
                     }
                 }
                 if s > h {
@@ -239,7 +239,7 @@ impl RobotEstimator {
                 let f = self.front.prior(pose(j, s), &x, Some(&p))?;
                 self.insert_pose(s, pose(j, s), x, vec![f]);
                 self.chain[j] = Some(s);
-                self.track.counts.add("received.rejoin", 1);
+                self.track.counts.add(Outcome::ReceivedRejoin, 1);
             }
         }
         // Ranges j measured to robots other than us, then the detections j associated.

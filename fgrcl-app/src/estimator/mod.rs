@@ -46,7 +46,7 @@ pub use error::EstimatorError;
 use frontend::FrontEnd;
 use inputs::{RobotStream, TeamSetup};
 
-pub use counts::Counts;
+pub use counts::{Counts, Outcome, Sensed, Why};
 pub use cpu::thread_cpu_seconds;
 
 /// What one robot recorded over a run.
@@ -80,27 +80,42 @@ pub struct RobotTrack {
     pub first_keyframe: usize,
 }
 
-/// The outcome keys of one stream of factors that may wait for their poses.
+/// The outcomes of one stream of factors that may wait for their poses.
 #[derive(Clone, Copy)]
 struct Stream {
-    used: &'static str,
-    late: &'static str,
-    at_end: &'static str,
+    used: Outcome,
+    late: Outcome,
+    at_end: Outcome,
 }
 
 macro_rules! stream {
-    ($name:ident, $p:literal) => {
+    ($name:ident, $used:ident, $late:ident, $at_end:ident) => {
         const $name: Stream = Stream {
-            used: concat!($p, ".used"),
-            late: concat!($p, ".rejected.late"),
-            at_end: concat!($p, ".rejected.pending_at_end"),
+            used: Outcome::$used,
+            late: Outcome::$late,
+            at_end: Outcome::$at_end,
         };
     };
 }
-stream!(UWB, "uwb");
-stream!(LANDMARK, "landmark");
-stream!(RECEIVED_UWB, "received.uwb");
-stream!(RECEIVED_DETECTION, "received.detection");
+stream!(UWB, UwbUsed, UwbRejectedLate, UwbRejectedPendingAtEnd);
+stream!(
+    LANDMARK,
+    LandmarkUsed,
+    LandmarkRejectedLate,
+    LandmarkRejectedPendingAtEnd
+);
+stream!(
+    RECEIVED_UWB,
+    ReceivedUwbUsed,
+    ReceivedUwbRejectedLate,
+    ReceivedUwbRejectedPendingAtEnd
+);
+stream!(
+    RECEIVED_DETECTION,
+    ReceivedDetectionUsed,
+    ReceivedDetectionRejectedLate,
+    ReceivedDetectionRejectedPendingAtEnd
+);
 
 struct Pending {
     step: usize,
@@ -336,7 +351,7 @@ impl RobotEstimator {
         };
         // Inserting values and factors whose keys are present cannot fail.
         if let Err(e) = self.smoother.insert(step, vec![(key, v)], factors) {
-            self.track.counts.add("estimator.insert_failed", 1);
+            self.track.counts.add(Outcome::EstimatorInsertFailed, 1);
             tracing::warn!(robot = self.id, step, error = %e, "insert failed");
         }
     }
@@ -398,7 +413,7 @@ impl RobotEstimator {
         } else if let Some(odo) = &own.odometry[k] {
             self.extend_chain(me, k, odo)?;
             self.chain[me] = Some(k);
-            self.track.counts.add("odometry.used", odo.steps);
+            self.track.counts.add(Outcome::OdometryUsed, odo.steps);
         }
         Ok(())
     }
@@ -451,9 +466,10 @@ impl RobotEstimator {
             self.track.counts.add(p.stream.at_end, 1);
         }
         for u in std::mem::take(&mut self.scans) {
-            self.track
-                .counts
-                .add("detection.rejected.pending_at_end", own.detections[u].len());
+            self.track.counts.add(
+                Outcome::DetectionRejectedPendingAtEnd,
+                own.detections[u].len(),
+            );
         }
     }
 

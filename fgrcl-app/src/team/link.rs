@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 
 use super::message::{Encoding, Receiver, TeamMessage};
 use crate::config::Config;
-use crate::estimator::Counts;
+use crate::estimator::{Counts, Outcome};
 
 /// The injected communication faults (`communication`, `faults.leave`).
 #[derive(Clone, Debug)]
@@ -57,20 +57,20 @@ impl Faults {
 
     /// Whether `from`'s message of keyframe `step` at time `stamp` reaches `to`; else the
     /// reason it is dropped.
-    pub fn drop_reason(&self, from: usize, to: usize, step: usize, stamp: f64) -> Option<&str> {
+    pub fn drop_reason(&self, from: usize, to: usize, step: usize, stamp: f64) -> Option<Outcome> {
         if self.outages[from]
             .iter()
             .any(|&(a, b)| stamp >= a && stamp < b)
         {
-            Some("message.dropped.outage")
+            Some(Outcome::MessageDroppedOutage)
         } else if self
             .partitions
             .iter()
             .any(|(a, b, g)| stamp >= *a && stamp < *b && (g[from].is_none() || g[from] != g[to]))
         {
-            Some("message.dropped.partition")
+            Some(Outcome::MessageDroppedPartition)
         } else if loss_draw(self.seed, from, to, step) < self.loss_probability {
-            Some("message.dropped.loss")
+            Some(Outcome::MessageDroppedLoss)
         } else {
             None
         }
@@ -128,11 +128,11 @@ impl Inbox {
 
     /// Takes one received payload: rejected with its reason, or kept until it is due.
     pub fn push(&mut self, bytes: &[u8]) {
-        self.counts.add("message.input", 1);
+        self.counts.add(Outcome::MessageInput, 1);
         self.bytes_received += bytes.len();
         match TeamMessage::decode(bytes, self.encoding, &self.rx) {
             Err(e) => {
-                self.counts.add(e.reason(), 1);
+                self.counts.add(e.outcome(), 1);
                 tracing::warn!(robot = self.rx.me, reason = e.reason(), error = %e, "message rejected");
             }
             Ok(m) => {
@@ -143,9 +143,9 @@ impl Inbox {
                 }
                 let sent = m.header.sent_unix_ns;
                 if self.done[j].is_some_and(|d| s <= d) {
-                    self.counts.add("message.rejected.old", 1);
+                    self.counts.add(Outcome::MessageRejectedOld, 1);
                 } else if self.waiting[j].insert(s, m).is_some() {
-                    self.counts.add("message.duplicate", 1);
+                    self.counts.add(Outcome::MessageDuplicate, 1);
                 } else {
                     let dt = super::message::unix_ns().saturating_sub(sent);
                     self.latency_us.push(dt as f64 * 1e-3);
@@ -204,7 +204,7 @@ impl Inbox {
     /// Ends the run: what still waits is counted.
     pub fn finish(&mut self) {
         let left: usize = self.waiting.iter().map(|w| w.len()).sum();
-        self.counts.add("message.pending_at_end", left);
+        self.counts.add(Outcome::MessagePendingAtEnd, left);
         self.waiting.iter_mut().for_each(|w| w.clear());
     }
 }

@@ -154,23 +154,6 @@ pub enum MessageError {
     Inconsistent(String),
 }
 
-impl MessageError {
-    /// The count key, `message.rejected.<reason>`.
-    pub fn reason(&self) -> &'static str {
-        match self {
-            MessageError::TooLarge(_) => "message.rejected.too_large",
-            MessageError::Schema { .. } => "message.rejected.schema",
-            MessageError::Decode(_) => "message.rejected.malformed",
-            MessageError::Team { .. } => "message.rejected.other_team",
-            MessageError::Roster { .. } => "message.rejected.not_in_roster",
-            MessageError::Own => "message.rejected.own",
-            MessageError::Kind { .. } => "message.rejected.detection_kind",
-            MessageError::NonFinite(_) => "message.rejected.non_finite",
-            MessageError::Inconsistent(_) => "message.rejected.inconsistent",
-        }
-    }
-}
-
 /// What a receiver checks a message against.
 #[derive(Clone, Debug)]
 pub struct Receiver {

@@ -6,6 +6,7 @@
 pub mod link;
 pub mod message;
 pub mod node;
+mod rejection;
 pub mod sensors;
 #[cfg(feature = "zenoh")]
 pub mod zenoh;

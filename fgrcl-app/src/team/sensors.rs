@@ -48,12 +48,13 @@ impl Stream {
         Self::ALL.into_iter().find(|x| x.name() == s)
     }
 
-    /// The count prefix of its measurements.
-    pub fn counted_as(self) -> &'static str {
+    /// The stream its measurements are counted in.
+    pub fn counted_as(self) -> crate::estimator::Sensed {
+        use crate::estimator::Sensed;
         match self {
-            Stream::Odometry => "odometry",
-            Stream::Uwb => "uwb",
-            Stream::Camera => "detection",
+            Stream::Odometry => Sensed::Odometry,
+            Stream::Uwb => Sensed::Uwb,
+            Stream::Camera => Sensed::Detection,
         }
     }
 }

@@ -22,7 +22,7 @@ use super::recording::{
 use crate::config::{field, ConfigError};
 
 mod files;
-use crate::estimator::Counts;
+use crate::estimator::{Counts, Outcome};
 pub use files::{Landmark, MrclamData, RobotData};
 
 /// Settings of the MRCLAM source.
@@ -464,14 +464,14 @@ pub fn recording_of(c: &MrclamConfig, data: &MrclamData) -> Result<Recording, Co
             let subject = data.barcodes.get(&barcode).copied();
             match subject {
                 None => {
-                    counts[r].add("detection.input", 1);
-                    counts[r].add("detection.rejected.unknown_barcode", 1);
+                    counts[r].add(Outcome::DetectionInput, 1);
+                    counts[r].add(Outcome::DetectionRejectedUnknownBarcode, 1);
                 }
                 Some(s) if (1..=5).contains(&s) => {
                     let truth = data.subjects.iter().position(|&x| x == s);
                     if truth == Some(r) {
-                        counts[r].add("detection.input", 1);
-                        counts[r].add("detection.rejected.self", 1);
+                        counts[r].add(Outcome::DetectionInput, 1);
+                        counts[r].add(Outcome::DetectionRejectedSelf, 1);
                         continue;
                     }
                     detections[r][k].push(Detection {
@@ -488,8 +488,8 @@ pub fn recording_of(c: &MrclamConfig, data: &MrclamData) -> Result<Recording, Co
                             bearing: bearing_k,
                         }),
                         None => {
-                            counts[r].add("landmark.input", 1);
-                            counts[r].add("landmark.rejected.not_in_map", 1);
+                            counts[r].add(Outcome::LandmarkInput, 1);
+                            counts[r].add(Outcome::LandmarkRejectedNotInMap, 1);
                         }
                     },
                     LandmarkUse::Clutter => detections[r][k].push(Detection {
@@ -498,8 +498,8 @@ pub fn recording_of(c: &MrclamConfig, data: &MrclamData) -> Result<Recording, Co
                         truth: None,
                     }),
                     LandmarkUse::Ignore => {
-                        counts[r].add("landmark.input", 1);
-                        counts[r].add("landmark.rejected.ignored", 1);
+                        counts[r].add(Outcome::LandmarkInput, 1);
+                        counts[r].add(Outcome::LandmarkRejectedIgnored, 1);
                     }
                 },
             }
