@@ -115,25 +115,52 @@ impl<'de> IntoDeserializer<'de, ValueError> for Node<'_> {
 impl<'de> Deserializer<'de> for Node<'_> {
     type Error = ValueError;
 
+    /// Sequences and maps are read whole: a list longer than its target is an error, as in
+    /// JSON (`SeqDeserializer::end`), not silently cut. A non-finite number is refused.
     fn deserialize_any<V: Visitor<'de>>(self, v: V) -> Result<V::Value, ValueError> {
+        fn finite(xs: &[f64]) -> Result<(), ValueError> {
+            match xs.iter().find(|x| !x.is_finite()) {
+                Some(x) => Err(serde::de::Error::custom(format!("non-finite number {x}"))),
+                None => Ok(()),
+            }
+        }
+        fn seq<'de, V: Visitor<'de>>(xs: &[f64], v: V) -> Result<V::Value, ValueError> {
+            finite(xs)?;
+            let mut s = SeqDeserializer::new(xs.iter().copied());
+            let out = v.visit_seq(&mut s)?;
+            s.end()?;
+            Ok(out)
+        }
+        fn map<'de, V: Visitor<'de>>(
+            entries: [(&'static str, Node<'_>); 2],
+            v: V,
+        ) -> Result<V::Value, ValueError> {
+            let mut m = MapDeserializer::new(entries.into_iter());
+            let out = v.visit_map(&mut m)?;
+            m.end()?;
+            Ok(out)
+        }
         match self {
-            Node::F(x) => v.visit_f64(x),
-            Node::Slice(xs) => v.visit_seq(SeqDeserializer::new(xs.iter().copied())),
-            Node::Arr(xs, n) => v.visit_seq(SeqDeserializer::new(xs.into_iter().take(n))),
-            Node::Pose2(p) => v.visit_map(MapDeserializer::new(
+            Node::F(x) => {
+                finite(&[x])?;
+                v.visit_f64(x)
+            }
+            Node::Slice(xs) => seq(xs, v),
+            Node::Arr(xs, n) => seq(&xs[..n], v),
+            Node::Pose2(p) => map(
                 [
                     ("t", Node::Arr([p.t.x, p.t.y, 0.0, 0.0], 2)),
                     ("theta", Node::F(p.theta)),
-                ]
-                .into_iter(),
-            )),
-            Node::Pose3(p) => v.visit_map(MapDeserializer::new(
+                ],
+                v,
+            ),
+            Node::Pose3(p) => map(
                 [
                     ("q", Node::Arr(p.rot.wxyz(), 4)),
                     ("t", Node::Arr([p.t.x, p.t.y, p.t.z, 0.0], 3)),
-                ]
-                .into_iter(),
-            )),
+                ],
+                v,
+            ),
         }
     }
 

@@ -353,7 +353,8 @@ impl Serialize for Value {
     }
 }
 
-const BUILT_IN: [&str; 6] = ["rot3", "pose2", "pose3", "point2", "point3", "vector"];
+/// The `type`s of the built-in variables.
+pub(crate) const BUILT_IN: [&str; 6] = ["rot3", "pose2", "pose3", "point2", "point3", "vector"];
 
 impl<'de> Deserialize<'de> for Value {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
@@ -366,7 +367,19 @@ impl<'de> Deserialize<'de> for Value {
         };
         if !BUILT_IN.contains(&ty.as_str()) {
             map.remove("type");
-            let plugin = variable_plugin(&ty).map_err(D::Error::custom)?;
+            let plugin = variable_plugin(&ty).map_err(|e| match e {
+                crate::registry::RegistryError::Unknown {
+                    name, mut known, ..
+                } => {
+                    known.extend(BUILT_IN);
+                    known.sort_unstable();
+                    D::Error::custom(format!(
+                        "unknown variable type `{name}`; known: {}",
+                        known.join(", ")
+                    ))
+                }
+                e => D::Error::custom(e),
+            })?;
             return (plugin.load)(serde_json::Value::Object(map))
                 .map_err(|e| D::Error::custom(format!("{ty}: {e}")));
         }

@@ -9,6 +9,8 @@ use serde::{Deserialize, Serialize};
 struct Scale {
     /// Clashes with the association weight.
     weight: f64,
+    /// Clashes with the configuration's kernel.
+    robust: f64,
 }
 
 impl Model for Scale {
@@ -21,10 +23,16 @@ impl Model for Scale {
         if let Some((h,)) = j {
             h[0] = 1.0;
         }
-        Vector1::new(p.x - self.weight)
+        Vector1::new(p.x - self.weight - self.robust)
     }
     fn sample(_: &mut dyn rand::RngCore) -> (Self, (Point2,)) {
-        (Self { weight: 1.0 }, (Point2::zeros(),))
+        (
+            Self {
+                weight: 1.0,
+                robust: 0.0,
+            },
+            (Point2::zeros(),),
+        )
     }
 }
 
@@ -36,7 +44,7 @@ fn a_field_under_a_reserved_name_fails_the_start_up_check() {
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("reserved_field_test") && e.contains("measurement field `weight`"),
+        e.contains("reserved_field_test") && e.contains("that the container reads itself"),
         "{e}"
     );
 }
@@ -113,4 +121,56 @@ fn a_partial_configuration_is_read_over_the_default() {
         e.contains("config") && e.contains("unknown field `c`"),
         "{e}"
     );
+}
+
+/// A plugin variable saving a field under the entry's own `type`, and one taking a built-in
+/// type's name: both would not survive a save and load.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Schema)]
+struct Clock {
+    /// Clashes with the saved entry's type.
+    r#type: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Schema)]
+struct Shadow {
+    /// A value.
+    v: f64,
+}
+
+macro_rules! scalar_manifold {
+    ($t:ty, $name:literal, $f:ident) => {
+        impl fg_core::Manifold for $t {
+            const NAME: &'static str = $name;
+            const DESCRIPTION: &'static str = "test";
+            const DIM: usize = 1;
+            fn retract(&self, d: &[f64]) -> Self {
+                Self { $f: self.$f + d[0] }
+            }
+            fn local(&self, o: &Self, out: &mut [f64]) {
+                out[0] = o.$f - self.$f;
+            }
+            fn is_finite(&self) -> bool {
+                self.$f.is_finite()
+            }
+        }
+        fg_core::register_variable!($t);
+    };
+}
+scalar_manifold!(Clock, "clock_test", r#type);
+scalar_manifold!(Shadow, "pose2", v);
+
+#[test]
+fn every_field_clash_is_found() {
+    let all: Vec<String> = fg_core::registry::field_problems()
+        .iter()
+        .map(|e| e.to_string())
+        .collect();
+    for want in [
+        "`reserved_field_test` has a measurement field `weight`",
+        "`reserved_field_test` has a measurement field `robust`",
+        "`clock_test` has a saved field `type`",
+        "variable type `pose2` takes the name of a built-in type",
+    ] {
+        assert!(all.iter().any(|e| e.contains(want)), "{want}: {all:?}");
+    }
 }

@@ -160,7 +160,11 @@ fn expand(input: &DeriveInput) -> syn::Result<Tokens> {
         let Some(ident) = f.ident.as_ref() else {
             continue;
         };
-        let name = a.rename.unwrap_or_else(|| ident.to_string());
+        // As serde names it: a raw identifier without its `r#`.
+        let name = a.rename.unwrap_or_else(|| {
+            let n = ident.to_string();
+            n.strip_prefix("r#").map(str::to_string).unwrap_or(n)
+        });
         let ty_text =
             a.ty.unwrap_or_else(|| quote!(#ty).to_string().replace(' ', ""));
         let text = quote!(::fg_core::registry::json_text);

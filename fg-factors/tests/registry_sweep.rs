@@ -335,6 +335,25 @@ fn a_bad_reading_names_the_field() {
     assert!(e.contains("measurement.range"), "{e}");
     let e = build(&keys, &[]);
     assert!(e.contains("range"), "{e}");
+    // A list longer than its field is an error, as in JSON, not cut short.
+    let d = fg_core::registry::configure_factor("direction_world", &serde_json::json!({})).unwrap();
+    let r = Reading {
+        keys: &keys,
+        fields: &[("z", Measured::Vector(&[1.0, 0.0, 0.0, 0.0]))],
+        noise: None,
+        weight: 1.0,
+    };
+    let e = d.build(&r).unwrap_err().to_string();
+    assert!(e.starts_with("measurement.z:"), "{e}");
+    let r = Reading {
+        fields: &[("z", Measured::Vector(&[1.0, 0.0, f64::INFINITY]))],
+        ..r
+    };
+    let e = d.build(&r).unwrap_err().to_string();
+    assert!(
+        e.starts_with("measurement.z:") && e.contains("non-finite"),
+        "{e}"
+    );
     let e = fg_core::registry::configure_factor("range_pose2", &serde_json::json!({"noise": 3}))
         .unwrap_err()
         .to_string();

@@ -114,7 +114,7 @@ impl GncSettings {
 }
 
 /// `½ χ²_d(0.99)` (statrs), the cost `½ ‖W r‖²` below which a `d`-dimensional residual is an
-/// inlier with probability 0.99.
+/// inlier with probability 0.99 (`d = 0`, no residual, is taken as 1).
 pub fn default_threshold(d: usize) -> f64 {
     use statrs::distribution::{ChiSquared, ContinuousCDF};
     match ChiSquared::new(d.max(1) as f64) {

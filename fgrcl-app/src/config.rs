@@ -519,6 +519,9 @@ pub(crate) fn plugin_error(
 ) -> ConfigError {
     use fg_core::registry::BuildError;
     match e {
+        BuildError::Field { path, message, .. } if path.is_empty() => {
+            field(format!("{section}.{settings}"), message)
+        }
         BuildError::Field { path, message, .. } => {
             field(format!("{section}.{settings}.{path}"), message)
         }

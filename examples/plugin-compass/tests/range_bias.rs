@@ -88,7 +88,9 @@ fn bad_saved_plugin_values_are_named() {
     assert!(e.contains("unknown field `c`"), "{e}");
     let e = load(json!({ "key": "b0", "type": "clock_offset", "b": 0.1 }));
     assert!(
-        e.contains("unknown variable `clock_offset`") && e.contains("range_bias"),
+        e.contains("unknown variable type `clock_offset`")
+            && e.contains("range_bias")
+            && e.contains("pose3"),
         "{e}"
     );
     let e = load(json!({ "key": "b0", "b": 0.1 }));

@@ -62,12 +62,45 @@ pub fn check_linked(crates: &[&PluginCrate]) -> Result<(), RegistryError> {
     }
     check_unique::<FactorPlugin>()?;
     check_unique::<VariablePlugin>()?;
-    factor_plugins().iter().try_for_each(|p| check_fields(p))
+    match field_problems().into_iter().next() {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+/// Every registered kind or variable type whose fields or name clash with what the container
+/// reads itself (the start-up check reports the first).
+pub fn field_problems() -> Vec<RegistryError> {
+    let factors = factor_plugins().into_iter().flat_map(check_fields);
+    let variables = crate::registry::plugins::<crate::manifold::VariablePlugin>()
+        .into_iter()
+        .filter_map(|v| check_variable(v).err());
+    factors.chain(variables).collect()
+}
+
+/// A plugin's variable type may not take a built-in type's name, nor save a field under
+/// `type` or `key` (the saved entry's own).
+fn check_variable(v: &crate::manifold::VariablePlugin) -> Result<(), RegistryError> {
+    if crate::values::BUILT_IN.contains(&v.name) {
+        return Err(RegistryError::BuiltInName { name: v.name });
+    }
+    match (v.fields)()
+        .iter()
+        .find(|f| f.name == "type" || f.name == "key")
+    {
+        Some(f) => Err(RegistryError::Reserved {
+            kind: v.name,
+            section: "saved",
+            field: f.name,
+        }),
+        None => Ok(()),
+    }
 }
 
 /// A kind's own field under a name the container reads (`key(s)`, `noise`, `weight`,
 /// `robust`, and `kind` in a saved graph) would never reach the kind.
-fn check_fields(p: &FactorPlugin) -> Result<(), RegistryError> {
+fn check_fields(p: &FactorPlugin) -> Vec<RegistryError> {
+    let mut out = Vec::new();
     for (section, fields) in [
         ("measurement", (p.measurement_fields)()),
         ("config", (p.config_fields)()),
@@ -75,8 +108,9 @@ fn check_fields(p: &FactorPlugin) -> Result<(), RegistryError> {
         for (i, f) in fields.iter().enumerate() {
             let again = fields[..i].iter().any(|g| g.name == f.name);
             let both_keys = f.name == "keys" && fields.iter().any(|g| g.name == "key");
-            if again || both_keys || f.name == "kind" {
-                return Err(RegistryError::Reserved {
+            let kernel = section == "measurement" && f.name == "robust";
+            if again || both_keys || kernel || f.name == "kind" {
+                out.push(RegistryError::Reserved {
                     kind: p.name,
                     section,
                     field: f.name,
@@ -84,7 +118,7 @@ fn check_fields(p: &FactorPlugin) -> Result<(), RegistryError> {
             }
         }
     }
-    Ok(())
+    out
 }
 
 /// Declares what a plugin crate registers, by the types that registered it (the names come

@@ -17,7 +17,7 @@ use crate::factor::{validate_factor, Factor, FactorError};
 use crate::values::Values;
 
 mod linked;
-pub use linked::{check_linked, same_name, KindName, PluginCrate};
+pub use linked::{check_linked, field_problems, same_name, KindName, PluginCrate};
 
 /// One documented field of a configuration or measurement.
 #[derive(Clone, Debug, Serialize)]
@@ -76,12 +76,14 @@ pub enum RegistryError {
         category: &'static str,
         kind: &'static str,
     },
-    #[error("factor `{kind}` has a {section} field `{field}` that the container reads itself")]
+    #[error("`{kind}` has a {section} field `{field}` that the container reads itself")]
     Reserved {
         kind: &'static str,
         section: &'static str,
         field: &'static str,
     },
+    #[error("variable type `{name}` takes the name of a built-in type")]
+    BuiltInName { name: &'static str },
 }
 
 /// All registered plugins of a category, sorted by name.

@@ -285,7 +285,15 @@ fn config_fields<M: Model>() -> Vec<FieldDoc> {
             doc: "robust kernel on the whitened residual norm",
         },
     ];
-    v.extend(M::Config::fields());
+    // A field the type leaves required is read over the default (see `configure`): document
+    // that default.
+    let defaults = serde_json::to_value(M::Config::default()).unwrap_or(Json::Null);
+    v.extend(M::Config::fields().into_iter().map(|mut f| {
+        if let (true, Some(d)) = (f.default == "required", defaults.get(f.name)) {
+            f.default = Cow::Owned(d.to_string());
+        }
+        f
+    }));
     v
 }
 

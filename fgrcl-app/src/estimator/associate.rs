@@ -234,7 +234,10 @@ impl RobotEstimator {
                 .detection(pose(me, u), pose(target, u), bearing, range, w.weight)?;
             self.smoother
                 .insert(u, Vec::new(), vec![f])
-                .map_err(|error| EstimatorError::Smoother { robot: me, error })?;
+                .map_err(|e| EstimatorError::Smoother {
+                    robot: me,
+                    error: e.into(),
+                })?;
             self.track.counts.add(Outcome::DetectionFactorsAdded, 1);
             self.logged.push(DetectionFactor {
                 step: u as u32,

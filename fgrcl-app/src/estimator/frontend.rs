@@ -154,12 +154,7 @@ fn merged(
         config["noise"] = json!({"type": "diagonal", "sigmas": noise_sigmas});
     }
     factor_plugin(kind).map_err(|e| field(format!("{path}.kind"), e.to_string()))?;
-    let builder = configure_factor(kind, &config).map_err(|e| match e {
-        BuildError::Field {
-            path: p, message, ..
-        } => field(format!("{path}.config.{p}"), message),
-        e => plugin_error(path, "config", e),
-    })?;
+    let builder = configure_factor(kind, &config).map_err(|e| plugin_error(path, "config", e))?;
     Ok(Role {
         enabled: role.enabled,
         kind: kind.to_string(),

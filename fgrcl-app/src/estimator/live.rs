@@ -231,14 +231,20 @@ impl Cutter {
     }
 
     fn reject_out_of_order(&mut self, on: Stream, body: &SensorBody) {
-        let n = match body {
-            SensorBody::Frame { detections, .. } => detections.len(),
-            SensorBody::Odometry { .. } | SensorBody::Range { .. } => 1,
-            SensorBody::Tick | SensorBody::End => 0,
+        let (n, landmarks) = match body {
+            SensorBody::Frame {
+                detections,
+                landmarks,
+                ..
+            } => (detections.len(), landmarks.len()),
+            SensorBody::Odometry { .. } | SensorBody::Range { .. } => (1, 0),
+            SensorBody::Tick | SensorBody::End => (0, 0),
         };
         let what = on.counted_as();
-        self.counts.add(Outcome::input(what), n);
-        self.counts.add(Outcome::rejected(what, Why::OutOfOrder), n);
+        for (what, n) in [(what, n), (Sensed::Landmark, landmarks)] {
+            self.counts.add(Outcome::input(what), n);
+            self.counts.add(Outcome::rejected(what, Why::OutOfOrder), n);
+        }
     }
 
     fn odometry(&mut self, t: f64, seq: u32, z: Pose2, cov: Matrix3<f64>, explicit: bool) {

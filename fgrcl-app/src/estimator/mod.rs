@@ -327,9 +327,9 @@ impl RobotEstimator {
         if keys.iter().all(|&k| self.has(k)) {
             self.smoother
                 .insert(step, Vec::new(), vec![factor])
-                .map_err(|error| EstimatorError::Smoother {
+                .map_err(|e| EstimatorError::Smoother {
                     robot: self.id,
-                    error,
+                    error: e.into(),
                 })?;
             self.track.counts.add(stream.used, 1);
         } else {
@@ -434,9 +434,9 @@ impl RobotEstimator {
                         )],
                         vec![f],
                     )
-                    .map_err(|error| EstimatorError::Smoother {
+                    .map_err(|e| EstimatorError::Smoother {
                         robot: self.id,
-                        error,
+                        error: e.into(),
                     })?;
             }
         }
@@ -451,9 +451,9 @@ impl RobotEstimator {
                         vec![(key, Value::Point2(nalgebra::Vector2::new(m.x, m.y)))],
                         vec![f],
                     )
-                    .map_err(|error| EstimatorError::Smoother {
+                    .map_err(|e| EstimatorError::Smoother {
                         robot: self.id,
-                        error,
+                        error: e.into(),
                     })?;
             }
         }

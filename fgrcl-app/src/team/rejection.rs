@@ -39,3 +39,22 @@ impl MessageError {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::MessageError;
+
+    #[test]
+    fn a_sensor_rejection_is_the_team_rejection_under_sensor() {
+        for e in [
+            MessageError::TooLarge(9),
+            MessageError::Own,
+            MessageError::NonFinite("range"),
+            MessageError::Inconsistent("x".into()),
+        ] {
+            let (team, sensor) = (e.outcome().name(), e.sensor_outcome().name());
+            assert!(team.starts_with("message.rejected."), "{team}");
+            assert_eq!(sensor, team.replacen("message.", "sensor.", 1));
+        }
+    }
+}

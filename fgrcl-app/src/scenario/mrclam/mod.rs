@@ -223,6 +223,11 @@ impl MrclamConfig {
             crate::config::check_sigma(name, v)?;
         }
         self.check_folder()?;
+        self.check_values()
+    }
+
+    /// Rates, sigmas and spans: finite, and positive or non-negative as each needs.
+    fn check_values(&self) -> Result<(), FieldError> {
         for (name, v) in [
             ("keyframe_rate_hz", self.keyframe_rate_hz),
             ("range_sigma", self.range_sigma),
