@@ -4,44 +4,17 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use fg_core::factor::{linearize, Factor};
-use fg_core::{random, Key, NoiseModel, PoseChart, Typed, Values};
-use fg_factors::between::{Between, BetweenPose3};
-use plugin_compass::BetweenAutodiff;
-use rand::rngs::StdRng;
-use rand::SeedableRng;
+use fg_core::Values;
+
+#[path = "../tests/pairs.rs"]
+mod pairs;
 
 type Case = (Box<dyn Factor>, Box<dyn Factor>, Values);
 
 fn cases() -> Vec<Case> {
-    let mut rng = StdRng::seed_from_u64(5);
-    let keys = [Key::pose(0, 0), Key::pose(0, 1)];
-    let noise = NoiseModel::isotropic(6, 0.1).unwrap();
-    (0..256)
-        .map(|_| {
-            let (xi, xj, e) = (
-                random::pose3(&mut rng),
-                random::pose3(&mut rng),
-                random::pose3(&mut rng),
-            );
-            let z = xi.between(&xj).compose(&e.inverse());
-            let mut v = Values::new();
-            v.set(keys[0], xi);
-            v.set(keys[1], xj);
-            let hand: BetweenPose3 = Typed::new(
-                keys,
-                Between {
-                    z,
-                    chart: PoseChart::Lie,
-                },
-                noise.clone(),
-            );
-            let auto = Typed::new(keys, BetweenAutodiff { z }, noise.clone());
-            (
-                Box::new(hand) as Box<dyn Factor>,
-                Box::new(auto) as Box<dyn Factor>,
-                v,
-            )
-        })
+    pairs::pairs(5, 256)
+        .into_iter()
+        .map(|(hand, auto, v)| (Box::new(hand) as Box<dyn Factor>, Box::new(auto) as _, v))
         .collect()
 }
 

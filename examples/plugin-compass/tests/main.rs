@@ -3,4 +3,5 @@
 mod autodiff;
 mod binary;
 mod compass;
+mod pairs;
 mod range_bias;
