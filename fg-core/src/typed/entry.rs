@@ -80,6 +80,8 @@ pub(crate) struct TypedBuilder<M: Model> {
     settings: M::Config,
     noise: NoiseModel,
     robust: Option<RobustKernel>,
+    /// The model's documented measurement fields, read once (not per measurement).
+    fields: Vec<&'static str>,
 }
 
 impl<M: Model> std::fmt::Debug for TypedBuilder<M> {
@@ -129,17 +131,19 @@ fn configure<M: Named>(config: &Json) -> Result<TypedBuilder<M>, BuildError> {
         settings,
         noise,
         robust,
+        fields: M::fields().iter().map(|f| f.name).collect(),
     })
 }
 
 /// Only the documented fields: a model field the configuration sets (as a chart) is not the
 /// measurement's to give.
-fn check_fields<'a, M: Model>(mut names: impl Iterator<Item = &'a str>) -> Result<(), BuildError> {
-    let fields = M::fields();
-    let Some(k) = names.find(|k| !fields.iter().any(|f| f.name == *k)) else {
+fn check_fields<'a, M: Model>(
+    known: &[&'static str],
+    mut names: impl Iterator<Item = &'a str>,
+) -> Result<(), BuildError> {
+    let Some(k) = names.find(|k| !known.contains(k)) else {
         return Ok(());
     };
-    let known: Vec<&str> = fields.iter().map(|f| f.name).collect();
     Err(BuildError::Field {
         section: "measurement",
         path: crate::text::clip(k).into(),
@@ -147,7 +151,7 @@ fn check_fields<'a, M: Model>(mut names: impl Iterator<Item = &'a str>) -> Resul
             "unknown field, expected {}",
             [keys_field::<M>()]
                 .into_iter()
-                .chain(known)
+                .chain(known.iter().copied())
                 .chain(["noise", "weight"])
                 .collect::<Vec<_>>()
                 .join(", ")
@@ -192,7 +196,7 @@ impl<M: Named> TypedBuilder<M> {
             .map_err(field_error("measurement"))?
             .flatten();
         let weight = take::<f64>(&mut m, "weight").map_err(field_error("measurement"))?;
-        check_fields::<M>(m.keys().map(String::as_str))?;
+        check_fields::<M>(&self.fields, m.keys().map(String::as_str))?;
         let model: M = deserialize_section("measurement", &Json::Object(m))?;
         self.finish(keys, model, noise, weight.unwrap_or(1.0))
     }
@@ -208,7 +212,7 @@ impl<M: Named> FactorBuilder for TypedBuilder<M> {
             path: keys_field::<M>().into(),
             message: format!("{} keys, this kind takes {}", r.keys.len(), M::Vars::N),
         })?;
-        check_fields::<M>(r.fields.iter().map(|(k, _)| *k))?;
+        check_fields::<M>(&self.fields, r.fields.iter().map(|(k, _)| *k))?;
         let model: M = deserialize_fields(r.fields)?;
         self.finish(keys, model, r.noise.clone(), r.weight)
     }

@@ -11,31 +11,35 @@ impl MessageError {
 
     /// The outcome a rejected team message is counted as.
     pub fn outcome(&self) -> Outcome {
-        match self {
-            MessageError::TooLarge(_) => Outcome::MessageRejectedTooLarge,
-            MessageError::Schema { .. } => Outcome::MessageRejectedSchema,
-            MessageError::Decode(_) => Outcome::MessageRejectedMalformed,
-            MessageError::Team { .. } => Outcome::MessageRejectedOtherTeam,
-            MessageError::Roster { .. } => Outcome::MessageRejectedNotInRoster,
-            MessageError::Own => Outcome::MessageRejectedOwn,
-            MessageError::Kind { .. } => Outcome::MessageRejectedDetectionKind,
-            MessageError::NonFinite(_) => Outcome::MessageRejectedNonFinite,
-            MessageError::Inconsistent(_) => Outcome::MessageRejectedInconsistent,
-        }
+        self.outcomes().0
     }
 
     /// The outcome a rejected sensor message is counted as (`sensor.rejected.<why>`).
     pub fn sensor_outcome(&self) -> Outcome {
+        self.outcomes().1
+    }
+
+    /// As a team message and as a sensor message.
+    fn outcomes(&self) -> (Outcome, Outcome) {
+        use Outcome as O;
         match self {
-            MessageError::TooLarge(_) => Outcome::SensorRejectedTooLarge,
-            MessageError::Schema { .. } => Outcome::SensorRejectedSchema,
-            MessageError::Decode(_) => Outcome::SensorRejectedMalformed,
-            MessageError::Team { .. } => Outcome::SensorRejectedOtherTeam,
-            MessageError::Roster { .. } => Outcome::SensorRejectedNotInRoster,
-            MessageError::Own => Outcome::SensorRejectedOwn,
-            MessageError::Kind { .. } => Outcome::SensorRejectedDetectionKind,
-            MessageError::NonFinite(_) => Outcome::SensorRejectedNonFinite,
-            MessageError::Inconsistent(_) => Outcome::SensorRejectedInconsistent,
+            MessageError::TooLarge(_) => (O::MessageRejectedTooLarge, O::SensorRejectedTooLarge),
+            MessageError::Schema { .. } => (O::MessageRejectedSchema, O::SensorRejectedSchema),
+            MessageError::Decode(_) => (O::MessageRejectedMalformed, O::SensorRejectedMalformed),
+            MessageError::Team { .. } => (O::MessageRejectedOtherTeam, O::SensorRejectedOtherTeam),
+            MessageError::Roster { .. } => {
+                (O::MessageRejectedNotInRoster, O::SensorRejectedNotInRoster)
+            }
+            MessageError::Own => (O::MessageRejectedOwn, O::SensorRejectedOwn),
+            MessageError::Kind { .. } => (
+                O::MessageRejectedDetectionKind,
+                O::SensorRejectedDetectionKind,
+            ),
+            MessageError::NonFinite(_) => (O::MessageRejectedNonFinite, O::SensorRejectedNonFinite),
+            MessageError::Inconsistent(_) => (
+                O::MessageRejectedInconsistent,
+                O::SensorRejectedInconsistent,
+            ),
         }
     }
 }
