@@ -153,17 +153,13 @@ impl Optimizer for GaussNewton {
         let st = &self.settings.stopping;
         let start = Instant::now();
         let mut times = PhaseTimes::default();
-        let mut sys = LinearSystem::new(
+        let (mut sys, mut cost) = LinearSystem::linearized(
             graph,
             values,
             self.cache.take(),
             st.factorization,
             &mut times,
         )?;
-        let t = Instant::now();
-        let mut cost = sys.linearize(graph, values)?;
-        times.linearize += t.elapsed().as_secs_f64();
-        sys.check_structural(graph)?;
         let initial_cost = cost;
         let mut history = Vec::new();
         let mut delta = vec![0.0; sys.structure.n_scalar()];

@@ -102,12 +102,7 @@ impl GncSettings {
             return Err(FieldError::new("max_iterations", "must be at least 1"));
         }
         if let Some(t) = self.inlier_threshold {
-            if !(t.is_finite() && t > 0.0) {
-                return Err(FieldError::new(
-                    "inlier_threshold",
-                    format!("must be finite and positive, got {t}"),
-                ));
-            }
+            FieldError::positive("inlier_threshold", t)?;
         }
         self.inner.validate().map_err(|e| e.under("inner"))
     }

@@ -79,16 +79,7 @@ impl Default for LevenbergMarquardtSettings {
 impl LevenbergMarquardtSettings {
     pub fn validate(&self) -> Result<(), FieldError> {
         self.stopping.validate()?;
-        let pos = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(FieldError::new(
-                    name,
-                    format!("must be finite and positive, got {v}"),
-                ))
-            }
-        };
+        let pos = FieldError::positive;
         pos("lambda_initial", self.lambda_initial)?;
         pos("lambda_max", self.lambda_max)?;
         pos("min_diagonal", self.min_diagonal)?;
@@ -139,17 +130,13 @@ impl Optimizer for LevenbergMarquardt {
         let st = &cfg.stopping;
         let start = Instant::now();
         let mut times = PhaseTimes::default();
-        let mut sys = LinearSystem::new(
+        let (mut sys, mut cost) = LinearSystem::linearized(
             graph,
             values,
             self.cache.take(),
             st.factorization,
             &mut times,
         )?;
-        let t = Instant::now();
-        let mut cost = sys.linearize(graph, values)?;
-        times.linearize += t.elapsed().as_secs_f64();
-        sys.check_structural(graph)?;
         let mut warnings = Vec::new();
         if cfg.rank_check {
             match factorize_checked(&mut sys, graph, st.rank_tolerance, &mut times) {

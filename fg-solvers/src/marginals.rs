@@ -19,15 +19,8 @@ impl Marginals {
     /// Linearises and factorises at `values`; an undetermined direction is an error naming it.
     pub fn new(graph: &FactorGraph, values: &Values) -> Result<Self, SolveError> {
         let mut times = PhaseTimes::default();
-        let mut sys = LinearSystem::new(
-            graph,
-            values,
-            None,
-            crate::linear::Factorization::Auto,
-            &mut times,
-        )?;
-        sys.linearize(graph, values)?;
-        sys.check_structural(graph)?;
+        let kind = crate::linear::Factorization::Auto;
+        let (mut sys, _) = LinearSystem::linearized(graph, values, None, kind, &mut times)?;
         factorize_checked(&mut sys, graph, 1e-12, &mut times)?;
         Ok(Self { sys })
     }

@@ -38,6 +38,23 @@ pub struct LinearSystem {
 }
 
 impl LinearSystem {
+    /// The system of `graph` linearised at `values` (see [`LinearSystem::new`]) with its
+    /// cost, a direction no factor informs an error: how every solve begins.
+    pub fn linearized(
+        graph: &FactorGraph,
+        values: &Values,
+        cache: Option<LinearSystem>,
+        kind: Factorization,
+        times: &mut PhaseTimes,
+    ) -> Result<(Self, f64), SolveError> {
+        let mut sys = Self::new(graph, values, cache, kind, times)?;
+        let t = Instant::now();
+        let cost = sys.linearize(graph, values)?;
+        times.linearize += t.elapsed().as_secs_f64();
+        sys.check_structural(graph)?;
+        Ok((sys, cost))
+    }
+
     /// Builds buffers for `graph` over `values`, reusing `cache`'s symbolic factorisation when
     /// the sparsity pattern is unchanged.
     pub fn new(

@@ -264,7 +264,7 @@ pub fn ablate(
     let mut sources = std::collections::BTreeSet::new();
     for c in &configs {
         if sources.insert(serde_json::to_string(&c.source).unwrap_or_default()) {
-            crate::scenario::recording_of(c)?;
+            c.source()?.recording()?;
         }
     }
     let jobs: Vec<(usize, usize)> = (0..cases.len())

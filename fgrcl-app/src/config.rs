@@ -6,48 +6,25 @@
 use std::path::{Path, PathBuf};
 
 use fg_core::text::clip_words;
-use fg_core::FieldError;
 use serde::{Deserialize, Serialize};
 
-use crate::scenario::mrclam::MrclamConfig;
-use crate::scenario::recording::SensorNoise;
-use crate::scenario::simulation::SimulationConfig;
+pub(crate) use crate::error::{check_sigma, field, plugin_error};
+pub use crate::error::{ConfigError, MAX_SIGMA};
+pub use source::SourceConfig;
 
+mod source;
 mod validate;
 
-/// A bad configuration: the path of the offending field and what was expected.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ConfigError {
-    #[error("{file}: {message}")]
-    Syntax { file: String, message: String },
-    #[error("{path}: {message}")]
-    Field { path: String, message: String },
-    #[error("{file}: {message}")]
-    Io { file: String, message: String },
+/// A check of the configuration made by the module or crate that reads a section (the front
+/// end builds its factor kinds, say), run by [`Config::validate`] after the configuration's
+/// own checks, so that a run cannot fail later on what a check could have named.
+pub struct Check {
+    /// The section checked.
+    pub section: &'static str,
+    pub check: fn(&Config) -> Result<(), ConfigError>,
 }
 
-/// The largest standard deviation a sensor may be given (m or rad): beyond it the sensor
-/// carries no information and its simulated or scaled values overflow.
-pub const MAX_SIGMA: f64 = 1e3;
-
-/// A standard deviation: finite, positive and at most [`MAX_SIGMA`].
-pub(crate) fn check_sigma(name: &str, v: f64) -> Result<(), FieldError> {
-    match v.is_finite() && v > 0.0 && v <= MAX_SIGMA {
-        true => Ok(()),
-        false => Err(FieldError::new(
-            name,
-            format!("must be positive and at most {MAX_SIGMA:e} (a standard deviation), got {v}"),
-        )),
-    }
-}
-
-/// A field error; long values in the path or message are cut.
-pub(crate) fn field(path: impl Into<String>, message: impl Into<String>) -> ConfigError {
-    ConfigError::Field {
-        path: clip_words(&path.into()),
-        message: clip_words(&message.into()),
-    }
-}
+fg_core::inventory::collect!(Check);
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -78,29 +55,6 @@ impl Default for TeamConfig {
         Self {
             name: "fgrcl".into(),
             start_poses: Vec::new(),
-        }
-    }
-}
-
-/// Where the measurements come from.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct SourceConfig {
-    /// `simulation` (the paper's Section 3.1) or `mrclam` (the UTIAS dataset).
-    pub kind: String,
-    pub simulation: SimulationConfig,
-    pub mrclam: MrclamConfig,
-    /// Settings of a source registered by another crate.
-    pub settings: serde_json::Value,
-}
-
-impl Default for SourceConfig {
-    fn default() -> Self {
-        Self {
-            kind: "simulation".into(),
-            simulation: SimulationConfig::default(),
-            mrclam: MrclamConfig::default(),
-            settings: serde_json::Value::Object(Default::default()),
         }
     }
 }
@@ -389,27 +343,6 @@ impl Default for OutputConfig {
     }
 }
 
-/// The configuration's file-valued fields, relative to the config file that sets them.
-const PATH_FIELDS: [&[&str]; 1] = [&["source", "mrclam", "path"]];
-
-fn resolve_paths(table: &mut toml::Table, base: &Path) {
-    fn field<'a>(t: &'a mut toml::Table, path: &[&str]) -> Option<&'a mut toml::Value> {
-        let (last, parents) = path.split_last()?;
-        let mut t = t;
-        for p in parents {
-            t = t.get_mut(*p)?.as_table_mut()?;
-        }
-        t.get_mut(*last)
-    }
-    for path in PATH_FIELDS {
-        if let Some(toml::Value::String(v)) = field(table, path) {
-            if Path::new(v.as_str()).is_relative() && !base.as_os_str().is_empty() {
-                *v = base.join(v.as_str()).display().to_string();
-            }
-        }
-    }
-}
-
 /// The complete default configuration, with the documentation of every field.
 pub const DEFAULT_TOML: &str = include_str!("default_config.toml");
 
@@ -458,13 +391,14 @@ impl Config {
                 message: clip_words(&e.to_string()),
             })?;
         if let Some(base) = base {
-            resolve_paths(&mut table, base);
+            source::resolve_paths(&mut table, base);
         }
         for s in sets {
             apply_set(&mut table, s)?;
         }
-        let c: Config =
+        let mut c: Config =
             serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(path_error)?;
+        c.source.canonicalize()?;
         c.validate()?;
         Ok(c)
     }
@@ -473,66 +407,6 @@ impl Config {
     pub fn with_sets(&self, sets: &[String]) -> Result<Self, ConfigError> {
         let text = toml::to_string(self).map_err(|e| field("", e.to_string()))?;
         Self::from_toml("<config>", &text, sets)
-    }
-}
-
-impl Config {
-    /// Robots of the source.
-    /// Robots of the source (unknown for a source from another crate: `usize::MAX`).
-    pub fn robots(&self) -> usize {
-        match self.source.kind.as_str() {
-            "mrclam" => self.source.mrclam.robots.len(),
-            "simulation" => self.source.simulation.robots,
-            _ => usize::MAX,
-        }
-    }
-
-    /// The seed a run varies: the simulation's, or the synthetic UWB's on a dataset.
-    pub fn seed(&self) -> u64 {
-        match self.source.kind.as_str() {
-            "mrclam" => self.source.mrclam.uwb_seed,
-            _ => self.source.simulation.seed,
-        }
-    }
-
-    pub fn set_seed(&mut self, seed: u64) {
-        match self.source.kind.as_str() {
-            "mrclam" => self.source.mrclam.uwb_seed = seed,
-            _ => self.source.simulation.seed = seed,
-        }
-    }
-
-    /// The source's nominal sensor noise.
-    pub fn nominal_noise(&self) -> SensorNoise {
-        match self.source.kind.as_str() {
-            "mrclam" => self.source.mrclam.noise(),
-            _ => self.source.simulation.noise(),
-        }
-    }
-}
-
-/// A plugin build error under the config section that named it.
-pub(crate) fn plugin_error(
-    section: &str,
-    settings: &str,
-    e: fg_core::registry::BuildError,
-) -> ConfigError {
-    use fg_core::registry::BuildError;
-    match e {
-        BuildError::Field { path, message, .. } if path.is_empty() => {
-            field(format!("{section}.{settings}"), message)
-        }
-        BuildError::Field { path, message, .. } => {
-            field(format!("{section}.{settings}.{path}"), message)
-        }
-        BuildError::Registry(r) => {
-            let name = match section {
-                "association" => "association.method",
-                "back_end" => "back_end.solver",
-                s => return field(format!("{s}.kind"), r.to_string()),
-            };
-            field(name, r.to_string())
-        }
     }
 }
 

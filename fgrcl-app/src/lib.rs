@@ -4,6 +4,8 @@
 pub mod ablation;
 pub mod commands;
 pub mod config;
+pub mod counts;
+pub mod error;
 pub mod estimator;
 pub mod metrics;
 pub mod outputs;

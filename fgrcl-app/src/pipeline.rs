@@ -67,7 +67,7 @@ pub type Progress<'a> = dyn Fn(usize, usize) + Sync + 'a;
 
 /// The recording of a configuration cut to keyframes, and the team's setup.
 pub fn team_inputs(c: &Config) -> Result<(KeyframeInputs, TeamSetup), ConfigError> {
-    let rec = crate::scenario::recording_of(c)?;
+    let rec = c.source()?.recording()?;
     let inputs = KeyframeInputs::new(&rec, c);
     if !c.team.start_poses.is_empty() && c.team.start_poses.len() != inputs.robots {
         return Err(crate::config::field(
@@ -451,7 +451,7 @@ mod tests {
         // Pose3 has no scaled odometry kind: a clear error naming the field.
         let mut c = mrclam(&sets);
         c.back_end.state = crate::config::StateKind::Pose3;
-        let msg = crate::estimator::frontend::FrontEnd::new(&c, &c.nominal_noise())
+        let msg = crate::estimator::frontend::FrontEnd::new(&c, &c.nominal_noise().unwrap())
             .unwrap_err()
             .to_string();
         assert!(msg.contains("front_end.odometry.kind"), "{msg}");

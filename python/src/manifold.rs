@@ -2,11 +2,25 @@
 //! out. Retractions are the framework's canonical ones: right perturbations `x · Exp(δ)`,
 //! `δ = [x, y, θ]` for `Pose2` and `[ω; v]` (rotation first) for `Pose3`.
 
-use nalgebra::{Matrix3, Vector2, Vector3, Vector6};
+use nalgebra::{Matrix3, SVector, Vector3, Vector6};
 use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 
 use crate::convert::{array1, fixed_of, input_err, matrix_of};
+
+/// A numpy vector returned to Python.
+type Array<'py> = Bound<'py, PyArray1<f64>>;
+
+/// `f(v)` for a length-`N` vector `v` given from Python (`what` names it in errors).
+fn map_vector<'py, const N: usize>(
+    py: Python<'py>,
+    v: &Bound<'_, PyAny>,
+    what: &str,
+    f: impl Fn(SVector<f64, N>) -> SVector<f64, N>,
+) -> PyResult<Array<'py>> {
+    let v = SVector::<f64, N>::from(fixed_of::<N>(v, what)?);
+    Ok(array1(py, f(v).as_slice()))
+}
 
 /// What `__reduce__` returns for pickling: a callable and its arguments.
 type Reduce<'py, A> = (Bound<'py, PyAny>, A);
@@ -143,22 +157,12 @@ lie_group!(Pose2, fg_core::Pose2, Vector3, 3, {
         Ok(PyArray2::from_vec2(py, &rows)?)
     }
     /// `R p + t`.
-    fn transform_from<'py>(
-        &self,
-        py: Python<'py>,
-        p: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let p = Vector2::from(fixed_of::<2>(p, "point")?);
-        Ok(array1(py, self.0.transform_from(&p).as_slice()))
+    fn transform_from<'py>(&self, py: Python<'py>, p: &Bound<'_, PyAny>) -> PyResult<Array<'py>> {
+        map_vector::<2>(py, p, "point", |p| self.0.transform_from(&p))
     }
     /// `Rᵀ (p − t)`.
-    fn transform_to<'py>(
-        &self,
-        py: Python<'py>,
-        p: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let p = Vector2::from(fixed_of::<2>(p, "point")?);
-        Ok(array1(py, self.0.transform_to(&p).as_slice()))
+    fn transform_to<'py>(&self, py: Python<'py>, p: &Bound<'_, PyAny>) -> PyResult<Array<'py>> {
+        map_vector::<2>(py, p, "point", |p| self.0.transform_to(&p))
     }
     fn __repr__(&self) -> String {
         format!(
@@ -229,22 +233,12 @@ lie_group!(Rot3, fg_core::Rot3, Vector3, 3, {
         Ok(PyArray2::from_vec2(py, &rows3(&self.0.matrix()))?)
     }
     /// `R v`.
-    fn rotate<'py>(
-        &self,
-        py: Python<'py>,
-        v: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let v = Vector3::from(fixed_of::<3>(v, "vector")?);
-        Ok(array1(py, self.0.rotate(&v).as_slice()))
+    fn rotate<'py>(&self, py: Python<'py>, v: &Bound<'_, PyAny>) -> PyResult<Array<'py>> {
+        map_vector::<3>(py, v, "vector", |v| self.0.rotate(&v))
     }
     /// `Rᵀ v`.
-    fn unrotate<'py>(
-        &self,
-        py: Python<'py>,
-        v: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let v = Vector3::from(fixed_of::<3>(v, "vector")?);
-        Ok(array1(py, self.0.unrotate(&v).as_slice()))
+    fn unrotate<'py>(&self, py: Python<'py>, v: &Bound<'_, PyAny>) -> PyResult<Array<'py>> {
+        map_vector::<3>(py, v, "vector", |v| self.0.unrotate(&v))
     }
     fn __repr__(&self) -> String {
         let q = self.0.wxyz();
@@ -329,22 +323,12 @@ lie_group!(Pose3, fg_core::Pose3, Vector6, 6, {
         Ok(PyArray2::from_vec2(py, &rows)?)
     }
     /// `R p + t`.
-    fn transform_from<'py>(
-        &self,
-        py: Python<'py>,
-        p: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let p = Vector3::from(fixed_of::<3>(p, "point")?);
-        Ok(array1(py, self.0.transform_from(&p).as_slice()))
+    fn transform_from<'py>(&self, py: Python<'py>, p: &Bound<'_, PyAny>) -> PyResult<Array<'py>> {
+        map_vector::<3>(py, p, "point", |p| self.0.transform_from(&p))
     }
     /// `Rᵀ (p − t)`.
-    fn transform_to<'py>(
-        &self,
-        py: Python<'py>,
-        p: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let p = Vector3::from(fixed_of::<3>(p, "point")?);
-        Ok(array1(py, self.0.transform_to(&p).as_slice()))
+    fn transform_to<'py>(&self, py: Python<'py>, p: &Bound<'_, PyAny>) -> PyResult<Array<'py>> {
+        map_vector::<3>(py, p, "point", |p| self.0.transform_to(&p))
     }
     fn __repr__(&self) -> String {
         let q = self.0.rot.wxyz();

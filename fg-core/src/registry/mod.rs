@@ -138,6 +138,17 @@ impl FieldError {
         }
     }
 
+    /// `v` finite and positive, or the error naming `path`.
+    pub fn positive(path: &str, v: f64) -> Result<(), FieldError> {
+        match v.is_finite() && v > 0.0 {
+            true => Ok(()),
+            false => Err(Self::new(
+                path,
+                format!("must be finite and positive, got {v}"),
+            )),
+        }
+    }
+
     /// The same error one level down: `inner` + `mu_step` is `inner.mu_step`.
     pub fn under(self, parent: &str) -> Self {
         let path = match self.path.is_empty() {

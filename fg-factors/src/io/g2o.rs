@@ -267,53 +267,36 @@ pub fn read_pose_graph_str(
                     }
                 };
                 let noise = l.info(info)?;
-                factors.push(Box::new(BetweenPose2 {
-                    keys: [a, b],
-                    model: crate::between::Between { z, chart },
+                factors.push(Box::new(BetweenPose2::new(
+                    [a, b],
+                    crate::between::Between { z, chart },
                     noise,
-                    robust: None,
-                    weight: 1.0,
-                }));
+                )));
                 edges.push((Edge::Se2(a, b, z), l.no));
                 s.between += 1;
                 dims.0.get_or_insert(l.no);
             }
-            "EDGE_SE3:QUAT" => {
-                l.need(31)?;
+            "EDGE_SE3:QUAT" | "EDGE3" => {
+                let toro = tag == "EDGE3";
+                l.need(if toro { 30 } else { 31 })?;
                 let (a, b) = l.pair()?;
-                let z = Pose3::new(l.quat(6)?, Vector3::new(l.f(3)?, l.f(4)?, l.f(5)?));
-                let noise = l.info(swap_blocks(&upper(6, &l.fs(10, 21)?)))?;
-                factors.push(Box::new(BetweenPose3 {
-                    keys: [a, b],
-                    model: crate::between::Between { z, chart },
-                    noise,
-                    robust: None,
-                    weight: 1.0,
-                }));
-                edges.push((Edge::Se3(a, b, z), l.no));
-                s.between += 1;
-                dims.1.get_or_insert(l.no);
-            }
-            "EDGE3" => {
-                l.need(30)?;
-                let (a, b) = l.pair()?;
-                let z = Pose3::new(
-                    Rot3::from_rpy(l.f(6)?, l.f(7)?, l.f(8)?),
-                    Vector3::new(l.f(3)?, l.f(4)?, l.f(5)?),
-                );
-                let m = upper(6, &l.fs(9, 21)?);
-                let m = match options.toro3_info {
-                    Toro3Info::Pose => swap_blocks(&m),
-                    Toro3Info::Gtsam => m,
+                let (z, info) = if toro {
+                    let z = Pose3::new(
+                        Rot3::from_rpy(l.f(6)?, l.f(7)?, l.f(8)?),
+                        Vector3::new(l.f(3)?, l.f(4)?, l.f(5)?),
+                    );
+                    let m = upper(6, &l.fs(9, 21)?);
+                    match options.toro3_info {
+                        Toro3Info::Pose => (z, swap_blocks(&m)),
+                        Toro3Info::Gtsam => (z, m),
+                    }
+                } else {
+                    let z = Pose3::new(l.quat(6)?, Vector3::new(l.f(3)?, l.f(4)?, l.f(5)?));
+                    (z, swap_blocks(&upper(6, &l.fs(10, 21)?)))
                 };
-                let noise = l.info(m)?;
-                factors.push(Box::new(BetweenPose3 {
-                    keys: [a, b],
-                    model: crate::between::Between { z, chart },
-                    noise,
-                    robust: None,
-                    weight: 1.0,
-                }));
+                let noise = l.info(info)?;
+                let model = crate::between::Between { z, chart };
+                factors.push(Box::new(BetweenPose3::new([a, b], model, noise)));
                 edges.push((Edge::Se3(a, b, z), l.no));
                 s.between += 1;
                 dims.1.get_or_insert(l.no);
@@ -323,13 +306,11 @@ pub fn read_pose_graph_str(
                 let k = l.id(1)?;
                 let z = Pose2::new(l.f(2)?, l.f(3)?, l.f(4)?);
                 let noise = l.info(upper(3, &l.fs(5, 6)?))?;
-                factors.push(Box::new(PriorPose2 {
-                    keys: [k],
-                    model: crate::prior::Prior { z, chart },
+                factors.push(Box::new(PriorPose2::new(
+                    [k],
+                    crate::prior::Prior { z, chart },
                     noise,
-                    robust: None,
-                    weight: 1.0,
-                }));
+                )));
                 s.priors += 1;
                 dims.0.get_or_insert(l.no);
                 seeds.push((k, Value::Pose2(z)));
@@ -339,13 +320,11 @@ pub fn read_pose_graph_str(
                 let k = l.id(1)?;
                 let z = Pose3::new(l.quat(5)?, Vector3::new(l.f(2)?, l.f(3)?, l.f(4)?));
                 let noise = l.info(swap_blocks(&upper(6, &l.fs(9, 21)?)))?;
-                factors.push(Box::new(PriorPose3 {
-                    keys: [k],
-                    model: crate::prior::Prior { z, chart },
+                factors.push(Box::new(PriorPose3::new(
+                    [k],
+                    crate::prior::Prior { z, chart },
                     noise,
-                    robust: None,
-                    weight: 1.0,
-                }));
+                )));
                 s.priors += 1;
                 dims.1.get_or_insert(l.no);
                 seeds.push((k, Value::Pose3(z)));
@@ -385,21 +364,9 @@ pub fn read_pose_graph_str(
             message: e.to_string(),
         })?;
         let f: Box<dyn Factor> = if s.dimension == 3 {
-            Box::new(RangePose3 {
-                keys: [a, b],
-                model: crate::range::Range::new(r),
-                noise,
-                robust: None,
-                weight: 1.0,
-            })
+            Box::new(RangePose3::new([a, b], crate::range::Range::new(r), noise))
         } else {
-            Box::new(RangePose2 {
-                keys: [a, b],
-                model: crate::range::Range::new(r),
-                noise,
-                robust: None,
-                weight: 1.0,
-            })
+            Box::new(RangePose2::new([a, b], crate::range::Range::new(r), noise))
         };
         factors.push(f);
     }

@@ -73,12 +73,7 @@ impl ConstrainedSettings {
             ("constraint_tolerance", self.constraint_tolerance),
             ("qp_tolerance", self.qp_tolerance),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(FieldError::new(
-                    name,
-                    format!("must be finite and positive, got {v}"),
-                ));
-            }
+            FieldError::positive(name, v)?;
         }
         if !(0.0..1.0).contains(&self.acceptance) {
             return Err(FieldError::new(
@@ -289,17 +284,13 @@ impl Optimizer for Constrained {
             .chain(&self.extra)
             .map(|c| c.as_ref())
             .collect();
-        let mut sys = LinearSystem::new(
+        let (mut sys, mut cost) = LinearSystem::linearized(
             graph,
             values,
             self.cache.take(),
             Factorization::Auto,
             &mut times,
         )?;
-        let t = Instant::now();
-        let mut cost = sys.linearize(graph, values)?;
-        times.linearize += t.elapsed().as_secs_f64();
-        sys.check_structural(graph)?;
         let mut lin = linearize_constraints(&cons, &sys, values)?;
         let initial_cost = cost;
         let mut history = Vec::new();

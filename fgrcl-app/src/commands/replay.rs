@@ -86,7 +86,7 @@ fn replay_inner(args: &ReplayArgs) -> Result<(), ConfigError> {
         ));
     }
     let c = args.file.load()?;
-    let rec = crate::scenario::recording_of(&c)?;
+    let rec = c.source()?.recording()?;
     let robots = rec.truth.len();
     let every = c.front_end.keyframe_every.max(1);
     let keyframe_times: Vec<f64> = rec.times.iter().step_by(every).copied().collect();

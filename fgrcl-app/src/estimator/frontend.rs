@@ -164,6 +164,15 @@ fn merged(
     })
 }
 
+/// The front end's factor kinds and settings, built once when the configuration is read.
+fn check_front_end(c: &Config) -> Result<(), ConfigError> {
+    FrontEnd::new(c, &c.nominal_noise()?).map(|_| ())
+}
+
+fg_core::inventory::submit! {
+    crate::config::Check { section: "front_end", check: check_front_end }
+}
+
 impl FrontEnd {
     pub fn new(c: &Config, s: &SensorNoise) -> Result<Self, ConfigError> {
         let fe = &c.front_end;

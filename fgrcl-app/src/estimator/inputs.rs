@@ -8,7 +8,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
 use crate::config::{Config, Fault, Sensor, UwbAttach};
-use crate::estimator::{Counts, Outcome, Sensed, Why};
+use crate::counts::{Counts, Outcome, Sensed, Why};
 use crate::scenario::recording::{
     Detection, LandmarkObservation, MapLandmark, Recording, SensorNoise,
 };
@@ -189,110 +189,135 @@ fn applies(robots: &[usize], r: usize) -> bool {
     robots.is_empty() || robots.contains(&r)
 }
 
-impl KeyframeInputs {
-    pub fn new(rec: &Recording, c: &Config) -> Self {
-        let n = rec.truth.len();
-        let every = c.front_end.keyframe_every;
-        let steps = rec.times.len();
-        let kf: Vec<usize> = (0..steps).step_by(every).collect();
-        let mut counts = rec.counts.clone();
-        counts.resize(n, Counts::default());
-        let sensor_off = |sensor: Sensor, r: usize, t: f64| sensor_off(c, sensor, r, t);
-        // Odometry composed between keyframes: z = z1 z2, Σ = Ad(z2⁻¹) Σ1 Ad(z2⁻¹)ᵀ + Σ2.
-        let odometry = (0..n)
-            .map(|r| {
-                let mut out = vec![None];
-                for w in kf.windows(2) {
-                    let mut z = Pose2::identity();
-                    let mut cov = Matrix3::zeros();
-                    for step in w[0] + 1..=w[1] {
-                        let (zi, ci) = rec.odometry[r][step - 1];
-                        let ad = adjoint2(&zi.inverse());
-                        cov = ad * cov * ad.transpose() + ci;
-                        z = z.compose(&zi);
-                    }
-                    counts[r].add(Outcome::OdometryInput, w[1] - w[0]);
-                    out.push(Some(Odometry {
-                        z,
-                        cov,
-                        steps: w[1] - w[0],
-                        explicit: rec.odometry_cov_explicit || w[1] - w[0] > 1,
-                    }));
-                }
-                counts[r].add(Outcome::OdometryInput, steps - 1 - kf[kf.len() - 1]);
-                counts[r].add(
-                    Outcome::OdometryRejectedAfterLastKeyframe,
-                    steps - 1 - kf[kf.len() - 1],
-                );
-                out
-            })
-            .collect();
-        // Ranges to the nearest keyframe.
-        let times: Vec<f64> = kf.iter().map(|&k| rec.times[k]).collect();
-        let mut ranges = vec![Vec::new(); kf.len()];
-        for r in &rec.ranges {
-            for who in [r.a, r.b] {
-                counts[who].add(Outcome::UwbInput, 1);
+/// Robot `r`'s odometry composed between keyframes `kf`: `z = z1 z2`,
+/// `Σ = Ad(z2⁻¹) Σ1 Ad(z2⁻¹)ᵀ + Σ2`; none before the first.
+fn composed_odometry(
+    rec: &Recording,
+    r: usize,
+    kf: &[usize],
+    counts: &mut Counts,
+) -> Vec<Option<Odometry>> {
+    let mut out = vec![None];
+    for w in kf.windows(2) {
+        let mut z = Pose2::identity();
+        let mut cov = Matrix3::zeros();
+        for step in w[0] + 1..=w[1] {
+            let (zi, ci) = rec.odometry[r][step - 1];
+            let ad = adjoint2(&zi.inverse());
+            cov = ad * cov * ad.transpose() + ci;
+            z = z.compose(&zi);
+        }
+        counts.add(Outcome::OdometryInput, w[1] - w[0]);
+        out.push(Some(Odometry {
+            z,
+            cov,
+            steps: w[1] - w[0],
+            explicit: rec.odometry_cov_explicit || w[1] - w[0] > 1,
+        }));
+    }
+    let after = rec.times.len() - 1 - kf[kf.len() - 1];
+    counts.add(Outcome::OdometryInput, after);
+    counts.add(Outcome::OdometryRejectedAfterLastKeyframe, after);
+    out
+}
+
+/// The ranges attached to their nearest keyframe, or counted as rejected with the reason.
+fn attached_ranges(
+    rec: &Recording,
+    c: &Config,
+    times: &[f64],
+    counts: &mut [Counts],
+) -> Vec<Vec<Range>> {
+    let mut ranges = vec![Vec::new(); times.len()];
+    let off = |r: usize, t: f64| sensor_off(c, Sensor::Uwb, r, t);
+    for r in &rec.ranges {
+        for who in [r.a, r.b] {
+            counts[who].add(Outcome::UwbInput, 1);
+        }
+        let k = nearest_keyframe(times, r.time);
+        let sync = (r.time - times[k]).abs() < 1e-9;
+        let reason = if off(r.a, r.time) || off(r.b, r.time) {
+            Some(Outcome::UwbRejectedSensorOff)
+        } else if c.front_end.uwb_attach == UwbAttach::Synchronous && !sync {
+            Some(Outcome::UwbRejectedNotSynchronous)
+        } else if !c.front_end.uwb.enabled {
+            Some(Outcome::UwbRejectedDisabled)
+        } else if beyond_ends(times, r.time) {
+            Some(Outcome::UwbRejectedAfterLastKeyframe)
+        } else {
+            None
+        };
+        match reason {
+            Some(why) => {
+                counts[r.a].add(why, 1);
+                counts[r.b].add(why, 1);
             }
-            let k = nearest_keyframe(&times, r.time);
-            let off = sensor_off(Sensor::Uwb, r.a, r.time) || sensor_off(Sensor::Uwb, r.b, r.time);
-            let sync = (r.time - times[k]).abs() < 1e-9;
-            let reason = if off {
-                Some(Outcome::UwbRejectedSensorOff)
-            } else if c.front_end.uwb_attach == UwbAttach::Synchronous && !sync {
-                Some(Outcome::UwbRejectedNotSynchronous)
-            } else if !c.front_end.uwb.enabled {
-                Some(Outcome::UwbRejectedDisabled)
-            } else if beyond_ends(&times, r.time) {
-                Some(Outcome::UwbRejectedAfterLastKeyframe)
+            None => ranges[k].push(Range {
+                a: r.a,
+                b: r.b,
+                range: r.range,
+            }),
+        }
+    }
+    ranges
+}
+
+/// Detections and landmark observations at the keyframes (clutter bursts added); those
+/// between keyframes, with the camera off or with the role disabled are counted as rejected.
+type Frames = (Vec<Vec<Vec<Detection>>>, Vec<Vec<Vec<LandmarkObservation>>>);
+
+fn keyframe_camera(rec: &Recording, c: &Config, keyframes: usize, counts: &mut [Counts]) -> Frames {
+    let every = c.front_end.keyframe_every;
+    let frames = camera_frames(rec, c);
+    let n = rec.truth.len();
+    let mut detections = vec![Vec::with_capacity(keyframes); n];
+    let mut landmark_observations = vec![Vec::with_capacity(keyframes); n];
+    for (r, dets) in detections.iter_mut().enumerate() {
+        for (step, mut d) in frames[r].iter().cloned().enumerate() {
+            let t = rec.times[step];
+            let mut l = rec.landmark_observations[r][step].clone();
+            counts[r].add(Outcome::DetectionInput, d.len());
+            counts[r].add(Outcome::LandmarkInput, l.len());
+            let why = if step % every != 0 {
+                Some(Why::BetweenKeyframes)
+            } else if sensor_off(c, Sensor::Camera, r, t) {
+                Some(Why::SensorOff)
             } else {
                 None
             };
-            match reason {
-                Some(why) => {
-                    counts[r.a].add(why, 1);
-                    counts[r.b].add(why, 1);
-                }
-                None => ranges[k].push(Range {
-                    a: r.a,
-                    b: r.b,
-                    range: r.range,
-                }),
+            let why_d = why.or((!c.front_end.detection.enabled).then_some(Why::Disabled));
+            let why_l = why.or((!c.front_end.landmark.enabled).then_some(Why::Disabled));
+            if let Some(w) = why_d {
+                counts[r].add(Outcome::rejected(Sensed::Detection, w), d.len());
+                d.clear();
+            }
+            if let Some(w) = why_l {
+                counts[r].add(Outcome::rejected(Sensed::Landmark, w), l.len());
+                l.clear();
+            }
+            if step % every == 0 {
+                dets.push(d);
+                landmark_observations[r].push(l);
             }
         }
-        // Detections at keyframes, clutter bursts added.
-        let frames = camera_frames(rec, c);
-        let mut detections = vec![Vec::with_capacity(kf.len()); n];
-        let mut landmark_observations = vec![Vec::with_capacity(kf.len()); n];
-        for (r, dets) in detections.iter_mut().enumerate() {
-            for (step, mut d) in frames[r].iter().cloned().enumerate() {
-                let t = rec.times[step];
-                let mut l = rec.landmark_observations[r][step].clone();
-                counts[r].add(Outcome::DetectionInput, d.len());
-                counts[r].add(Outcome::LandmarkInput, l.len());
-                let why = if step % every != 0 {
-                    Some(Why::BetweenKeyframes)
-                } else if sensor_off(Sensor::Camera, r, t) {
-                    Some(Why::SensorOff)
-                } else {
-                    None
-                };
-                let why_d = why.or((!c.front_end.detection.enabled).then_some(Why::Disabled));
-                let why_l = why.or((!c.front_end.landmark.enabled).then_some(Why::Disabled));
-                if let Some(w) = why_d {
-                    counts[r].add(Outcome::rejected(Sensed::Detection, w), d.len());
-                    d.clear();
-                }
-                if let Some(w) = why_l {
-                    counts[r].add(Outcome::rejected(Sensed::Landmark, w), l.len());
-                    l.clear();
-                }
-                if step % every == 0 {
-                    dets.push(d);
-                    landmark_observations[r].push(l);
-                }
-            }
-        }
+    }
+    (detections, landmark_observations)
+}
+
+impl KeyframeInputs {
+    pub fn new(rec: &Recording, c: &Config) -> Self {
+        let n = rec.truth.len();
+        let kf: Vec<usize> = (0..rec.times.len())
+            .step_by(c.front_end.keyframe_every)
+            .collect();
+        let mut counts = rec.counts.clone();
+        counts.resize(n, Counts::default());
+        let odometry = (0..n)
+            .map(|r| composed_odometry(rec, r, &kf, &mut counts[r]))
+            .collect();
+        let times: Vec<f64> = kf.iter().map(|&k| rec.times[k]).collect();
+        let ranges = attached_ranges(rec, c, &times, &mut counts);
+        let (detections, landmark_observations) = keyframe_camera(rec, c, kf.len(), &mut counts);
         let mut outages = vec![Vec::new(); n];
         for o in &c.communication.outages {
             outages[o.robot].push((o.start, o.end));

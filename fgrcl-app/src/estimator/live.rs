@@ -446,7 +446,7 @@ mod tests {
     /// The recording through sensor messages and the cutter gives every robot the stream
     /// the batch cut gives it, and the same counts.
     fn same_as_batch(c: &Config) {
-        let rec = crate::scenario::recording_of(c).unwrap();
+        let rec = c.source().unwrap().recording().unwrap();
         let batch = KeyframeInputs::new(&rec, c);
         let (streams, sent_counts) = recorded_streams(&rec, c);
         for (r, msgs) in streams.into_iter().enumerate() {

@@ -20,7 +20,6 @@
 //! their keyframe leaves the window. Every measurement ends in [`Counts`].
 
 mod associate;
-mod counts;
 mod cpu;
 mod error;
 pub mod frontend;
@@ -46,7 +45,7 @@ pub use error::EstimatorError;
 use frontend::FrontEnd;
 use inputs::{RobotStream, TeamSetup};
 
-pub use counts::{Counts, Outcome, Sensed, Why};
+pub use crate::counts::{Counts, Outcome, Sensed, Why};
 pub use cpu::thread_cpu_seconds;
 
 /// What one robot recorded over a run.

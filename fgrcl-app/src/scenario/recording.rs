@@ -8,7 +8,7 @@ use fg_core::Pose2;
 use nalgebra::Matrix3;
 use serde::Serialize;
 
-use crate::estimator::Counts;
+use crate::counts::Counts;
 
 /// One UWB range, at a time between steps.
 #[derive(Clone, Debug, PartialEq, Serialize)]

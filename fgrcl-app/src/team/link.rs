@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 
 use super::message::{Encoding, Receiver, TeamMessage};
 use crate::config::Config;
-use crate::estimator::{Counts, Outcome};
+use crate::counts::{Counts, Outcome};
 
 /// The injected communication faults (`communication`, `faults.leave`).
 #[derive(Clone, Debug)]

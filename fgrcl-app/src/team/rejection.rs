@@ -1,7 +1,7 @@
 //! What a rejected team or sensor message is counted as.
 
 use super::message::MessageError;
-use crate::estimator::Outcome;
+use crate::counts::Outcome;
 
 impl MessageError {
     /// The count key, `message.rejected.<reason>`.

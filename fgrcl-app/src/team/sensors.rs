@@ -49,8 +49,8 @@ impl Stream {
     }
 
     /// The stream its measurements are counted in.
-    pub fn counted_as(self) -> crate::estimator::Sensed {
-        use crate::estimator::Sensed;
+    pub fn counted_as(self) -> crate::counts::Sensed {
+        use crate::counts::Sensed;
         match self {
             Stream::Odometry => Sensed::Odometry,
             Stream::Uwb => Sensed::Uwb,

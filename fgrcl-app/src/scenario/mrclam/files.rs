@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use fg_core::text::{clip, strip_bom};
 
-use crate::config::ConfigError;
+use crate::error::ConfigError;
 
 /// One robot's streams, sorted by time.
 #[derive(Clone, Debug, Default)]

@@ -22,7 +22,9 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use super::recording::{Recording, SensorNoise};
-use crate::estimator::Counts;
+use super::Source;
+use crate::counts::Counts;
+use crate::error::ConfigError;
 use nalgebra::Matrix3;
 
 /// The most measurements a simulated run may hold (about 4 GB with the keyframe inputs).
@@ -36,22 +38,29 @@ pub const MAX_FALSE_FRACTION: f64 = 0.95;
 pub const MIN_VO_RATE_HZ: f64 = 1.0 / 60.0;
 
 /// Settings of the simulation, with the paper's values where it gives them.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, fg_core::Schema)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimulationConfig {
+    /// Robots of the team.
     pub robots: usize,
     /// Keyframes (VO steps).
     pub steps: usize,
+    /// VO steps (keyframes) per second.
     pub vo_rate_hz: f64,
+    /// UWB ranges per second between every pair.
     pub uwb_rate_hz: f64,
-    /// VO noise per keyframe: σ of (x, y) in m and of the heading in rad.
+    /// VO noise per keyframe: σ of (x, y) in m.
     pub vo_sigma_xy: f64,
+    /// VO noise per keyframe: σ of the heading in rad.
     pub vo_sigma_theta: f64,
+    /// σ of the UWB ranges (m).
     pub uwb_sigma: f64,
+    /// σ of the camera's bearings (rad).
     pub bearing_sigma: f64,
     /// Detections per robot and keyframe, drawn uniformly in `[min, max]` (true ones first,
     /// clutter for the rest; all true ones are kept if there are more).
     pub detections_min: usize,
+    /// See `detections_min`.
     pub detections_max: usize,
     /// False detections as a fraction `f` of all detections (the outlier breakdown
     /// experiment): with `f > 0` each robot and keyframe gets `n_true · f / (1 − f)` clutter
@@ -61,9 +70,11 @@ pub struct SimulationConfig {
     pub field_of_view_deg: f64,
     /// Farthest robot the camera detects (m).
     pub detection_range: f64,
+    /// Speed of every robot (m/s).
     pub speed: f64,
     /// Distance between consecutive robots of the column (m).
     pub spacing: f64,
+    /// Seed of the motion, noise and clutter draws (the seed `fgrcl run --seeds` varies).
     pub seed: u64,
 }
 
@@ -90,9 +101,23 @@ impl Default for SimulationConfig {
     }
 }
 
-impl SimulationConfig {
+impl Source for SimulationConfig {
+    const NAME: &'static str = "simulation";
+    const DESCRIPTION: &'static str = "The paper's Section 3.1 simulation: VO, UWB between every pair, anonymous bearings with clutter (settings in source.simulation)";
+    fn check(&self) -> Result<(), FieldError> {
+        self.validate()
+    }
+    fn robots(&self) -> usize {
+        self.robots
+    }
+    fn seed(&self) -> u64 {
+        self.seed
+    }
+    fn set_seed(&mut self, seed: u64) {
+        self.seed = seed;
+    }
     /// The sensors' noise as simulated.
-    pub fn noise(&self) -> SensorNoise {
+    fn noise(&self) -> SensorNoise {
         SensorNoise {
             odometry: [self.vo_sigma_xy, self.vo_sigma_xy, self.vo_sigma_theta],
             uwb: self.uwb_sigma,
@@ -100,19 +125,19 @@ impl SimulationConfig {
             range: self.uwb_sigma,
         }
     }
+    fn recording(&self) -> Result<Recording, ConfigError> {
+        Simulation::generate(self)
+            .map(|s| s.recording())
+            .map_err(|e| e.under("source.simulation").into())
+    }
+}
 
+crate::register_source!(SimulationConfig);
+
+impl SimulationConfig {
     /// Checks every setting, naming the first bad one.
     pub fn validate(&self) -> Result<(), FieldError> {
-        let pos = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(FieldError::new(
-                    name,
-                    format!("must be finite and positive, got {v}"),
-                ))
-            }
-        };
+        let pos = FieldError::positive;
         if self.robots < 2 {
             return Err(FieldError::new(
                 "robots",
@@ -152,7 +177,7 @@ impl SimulationConfig {
             ("uwb_sigma", self.uwb_sigma),
             ("bearing_sigma", self.bearing_sigma),
         ] {
-            crate::config::check_sigma(name, v)?;
+            crate::error::check_sigma(name, v)?;
         }
         pos("detection_range", self.detection_range)?;
         pos("speed", self.speed)?;
@@ -269,127 +294,18 @@ fn gauss(rng: &mut StdRng, sigma: f64) -> f64 {
 impl Simulation {
     pub fn generate(config: &SimulationConfig) -> Result<Self, FieldError> {
         config.validate()?;
-        let c = config;
-        let mut rng = StdRng::seed_from_u64(c.seed);
-        let n = c.robots;
-        let dt_key = 1.0 / c.vo_rate_hz;
-        let sub = (c.uwb_rate_hz / c.vo_rate_hz).round().max(1.0) as usize;
-        let dt = dt_key / sub as f64;
-        // Motion parameters and start poses.
-        let (shared_a, shared_t, shared_phi) = (
-            rng.random_range(0.1..0.3),
-            rng.random_range(10.0..20.0),
-            rng.random_range(0.0..std::f64::consts::TAU),
-        );
-        let params: Vec<(f64, f64, f64)> = (0..n)
-            .map(|_| {
-                (
-                    rng.random_range(0.0..0.05),
-                    rng.random_range(5.0..15.0),
-                    rng.random_range(0.0..std::f64::consts::TAU),
-                )
-            })
-            .collect();
-        let mut state: Vec<Pose2> = (0..n)
-            .map(|i| {
-                let side = if i == 0 {
-                    0.0
-                } else if i % 2 == 1 {
-                    0.5
-                } else {
-                    -0.5
-                };
-                Pose2::new(-c.spacing * i as f64, c.spacing * side, 0.0)
-            })
-            .collect();
-        let mut truth = vec![Vec::with_capacity(c.steps); n];
-        let mut ranges = Vec::new();
-        let mut times = Vec::with_capacity(c.steps);
-        for (i, s) in state.iter().enumerate() {
-            truth[i].push(*s);
-        }
-        times.push(0.0);
-        let mut t = 0.0;
-        for k in 1..c.steps {
-            for s in 0..sub {
-                // UWB at every sub-step: ranges between every pair at this time.
-                let nearest = if s * 2 < sub { k - 1 } else { k };
-                push_ranges(&state, t, nearest, c.uwb_sigma, &mut rng, &mut ranges);
-                for (i, x) in state.iter_mut().enumerate() {
-                    let (a, period, phase) = params[i];
-                    let w = shared_a * (std::f64::consts::TAU * t / shared_t + shared_phi).sin()
-                        + a * (std::f64::consts::TAU * t / period + phase).sin();
-                    *x = x.compose(&Pose2::exp(&nalgebra::Vector3::new(
-                        c.speed * dt,
-                        0.0,
-                        w * dt,
-                    )));
-                }
-                t += dt;
-            }
-            times.push(t);
-            for (i, x) in state.iter().enumerate() {
-                truth[i].push(*x);
-            }
-        }
-        // The last keyframe's ranges.
-        push_ranges(&state, t, c.steps - 1, c.uwb_sigma, &mut rng, &mut ranges);
-        let odometry = truth
-            .iter()
-            .map(|tr| {
-                tr.windows(2)
-                    .map(|w| {
-                        let z = w[0].between(&w[1]);
-                        Pose2::new(
-                            z.t.x + gauss(&mut rng, c.vo_sigma_xy),
-                            z.t.y + gauss(&mut rng, c.vo_sigma_xy),
-                            z.theta + gauss(&mut rng, c.vo_sigma_theta),
-                        )
-                    })
-                    .collect()
-            })
-            .collect();
-        let half_fov = 0.5 * c.field_of_view_deg.to_radians();
-        let mut detections = vec![Vec::with_capacity(c.steps); n];
-        for k in 0..c.steps {
-            for (i, track) in truth.iter().enumerate() {
-                let me = track[k];
-                let mut dets: Vec<Detection> = (0..n)
-                    .filter(|&j| j != i)
-                    .filter_map(|j| {
-                        let q = me.transform_to(&truth[j][k].t);
-                        let b = q.y.atan2(q.x);
-                        (b.abs() <= half_fov && q.norm() <= c.detection_range).then(|| Detection {
-                            bearing: wrap_angle(b + gauss(&mut rng, c.bearing_sigma)),
-                            range: None,
-                            truth: Some(j),
-                        })
-                    })
-                    .collect();
-                let count = if c.false_fraction > 0.0 {
-                    let x = dets.len() as f64 * c.false_fraction / (1.0 - c.false_fraction);
-                    let extra = x.floor() as usize + usize::from(rng.random::<f64>() < x.fract());
-                    dets.len() + extra
-                } else {
-                    rng.random_range(c.detections_min..=c.detections_max)
-                };
-                while dets.len() < count {
-                    dets.push(Detection {
-                        bearing: rng.random_range(-half_fov..=half_fov),
-                        range: None,
-                        truth: None,
-                    });
-                }
-                // Anonymous order: the camera does not sort its boxes by identity.
-                for a in (1..dets.len()).rev() {
-                    let b = rng.random_range(0..=a);
-                    dets.swap(a, b);
-                }
-                detections[i].push(dets);
+        let mut rng = StdRng::seed_from_u64(config.seed);
+        let (times, truth, ranges) = motion(config, &mut rng);
+        let odometry = visual_odometry(config, &truth, &mut rng);
+        // detections[robot][step], drawn step by step.
+        let mut detections = vec![Vec::with_capacity(config.steps); config.robots];
+        for k in 0..config.steps {
+            for (i, d) in detections.iter_mut().enumerate() {
+                d.push(scan(config, &truth, i, k, &mut rng));
             }
         }
         Ok(Simulation {
-            config: c.clone(),
+            config: config.clone(),
             times,
             truth,
             odometry,
@@ -397,6 +313,134 @@ impl Simulation {
             detections,
         })
     }
+}
+
+/// Keyframe times, `truth[robot][step]` and the UWB ranges: the column's motion (parameters
+/// drawn first) integrated at the UWB rate, ranges between every pair at every sub-step.
+fn motion(c: &SimulationConfig, rng: &mut StdRng) -> (Vec<f64>, Vec<Vec<Pose2>>, Vec<UwbRange>) {
+    use std::f64::consts::TAU;
+    let n = c.robots;
+    let sub = (c.uwb_rate_hz / c.vo_rate_hz).round().max(1.0) as usize;
+    let dt = 1.0 / c.vo_rate_hz / sub as f64;
+    let (shared_a, shared_t, shared_phi) = (
+        rng.random_range(0.1..0.3),
+        rng.random_range(10.0..20.0),
+        rng.random_range(0.0..TAU),
+    );
+    let params: Vec<(f64, f64, f64)> = (0..n)
+        .map(|_| {
+            (
+                rng.random_range(0.0..0.05),
+                rng.random_range(5.0..15.0),
+                rng.random_range(0.0..TAU),
+            )
+        })
+        .collect();
+    let side = |i: usize| match i {
+        0 => 0.0,
+        i if i % 2 == 1 => 0.5,
+        _ => -0.5,
+    };
+    let mut state: Vec<Pose2> = (0..n)
+        .map(|i| Pose2::new(-c.spacing * i as f64, c.spacing * side(i), 0.0))
+        .collect();
+    let mut truth: Vec<Vec<Pose2>> = state.iter().map(|s| vec![*s]).collect();
+    let mut ranges = Vec::new();
+    let mut times = Vec::with_capacity(c.steps);
+    times.push(0.0);
+    let mut t = 0.0;
+    for k in 1..c.steps {
+        for s in 0..sub {
+            // UWB at every sub-step: ranges between every pair at this time.
+            let nearest = if s * 2 < sub { k - 1 } else { k };
+            push_ranges(&state, t, nearest, c.uwb_sigma, rng, &mut ranges);
+            for (x, &(a, period, phase)) in state.iter_mut().zip(&params) {
+                let w = shared_a * (TAU * t / shared_t + shared_phi).sin()
+                    + a * (TAU * t / period + phase).sin();
+                *x = x.compose(&Pose2::exp(&nalgebra::Vector3::new(
+                    c.speed * dt,
+                    0.0,
+                    w * dt,
+                )));
+            }
+            t += dt;
+        }
+        times.push(t);
+        for (track, x) in truth.iter_mut().zip(&state) {
+            track.push(*x);
+        }
+    }
+    // The last keyframe's ranges.
+    push_ranges(&state, t, c.steps - 1, c.uwb_sigma, rng, &mut ranges);
+    (times, truth, ranges)
+}
+
+/// Every robot's true increments with VO noise.
+fn visual_odometry(
+    c: &SimulationConfig,
+    truth: &[Vec<Pose2>],
+    rng: &mut StdRng,
+) -> Vec<Vec<Pose2>> {
+    truth
+        .iter()
+        .map(|tr| {
+            tr.windows(2)
+                .map(|w| {
+                    let z = w[0].between(&w[1]);
+                    Pose2::new(
+                        z.t.x + gauss(rng, c.vo_sigma_xy),
+                        z.t.y + gauss(rng, c.vo_sigma_xy),
+                        z.theta + gauss(rng, c.vo_sigma_theta),
+                    )
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Robot `i`'s camera at keyframe `k`: the robots in its field of view and range, clutter up
+/// to the drawn count (or the false fraction), in a random order.
+fn scan(
+    c: &SimulationConfig,
+    truth: &[Vec<Pose2>],
+    i: usize,
+    k: usize,
+    rng: &mut StdRng,
+) -> Vec<Detection> {
+    let half_fov = 0.5 * c.field_of_view_deg.to_radians();
+    let me = truth[i][k];
+    let mut dets: Vec<Detection> = (0..c.robots)
+        .filter(|&j| j != i)
+        .filter_map(|j| {
+            let q = me.transform_to(&truth[j][k].t);
+            let b = q.y.atan2(q.x);
+            (b.abs() <= half_fov && q.norm() <= c.detection_range).then(|| Detection {
+                bearing: wrap_angle(b + gauss(rng, c.bearing_sigma)),
+                range: None,
+                truth: Some(j),
+            })
+        })
+        .collect();
+    let count = if c.false_fraction > 0.0 {
+        let x = dets.len() as f64 * c.false_fraction / (1.0 - c.false_fraction);
+        let extra = x.floor() as usize + usize::from(rng.random::<f64>() < x.fract());
+        dets.len() + extra
+    } else {
+        rng.random_range(c.detections_min..=c.detections_max)
+    };
+    while dets.len() < count {
+        dets.push(Detection {
+            bearing: rng.random_range(-half_fov..=half_fov),
+            range: None,
+            truth: None,
+        });
+    }
+    // Anonymous order: the camera does not sort its boxes by identity.
+    for a in (1..dets.len()).rev() {
+        let b = rng.random_range(0..=a);
+        dets.swap(a, b);
+    }
+    dets
 }
 
 impl Simulation {
