@@ -379,6 +379,45 @@ fn graph_writes_the_centralized_problem() {
         .iter()
         .all(|d| d["observer"] != d["target"] && d["bearing"].is_f64()));
     assert_eq!(g["detection_sigmas"].as_array().unwrap().len(), 1);
+    assert_eq!(g["false_detections"], 0);
+    // The false detections, each given to the team mate nearest in true bearing.
+    let o = fgrcl(&[
+        "graph",
+        "--false-detections",
+        "nearest",
+        "--set",
+        "source.simulation.steps=40",
+        "--out",
+        &o_s,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let h: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let all = h["detections"].as_array().unwrap();
+    let (wrong, right): (Vec<_>, Vec<_>) = all.iter().partition(|d| d["false"] == true);
+    assert_eq!(right.len(), dets.len());
+    assert_eq!(
+        h["false_detections"].as_u64().unwrap() as usize,
+        wrong.len()
+    );
+    assert!(!wrong.is_empty());
+    let pose = |r: &serde_json::Value, k: &serde_json::Value| -> [f64; 3] {
+        let p = &h["truth"][r.as_u64().unwrap() as usize][k.as_u64().unwrap() as usize];
+        [0, 1, 2].map(|i| p[i].as_f64().unwrap())
+    };
+    for d in wrong {
+        let me = pose(&d["observer"], &d["k"]);
+        let off = |j: usize| {
+            let t = pose(&serde_json::json!(j), &d["k"]);
+            let b = (t[1] - me[1]).atan2(t[0] - me[0]) - me[2] - d["bearing"].as_f64().unwrap();
+            b.sin().atan2(b.cos()).abs()
+        };
+        let target = d["target"].as_u64().unwrap() as usize;
+        assert!(
+            (0..n).all(|j| j == d["observer"].as_u64().unwrap() as usize || off(target) <= off(j)),
+            "{d}"
+        );
+    }
     // A config the export cannot express is refused with its path.
     let o = fgrcl(&[
         "graph",

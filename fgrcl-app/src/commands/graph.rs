@@ -1,9 +1,11 @@
 //! `fgrcl graph --config FILE --out FILE.json`: the centralized batch problem of a configured
 //! run, for an offline reference (`bench/offline_gtsam.py`): the keyframes every estimator
 //! uses, every robot's odometry into each keyframe with its covariance, the UWB ranges at each
-//! keyframe and the camera detections of team mates with their true identity (clutter left
-//! out), each with the noise the online estimator gives it, the known start poses with their
-//! prior, and the ground truth.
+//! keyframe and the camera detections of team mates with their true identity, each with the
+//! noise the online estimator gives it, the known start poses with their prior, and the ground
+//! truth. False detections (clutter) are left out, or with `--false-detections nearest` each
+//! becomes a detection of the team mate nearest to it in true bearing, flagged `false` (the
+//! most plausible wrong identity: the outliers of the breakdown curve, `bench/breakdown_batch.py`).
 //!
 //! Conventions: poses `[x, y, θ]`; covariances as upper triangles `[xx, xy, xθ, yy, yθ, θθ]`
 //! in the right-perturbation tangent; bearings in the observer's body frame (rad).
@@ -27,6 +29,18 @@ pub struct GraphArgs {
     /// The JSON file to write.
     #[arg(long)]
     pub out: PathBuf,
+    /// The false detections: left out, or given to the team mate nearest in true bearing.
+    #[arg(long, value_enum, default_value_t = FalseDetections::Omit)]
+    pub false_detections: FalseDetections,
+}
+
+/// What the export makes of the false detections.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FalseDetections {
+    /// Left out (identities known: the offline reference).
+    Omit,
+    /// Each a detection of the team mate nearest to it in true bearing (an outlier).
+    Nearest,
 }
 
 #[derive(Serialize)]
@@ -53,6 +67,9 @@ struct Detection {
     target: usize,
     bearing: f64,
     range: Option<f64>,
+    /// A false detection given to the team mate nearest in true bearing.
+    #[serde(rename = "false")]
+    false_: bool,
 }
 
 #[derive(Serialize)]
@@ -71,6 +88,8 @@ struct Problem {
     /// The detection factors' robust kernel (`{"type": "cauchy", "k": 1.0}`), if any.
     detection_kernel: Option<Json>,
     detections: Vec<Detection>,
+    /// How many of `detections` are false.
+    false_detections: usize,
 }
 
 pub fn run(args: &GraphArgs) -> ExitCode {
@@ -117,6 +136,7 @@ fn graph(args: &GraphArgs) -> Result<(), ConfigError> {
         detection_sigmas: det,
         detection_kernel: fe.detection.config.get("robust").cloned(),
         detections: Vec::new(),
+        false_detections: 0,
     };
     for (r, per) in inputs.odometry.iter().enumerate() {
         for (k, o) in per.iter().enumerate() {
@@ -152,16 +172,24 @@ fn graph(args: &GraphArgs) -> Result<(), ConfigError> {
             }));
         }
     }
+    let nearest = args.false_detections == FalseDetections::Nearest;
     for (observer, per) in inputs.detections.iter().enumerate() {
         for (k, dets) in per.iter().enumerate() {
             for d in dets {
-                if let Some(target) = d.truth.filter(|&t| t != observer) {
+                let target = match d.truth {
+                    Some(t) if t != observer => Some(t),
+                    None if nearest => nearest_in_bearing(&inputs.truth, observer, k, d.bearing),
+                    _ => None,
+                };
+                if let Some(target) = target {
+                    p.false_detections += usize::from(d.truth.is_none());
                     p.detections.push(Detection {
                         k,
                         observer,
                         target,
                         bearing: d.bearing,
                         range: d.range.filter(|_| fe.detection_range),
+                        false_: d.truth.is_none(),
                     });
                 }
             }
@@ -173,13 +201,32 @@ fn graph(args: &GraphArgs) -> Result<(), ConfigError> {
         message: e.to_string(),
     })?;
     eprintln!(
-        "{}: {} robots, {} keyframes, {} odometry, {} ranges, {} detections of team mates",
+        "{}: {} robots, {} keyframes, {} odometry, {} ranges, {} detections of team mates ({} false)",
         args.out.display(),
         p.robots,
         p.times.len(),
         p.odometry.len(),
         p.ranges.len(),
-        p.detections.len()
+        p.detections.len(),
+        p.false_detections
     );
     Ok(())
+}
+
+/// The team mate whose true bearing from `observer` at keyframe `k` is nearest `bearing`
+/// (body frame).
+fn nearest_in_bearing(
+    truth: &[Vec<fg_core::Pose2>],
+    observer: usize,
+    k: usize,
+    bearing: f64,
+) -> Option<usize> {
+    let me = truth[observer][k];
+    let off = |j: usize| {
+        let q = me.transform_to(&truth[j][k].t);
+        fg_core::manifold::wrap_angle(q.y.atan2(q.x) - bearing).abs()
+    };
+    (0..truth.len())
+        .filter(|&j| j != observer)
+        .min_by(|&a, &b| off(a).total_cmp(&off(b)))
 }
