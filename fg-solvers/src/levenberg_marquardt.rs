@@ -137,28 +137,15 @@ impl Optimizer for LevenbergMarquardt {
             st.factorization,
             &mut times,
         )?;
-        let mut warnings = Vec::new();
-        if cfg.rank_check {
-            match factorize_checked(&mut sys, graph, st.rank_tolerance, &mut times) {
-                // Damping determines what the undamped equations leave to round-off.
-                Err(SolveError::Unconstrained { variables }) if anchored(graph, &variables) => {
-                    warnings.push(format!(
-                        "the undamped normal equations are singular to working precision in \
-                         {}: no measurement determines these directions, or they are known to \
-                         less than double precision (the far end of a long chain); they stay \
-                         where the damped steps take them",
-                        crate::error::list(&variables)
-                    ))
-                }
-                r => r?,
-            }
-        }
+        let warnings = match cfg.rank_check {
+            true => rank_warning(&mut sys, graph, st.rank_tolerance, &mut times)?,
+            false => Vec::new(),
+        };
         let initial_cost = cost;
         let mut history = Vec::new();
         let mut delta = vec![0.0; sys.structure.n_scalar()];
         let mut candidate = values.clone();
-        let mut lambda = cfg.lambda_initial;
-        let mut nu = 2.0;
+        let mut schedule = Schedule::new(cfg);
         let mut termination = Termination::MaxIterations;
         let mut stale = false;
         'outer: for it in 1..=st.max_iterations {
@@ -175,56 +162,36 @@ impl Optimizer for LevenbergMarquardt {
             }
             let mut solves = 0;
             loop {
-                let t = Instant::now();
-                let fact = sys.factorize(lambda, cfg.damping, cfg.min_diagonal, cfg.max_diagonal);
-                times.factorize += t.elapsed().as_secs_f64();
-                let mut accepted = None;
-                let mut negligible = false;
-                if fact.is_ok() {
-                    let t = Instant::now();
-                    sys.solve_step(&mut delta);
-                    times.solve += t.elapsed().as_secs_f64();
-                    solves += 1;
-                    let predicted = sys.predicted_decrease(&delta, lambda);
-                    let t = Instant::now();
-                    sys.retract_into(values, &delta, &mut candidate);
-                    let new_cost = sys.cost(graph, &candidate).ok().filter(|c| c.is_finite());
-                    times.evaluate += t.elapsed().as_secs_f64();
-                    if let Some(new_cost) = new_cost {
-                        let rho = (cost - new_cost) / predicted;
-                        if rho > cfg.min_gain_ratio && predicted > 0.0 {
-                            accepted = Some((new_cost, rho));
-                        }
-                        // GTSAM's rule: a rejected trial whose cost change is within the
-                        // relative tolerance means the model has nothing left to gain.
-                        negligible = (cost - new_cost).abs() < st.relative_tolerance * cost;
-                    }
-                }
-                match accepted {
-                    Some((new_cost, rho)) => {
+                let mut trial = Trial {
+                    sys: &mut sys,
+                    graph,
+                    values,
+                    candidate: &mut candidate,
+                    delta: &mut delta,
+                    times: &mut times,
+                };
+                let outcome = trial.run(cfg, schedule.lambda, cost, &mut solves);
+                let record = |cost, step_norm, lambda, gain_ratio: Option<f64>| Iteration {
+                    iteration: it,
+                    cost,
+                    gradient_max: gmax,
+                    step_norm,
+                    lambda,
+                    gain_ratio,
+                    accepted: gain_ratio.is_some(),
+                    linear_solves: solves,
+                    seconds: it_start.elapsed().as_secs_f64(),
+                };
+                match outcome {
+                    Outcome::Accepted {
+                        cost: new_cost,
+                        rho,
+                    } => {
                         let step = norm(&delta);
-                        history.push(Iteration {
-                            iteration: it,
-                            cost: new_cost,
-                            gradient_max: gmax,
-                            step_norm: step,
-                            lambda,
-                            gain_ratio: Some(rho),
-                            accepted: true,
-                            linear_solves: solves,
-                            seconds: it_start.elapsed().as_secs_f64(),
-                        });
-                        lambda = match cfg.lambda_update {
-                            LambdaUpdate::Nielsen => {
-                                lambda * (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3))
-                            }
-                            LambdaUpdate::Fixed => lambda / cfg.lambda_factor,
-                        }
-                        .max(cfg.lambda_min);
-                        nu = 2.0;
+                        history.push(record(new_cost, step, schedule.lambda, Some(rho)));
+                        schedule.accept(rho);
                         std::mem::swap(values, &mut candidate);
-                        let prev = cost;
-                        cost = new_cost;
+                        let prev = std::mem::replace(&mut cost, new_cost);
                         stale = true;
                         if let Some(term) = st.converged(prev, cost, step) {
                             termination = term;
@@ -232,41 +199,14 @@ impl Optimizer for LevenbergMarquardt {
                         }
                         break;
                     }
-                    None if negligible => {
-                        history.push(Iteration {
-                            iteration: it,
-                            cost,
-                            gradient_max: gmax,
-                            step_norm: norm(&delta),
-                            lambda,
-                            gain_ratio: None,
-                            accepted: false,
-                            linear_solves: solves,
-                            seconds: it_start.elapsed().as_secs_f64(),
-                        });
+                    Outcome::Negligible => {
+                        history.push(record(cost, norm(&delta), schedule.lambda, None));
                         termination = Termination::RelativeDecrease;
                         break 'outer;
                     }
-                    None => {
-                        match cfg.lambda_update {
-                            LambdaUpdate::Nielsen => {
-                                lambda *= nu;
-                                nu *= 2.0;
-                            }
-                            LambdaUpdate::Fixed => lambda *= cfg.lambda_factor,
-                        }
-                        if lambda > cfg.lambda_max {
-                            history.push(Iteration {
-                                iteration: it,
-                                cost,
-                                gradient_max: gmax,
-                                step_norm: 0.0,
-                                lambda,
-                                gain_ratio: None,
-                                accepted: false,
-                                linear_solves: solves,
-                                seconds: it_start.elapsed().as_secs_f64(),
-                            });
+                    Outcome::Rejected => {
+                        if schedule.reject() {
+                            history.push(record(cost, 0.0, schedule.lambda, None));
                             termination = Termination::LambdaMax;
                             break 'outer;
                         }
@@ -287,5 +227,145 @@ impl Optimizer for LevenbergMarquardt {
         report.warnings = warnings;
         self.cache = Some(sys);
         Ok(report)
+    }
+}
+
+/// The rank check of the undamped system: an undetermined direction is an error unless the
+/// graph is anchored, where it is left to the damping (a warning).
+fn rank_warning(
+    sys: &mut LinearSystem,
+    graph: &FactorGraph,
+    tolerance: f64,
+    times: &mut PhaseTimes,
+) -> Result<Vec<String>, SolveError> {
+    match factorize_checked(sys, graph, tolerance, times) {
+        // Damping determines what the undamped equations leave to round-off.
+        Err(SolveError::Unconstrained { variables }) if anchored(graph, &variables) => {
+            Ok(vec![format!(
+                "the undamped normal equations are singular to working precision in \
+                 {}: no measurement determines these directions, or they are known to \
+                 less than double precision (the far end of a long chain); they stay \
+                 where the damped steps take them",
+                crate::error::list(&variables)
+            )])
+        }
+        r => r.map(|_| Vec::new()),
+    }
+}
+
+/// The damping `λ` and, for Nielsen's rule, its growth factor `ν`.
+struct Schedule<'a> {
+    cfg: &'a LevenbergMarquardtSettings,
+    lambda: f64,
+    nu: f64,
+}
+
+impl<'a> Schedule<'a> {
+    fn new(cfg: &'a LevenbergMarquardtSettings) -> Self {
+        Self {
+            cfg,
+            lambda: cfg.lambda_initial,
+            nu: 2.0,
+        }
+    }
+
+    /// After an accepted step of gain ratio `ρ`: Nielsen's
+    /// `λ · max(1/3, 1 − (2ρ − 1)³)`, or `λ / factor`; at least `lambda_min`.
+    fn accept(&mut self, rho: f64) {
+        let cfg = self.cfg;
+        self.lambda = match cfg.lambda_update {
+            LambdaUpdate::Nielsen => {
+                self.lambda * (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3))
+            }
+            LambdaUpdate::Fixed => self.lambda / cfg.lambda_factor,
+        }
+        .max(cfg.lambda_min);
+        self.nu = 2.0;
+    }
+
+    /// After a rejected trial: `λ ν`, `ν ← 2ν` (Nielsen) or `λ · factor`; true when `λ` passes
+    /// `lambda_max`.
+    fn reject(&mut self) -> bool {
+        let cfg = self.cfg;
+        match cfg.lambda_update {
+            LambdaUpdate::Nielsen => {
+                self.lambda *= self.nu;
+                self.nu *= 2.0;
+            }
+            LambdaUpdate::Fixed => self.lambda *= cfg.lambda_factor,
+        }
+        self.lambda > cfg.lambda_max
+    }
+}
+
+/// What one damped trial step came to.
+enum Outcome {
+    Accepted {
+        cost: f64,
+        rho: f64,
+    },
+    /// Rejected, and its cost change within the relative tolerance: nothing left to gain.
+    Negligible,
+    Rejected,
+}
+
+/// One damped step from `values` into `candidate`.
+struct Trial<'a> {
+    sys: &'a mut LinearSystem,
+    graph: &'a FactorGraph,
+    values: &'a Values,
+    candidate: &'a mut Values,
+    delta: &'a mut Vec<f64>,
+    times: &'a mut PhaseTimes,
+}
+
+impl Trial<'_> {
+    /// Factorises `H + λ D`, solves, retracts and evaluates; accepted when the gain ratio
+    /// `ρ = (cost − new cost) / predicted decrease` exceeds `min_gain_ratio`.
+    fn run(
+        &mut self,
+        cfg: &LevenbergMarquardtSettings,
+        lambda: f64,
+        cost: f64,
+        solves: &mut usize,
+    ) -> Outcome {
+        let t = Instant::now();
+        let fact = self
+            .sys
+            .factorize(lambda, cfg.damping, cfg.min_diagonal, cfg.max_diagonal);
+        self.times.factorize += t.elapsed().as_secs_f64();
+        if fact.is_err() {
+            return Outcome::Rejected;
+        }
+        let t = Instant::now();
+        self.sys.solve_step(self.delta);
+        self.times.solve += t.elapsed().as_secs_f64();
+        *solves += 1;
+        let predicted = self.sys.predicted_decrease(self.delta, lambda);
+        let t = Instant::now();
+        self.sys
+            .retract_into(self.values, self.delta, self.candidate);
+        let new_cost = self
+            .sys
+            .cost(self.graph, self.candidate)
+            .ok()
+            .filter(|c| c.is_finite());
+        self.times.evaluate += t.elapsed().as_secs_f64();
+        let Some(new_cost) = new_cost else {
+            return Outcome::Rejected;
+        };
+        let rho = (cost - new_cost) / predicted;
+        if rho > cfg.min_gain_ratio && predicted > 0.0 {
+            Outcome::Accepted {
+                cost: new_cost,
+                rho,
+            }
+        } else if (cost - new_cost).abs() < cfg.stopping.relative_tolerance * cost {
+            // GTSAM's rule: a rejected trial whose cost change is within the relative
+            // tolerance means the model has nothing left to gain.
+            Outcome::Negligible
+        } else {
+            Outcome::Rejected
+        }
     }
 }

@@ -195,16 +195,16 @@ pub fn read_pose_graph_str(
     file: &str,
     options: &ReadOptions,
 ) -> Result<PoseGraph, IoError> {
-    let mut s = LoadSummary::default();
-    let mut values = Values::new();
-    let mut factors: Vec<Box<dyn Factor>> = Vec::new();
-    let mut edges: Vec<(Edge, usize)> = Vec::new();
-    // The first line of a 2-D and of a 3-D pose.
-    let mut dims: (Option<usize>, Option<usize>) = (None, None);
-    let mut ranges: Vec<(Key, Key, f64, f64, usize)> = Vec::new();
-    // Priors seed their poses when no vertex line gives one (applied after reading).
-    let mut seeds: Vec<(Key, Value)> = Vec::new();
-    let chart = options.chart;
+    let mut r = Reader {
+        options,
+        s: LoadSummary::default(),
+        values: Values::new(),
+        factors: Vec::new(),
+        edges: Vec::new(),
+        dims: (None, None),
+        ranges: Vec::new(),
+        seeds: Vec::new(),
+    };
     for (i, raw) in strip_bom(text).lines().enumerate() {
         let toks: Vec<&str> = raw.split_whitespace().collect();
         if toks.is_empty() || toks[0].starts_with('#') {
@@ -216,183 +216,228 @@ pub fn read_pose_graph_str(
             toks,
         };
         let tag = l.toks[0];
-        *s.lines.entry(tag.to_string()).or_default() += 1;
-        let dup = |l: &Line, k: Key| l.err(format!("vertex {k} is defined twice"));
+        *r.s.lines.entry(tag.to_string()).or_default() += 1;
         match tag {
-            "VERTEX_SE2" | "VERTEX2" => {
-                l.need(5)?;
-                let k = l.id(1)?;
-                values
-                    .insert(k, Pose2::new(l.f(2)?, l.f(3)?, l.f(4)?))
-                    .map_err(|_| dup(&l, k))?;
-                s.vertices += 1;
-                dims.0.get_or_insert(l.no);
-            }
-            "VERTEX_SE3:QUAT" => {
-                l.need(9)?;
-                let k = l.id(1)?;
-                let p = Pose3::new(l.quat(5)?, Vector3::new(l.f(2)?, l.f(3)?, l.f(4)?));
-                values.insert(k, p).map_err(|_| dup(&l, k))?;
-                s.vertices += 1;
-                dims.1.get_or_insert(l.no);
-            }
-            "VERTEX3" => {
-                l.need(8)?;
-                let k = l.id(1)?;
-                let p = Pose3::new(
-                    Rot3::from_rpy(l.f(5)?, l.f(6)?, l.f(7)?),
-                    Vector3::new(l.f(2)?, l.f(3)?, l.f(4)?),
-                );
-                values.insert(k, p).map_err(|_| dup(&l, k))?;
-                s.vertices += 1;
-                dims.1.get_or_insert(l.no);
-            }
-            "EDGE_SE2" | "EDGE2" => {
-                l.need(12)?;
-                let (a, b) = l.pair()?;
-                let z = Pose2::new(l.f(3)?, l.f(4)?, l.f(5)?);
-                let v = l.fs(6, 6)?;
-                let info = if tag == "EDGE_SE2" {
-                    upper(3, &v)
-                } else {
-                    // TORO: I11 I12 I22 I33 I13 I23.
-                    let toro = upper(3, &[v[0], v[1], v[4], v[2], v[5], v[3]]);
-                    let g2o = upper(3, &v);
-                    if is_pd(&toro) || !is_pd(&g2o) {
-                        s.edge2_toro_layout += 1;
-                        toro
-                    } else {
-                        s.edge2_g2o_layout += 1;
-                        g2o
-                    }
-                };
-                let noise = l.info(info)?;
-                factors.push(Box::new(BetweenPose2::new(
-                    [a, b],
-                    crate::between::Between { z, chart },
-                    noise,
-                )));
-                edges.push((Edge::Se2(a, b, z), l.no));
-                s.between += 1;
-                dims.0.get_or_insert(l.no);
-            }
-            "EDGE_SE3:QUAT" | "EDGE3" => {
-                let toro = tag == "EDGE3";
-                l.need(if toro { 30 } else { 31 })?;
-                let (a, b) = l.pair()?;
-                let (z, info) = if toro {
-                    let z = Pose3::new(
-                        Rot3::from_rpy(l.f(6)?, l.f(7)?, l.f(8)?),
-                        Vector3::new(l.f(3)?, l.f(4)?, l.f(5)?),
-                    );
-                    let m = upper(6, &l.fs(9, 21)?);
-                    match options.toro3_info {
-                        Toro3Info::Pose => (z, swap_blocks(&m)),
-                        Toro3Info::Gtsam => (z, m),
-                    }
-                } else {
-                    let z = Pose3::new(l.quat(6)?, Vector3::new(l.f(3)?, l.f(4)?, l.f(5)?));
-                    (z, swap_blocks(&upper(6, &l.fs(10, 21)?)))
-                };
-                let noise = l.info(info)?;
-                let model = crate::between::Between { z, chart };
-                factors.push(Box::new(BetweenPose3::new([a, b], model, noise)));
-                edges.push((Edge::Se3(a, b, z), l.no));
-                s.between += 1;
-                dims.1.get_or_insert(l.no);
-            }
-            "PRIOR_SE2" => {
-                l.need(11)?;
-                let k = l.id(1)?;
-                let z = Pose2::new(l.f(2)?, l.f(3)?, l.f(4)?);
-                let noise = l.info(upper(3, &l.fs(5, 6)?))?;
-                factors.push(Box::new(PriorPose2::new(
-                    [k],
-                    crate::prior::Prior { z, chart },
-                    noise,
-                )));
-                s.priors += 1;
-                dims.0.get_or_insert(l.no);
-                seeds.push((k, Value::Pose2(z)));
-            }
-            "PRIOR_SE3:QUAT" => {
-                l.need(30)?;
-                let k = l.id(1)?;
-                let z = Pose3::new(l.quat(5)?, Vector3::new(l.f(2)?, l.f(3)?, l.f(4)?));
-                let noise = l.info(swap_blocks(&upper(6, &l.fs(9, 21)?)))?;
-                factors.push(Box::new(PriorPose3::new(
-                    [k],
-                    crate::prior::Prior { z, chart },
-                    noise,
-                )));
-                s.priors += 1;
-                dims.1.get_or_insert(l.no);
-                seeds.push((k, Value::Pose3(z)));
-            }
-            "EDGE_RANGE" => {
-                l.need(5)?;
-                let (a, b) = l.pair()?;
-                let (r, sigma) = (l.f(3)?, l.f(4)?);
-                if sigma <= 0.0 {
-                    return Err(l.err(format!("sigma must be positive, found {sigma}")));
-                }
-                ranges.push((a, b, r, sigma, l.no));
-                s.ranges += 1;
-            }
-            "EQUIV" => {
-                *s.ignored.entry(tag.into()).or_default() += 1;
-            }
+            "VERTEX_SE2" | "VERTEX2" | "VERTEX_SE3:QUAT" | "VERTEX3" => r.vertex(&l, tag)?,
+            "EDGE_SE2" | "EDGE2" => r.edge2(&l, tag)?,
+            "EDGE_SE3:QUAT" | "EDGE3" => r.edge3(&l, tag)?,
+            "PRIOR_SE2" | "PRIOR_SE3:QUAT" => r.prior(&l, tag)?,
+            "EDGE_RANGE" => r.range(&l)?,
+            "EQUIV" => *r.s.ignored.entry(tag.into()).or_default() += 1,
             other => return Err(l.err(format!("unsupported line type `{}`", clip(other)))),
         }
     }
-    if let (Some(a), Some(b)) = dims {
-        return Err(IoError::Line {
-            file: file.into(),
-            line: a.max(b),
-            message: format!(
-                "mixes 2-D and 3-D poses (the first {} line is line {})",
-                if a < b { "2-D" } else { "3-D" },
-                a.min(b)
-            ),
-        });
-    }
-    s.dimension = if dims.1.is_some() { 3 } else { 2 };
-    for (a, b, r, sigma, no) in ranges {
-        let noise = NoiseModel::isotropic(1, sigma).map_err(|e| IoError::Line {
-            file: file.into(),
-            line: no,
-            message: e.to_string(),
-        })?;
-        let f: Box<dyn Factor> = if s.dimension == 3 {
-            Box::new(RangePose3::new([a, b], crate::range::Range::new(r), noise))
-        } else {
-            Box::new(RangePose2::new([a, b], crate::range::Range::new(r), noise))
+    r.finish(file)
+}
+
+/// The pose graph as read so far.
+struct Reader<'a> {
+    options: &'a ReadOptions,
+    s: LoadSummary,
+    values: Values,
+    factors: Vec<Box<dyn Factor>>,
+    edges: Vec<(Edge, usize)>,
+    /// The first line of a 2-D and of a 3-D pose.
+    dims: (Option<usize>, Option<usize>),
+    /// `(a, b, range, σ, line)`: built once the dimension is known.
+    ranges: Vec<(Key, Key, f64, f64, usize)>,
+    /// Priors seed their poses when no vertex line gives one (applied after reading).
+    seeds: Vec<(Key, Value)>,
+}
+
+impl Reader<'_> {
+    fn saw(&mut self, three_d: bool, line: usize) {
+        match three_d {
+            true => self.dims.1.get_or_insert(line),
+            false => self.dims.0.get_or_insert(line),
         };
-        factors.push(f);
     }
-    for (k, v) in seeds {
-        if !values.contains(k) {
-            values.set_value(k, v);
-            s.initialized_from_priors += 1;
-        }
-    }
-    initialize_along_edges(&mut values, &edges, &mut s);
-    if let Some(n) = s.ignored.get("EQUIV") {
-        s.notes
-            .push(format!("{n} EQUIV lines (TORO vertex merges) ignored"));
-    }
-    let mut graph = FactorGraph::new();
-    for f in factors {
-        graph.add(f).map_err(|e| IoError::File {
-            file: file.into(),
-            message: e.to_string(),
+
+    fn vertex(&mut self, l: &Line, tag: &str) -> Result<(), IoError> {
+        l.need(match tag {
+            "VERTEX_SE3:QUAT" => 9,
+            "VERTEX3" => 8,
+            _ => 5,
         })?;
+        let k = l.id(1)?;
+        let v = match tag {
+            "VERTEX_SE3:QUAT" => Value::Pose3(Pose3::new(
+                l.quat(5)?,
+                Vector3::new(l.f(2)?, l.f(3)?, l.f(4)?),
+            )),
+            "VERTEX3" => Value::Pose3(Pose3::new(
+                Rot3::from_rpy(l.f(5)?, l.f(6)?, l.f(7)?),
+                Vector3::new(l.f(2)?, l.f(3)?, l.f(4)?),
+            )),
+            _ => Value::Pose2(Pose2::new(l.f(2)?, l.f(3)?, l.f(4)?)),
+        };
+        let three_d = matches!(v, Value::Pose3(_));
+        self.values
+            .insert_value(k, v)
+            .map_err(|_| l.err(format!("vertex {k} is defined twice")))?;
+        self.s.vertices += 1;
+        self.saw(three_d, l.no);
+        Ok(())
     }
-    Ok(PoseGraph {
-        graph,
-        values,
-        summary: s,
-    })
+
+    fn edge2(&mut self, l: &Line, tag: &str) -> Result<(), IoError> {
+        l.need(12)?;
+        let (a, b) = l.pair()?;
+        let z = Pose2::new(l.f(3)?, l.f(4)?, l.f(5)?);
+        let v = l.fs(6, 6)?;
+        let info = if tag == "EDGE_SE2" {
+            upper(3, &v)
+        } else {
+            // TORO: I11 I12 I22 I33 I13 I23.
+            let toro = upper(3, &[v[0], v[1], v[4], v[2], v[5], v[3]]);
+            let g2o = upper(3, &v);
+            if is_pd(&toro) || !is_pd(&g2o) {
+                self.s.edge2_toro_layout += 1;
+                toro
+            } else {
+                self.s.edge2_g2o_layout += 1;
+                g2o
+            }
+        };
+        let model = crate::between::Between {
+            z,
+            chart: self.options.chart,
+        };
+        let f = BetweenPose2::new([a, b], model, l.info(info)?);
+        self.between(Box::new(f), Edge::Se2(a, b, z), l.no);
+        Ok(())
+    }
+
+    /// A between factor read from line `no`.
+    fn between(&mut self, f: Box<dyn Factor>, edge: Edge, no: usize) {
+        self.saw(matches!(edge, Edge::Se3(..)), no);
+        self.factors.push(f);
+        self.edges.push((edge, no));
+        self.s.between += 1;
+    }
+
+    fn edge3(&mut self, l: &Line, tag: &str) -> Result<(), IoError> {
+        let toro = tag == "EDGE3";
+        l.need(if toro { 30 } else { 31 })?;
+        let (a, b) = l.pair()?;
+        let (z, info) = if toro {
+            let z = Pose3::new(
+                Rot3::from_rpy(l.f(6)?, l.f(7)?, l.f(8)?),
+                Vector3::new(l.f(3)?, l.f(4)?, l.f(5)?),
+            );
+            let m = upper(6, &l.fs(9, 21)?);
+            match self.options.toro3_info {
+                Toro3Info::Pose => (z, swap_blocks(&m)),
+                Toro3Info::Gtsam => (z, m),
+            }
+        } else {
+            let z = Pose3::new(l.quat(6)?, Vector3::new(l.f(3)?, l.f(4)?, l.f(5)?));
+            (z, swap_blocks(&upper(6, &l.fs(10, 21)?)))
+        };
+        let model = crate::between::Between {
+            z,
+            chart: self.options.chart,
+        };
+        let f = BetweenPose3::new([a, b], model, l.info(info)?);
+        self.between(Box::new(f), Edge::Se3(a, b, z), l.no);
+        Ok(())
+    }
+
+    fn prior(&mut self, l: &Line, tag: &str) -> Result<(), IoError> {
+        let chart = self.options.chart;
+        let three_d = tag == "PRIOR_SE3:QUAT";
+        l.need(if three_d { 30 } else { 11 })?;
+        let k = l.id(1)?;
+        let (factor, seed): (Box<dyn Factor>, Value) = if three_d {
+            let z = Pose3::new(l.quat(5)?, Vector3::new(l.f(2)?, l.f(3)?, l.f(4)?));
+            let noise = l.info(swap_blocks(&upper(6, &l.fs(9, 21)?)))?;
+            let model = crate::prior::Prior { z, chart };
+            (
+                Box::new(PriorPose3::new([k], model, noise)),
+                Value::Pose3(z),
+            )
+        } else {
+            let z = Pose2::new(l.f(2)?, l.f(3)?, l.f(4)?);
+            let noise = l.info(upper(3, &l.fs(5, 6)?))?;
+            let model = crate::prior::Prior { z, chart };
+            (
+                Box::new(PriorPose2::new([k], model, noise)),
+                Value::Pose2(z),
+            )
+        };
+        self.factors.push(factor);
+        self.s.priors += 1;
+        self.saw(three_d, l.no);
+        self.seeds.push((k, seed));
+        Ok(())
+    }
+
+    fn range(&mut self, l: &Line) -> Result<(), IoError> {
+        l.need(5)?;
+        let (a, b) = l.pair()?;
+        let (r, sigma) = (l.f(3)?, l.f(4)?);
+        if sigma <= 0.0 {
+            return Err(l.err(format!("sigma must be positive, found {sigma}")));
+        }
+        self.ranges.push((a, b, r, sigma, l.no));
+        self.s.ranges += 1;
+        Ok(())
+    }
+
+    /// The dimension checked, the ranges built, the poses no vertex gave seeded from priors
+    /// and composed along the edges.
+    fn finish(mut self, file: &str) -> Result<PoseGraph, IoError> {
+        let s = &mut self.s;
+        if let (Some(a), Some(b)) = self.dims {
+            return Err(IoError::Line {
+                file: file.into(),
+                line: a.max(b),
+                message: format!(
+                    "mixes 2-D and 3-D poses (the first {} line is line {})",
+                    if a < b { "2-D" } else { "3-D" },
+                    a.min(b)
+                ),
+            });
+        }
+        s.dimension = if self.dims.1.is_some() { 3 } else { 2 };
+        for (a, b, r, sigma, no) in self.ranges {
+            let noise = NoiseModel::isotropic(1, sigma).map_err(|e| IoError::Line {
+                file: file.into(),
+                line: no,
+                message: e.to_string(),
+            })?;
+            let f: Box<dyn Factor> = if s.dimension == 3 {
+                Box::new(RangePose3::new([a, b], crate::range::Range::new(r), noise))
+            } else {
+                Box::new(RangePose2::new([a, b], crate::range::Range::new(r), noise))
+            };
+            self.factors.push(f);
+        }
+        let values = &mut self.values;
+        for (k, v) in self.seeds {
+            if !values.contains(k) {
+                values.set_value(k, v);
+                s.initialized_from_priors += 1;
+            }
+        }
+        initialize_along_edges(values, &self.edges, s);
+        if let Some(n) = s.ignored.get("EQUIV") {
+            s.notes
+                .push(format!("{n} EQUIV lines (TORO vertex merges) ignored"));
+        }
+        let mut graph = FactorGraph::new();
+        for f in self.factors {
+            graph.add(f).map_err(|e| IoError::File {
+                file: file.into(),
+                message: e.to_string(),
+            })?;
+        }
+        Ok(PoseGraph {
+            graph,
+            values: self.values,
+            summary: self.s,
+        })
+    }
 }
 
 /// Breadth-first over the between edges from every pose that has a value.
