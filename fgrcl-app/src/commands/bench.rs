@@ -73,205 +73,255 @@ pub fn percentile(sorted: &[f64], q: f64) -> f64 {
 /// Replays of the whole problem one command may ask for.
 const MAX_REPEATS: usize = 1000;
 
+/// A failed bench: bad input (exit 2) or a step that did not solve (exit 1).
+enum Failure {
+    Input(String),
+    Step(String),
+}
+
+impl From<String> for Failure {
+    fn from(m: String) -> Self {
+        Failure::Input(m)
+    }
+}
+
 pub fn run(a: &BenchWindowArgs) -> ExitCode {
-    let bad = |m: String| {
-        eprintln!("error: {m}");
-        ExitCode::from(EXIT_BAD_INPUT)
-    };
-    let Some(k_steps) = a.steps.or_else(|| steps_from_name(&a.input)) else {
-        return bad(format!(
-            "{}: cannot tell the steps per robot; pass --steps",
-            a.input.display()
-        ));
-    };
+    match bench(a) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure::Input(m)) => {
+            eprintln!("error: {m}");
+            ExitCode::from(EXIT_BAD_INPUT)
+        }
+        Err(Failure::Step(m)) => {
+            eprintln!("error: {m}");
+            ExitCode::from(crate::EXIT_CHECK_FAILED)
+        }
+    }
+}
+
+/// The arguments checked and the problem read.
+struct Problem {
+    k_steps: u64,
+    settings: serde_json::Value,
+    prior_jacobian: PriorJacobian,
+    graph: fg_factors::io::PoseGraph,
+    truth: Option<Values>,
+}
+
+fn problem(a: &BenchWindowArgs) -> Result<Problem, String> {
+    let k_steps = a
+        .steps
+        .or_else(|| steps_from_name(&a.input))
+        .ok_or_else(|| {
+            format!(
+                "{}: cannot tell the steps per robot; pass --steps",
+                a.input.display()
+            )
+        })?;
     if k_steps == 0 {
-        return bad("--steps must be at least 1".into());
+        return Err("--steps must be at least 1".into());
     }
     if a.window == 0 {
-        return bad("--window must be at least 1".into());
+        return Err("--window must be at least 1".into());
     }
     if a.repeats > MAX_REPEATS {
-        return bad(format!(
+        return Err(format!(
             "--repeats: at most {MAX_REPEATS} (each repeat replays the whole problem), got {}",
             a.repeats
         ));
     }
-    let settings: serde_json::Value = match fg_core::text::parse_json(&a.settings) {
-        Ok(v) => v,
-        Err(e) => return bad(format!("--settings: {e}")),
-    };
-    let pg = match read_pose_graph(&a.input, &ReadOptions::default()) {
-        Ok(p) => p,
-        Err(e) => return bad(e.to_string()),
-    };
-    let truth = match &a.ground_truth {
-        None => None,
-        Some(p) => match read_ground_truth(p) {
-            Ok(t) => Some(t),
-            Err(e) => return bad(e),
-        },
-    };
+    let settings =
+        fg_core::text::parse_json(&a.settings).map_err(|e| format!("--settings: {e}"))?;
+    let graph = read_pose_graph(&a.input, &ReadOptions::default()).map_err(|e| e.to_string())?;
+    let truth = a
+        .ground_truth
+        .as_deref()
+        .map(read_ground_truth)
+        .transpose()?;
     if a.smoother != "batch" && a.smoother != "incremental" {
-        return bad(format!(
+        return Err(format!(
             "--smoother {}: unknown (known: batch, incremental)",
             a.smoother
         ));
     }
-    let mut steps = split_by_step(&pg.graph, &pg.values, k_steps);
+    let prior_jacobian = match a.prior_jacobian.as_str() {
+        "exact" => PriorJacobian::Exact,
+        "transported" => PriorJacobian::Transported,
+        other => {
+            return Err(format!(
+                "--prior-jacobian {other}: known: exact, transported"
+            ))
+        }
+    };
+    Ok(Problem {
+        k_steps,
+        settings,
+        prior_jacobian,
+        graph,
+        truth,
+    })
+}
+
+/// A new smoother of the kind and settings asked for.
+fn smoother(a: &BenchWindowArgs, p: &Problem) -> Result<Box<dyn Smoother>, String> {
+    if a.smoother == "batch" {
+        let solver = fg_solvers::build_solver(&a.solver, &p.settings)
+            .map_err(|e| format!("--solver {}: {e}", a.solver))?;
+        let mut w = FixedLagSmoother::new(solver, a.window, !a.no_marginalize);
+        w.prior_jacobian = p.prior_jacobian;
+        return Ok(Box::new(w));
+    }
+    if a.no_marginalize {
+        return Err("--no-marginalize is for the batch smoother".into());
+    }
+    let st: IncrementalSettings = serde_json::from_value(p.settings.clone())
+        .map_err(|e| format!("--settings (incremental smoother): {e}"))?;
+    let st = IncrementalSettings {
+        prior_jacobian: p.prior_jacobian,
+        ..st
+    };
+    IncrementalSmoother::new(st, a.window)
+        .map(|s| Box::new(s) as Box<dyn Smoother>)
+        .map_err(|e| format!("--settings: {e}"))
+}
+
+/// What the replays measured.
+#[derive(Default)]
+struct Tally {
+    times: Vec<f64>,
+    /// Steps after the window is full (every one marginalises; the pattern repeats).
+    steady: Vec<f64>,
+    iterations: usize,
+    relinearized: usize,
+    refactored: usize,
+    phases: fg_solvers::report::PhaseTimes,
+    /// The newest poses right after their update, and every pose at its last update.
+    filtered: Vec<(Key, Pose3)>,
+    smoothed: Values,
+}
+
+impl Tally {
+    fn add(&mut self, r: &fg_solvers::UpdateSummary, steady: bool) {
+        self.iterations += r.iterations;
+        let (p, t) = (&mut self.phases, &r.times);
+        p.structure += t.structure;
+        p.symbolic += t.symbolic;
+        p.linearize += t.linearize;
+        p.factorize += t.factorize;
+        p.solve += t.solve;
+        p.evaluate += t.evaluate;
+        self.relinearized += r.relinearized;
+        self.refactored += r.refactored;
+        self.times.push(r.seconds);
+        if steady {
+            self.steady.push(r.seconds);
+        }
+    }
+
+    fn summary(mut self, a: &BenchWindowArgs, truth: Option<&Values>) -> serde_json::Value {
+        let n = self.times.len();
+        let total: f64 = self.times.iter().sum();
+        self.times.sort_by(f64::total_cmp);
+        self.steady.sort_by(f64::total_cmp);
+        let (sorted, steady, p) = (&self.times, &self.steady, &self.phases);
+        let ms = |x: f64| x * 1e3;
+        let mut out = json!({
+            "input": a.input.display().to_string(),
+            "window": a.window,
+            "solver": a.solver,
+            "marginalize": !a.no_marginalize,
+            "steps": n,
+            "median_ms": ms(percentile(sorted, 0.5)),
+            "p99_ms": ms(percentile(sorted, 0.99)),
+            "max_ms": ms(*sorted.last().unwrap_or(&f64::NAN)),
+            "mean_ms": ms(total / n as f64),
+            "smoother": a.smoother,
+            "iterations_per_step": self.iterations as f64 / n as f64,
+            "relinearized_per_step": self.relinearized as f64 / n as f64,
+            "refactored_blocks_per_step": self.refactored as f64 / n as f64,
+            "steady_steps": steady.len(),
+            "steady_median_ms": ms(percentile(steady, 0.5)),
+            "steady_p99_ms": ms(percentile(steady, 0.99)),
+            "mean_phase_ms": {
+                "structure": ms(p.structure / n as f64),
+                "symbolic": ms(p.symbolic / n as f64),
+                "linearize": ms(p.linearize / n as f64),
+                "factorize": ms(p.factorize / n as f64),
+                "solve": ms(p.solve / n as f64),
+                "evaluate": ms(p.evaluate / n as f64),
+            },
+        });
+        if let Some(t) = truth {
+            let sm = &self.smoothed;
+            let smoothed: Vec<(Key, Pose3)> = sm
+                .iter()
+                .filter_map(|(k, _)| sm.get::<Pose3>(k).ok().map(|p| (k, *p)))
+                .collect();
+            out["filtered_rmse_m"] = json!(position_rmse(&self.filtered, t));
+            out["smoothed_rmse_m"] = json!(position_rmse(&smoothed, t));
+        }
+        out
+    }
+}
+
+fn bench(a: &BenchWindowArgs) -> Result<(), Failure> {
+    let p = problem(a)?;
+    let mut steps = split_by_step(&p.graph.graph, &p.graph.values, p.k_steps);
     // A trimmed file (the first steps of a problem) ends early.
     let used = steps
         .iter()
         .rposition(|s| !s.values.is_empty())
         .map_or(0, |i| i + 1);
     steps.truncate(used);
-    let mut times = Vec::new();
-    // Steps after the window is full (every one marginalises; the pattern repeats).
-    let mut steady = Vec::new();
-    let mut iterations = 0;
-    let mut relinearized = 0;
-    let mut refactored = 0;
-    let mut phases = fg_solvers::report::PhaseTimes::default();
-    let (mut filtered, mut smoothed) = (Vec::new(), Values::new());
-    let prior_jacobian = match a.prior_jacobian.as_str() {
-        "exact" => PriorJacobian::Exact,
-        "transported" => PriorJacobian::Transported,
-        other => {
-            return bad(format!(
-                "--prior-jacobian {other}: known: exact, transported"
-            ))
-        }
-    };
+    let mut tally = Tally::default();
     for rep in 0..a.repeats.max(1) {
-        let mut sm: Box<dyn Smoother> = if a.smoother == "batch" {
-            let solver = match fg_solvers::build_solver(&a.solver, &settings) {
-                Ok(s) => s,
-                Err(e) => return bad(format!("--solver {}: {e}", a.solver)),
-            };
-            let mut w = FixedLagSmoother::new(solver, a.window, !a.no_marginalize);
-            w.prior_jacobian = prior_jacobian;
-            Box::new(w)
-        } else {
-            if a.no_marginalize {
-                return bad("--no-marginalize is for the batch smoother".into());
-            }
-            let st: IncrementalSettings = match serde_json::from_value(settings.clone()) {
-                Ok(s) => IncrementalSettings {
-                    prior_jacobian,
-                    ..s
-                },
-                Err(e) => return bad(format!("--settings (incremental smoother): {e}")),
-            };
-            match IncrementalSmoother::new(st, a.window) {
-                Ok(s) => Box::new(s),
-                Err(e) => return bad(format!("--settings: {e}")),
-            }
-        };
+        let mut sm = smoother(a, &p)?;
         for (i, step) in steps.iter().enumerate() {
             let (vals, fs) = (step.predicted_values(sm.values()), step.factors());
             let new_keys: Vec<Key> = vals.iter().map(|(k, _)| *k).collect();
-            let res = sm.update(vals, fs).map(|r| {
-                iterations += r.iterations;
-                let t = &r.times;
-                phases.structure += t.structure;
-                phases.symbolic += t.symbolic;
-                phases.linearize += t.linearize;
-                phases.factorize += t.factorize;
-                phases.solve += t.solve;
-                phases.evaluate += t.evaluate;
-                relinearized += r.relinearized;
-                refactored += r.refactored;
-                r.seconds
-            });
-            match res {
-                Ok(sec) => {
-                    times.push(sec);
-                    if i >= a.window {
-                        steady.push(sec);
-                    }
-                }
-                Err(e) => {
-                    eprintln!("error: step {i}: {e}");
-                    return ExitCode::from(crate::EXIT_CHECK_FAILED);
-                }
-            }
-            if rep == 0 && truth.is_some() {
+            let r = sm
+                .update(vals, fs)
+                .map_err(|e| Failure::Step(format!("step {i}: {e}")))?;
+            tally.add(&r, i >= a.window);
+            if rep == 0 && p.truth.is_some() {
                 for k in &new_keys {
-                    if let Ok(p) = sm.values().get::<Pose3>(*k) {
-                        filtered.push((*k, *p));
+                    if let Ok(x) = sm.values().get::<Pose3>(*k) {
+                        tally.filtered.push((*k, *x));
                     }
                 }
                 for (k, v) in sm.values().iter() {
-                    smoothed.set_value(k, v.clone());
+                    tally.smoothed.set_value(k, v.clone());
                 }
             }
         }
     }
-    let n = times.len();
-    let total: f64 = times.iter().sum();
-    let mut sorted = times.clone();
-    sorted.sort_by(f64::total_cmp);
-    let ms = |x: f64| x * 1e3;
-    steady.sort_by(f64::total_cmp);
-    let out = json!({
-        "input": a.input.display().to_string(),
-        "window": a.window,
-        "solver": a.solver,
-        "marginalize": !a.no_marginalize,
-        "steps": n,
-        "median_ms": ms(percentile(&sorted, 0.5)),
-        "p99_ms": ms(percentile(&sorted, 0.99)),
-        "max_ms": ms(*sorted.last().unwrap_or(&f64::NAN)),
-        "mean_ms": ms(total / n as f64),
-        "smoother": a.smoother,
-        "iterations_per_step": iterations as f64 / n as f64,
-        "relinearized_per_step": relinearized as f64 / n as f64,
-        "refactored_blocks_per_step": refactored as f64 / n as f64,
-        "steady_steps": steady.len(),
-        "steady_median_ms": ms(percentile(&steady, 0.5)),
-        "steady_p99_ms": ms(percentile(&steady, 0.99)),
-        "mean_phase_ms": {
-            "structure": ms(phases.structure / n as f64),
-            "symbolic": ms(phases.symbolic / n as f64),
-            "linearize": ms(phases.linearize / n as f64),
-            "factorize": ms(phases.factorize / n as f64),
-            "solve": ms(phases.solve / n as f64),
-            "evaluate": ms(phases.evaluate / n as f64),
-        },
-    });
-    let mut out = out;
-    if let Some(t) = &truth {
-        let smoothed: Vec<(Key, Pose3)> = smoothed
-            .iter()
-            .filter_map(|(k, _)| smoothed.get::<Pose3>(k).ok().map(|p| (k, *p)))
-            .collect();
-        out["filtered_rmse_m"] = json!(position_rmse(&filtered, t));
-        out["smoothed_rmse_m"] = json!(position_rmse(&smoothed, t));
-    }
+    let out = tally.summary(a, p.truth.as_ref());
     if a.json {
         println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
-    } else {
-        println!(
-            "{}: window {} steps, {} updates: median {:.3} ms, p99 {:.3} ms, max {:.3} ms, mean {:.3} ms, {:.2} iterations per step; window full: median {:.3} ms, p99 {:.3} ms",
-            a.input.display(),
-            a.window,
-            n,
-            out["median_ms"].as_f64().unwrap_or(f64::NAN),
-            out["p99_ms"].as_f64().unwrap_or(f64::NAN),
-            out["max_ms"].as_f64().unwrap_or(f64::NAN),
-            out["mean_ms"].as_f64().unwrap_or(f64::NAN),
-            out["iterations_per_step"].as_f64().unwrap_or(f64::NAN),
-            out["steady_median_ms"].as_f64().unwrap_or(f64::NAN),
-            out["steady_p99_ms"].as_f64().unwrap_or(f64::NAN)
-        );
-        if truth.is_some() {
-            println!(
-                "position RMSE against the ground truth: newest poses {:.4} m, at the end of the lag {:.4} m",
-                out["filtered_rmse_m"].as_f64().unwrap_or(f64::NAN),
-                out["smoothed_rmse_m"].as_f64().unwrap_or(f64::NAN)
-            );
-        }
+        return Ok(());
     }
-    ExitCode::SUCCESS
+    let f = |k: &str| out[k].as_f64().unwrap_or(f64::NAN);
+    println!(
+        "{}: window {} steps, {} updates: median {:.3} ms, p99 {:.3} ms, max {:.3} ms, mean {:.3} ms, {:.2} iterations per step; window full: median {:.3} ms, p99 {:.3} ms",
+        a.input.display(),
+        a.window,
+        out["steps"],
+        f("median_ms"),
+        f("p99_ms"),
+        f("max_ms"),
+        f("mean_ms"),
+        f("iterations_per_step"),
+        f("steady_median_ms"),
+        f("steady_p99_ms")
+    );
+    if p.truth.is_some() {
+        println!(
+            "position RMSE against the ground truth: newest poses {:.4} m, at the end of the lag {:.4} m",
+            f("filtered_rmse_m"),
+            f("smoothed_rmse_m")
+        );
+    }
+    Ok(())
 }
 
 /// The `VERTEX_SE3:QUAT` poses of a ground-truth file.
