@@ -109,104 +109,128 @@ fn unit(path: &str, xs: &[f64]) -> Result<(), AssocError> {
     }
 }
 
-impl TryFrom<ScanInput> for Scan {
-    type Error = AssocError;
-    fn try_from(i: ScanInput) -> Result<Self, AssocError> {
-        if !(1..=3).contains(&i.d) {
-            return Err(field("d", format!("must be 1, 2 or 3, got {}", i.d)));
+impl TargetInput {
+    /// Target `p` (`targets[t]`) of a scan of dimension `d` in `space`: `zhat` of length `d`,
+    /// `S` a finite symmetric `d × d` matrix (positive definite but on the sphere), a direction
+    /// a unit vector.
+    fn checked(self, p: &str, d: usize, space: Space) -> Result<Target, AssocError> {
+        if self.zhat.len() != d {
+            return Err(field(
+                format!("{p}.zhat"),
+                format!("has {} entries, d is {d}", self.zhat.len()),
+            ));
         }
-        if i.space == Space::Direction && i.d != 3 {
+        finite(&format!("{p}.zhat"), &self.zhat)?;
+        if self.s.len() != d || self.s.iter().any(|r| r.len() != d) {
+            return Err(field(format!("{p}.S"), format!("must be {d} x {d}")));
+        }
+        for (r, row) in self.s.iter().enumerate() {
+            finite(&format!("{p}.S[{r}]"), row)?;
+        }
+        let s = DMatrix::from_fn(d, d, |a, b| self.s[a][b]);
+        for a in 0..d {
+            for b in 0..a {
+                let (x, y) = (s[(a, b)], s[(b, a)]);
+                if (x - y).abs() > 1e-9 * (1.0 + x.abs().max(y.abs())) {
+                    return Err(field(
+                        format!("{p}.S"),
+                        format!("is not symmetric: ({a}, {b}) = {x} but ({b}, {a}) = {y}"),
+                    ));
+                }
+            }
+        }
+        let s = (&s + s.transpose()) * 0.5;
+        if space != Space::Direction && s.clone().cholesky().is_none() {
+            return Err(field(format!("{p}.S"), "is not positive definite"));
+        }
+        if space == Space::Direction {
+            unit(&format!("{p}.zhat"), &self.zhat)?;
+        }
+        Ok(Target {
+            id: self.id,
+            zhat: DVector::from_vec(self.zhat),
+            s,
+        })
+    }
+}
+
+impl ScanInput {
+    /// `d`, the space, the probabilities and the gate (`χ²_{d'}(p_g)` when absent, `d'` the
+    /// measurement's degrees of freedom; none when `p_g = 1`).
+    fn gate(&self) -> Result<f64, AssocError> {
+        if !(1..=3).contains(&self.d) {
+            return Err(field("d", format!("must be 1, 2 or 3, got {}", self.d)));
+        }
+        if self.space == Space::Direction && self.d != 3 {
             return Err(field("space", "direction measurements need d = 3"));
         }
-        if i.space == Space::RangeBearing && i.d != 2 {
+        if self.space == Space::RangeBearing && self.d != 2 {
             return Err(field("space", "range_bearing measurements need d = 2"));
         }
-        for (name, p) in [("p_d", i.p_d), ("p_g", i.p_g)] {
+        for (name, p) in [("p_d", self.p_d), ("p_g", self.p_g)] {
             if !(p.is_finite() && p > 0.0 && p <= 1.0) {
                 return Err(field(name, format!("must be in (0, 1], got {p}")));
             }
         }
-        if !(i.clutter_density.is_finite() && i.clutter_density > 0.0) {
-            return Err(field(
-                "clutter_density",
-                format!("must be finite and positive, got {}", i.clutter_density),
-            ));
+        positive("clutter_density", self.clutter_density)?;
+        let dof = self.d as f64 - f64::from(u8::from(self.space == Space::Direction));
+        match self.gate {
+            Some(g) => positive("gate", g).map(|_| g),
+            None if self.p_g < 1.0 => Ok(crate::gating::chi2_quantile(self.p_g, dof)),
+            None => Ok(f64::INFINITY),
         }
-        let gate = match i.gate {
-            Some(g) if g.is_finite() && g > 0.0 => g,
-            Some(g) => {
-                return Err(field(
-                    "gate",
-                    format!("must be finite and positive, got {g}"),
-                ))
-            }
-            None if i.p_g < 1.0 => crate::gating::chi2_quantile(
-                i.p_g,
-                i.d as f64
-                    - if i.space == Space::Direction {
-                        1.0
-                    } else {
-                        0.0
-                    },
-            ),
-            None => f64::INFINITY,
-        };
-        let mut targets = Vec::with_capacity(i.targets.len());
+    }
+}
+
+fn positive(path: &str, v: f64) -> Result<(), AssocError> {
+    match v.is_finite() && v > 0.0 {
+        true => Ok(()),
+        false => Err(field(path, format!("must be finite and positive, got {v}"))),
+    }
+}
+
+/// Each detection's true target, by id, as an index into `targets`.
+fn truth_of(
+    truth: Vec<Option<serde_json::Value>>,
+    targets: &[Target],
+    detections: usize,
+) -> Result<Vec<Option<usize>>, AssocError> {
+    if truth.len() != detections {
+        return Err(field(
+            "truth",
+            format!("has {} entries for {detections} detections", truth.len()),
+        ));
+    }
+    let index = |j: usize, id: serde_json::Value| {
+        targets
+            .iter()
+            .position(|tg| tg.id.as_ref() == Some(&id))
+            .ok_or_else(|| field(format!("truth[{j}]"), format!("no target has id {id}")))
+    };
+    truth
+        .into_iter()
+        .enumerate()
+        .map(|(j, id)| id.map(|id| index(j, id)).transpose())
+        .collect()
+}
+
+impl TryFrom<ScanInput> for Scan {
+    type Error = AssocError;
+    fn try_from(i: ScanInput) -> Result<Self, AssocError> {
+        let gate = i.gate()?;
+        let mut targets: Vec<Target> = Vec::with_capacity(i.targets.len());
         for (t, ti) in i.targets.into_iter().enumerate() {
             let p = format!("targets[{t}]");
-            if ti.zhat.len() != i.d {
-                return Err(field(
-                    format!("{p}.zhat"),
-                    format!("has {} entries, d is {}", ti.zhat.len(), i.d),
-                ));
-            }
-            finite(&format!("{p}.zhat"), &ti.zhat)?;
-            if ti.s.len() != i.d || ti.s.iter().any(|r| r.len() != i.d) {
-                return Err(field(format!("{p}.S"), format!("must be {0} x {0}", i.d)));
-            }
-            for (r, row) in ti.s.iter().enumerate() {
-                finite(&format!("{p}.S[{r}]"), row)?;
-            }
-            let s = DMatrix::from_fn(i.d, i.d, |a, b| ti.s[a][b]);
-            for a in 0..i.d {
-                for b in 0..a {
-                    if (s[(a, b)] - s[(b, a)]).abs()
-                        > 1e-9 * (1.0 + s[(a, b)].abs().max(s[(b, a)].abs()))
-                    {
-                        return Err(field(
-                            format!("{p}.S"),
-                            format!(
-                                "is not symmetric: ({a}, {b}) = {} but ({b}, {a}) = {}",
-                                s[(a, b)],
-                                s[(b, a)]
-                            ),
-                        ));
-                    }
-                }
-            }
-            let s = (&s + s.transpose()) * 0.5;
-            if i.space != Space::Direction && s.clone().cholesky().is_none() {
-                return Err(field(format!("{p}.S"), "is not positive definite"));
-            }
-            if i.space == Space::Direction {
-                unit(&format!("{p}.zhat"), &ti.zhat)?;
-            }
-            if let Some(id) = &ti.id {
-                if let Some(t0) = targets
-                    .iter()
-                    .position(|o: &Target| o.id.as_ref() == Some(id))
-                {
+            let target = ti.checked(&p, i.d, i.space)?;
+            if let Some(id) = &target.id {
+                if let Some(t0) = targets.iter().position(|o| o.id.as_ref() == Some(id)) {
                     return Err(field(
                         format!("{p}.id"),
                         format!("{id} is also the id of targets[{t0}]"),
                     ));
                 }
             }
-            targets.push(Target {
-                id: ti.id,
-                zhat: DVector::from_vec(ti.zhat),
-                s,
-            });
+            targets.push(target);
         }
         let mut detections = Vec::with_capacity(i.detections.len());
         for (j, z) in i.detections.into_iter().enumerate() {
@@ -222,36 +246,10 @@ impl TryFrom<ScanInput> for Scan {
             }
             detections.push(DVector::from_vec(z));
         }
-        let truth = match i.truth {
-            None => None,
-            Some(t) => {
-                if t.len() != detections.len() {
-                    return Err(field(
-                        "truth",
-                        format!(
-                            "has {} entries for {} detections",
-                            t.len(),
-                            detections.len()
-                        ),
-                    ));
-                }
-                let mut out = Vec::with_capacity(t.len());
-                for (j, id) in t.into_iter().enumerate() {
-                    out.push(match id {
-                        None => None,
-                        Some(id) => Some(
-                            targets
-                                .iter()
-                                .position(|tg| tg.id.as_ref() == Some(&id))
-                                .ok_or_else(|| {
-                                    field(format!("truth[{j}]"), format!("no target has id {id}"))
-                                })?,
-                        ),
-                    });
-                }
-                Some(out)
-            }
-        };
+        let truth = i
+            .truth
+            .map(|t| truth_of(t, &targets, detections.len()))
+            .transpose()?;
         Ok(Scan {
             d: i.d,
             targets,
