@@ -152,57 +152,13 @@ impl Structure {
     /// Builds the structure of `graph` over `values`: every value must be touched by a factor,
     /// every factor key must have a value.
     pub fn new(graph: &FactorGraph, values: &Values) -> Result<Self, SolveError> {
-        // Variables in first-seen order.
-        let mut index: KeyMap<usize> = KeyMap::default();
-        index.reserve(values.len());
-        let mut keys = Vec::new();
-        let mut dims = Vec::new();
-        let mut pattern = Vec::new();
-        for (id, f) in graph.iter() {
-            pattern.push(f.keys().len() as u32);
-            for (i, &k) in f.keys().iter().enumerate() {
-                if f.keys()[..i].contains(&k) {
-                    return Err(SolveError::DuplicateKey {
-                        factor: format!("{id} {}", f.kind()),
-                        key: k,
-                    });
-                }
-                let slot = match index.entry(k) {
-                    std::collections::hash_map::Entry::Occupied(e) => *e.get(),
-                    std::collections::hash_map::Entry::Vacant(e) => {
-                        let v = values.value(k).map_err(|_| SolveError::MissingValue {
-                            key: k,
-                            factor: format!("{id} {} [{}]", f.kind(), format_keys(f.keys())),
-                        })?;
-                        e.insert(keys.len());
-                        keys.push(k);
-                        dims.push(v.dim());
-                        keys.len() - 1
-                    }
-                };
-                pattern.push(slot as u32);
-            }
-        }
-        let untouched: Vec<Unconstrained> = values
-            .keys()
-            .filter(|k| !index.contains_key(k))
-            .map(|k| Unconstrained {
-                key: k,
-                directions: (0..values.value(k).map(|v| v.dim()).unwrap_or(0)).collect(),
-                factors: vec![],
-            })
-            .collect();
-        if !untouched.is_empty() {
-            return Err(SolveError::Unconstrained {
-                variables: untouched,
-            });
-        }
-        let n = keys.len();
+        let seen = FirstSeen::of(graph, values)?;
+        let n = seen.keys.len();
         // Block adjacency (both triangles and the diagonal) for AMD.
         let mut adj: Vec<Vec<usize>> = (0..n).map(|i| vec![i]).collect();
         let mut factor_vars: Vec<(FactorId, Small<usize, 4>)> = Vec::with_capacity(graph.len());
         for (id, f) in graph.iter() {
-            let vs: Small<usize, 4> = f.keys().iter().map(|k| index[k]).collect();
+            let vs: Small<usize, 4> = f.keys().iter().map(|k| seen.index[k]).collect();
             for &a in &vs {
                 for &b in &vs {
                     if a != b {
@@ -221,9 +177,8 @@ impl Structure {
         for (new, &old) in perm.iter().enumerate() {
             inv[old] = new;
         }
-        let dims_first_seen = dims.clone();
-        let keys: Vec<Key> = perm.iter().map(|&o| keys[o]).collect();
-        let dims: Vec<usize> = perm.iter().map(|&o| dims[o]).collect();
+        let keys: Vec<Key> = perm.iter().map(|&o| seen.keys[o]).collect();
+        let dims: Vec<usize> = perm.iter().map(|&o| seen.dims[o]).collect();
         let index: KeyMap<usize> = keys.iter().enumerate().map(|(i, &k)| (k, i)).collect();
         let mut offsets = Vec::with_capacity(n + 1);
         offsets.push(0);
@@ -245,100 +200,29 @@ impl Structure {
             u.dedup();
             u.push(b);
         }
-        // Scalar CSC of the upper triangle; the diagonal is the last entry of every column.
-        let ns = offsets[n];
-        let mut col_ptr = Vec::with_capacity(ns + 1);
-        let mut row_idx = Vec::new();
-        col_ptr.push(0);
-        for b in 0..n {
-            for cc in 0..dims[b] {
-                for &a in &upper[b][..upper[b].len() - 1] {
-                    row_idx.extend(offsets[a]..offsets[a + 1]);
-                }
-                row_idx.extend(offsets[b]..=offsets[b] + cc);
-                col_ptr.push(row_idx.len());
-            }
-        }
-        // Position of row block a (a <= b) inside the columns of block b: a binary search in
-        // the sorted row blocks and their prefix sums (a scan would be quadratic in a dense
-        // column, such as the hub of a star).
-        let prefix: Vec<Vec<usize>> = upper
-            .iter()
-            .map(|u| {
-                let mut acc = 0;
-                u.iter()
-                    .map(|&x| {
-                        let p = acc;
-                        acc += dims[x];
-                        p
-                    })
-                    .collect()
-            })
-            .collect();
-        let rel = |a: usize, b: usize| -> usize {
-            let i = upper[b]
-                .binary_search(&a)
-                .expect("the pattern holds every pair");
-            prefix[b][i]
-        };
-        let mut factors = Vec::with_capacity(factor_vars.len());
-        let (mut res_off, mut jac_off, mut nnz) = (0, 0, 0);
-        for (pos, (id, olds)) in factor_vars.into_iter().enumerate() {
-            let f = graph.get(id).expect("live factor");
-            let vars: Small<usize, 4> = olds.iter().map(|&o| inv[o]).collect();
-            let mut cols = Small::new();
-            let mut width = 0;
-            for &v in &vars {
-                cols.push(width);
-                width += dims[v];
-            }
-            let rows = f.dim();
-            let mut pairs = Small::new();
-            for i in 0..vars.len() {
-                for j in 0..vars.len() {
-                    let (a, b) = (vars[i], vars[j]);
-                    if a <= b {
-                        pairs.push((i, j, rel(a, b)));
-                    }
-                }
-            }
-            factors.push(FactorSlot {
-                id,
-                pos,
-                vars,
-                cols,
-                rows,
-                width,
-                res_off,
-                jac_off,
-                pairs,
-            });
-            res_off += rows;
-            jac_off += rows * width;
-            nnz += rows * width;
-        }
+        let (col_ptr, row_idx) = scalar_upper(&upper, &dims, &offsets);
+        let slots = FactorSlots::of(graph, factor_vars, &inv, &dims, &upper);
         let mut bcol = vec![0];
         let mut brow = Vec::new();
         for l in &upper {
             brow.extend(l.iter().copied());
             bcol.push(brow.len());
         }
-        let block_pattern = (bcol, brow);
         Ok(Self {
             keys,
             dims,
             offsets,
             index,
-            factors,
+            factors: slots.factors,
             col_ptr,
             row_idx,
-            block_pattern,
-            residual_dim: res_off,
-            jacobian_len: jac_off,
-            jacobian_nnz: nnz,
-            pattern,
+            block_pattern: (bcol, brow),
+            residual_dim: slots.residual_dim,
+            jacobian_len: slots.jacobian_len,
+            jacobian_nnz: slots.jacobian_len,
+            pattern: seen.pattern,
             first_seen: perm,
-            dims_first_seen,
+            dims_first_seen: seen.dims,
         })
     }
 
@@ -428,4 +312,171 @@ fn amd_order(adj: &[Vec<usize>]) -> Result<Vec<usize>, SolveError> {
     )
     .map_err(|e| SolveError::Linear(format!("AMD ordering failed: {e:?}")))?;
     Ok(perm)
+}
+
+/// The variables in first-seen order, and the graph's pattern (each factor's arity and
+/// variable slots).
+struct FirstSeen {
+    index: KeyMap<usize>,
+    keys: Vec<Key>,
+    dims: Vec<usize>,
+    pattern: Vec<u32>,
+}
+
+impl FirstSeen {
+    /// Every factor's keys distinct and with a value, every value touched by a factor.
+    fn of(graph: &FactorGraph, values: &Values) -> Result<Self, SolveError> {
+        let mut index: KeyMap<usize> = KeyMap::default();
+        index.reserve(values.len());
+        let (mut keys, mut dims, mut pattern) = (Vec::new(), Vec::new(), Vec::new());
+        for (id, f) in graph.iter() {
+            pattern.push(f.keys().len() as u32);
+            for (i, &k) in f.keys().iter().enumerate() {
+                if f.keys()[..i].contains(&k) {
+                    return Err(SolveError::DuplicateKey {
+                        factor: format!("{id} {}", f.kind()),
+                        key: k,
+                    });
+                }
+                let slot = match index.entry(k) {
+                    std::collections::hash_map::Entry::Occupied(e) => *e.get(),
+                    std::collections::hash_map::Entry::Vacant(e) => {
+                        let v = values.value(k).map_err(|_| SolveError::MissingValue {
+                            key: k,
+                            factor: format!("{id} {} [{}]", f.kind(), format_keys(f.keys())),
+                        })?;
+                        e.insert(keys.len());
+                        keys.push(k);
+                        dims.push(v.dim());
+                        keys.len() - 1
+                    }
+                };
+                pattern.push(slot as u32);
+            }
+        }
+        let untouched: Vec<Unconstrained> = values
+            .keys()
+            .filter(|k| !index.contains_key(k))
+            .map(|k| Unconstrained {
+                key: k,
+                directions: (0..values.value(k).map(|v| v.dim()).unwrap_or(0)).collect(),
+                factors: vec![],
+            })
+            .collect();
+        if !untouched.is_empty() {
+            return Err(SolveError::Unconstrained {
+                variables: untouched,
+            });
+        }
+        Ok(Self {
+            index,
+            keys,
+            dims,
+            pattern,
+        })
+    }
+}
+
+/// The scalar CSC pattern `(col_ptr, row_idx)` of the upper triangle from the upper block
+/// pattern; the diagonal is the last entry of every column.
+fn scalar_upper(
+    upper: &[Vec<usize>],
+    dims: &[usize],
+    offsets: &[usize],
+) -> (Vec<usize>, Vec<usize>) {
+    let ns = offsets[upper.len()];
+    let mut col_ptr = Vec::with_capacity(ns + 1);
+    let mut row_idx = Vec::new();
+    col_ptr.push(0);
+    for (b, rows) in upper.iter().enumerate() {
+        for cc in 0..dims[b] {
+            for &a in &rows[..rows.len() - 1] {
+                row_idx.extend(offsets[a]..offsets[a + 1]);
+            }
+            row_idx.extend(offsets[b]..=offsets[b] + cc);
+            col_ptr.push(row_idx.len());
+        }
+    }
+    (col_ptr, row_idx)
+}
+
+/// Every factor's slot: its variables in the new order, Jacobian columns, residual and
+/// Jacobian offsets, and where each of its Hessian blocks lands.
+struct FactorSlots {
+    factors: Vec<FactorSlot>,
+    residual_dim: usize,
+    jacobian_len: usize,
+}
+
+impl FactorSlots {
+    fn of(
+        graph: &FactorGraph,
+        factor_vars: Vec<(FactorId, Small<usize, 4>)>,
+        inv: &[usize],
+        dims: &[usize],
+        upper: &[Vec<usize>],
+    ) -> Self {
+        // Position of row block a (a <= b) inside the columns of block b: a binary search in
+        // the sorted row blocks and their prefix sums (a scan would be quadratic in a dense
+        // column, such as the hub of a star).
+        let prefix: Vec<Vec<usize>> = upper
+            .iter()
+            .map(|u| {
+                let mut acc = 0;
+                u.iter()
+                    .map(|&x| {
+                        let p = acc;
+                        acc += dims[x];
+                        p
+                    })
+                    .collect()
+            })
+            .collect();
+        let rel = |a: usize, b: usize| -> usize {
+            let i = upper[b]
+                .binary_search(&a)
+                .expect("the pattern holds every pair");
+            prefix[b][i]
+        };
+        let mut factors = Vec::with_capacity(factor_vars.len());
+        let (mut res_off, mut jac_off) = (0, 0);
+        for (pos, (id, olds)) in factor_vars.into_iter().enumerate() {
+            let f = graph.get(id).expect("live factor");
+            let vars: Small<usize, 4> = olds.iter().map(|&o| inv[o]).collect();
+            let mut cols = Small::new();
+            let mut width = 0;
+            for &v in &vars {
+                cols.push(width);
+                width += dims[v];
+            }
+            let rows = f.dim();
+            let mut pairs = Small::new();
+            for i in 0..vars.len() {
+                for j in 0..vars.len() {
+                    let (a, b) = (vars[i], vars[j]);
+                    if a <= b {
+                        pairs.push((i, j, rel(a, b)));
+                    }
+                }
+            }
+            factors.push(FactorSlot {
+                id,
+                pos,
+                vars,
+                cols,
+                rows,
+                width,
+                res_off,
+                jac_off,
+                pairs,
+            });
+            res_off += rows;
+            jac_off += rows * width;
+        }
+        Self {
+            factors,
+            residual_dim: res_off,
+            jacobian_len: jac_off,
+        }
+    }
 }
