@@ -314,11 +314,10 @@ impl Optimizer for Constrained {
             sys.retract_into(values, &delta, &mut candidate);
             let new_cost = sys.cost(graph, &candidate);
             times.evaluate += t.elapsed().as_secs_f64();
-            let new_cost = new_cost?;
+            let mut new_cost = new_cost?;
             let merit = cost + mu * lin.l1();
             // The candidate's constraint values (Jacobians are recomputed on acceptance).
             let cand_lin = linearize_constraints(&cons, &sys, &candidate)?;
-            let mut new_cost = new_cost;
             let mut new_merit = new_cost + mu * cand_lin.l1();
             let mut rho = if predicted > 0.0 {
                 (merit - new_merit) / predicted
@@ -326,49 +325,29 @@ impl Optimizer for Constrained {
                 f64::NAN
             };
             if (rho.is_nan() || rho <= 0.25) && lin.eq.len() + lin.ineq.len() > 0 {
-                // Second-order correction (Nocedal & Wright 18.3): re-solve with the constraint
-                // values of the candidate, ĉ = c(x ⊕ δ) − C δ, against the Maratos effect.
-                let mut corrected = Linearized {
-                    eq: lin.eq.clone(),
-                    ineq: lin.ineq.clone(),
+                let at = Point {
+                    sys: &sys,
+                    graph,
+                    cons: &cons,
+                    values,
+                    radius,
+                    tolerance: cfg.qp_tolerance,
                 };
-                for (row, cand) in corrected
-                    .eq
-                    .iter_mut()
-                    .chain(corrected.ineq.iter_mut())
-                    .zip(cand_lin.eq.iter().chain(&cand_lin.ineq))
-                {
-                    row.0 = cand.0 - row.1.iter().map(|&(j, v)| v * delta[j]).sum::<f64>();
-                }
-                let mut soc = vec![0.0; n];
-                let t = Instant::now();
-                let ok = solve_qp(&sys, &corrected, radius, cfg.qp_tolerance, &mut soc).is_ok();
-                times.solve += t.elapsed().as_secs_f64();
-                if ok {
-                    let mut soc_values = values.clone();
-                    sys.retract_into(values, &soc, &mut soc_values);
-                    if let Ok(soc_cost) = sys.cost(graph, &soc_values) {
-                        let soc_merit =
-                            soc_cost + mu * linearize_constraints(&cons, &sys, &soc_values)?.l1();
-                        let soc_rho = (merit - soc_merit) / predicted;
-                        if soc_rho > rho || rho.is_nan() {
-                            rho = soc_rho;
-                            new_cost = soc_cost;
-                            new_merit = soc_merit;
-                            delta.copy_from_slice(&soc);
-                            candidate = soc_values;
-                        }
+                let soc = at.second_order_correction(&lin, &cand_lin, &delta, &mut times)?;
+                if let Some((soc, soc_values, soc_cost, soc_l1)) = soc {
+                    let soc_merit = soc_cost + mu * soc_l1;
+                    let soc_rho = (merit - soc_merit) / predicted;
+                    if soc_rho > rho || rho.is_nan() {
+                        rho = soc_rho;
+                        new_cost = soc_cost;
+                        new_merit = soc_merit;
+                        delta.copy_from_slice(&soc);
+                        candidate = soc_values;
                     }
                 }
             }
-            let _ = new_merit;
             let step = norm(&delta);
-            let scaled_step = delta
-                .iter()
-                .zip(sys.inv_sqrt_diag())
-                .map(|(d, s)| (d / s).powi(2))
-                .sum::<f64>()
-                .sqrt();
+            let scaled_step = scaled_norm(&sys, &delta);
             let accepted = new_cost.is_finite()
                 && (rho > cfg.acceptance
                     || (predicted.abs() < 1e-14 * merit.abs().max(1.0) && new_merit <= merit));
@@ -384,11 +363,7 @@ impl Optimizer for Constrained {
                 seconds: it_start.elapsed().as_secs_f64(),
             });
             if accepted {
-                if rho > 0.75 && scaled_step > 0.9 * radius {
-                    radius = (2.0 * radius).min(cfg.trust_radius_max);
-                } else if rho < 0.25 {
-                    radius *= 0.25;
-                }
+                radius = next_radius(radius, rho, scaled_step, cfg.trust_radius_max);
                 std::mem::swap(values, &mut candidate);
                 let prev = cost;
                 let t = Instant::now();
@@ -421,6 +396,79 @@ impl Optimizer for Constrained {
         );
         self.cache = Some(sys);
         Ok(report)
+    }
+}
+
+/// `‖δ / s‖`, `s` the Jacobi scaling of the system: the step in the trust region's metric.
+fn scaled_norm(sys: &LinearSystem, delta: &[f64]) -> f64 {
+    delta
+        .iter()
+        .zip(sys.inv_sqrt_diag())
+        .map(|(d, s)| (d / s).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// The trust radius after an accepted step: doubled (up to `max`) when the model predicted
+/// well (`ρ > 0.75`) and the step reached the radius, a quarter when it predicted badly.
+fn next_radius(radius: f64, rho: f64, scaled_step: f64, max: f64) -> f64 {
+    if rho > 0.75 && scaled_step > 0.9 * radius {
+        (2.0 * radius).min(max)
+    } else if rho < 0.25 {
+        radius * 0.25
+    } else {
+        radius
+    }
+}
+
+/// The iterate a step is taken from.
+struct Point<'a> {
+    sys: &'a LinearSystem,
+    graph: &'a FactorGraph,
+    cons: &'a [&'a dyn Constraint],
+    values: &'a Values,
+    radius: f64,
+    tolerance: f64,
+}
+
+impl Point<'_> {
+    /// Second-order correction (Nocedal & Wright 18.3) of step `delta`: the QP re-solved with
+    /// the candidate's constraint values, `ĉ = c(x ⊕ δ) − C δ`, against the Maratos effect.
+    /// `(δ̂, x ⊕ δ̂, its cost, its ‖c‖₁)`, or none when the QP or the cost fails.
+    #[allow(clippy::type_complexity)]
+    fn second_order_correction(
+        &self,
+        lin: &Linearized,
+        cand_lin: &Linearized,
+        delta: &[f64],
+        times: &mut PhaseTimes,
+    ) -> Result<Option<(Vec<f64>, Values, f64, f64)>, SolveError> {
+        let mut corrected = Linearized {
+            eq: lin.eq.clone(),
+            ineq: lin.ineq.clone(),
+        };
+        for (row, cand) in corrected
+            .eq
+            .iter_mut()
+            .chain(corrected.ineq.iter_mut())
+            .zip(cand_lin.eq.iter().chain(&cand_lin.ineq))
+        {
+            row.0 = cand.0 - row.1.iter().map(|&(j, v)| v * delta[j]).sum::<f64>();
+        }
+        let mut soc = vec![0.0; delta.len()];
+        let t = Instant::now();
+        let solved = solve_qp(self.sys, &corrected, self.radius, self.tolerance, &mut soc);
+        times.solve += t.elapsed().as_secs_f64();
+        if solved.is_err() {
+            return Ok(None);
+        }
+        let mut soc_values = self.values.clone();
+        self.sys.retract_into(self.values, &soc, &mut soc_values);
+        let Ok(soc_cost) = self.sys.cost(self.graph, &soc_values) else {
+            return Ok(None);
+        };
+        let l1 = linearize_constraints(self.cons, self.sys, &soc_values)?.l1();
+        Ok(Some((soc, soc_values, soc_cost, l1)))
     }
 }
 
