@@ -70,12 +70,57 @@ pub fn marginalize(
         })?;
         offs.push(offs.last().unwrap() + v.dim());
     }
-    let (nm, n) = (offs[leaving.len()], *offs.last().unwrap());
-    let nb = n - nm;
+    let nm = offs[leaving.len()];
+    let (mut h, mut g) = information(graph, values, &touching, &order, &offs)?;
+    let unconstrained = || SolveError::Unconstrained {
+        variables: leaving
+            .iter()
+            .map(|&k| Unconstrained {
+                key: k,
+                directions: vec![],
+                factors: touching.iter().map(|id| id.to_string()).collect(),
+            })
+            .collect(),
+    };
+    let (lambda, gamma) = schur(&mut h, &mut g, nm).ok_or_else(unconstrained)?;
+    graph.remove_all(&touching);
+    let blanket_values: Vec<_> = blanket
+        .iter()
+        .map(|&k| values.value(k).cloned())
+        .collect::<Result<_, _>>()
+        .map_err(|e| SolveError::Linear(e.to_string()))?;
+    for k in leaving {
+        values.remove(*k);
+    }
+    let mut out = Marginalized {
+        removed: touching,
+        blanket: blanket.clone(),
+        prior: None,
+        rank: 0,
+    };
+    if let Some((prior, rank, _)) =
+        prior_from_information(blanket, blanket_values, &lambda, &gamma, rank_tolerance)?
+    {
+        out.rank = rank;
+        out.prior = Some(graph.add(Box::new(prior.with_jacobian(jacobian)))?);
+    }
+    Ok(out)
+}
+
+/// `H = Σ JᵀJ` (column-major, both triangles) and `g = Σ Jᵀr` of the factors `touching`
+/// over the variables `order`, whose scalar offsets are `offs`.
+fn information(
+    graph: &FactorGraph,
+    values: &Values,
+    touching: &[FactorId],
+    order: &[Key],
+    offs: &[usize],
+) -> Result<(Vec<f64>, Vec<f64>), SolveError> {
+    let n = *offs.last().unwrap();
     let (mut h, mut g) = (vec![0.0; n * n], vec![0.0; n]);
     let (mut r, mut j) = (Vec::new(), Vec::new());
     let mut cols: Vec<(usize, usize, usize)> = Vec::new();
-    for &id in &touching {
+    for &id in touching {
         let f = graph.get(id).expect("live factor");
         // (global offset, dimension, column in the factor's Jacobian) per key.
         cols.clear();
@@ -119,22 +164,19 @@ pub fn marginalize(
             h[c * n + rr] = h[rr * n + c];
         }
     }
-    let mut h = MatMut::from_column_major_slice_mut(&mut h, n, n);
-    let mut g = MatMut::from_column_major_slice_mut(&mut g, n, 1);
-    let unconstrained = || SolveError::Unconstrained {
-        variables: leaving
-            .iter()
-            .map(|&k| Unconstrained {
-                key: k,
-                directions: vec![],
-                factors: touching.iter().map(|id| id.to_string()).collect(),
-            })
-            .collect(),
-    };
-    // H_MM = L Lᵀ; Y = L⁻¹ H_MB; Λ = H_BB − YᵀY; γ = g_B − Yᵀ L⁻¹ g_M.
+    Ok((h, g))
+}
+
+/// The Schur complement of the first `nm` variables: `H_MM = L Lᵀ`, `Y = L⁻¹ H_MB`,
+/// `Λ = H_BB − YᵀY`, `γ = g_B − Yᵀ L⁻¹ g_M`; none when `H_MM` is not positive definite.
+fn schur(h: &mut [f64], g: &mut [f64], nm: usize) -> Option<(DMatrix<f64>, DVector<f64>)> {
+    let n = g.len();
+    let nb = n - nm;
+    let mut h = MatMut::from_column_major_slice_mut(h, n, n);
+    let mut g = MatMut::from_column_major_slice_mut(g, n, 1);
     let (hm, hb) = h.as_mut().split_at_col_mut(nm);
     let (mut l_mm, _) = hm.split_at_row_mut(nm);
-    llt_in_place(l_mm.as_mut()).map_err(|_| unconstrained())?;
+    llt_in_place(l_mm.as_mut()).ok()?;
     let (mut y, mut lambda) = hb.split_at_row_mut(nm);
     solve_lower_triangular_in_place(l_mm.as_ref(), y.as_mut(), Par::Seq);
     let (mut g_m, g_b) = g.as_mut().split_at_row_mut(nm);
@@ -158,28 +200,7 @@ pub fn marginalize(
     );
     let lambda = DMatrix::from_fn(nb, nb, |a, b| 0.5 * (lambda[(a, b)] + lambda[(b, a)]));
     let gamma = DVector::from_fn(nb, |a, _| gamma[(a, 0)]);
-    graph.remove_all(&touching);
-    let blanket_values: Vec<_> = blanket
-        .iter()
-        .map(|&k| values.value(k).cloned())
-        .collect::<Result<_, _>>()
-        .map_err(|e| SolveError::Linear(e.to_string()))?;
-    for k in leaving {
-        values.remove(*k);
-    }
-    let mut out = Marginalized {
-        removed: touching,
-        blanket: blanket.clone(),
-        prior: None,
-        rank: 0,
-    };
-    if let Some((prior, rank, _)) =
-        prior_from_information(blanket, blanket_values, &lambda, &gamma, rank_tolerance)?
-    {
-        out.rank = rank;
-        out.prior = Some(graph.add(Box::new(prior.with_jacobian(jacobian)))?);
-    }
-    Ok(out)
+    Some((lambda, gamma))
 }
 
 /// The square-root prior `r = R δ + e` with `RᵀR = Λ`, `Rᵀe = γ` on `blanket` at
