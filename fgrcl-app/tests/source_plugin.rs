@@ -18,6 +18,10 @@ struct Column {
     steps: usize,
     /// Seed of the simulation.
     seed: u64,
+    /// A label (none by default: a field that is left out when saved).
+    label: Option<String>,
+    /// The robots the source says it has, when not `robots` (a faulty source, for the test).
+    claimed_robots: Option<usize>,
 }
 
 impl Default for Column {
@@ -26,6 +30,8 @@ impl Default for Column {
             robots: 4,
             steps: 12,
             seed: 7,
+            label: None,
+            claimed_robots: None,
         }
     }
 }
@@ -51,7 +57,7 @@ impl Source for Column {
         }
     }
     fn robots(&self) -> usize {
-        self.robots
+        self.claimed_robots.unwrap_or(self.robots)
     }
     fn seed(&self) -> u64 {
         self.seed
@@ -88,11 +94,34 @@ fn a_registered_source_reads_its_own_section() {
     let rec = c.source().unwrap().recording().unwrap();
     assert_eq!(rec.truth.len(), 5);
     // The other sources' sections keep their defaults.
-    assert_eq!(c.source.sections["simulation"]["robots"], 3);
+    assert_eq!(
+        c.source.sections["simulation"]["robots"].as_integer(),
+        Some(3)
+    );
     // Its schema comes from the type.
     let p = SourcePlugin::find("column").unwrap();
     let fields: Vec<&str> = (p.config_fields)().iter().map(|f| f.name).collect();
-    assert_eq!(fields, ["robots", "steps", "seed"]);
+    assert_eq!(
+        fields,
+        ["robots", "steps", "seed", "label", "claimed_robots"]
+    );
+    // Overrides on a loaded configuration (every section written out and read back).
+    let e = c.with_sets(&["source.column.steps=20".into()]).unwrap();
+    assert_eq!(e.source.sections["column"]["steps"].as_integer(), Some(20));
+}
+
+#[test]
+fn a_source_that_miscounts_its_robots_is_an_error() {
+    let e = load(&["source.column.claimed_robots=0"])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("source.column: the source has no robots"),
+        "{e}"
+    );
+    let c = load(&["source.column.claimed_robots=7"]).unwrap();
+    let e = c.source().unwrap().recording().unwrap_err().to_string();
+    assert!(e.contains("says 7 robots but its recording holds 4"), "{e}");
 }
 
 #[test]

@@ -18,7 +18,7 @@ pub struct SourceConfig {
     /// `mrclam` (the UTIAS dataset).
     pub kind: String,
     /// Each registered source's section by its name: the file's, or the source's defaults.
-    pub sections: BTreeMap<String, serde_json::Value>,
+    pub sections: BTreeMap<String, toml::Value>,
 }
 
 impl Default for SourceConfig {
@@ -27,7 +27,7 @@ impl Default for SourceConfig {
             kind: "simulation".into(),
             sections: SourcePlugin::all()
                 .into_iter()
-                .map(|p| (p.name.to_string(), (p.default_config)()))
+                .filter_map(|p| Some((p.name.to_string(), (p.build.default_section)().ok()?)))
                 .collect(),
         }
     }
@@ -47,14 +47,14 @@ impl Serialize for SourceConfig {
 
 impl<'de> Deserialize<'de> for SourceConfig {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let mut sections = BTreeMap::<String, serde_json::Value>::deserialize(d)?;
+        let mut sections = BTreeMap::<String, toml::Value>::deserialize(d)?;
         let mut c = SourceConfig::default();
         if let Some(kind) = sections.remove("kind") {
             c.kind = match kind {
-                serde_json::Value::String(k) => k,
+                toml::Value::String(k) => k,
                 other => {
                     return Err(serde::de::Error::custom(format!(
-                        "kind: expected a source's name, got {other}"
+                        "kind: expected a source's name (a string), got {other}"
                     )))
                 }
             };
@@ -107,9 +107,16 @@ impl Config {
     pub fn source(&self) -> Result<Box<dyn ConfiguredSource>, ConfigError> {
         let kind = &self.source.kind;
         let p = SourcePlugin::find(kind).map_err(|e| field("source.kind", e.to_string()))?;
-        let default = (p.default_config)();
-        let section = self.source.sections.get(kind).unwrap_or(&default);
-        (p.build.read)(section).map_err(|e| e.under(&format!("source.{kind}")).into())
+        let under = |e: fg_core::FieldError| ConfigError::from(e.under(&format!("source.{kind}")));
+        let default;
+        let section = match self.source.sections.get(kind) {
+            Some(s) => s,
+            None => {
+                default = (p.build.default_section)().map_err(under)?;
+                &default
+            }
+        };
+        (p.build.read)(section).map_err(under)
     }
 
     /// Robots of the source (`usize::MAX` when its section does not read: a configuration

@@ -54,6 +54,12 @@ fn set_overrides_and_errors_name_the_path() {
             "source.simulation.uwb_sigma=-1",
             "source.simulation.uwb_sigma",
         ),
+        // A source section keeps non-finite numbers for its own check to name.
+        (
+            "source.simulation.speed=nan",
+            "source.simulation.speed: must be finite",
+        ),
+        ("source.kind=3", "source"),
         (
             "communication.loss_probability=1",
             "communication.loss_probability",

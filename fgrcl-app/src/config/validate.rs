@@ -18,6 +18,12 @@ impl Config {
         }
         self.back_end.check()?;
         let robots = Robots(source.robots());
+        if robots.0 == 0 {
+            return Err(field(
+                format!("source.{}", self.source.kind),
+                "the source has no robots",
+            ));
+        }
         self.team.check(robots)?;
         self.communication.check(robots)?;
         for (i, f) in self.faults.iter().enumerate() {

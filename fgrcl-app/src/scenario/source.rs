@@ -41,9 +41,10 @@ pub trait ConfiguredSource {
     fn robots(&self) -> usize;
     fn seed(&self) -> u64;
     /// The section with another seed.
-    fn with_seed(&self, seed: u64) -> serde_json::Value;
+    fn with_seed(&self, seed: u64) -> toml::Value;
     fn noise(&self) -> SensorNoise;
     fn known_map_field(&self) -> Option<&'static str>;
+    /// The recording, holding as many robots as [`ConfiguredSource::robots`] says.
     fn recording(&self) -> Result<Recording, ConfigError>;
 }
 
@@ -54,10 +55,10 @@ impl<S: Source> ConfiguredSource for S {
     fn seed(&self) -> u64 {
         Source::seed(self)
     }
-    fn with_seed(&self, seed: u64) -> serde_json::Value {
+    fn with_seed(&self, seed: u64) -> toml::Value {
         let mut s = self.clone();
         s.set_seed(seed);
-        serde_json::to_value(s).unwrap_or_default()
+        section_of(&s).unwrap_or_else(|_| toml::Value::Table(Default::default()))
     }
     fn noise(&self) -> SensorNoise {
         Source::noise(self)
@@ -66,17 +67,32 @@ impl<S: Source> ConfiguredSource for S {
         Source::known_map_field(self)
     }
     fn recording(&self) -> Result<Recording, ConfigError> {
-        Source::recording(self)
+        let r = Source::recording(self)?;
+        let (said, got) = (Source::robots(self), r.truth.len());
+        if got != said || r.times.is_empty() {
+            return Err(crate::error::field(
+                format!("source.{}", S::NAME),
+                format!(
+                    "the source says {said} robots but its recording holds {got} robots over {} keyframes",
+                    r.times.len()
+                ),
+            ));
+        }
+        Ok(r)
     }
 }
 
-/// A source's entry points, generic code instantiated for its settings type.
+/// A source's entry points, generic code instantiated for its settings type. Sections are TOML
+/// values, as the file gives them (infinite and NaN numbers kept, no nulls).
 pub struct SourceFns {
     /// The section in its canonical form (read as the type and written back), or the field
     /// that does not read, its path inside the section.
-    pub canonical: fn(&serde_json::Value) -> Result<serde_json::Value, FieldError>,
+    pub canonical: fn(&toml::Value) -> Result<toml::Value, FieldError>,
     /// The section read and checked.
-    pub read: fn(&serde_json::Value) -> Result<Box<dyn ConfiguredSource>, FieldError>,
+    pub read: fn(&toml::Value) -> Result<Box<dyn ConfiguredSource>, FieldError>,
+    /// The default section.
+    pub default_section: fn() -> Result<toml::Value, FieldError>,
+    /// Top-level string fields holding a path (see [`Source::PATH_FIELDS`]).
     pub path_fields: &'static [&'static str],
 }
 
@@ -87,26 +103,30 @@ fg_core::plugin_category!(
     SourceFns
 );
 
-fn typed<S: Source>(v: &serde_json::Value) -> Result<S, FieldError> {
-    serde_path_to_error::deserialize(v).map_err(|e| {
+fn typed<S: Source>(v: &toml::Value) -> Result<S, FieldError> {
+    serde_path_to_error::deserialize(v.clone()).map_err(|e| {
         let path = e.path().to_string();
         let path = if path == "." { String::new() } else { path };
         FieldError::new(path, e.into_inner().to_string())
     })
 }
 
-fn canonical<S: Source>(v: &serde_json::Value) -> Result<serde_json::Value, FieldError> {
-    let s: S = typed(v)?;
-    serde_json::to_value(s).map_err(|e| FieldError::new("", e.to_string()))
+/// The settings as a TOML table (a `None` field left out).
+fn section_of<S: Source>(s: &S) -> Result<toml::Value, FieldError> {
+    toml::Value::try_from(s).map_err(|e| FieldError::new("", e.to_string()))
 }
 
-fn read<S: Source>(v: &serde_json::Value) -> Result<Box<dyn ConfiguredSource>, FieldError> {
+fn canonical<S: Source>(v: &toml::Value) -> Result<toml::Value, FieldError> {
+    section_of(&typed::<S>(v)?)
+}
+
+fn read<S: Source>(v: &toml::Value) -> Result<Box<dyn ConfiguredSource>, FieldError> {
     let s: S = typed(v)?;
     s.check()?;
     Ok(Box::new(s))
 }
 
-fn default_section<S: Source>() -> serde_json::Value {
+fn default_json<S: Source>() -> serde_json::Value {
     serde_json::to_value(S::default()).unwrap_or_default()
 }
 
@@ -117,10 +137,11 @@ impl SourcePlugin {
             name: S::NAME,
             description: S::DESCRIPTION,
             config_fields: <S as fg_core::Schema>::fields,
-            default_config: default_section::<S>,
+            default_config: default_json::<S>,
             build: SourceFns {
                 canonical: canonical::<S>,
                 read: read::<S>,
+                default_section: || section_of(&S::default()),
                 path_fields: S::PATH_FIELDS,
             },
         }
