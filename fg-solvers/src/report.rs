@@ -65,6 +65,18 @@ pub struct PhaseTimes {
     pub evaluate: f64,
 }
 
+/// Phase by phase.
+impl std::ops::AddAssign<&PhaseTimes> for PhaseTimes {
+    fn add_assign(&mut self, o: &PhaseTimes) {
+        self.structure += o.structure;
+        self.symbolic += o.symbolic;
+        self.linearize += o.linearize;
+        self.factorize += o.factorize;
+        self.solve += o.solve;
+        self.evaluate += o.evaluate;
+    }
+}
+
 /// Problem size.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct ProblemSize {

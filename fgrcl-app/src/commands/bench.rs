@@ -203,13 +203,7 @@ struct Tally {
 impl Tally {
     fn add(&mut self, r: &fg_solvers::UpdateSummary, steady: bool) {
         self.iterations += r.iterations;
-        let (p, t) = (&mut self.phases, &r.times);
-        p.structure += t.structure;
-        p.symbolic += t.symbolic;
-        p.linearize += t.linearize;
-        p.factorize += t.factorize;
-        p.solve += t.solve;
-        p.evaluate += t.evaluate;
+        self.phases += &r.times;
         self.relinearized += r.relinearized;
         self.refactored += r.refactored;
         self.times.push(r.seconds);

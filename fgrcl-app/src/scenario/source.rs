@@ -69,16 +69,14 @@ impl<S: Source> ConfiguredSource for S {
     fn recording(&self) -> Result<Recording, ConfigError> {
         let r = Source::recording(self)?;
         let (said, got) = (Source::robots(self), r.truth.len());
-        if got != said || r.times.is_empty() {
-            return Err(crate::error::field(
-                format!("source.{}", S::NAME),
-                format!(
-                    "the source says {said} robots but its recording holds {got} robots over {} keyframes",
-                    r.times.len()
-                ),
-            ));
-        }
-        Ok(r)
+        let wrong = if got != said {
+            format!("the source says {said} robots but its recording holds {got}")
+        } else if r.times.is_empty() {
+            "the recording holds no keyframe".to_string()
+        } else {
+            return Ok(r);
+        };
+        Err(crate::error::field(format!("source.{}", S::NAME), wrong))
     }
 }
 
