@@ -8,6 +8,8 @@
 //! of block `k` is the derivative part of `r_i`. One pass per variable, each carrying as many
 //! derivative directions as that variable's tangent dimension.
 
+use std::ops::Mul;
+
 use nalgebra::{Matrix3, RealField, SMatrix, SVector, Vector2, Vector3};
 pub use num_dual::DualSVec64;
 use num_dual::{Derivative, DualVec};
@@ -15,15 +17,16 @@ use num_dual::{Derivative, DualVec};
 use crate::manifold::{Point2, Point3, Pose2, Pose3, PoseChart, Rot3};
 use crate::typed::{Fixed, Inputs, Jacobians, Model, Vars};
 
-/// A scalar a residual can be written over: `f64`, or a dual number.
-pub trait Real: RealField + Copy {
+/// A scalar a residual can be written over: `f64`, or a dual number (`x * a` with `a: f64`
+/// scales the value and every derivative).
+pub trait Real: RealField + Copy + Mul<f64, Output = Self> {
     /// The constant `x`.
     fn c(x: f64) -> Self {
         nalgebra::convert(x)
     }
 }
 
-impl<T: RealField + Copy> Real for T {}
+impl<T: RealField + Copy + Mul<f64, Output = T>> Real for T {}
 
 /// A variable that autodiff can perturb: its value over a scalar `T`.
 pub trait Lift: Fixed {
@@ -41,6 +44,23 @@ pub trait Lift: Fixed {
 
 fn seed<const N: usize>(i: usize) -> DualSVec64<N> {
     DualSVec64::<N>::from_re(0.0).derivative(i)
+}
+
+/// The dual number `re + Σ d_k ε_k`.
+fn dual<const N: usize>(re: f64, d: [f64; N]) -> DualSVec64<N> {
+    DualVec::new(re, Derivative::some(SVector::from(d)))
+}
+
+/// `R (I + ⌊ω⌋×)` with `ω` the dual parts `0..3`, its derivatives written out: with
+/// `(j, a, b)` cyclic, column `j` of `R ⌊ω⌋×` is `R (ω × e_j) = ω_b R e_a − ω_a R e_b`.
+fn rotation_seed<const N: usize>(r: &Matrix3<f64>) -> Matrix3<DualSVec64<N>> {
+    Matrix3::from_fn(|i, j| {
+        let (a, b) = ((j + 1) % 3, (j + 2) % 3);
+        let mut d = [0.0; N];
+        d[a] = -r[(i, b)];
+        d[b] = r[(i, a)];
+        dual(r[(i, j)], d)
+    })
 }
 
 fn rows<const R: usize, const N: usize>(r: &SVector<DualSVec64<N>, R>) -> SMatrix<f64, R, N> {
@@ -78,9 +98,19 @@ pub fn mul3<T: Real>(a: &Matrix3<T>, b: &Matrix3<T>) -> Matrix3<T> {
     Matrix3::from_fn(|i, j| a[(i, 0)] * b[(0, j)] + a[(i, 1)] * b[(1, j)] + a[(i, 2)] * b[(2, j)])
 }
 
+/// `Aᵀ B`, written out.
+pub fn mul3_tn<T: Real>(a: &Matrix3<T>, b: &Matrix3<T>) -> Matrix3<T> {
+    Matrix3::from_fn(|i, j| a[(0, i)] * b[(0, j)] + a[(1, i)] * b[(1, j)] + a[(2, i)] * b[(2, j)])
+}
+
 /// `A v`, written out.
 pub fn mulv<T: Real>(a: &Matrix3<T>, v: &Vector3<T>) -> Vector3<T> {
     Vector3::from_fn(|i, _| a[(i, 0)] * v.x + a[(i, 1)] * v.y + a[(i, 2)] * v.z)
+}
+
+/// `Aᵀ v`, written out.
+pub fn mulv_t<T: Real>(a: &Matrix3<T>, v: &Vector3<T>) -> Vector3<T> {
+    Vector3::from_fn(|i, _| a[(0, i)] * v.x + a[(1, i)] * v.y + a[(2, i)] * v.z)
 }
 
 /// A pose over a scalar `T`: `p ↦ R p + t`.
@@ -104,9 +134,12 @@ impl<T: Real> Pose3Of<T> {
             rot: rt,
         }
     }
-    /// `T⁻¹ S`.
+    /// `T⁻¹ S = (Rᵀ R_s, Rᵀ (t_s − t))`.
     pub fn between(&self, o: &Self) -> Self {
-        self.inverse().compose(o)
+        Self {
+            rot: mul3_tn(&self.rot, &o.rot),
+            t: mulv_t(&self.rot, &(o.t - self.t)),
+        }
     }
     /// `Log(T) = [ω; Jl(ω)⁻¹ t]`.
     pub fn log(&self) -> SVector<T, 6> {
@@ -198,12 +231,12 @@ impl Lift for Pose3 {
         }
     }
     fn seeded(&self) -> Pose3Of<DualSVec64<6>> {
-        let x = self.constant::<DualSVec64<6>>();
-        let w = Vector3::new(seed(0), seed(1), seed(2));
-        let v = Vector3::new(seed(3), seed(4), seed(5));
+        let r = self.rot.matrix();
         Pose3Of {
-            rot: x.rot + mul3(&x.rot, &skew(&w)),
-            t: x.t + mulv(&x.rot, &v),
+            rot: rotation_seed(&r),
+            t: Vector3::from_fn(|i, _| {
+                dual(self.t[i], [0.0, 0.0, 0.0, r[(i, 0)], r[(i, 1)], r[(i, 2)]])
+            }),
         }
     }
     fn block<const R: usize>(r: &SVector<DualSVec64<6>, R>) -> SMatrix<f64, R, 6> {
@@ -221,9 +254,7 @@ impl Lift for Rot3 {
         lift_matrix(&self.matrix())
     }
     fn seeded(&self) -> Matrix3<DualSVec64<3>> {
-        let w = Vector3::new(seed(0), seed(1), seed(2));
-        let r = self.constant::<DualSVec64<3>>();
-        r + mul3(&r, &skew(&w))
+        rotation_seed(&self.matrix())
     }
     fn block<const R: usize>(r: &SVector<DualSVec64<3>, R>) -> SMatrix<f64, R, 3> {
         rows(r)
