@@ -11,7 +11,10 @@ metrics as fgrcl's summary, side by side with fgrcl's online TUM files of the sa
 
 Metrics per robot: position ARMSE, heading ARMSE (deg), and the formation RMSE (at each
 keyframe the team's positions rigidly aligned, rotation and translation, to that keyframe's
-ground truth). `--out` writes the offline estimates as `robotR_offline.tum`.
+ground truth). Rows: fgrcl's online and fixed-lag estimates (`robotR_estimate.tum`,
+`robotR_smoothed.tum`), GTSAM's filter (iSAM2's estimate of each keyframe right after that
+keyframe's update: a centralized filter with every measurement, the bound for an online
+estimate) and its smoother (LM over the whole run). `--out` writes the offline estimates as `robotR_offline.tum`.
 """
 import argparse
 import json
@@ -75,6 +78,7 @@ def solve(g):
     isam = gtsam.ISAM2(gtsam.ISAM2Params())
     last = [gtsam.Pose2(*g["start"][r]) for r in range(n)]
     everything = gtsam.NonlinearFactorGraph()
+    filtered = [[] for _ in range(n)]
     t0 = time.perf_counter()
     for k in range(K):
         v = gtsam.Values()
@@ -84,6 +88,8 @@ def solve(g):
         isam.update(by_k[k], v)
         est = isam.calculateEstimate()
         last = [est.atPose2(X(r, k)) for r in range(n)]
+        for r in range(n):
+            filtered[r].append(last[r])
         everything.push_back(by_k[k])
     t_isam = time.perf_counter() - t0
     params = gtsam.LevenbergMarquardtParams()
@@ -91,7 +97,8 @@ def solve(g):
     t0 = time.perf_counter()
     lm = gtsam.LevenbergMarquardtOptimizer(everything, isam.calculateEstimate(), params).optimize()
     t_lm = time.perf_counter() - t0
-    return [[lm.atPose2(X(r, k)) for k in range(K)] for r in range(n)], t_isam, t_lm
+    smoothed = [[lm.atPose2(X(r, k)) for k in range(K)] for r in range(n)]
+    return smoothed, filtered, t_isam, t_lm
 
 
 def wrap(a):
@@ -154,20 +161,28 @@ def main():
     a = ap.parse_args()
     g = json.load(open(a.graph))
     assert g.get("format") == "fgrcl-graph", "not an `fgrcl graph` file"
-    est, t_isam, t_lm = solve(g)
+    est, filtered, t_isam, t_lm = solve(g)
     truth = g["truth"]
-    offline = metrics([[(p.x(), p.y(), p.theta()) for p in e] for e in est], truth)
+
+    def xyt(poses):
+        return [[(p.x(), p.y(), p.theta()) for p in e] for e in poses]
+
+    offline = metrics(xyt(est), truth)
     print(f"{g['robots']} robots, {len(g['times'])} keyframes, {len(g['odometry'])} odometry, "
           f"{len(g['ranges'])} ranges, {len(g['detections'])} detections (identities known); "
           f"GTSAM iSAM2 {t_isam:.1f} s, then LM {t_lm:.1f} s")
-    rows = [("offline (GTSAM iSAM2 + LM)", offline)]
+    rows = [("offline filter (GTSAM iSAM2, each keyframe as it arrives)", metrics(xyt(filtered), truth)),
+            ("offline (GTSAM iSAM2 + LM)", offline)]
     if a.online:
-        online = [read_tum(os.path.join(a.online, f"robot{r}_estimate.tum")) for r in range(g["robots"])]
-        ok = all(len(o) == len(truth[r]) for r, o in enumerate(online))
-        if ok:
-            rows.insert(0, ("online (fgrcl)", metrics(online, truth)))
-        else:
-            print("online TUM files do not cover every keyframe (a restarted node?): left out")
+        for i, (name, file) in enumerate([("online (fgrcl)", "estimate"), ("fixed-lag (fgrcl)", "smoothed")]):
+            path = [os.path.join(a.online, f"robot{r}_{file}.tum") for r in range(g["robots"])]
+            if not all(os.path.exists(p) for p in path):
+                continue
+            tum = [read_tum(p) for p in path]
+            if all(len(o) == len(truth[r]) for r, o in enumerate(tum)):
+                rows.insert(i, (name, metrics(tum, truth)))
+            else:
+                print(f"{name}: TUM files do not cover every keyframe (a restarted node?): left out")
     print("| estimate | position ARMSE (m) per robot | heading ARMSE (deg) | formation RMSE (m) |")
     print("|---|---|---|---|")
     for name, m in rows:
