@@ -420,35 +420,31 @@ fn active_box_and_range_inequalities() {
     );
 }
 
+/// The message of the error building the one constraint `spec` over `v`.
+fn build_error(spec: serde_json::Value, v: &Values) -> String {
+    build_constraints(&[spec], v).err().unwrap().to_string()
+}
+
 #[test]
 fn bad_constraint_configs_name_the_field() {
     let (_, v) = pose3_graph(1, true);
-    let e = build_constraints(&[serde_json::json!({"kind": "planr"})], &v)
-        .err()
-        .unwrap()
-        .to_string();
+    let e = build_error(serde_json::json!({"kind": "planr"}), &v);
     assert!(
         e.contains("unknown constraint `planr`") && e.contains("planar") && e.contains("max_range"),
         "{e}"
     );
-    let e = build_constraints(
-        &[serde_json::json!({"kind": "box", "min": [0.0, 0.0, 0.0], "max": [1.0, -1.0, 1.0]})],
+    let e = build_error(
+        serde_json::json!({"kind": "box", "min": [0.0, 0.0, 0.0], "max": [1.0, -1.0, 1.0]}),
         &v,
-    )
-    .err()
-    .unwrap()
-    .to_string();
+    );
     assert!(
         e.contains("constraints[0].max") && e.contains("axis 1"),
         "{e}"
     );
-    let e = build_constraints(
-        &[serde_json::json!({"kind": "max_range", "pairs": [["x0:0", "x9:9"]], "max": 3.0})],
+    let e = build_error(
+        serde_json::json!({"kind": "max_range", "pairs": [["x0:0", "x9:9"]], "max": 3.0}),
         &v,
-    )
-    .err()
-    .unwrap()
-    .to_string();
+    );
     assert!(
         e.contains("constraints[0].pairs[0]") && e.contains("x9:9"),
         "{e}"

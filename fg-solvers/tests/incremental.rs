@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use crate::common::{batch_solution, linear_stream, PointDifference};
+use crate::common::{batch_solution, difference, linear_stream};
 use fg_core::{Key, NoiseModel, Point2, Pose3, Value};
 use fg_factors::io::{read_pose_graph, ReadOptions};
 use fg_solvers::window::split_by_step;
@@ -190,15 +190,11 @@ fn relinearising_what_moved_refactorises_only_the_newest_steps() {
 fn a_gauge_freedom_names_the_variable() {
     let mut sm = IncrementalSmoother::new(settings(0.01), 5).unwrap();
     let (a, b) = (Key::pose(0, 0), Key::pose(0, 1));
-    let f = PointDifference {
-        keys: [a, b],
-        model: crate::common::Difference {
-            z: Point2::new(1.0, 0.0),
-        },
-        noise: NoiseModel::isotropic(2, 0.1).unwrap(),
-        robust: None,
-        weight: 1.0,
-    };
+    let f = difference(
+        [a, b],
+        Point2::new(1.0, 0.0),
+        NoiseModel::isotropic(2, 0.1).unwrap(),
+    );
     let e = sm
         .update(
             vec![
@@ -218,15 +214,11 @@ fn a_gauge_freedom_names_the_variable() {
 #[test]
 fn a_factor_on_an_unknown_key_is_an_error_naming_it() {
     let mut sm = IncrementalSmoother::new(settings(0.01), 5).unwrap();
-    let f = PointDifference {
-        keys: [Key::pose(0, 0), Key::landmark(7)],
-        model: crate::common::Difference {
-            z: Point2::new(1.0, 0.0),
-        },
-        noise: NoiseModel::isotropic(2, 0.1).unwrap(),
-        robust: None,
-        weight: 1.0,
-    };
+    let f = difference(
+        [Key::pose(0, 0), Key::landmark(7)],
+        Point2::new(1.0, 0.0),
+        NoiseModel::isotropic(2, 0.1).unwrap(),
+    );
     let e = sm
         .update(
             vec![(Key::pose(0, 0), Value::Point2(Point2::zeros()))],

@@ -41,6 +41,17 @@ fg_core::register_model!("test_point_difference" => Difference);
 /// The `test_point_difference` factor.
 pub type PointDifference = Typed<Difference>;
 
+/// The factor `r = p_j − p_i − z` on `keys = [i, j]` with `noise` (no kernel, weight 1).
+pub fn difference(keys: [Key; 2], z: Point2, noise: NoiseModel) -> PointDifference {
+    PointDifference {
+        keys,
+        model: Difference { z },
+        noise,
+        robust: None,
+        weight: 1.0,
+    }
+}
+
 /// A random linear-Gaussian chain-and-loops problem on Point2 with correlated noise.
 pub fn linear_problem(n: usize, seed: u64) -> (FactorGraph, Values) {
     let (g, v, _) = linear_stream(n, seed);
@@ -72,27 +83,19 @@ pub fn linear_stream(n: usize, seed: u64) -> (Vec<Box<dyn Factor>>, Values, Vec<
     for i in 0..n {
         v.set(k(i), random::point2(&mut rng));
         if i > 0 {
-            fs.push(Box::new(PointDifference {
-                keys: [k(i - 1), k(i)],
-                model: crate::common::Difference {
-                    z: random::point2(&mut rng) * 0.1,
-                },
-                noise: NoiseModel::covariance(&cov).unwrap(),
-                robust: None,
-                weight: 1.0,
-            }));
+            fs.push(Box::new(difference(
+                [k(i - 1), k(i)],
+                random::point2(&mut rng) * 0.1,
+                NoiseModel::covariance(&cov).unwrap(),
+            )));
             newest.push(i);
         }
         if i >= 5 && i % 3 == 0 {
-            fs.push(Box::new(PointDifference {
-                keys: [k(i - 5), k(i)],
-                model: crate::common::Difference {
-                    z: random::point2(&mut rng) * 0.3,
-                },
-                noise: NoiseModel::diagonal(&[0.3, 0.2]).unwrap(),
-                robust: None,
-                weight: 1.0,
-            }));
+            fs.push(Box::new(difference(
+                [k(i - 5), k(i)],
+                random::point2(&mut rng) * 0.3,
+                NoiseModel::diagonal(&[0.3, 0.2]).unwrap(),
+            )));
             newest.push(i);
         }
     }
