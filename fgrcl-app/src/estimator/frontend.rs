@@ -303,6 +303,11 @@ impl FrontEnd {
         })
     }
 
+    /// The noise model of a covariance sent with a measurement (`None`: the role's own).
+    fn given_noise(&self, cov: Option<&Matrix3<f64>>) -> Result<Option<NoiseModel>, BuildError> {
+        cov.map(|c| self.covariance(c)).transpose()
+    }
+
     fn build(role: &Role, r: &Reading<'_>) -> Result<Box<dyn Factor>, EstimatorError> {
         role.builder
             .build(r)
@@ -320,9 +325,8 @@ impl FrontEnd {
         z: &Pose2,
         cov: Option<&Matrix3<f64>>,
     ) -> Result<Box<dyn Factor>, EstimatorError> {
-        let noise = cov
-            .map(|c| self.covariance(c))
-            .transpose()
+        let noise = self
+            .given_noise(cov)
             .map_err(|error| EstimatorError::Measurement {
                 role: self.odometry.path,
                 error,
@@ -435,15 +439,14 @@ impl FrontEnd {
         z: &Pose2,
         cov: Option<&Matrix3<f64>>,
     ) -> Result<Box<dyn Factor>, EstimatorError> {
-        let noise = cov
-            .map(|c| self.covariance(c))
-            .transpose()
-            .map_err(|e| fixed_error("front_end.start_prior_sigmas", e))?;
         let z = if self.pose3 {
             Measured::Pose3(lift(z))
         } else {
             Measured::Pose2(*z)
         };
+        let noise = self
+            .given_noise(cov)
+            .map_err(|e| fixed_error("front_end.start_prior_sigmas", e))?;
         self.prior
             .build(&reading(&[key], &[("z", z)], noise, 1.0))
             .map_err(|e| fixed_error("front_end.start_prior_sigmas", e))
