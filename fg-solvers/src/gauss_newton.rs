@@ -9,6 +9,7 @@ use fg_core::{FactorGraph, Key, KeyMap, Values};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{SolveError, Unconstrained};
+use crate::linear::Factorization;
 use crate::report::{Iteration, PhaseTimes, ProblemSize, Report, Termination};
 use crate::settings::Stopping;
 use crate::system::{norm, Damping, LinearSystem};
@@ -48,30 +49,60 @@ pub(crate) fn size_of(sys: &LinearSystem) -> ProblemSize {
     }
 }
 
-/// The report of a finished run.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn finish_report(
-    solver: &'static str,
-    sys: &LinearSystem,
-    initial_cost: f64,
-    final_cost: f64,
-    history: Vec<Iteration>,
-    times: PhaseTimes,
+/// A solver run's bookkeeping: its start, phase times, iterations and the cost it started from.
+pub(crate) struct Run {
     start: Instant,
-    termination: Termination,
-) -> Report {
-    Report {
-        solver,
-        size: size_of(sys),
-        initial_cost,
-        final_cost,
-        iterations: history.len(),
-        history,
-        times,
-        solve_seconds: start.elapsed().as_secs_f64(),
-        termination,
-        symbolic_reused: sys.symbolic_reused,
-        warnings: Vec::new(),
+    pub times: PhaseTimes,
+    pub history: Vec<Iteration>,
+    pub initial_cost: f64,
+}
+
+impl Run {
+    /// Starts the clock.
+    pub fn start() -> Self {
+        Self {
+            start: Instant::now(),
+            times: PhaseTimes::default(),
+            history: Vec::new(),
+            initial_cost: f64::NAN,
+        }
+    }
+
+    /// The first linearisation (reusing `cache`'s structure): the system and the initial cost.
+    pub fn linearize(
+        &mut self,
+        graph: &FactorGraph,
+        values: &Values,
+        cache: Option<LinearSystem>,
+        factorization: Factorization,
+    ) -> Result<(LinearSystem, f64), SolveError> {
+        let (sys, cost) =
+            LinearSystem::linearized(graph, values, cache, factorization, &mut self.times)?;
+        self.initial_cost = cost;
+        Ok((sys, cost))
+    }
+
+    /// The report of the finished run, at `final_cost`.
+    pub fn finish(
+        self,
+        solver: &'static str,
+        sys: &LinearSystem,
+        final_cost: f64,
+        termination: Termination,
+    ) -> Report {
+        Report {
+            solver,
+            size: size_of(sys),
+            initial_cost: self.initial_cost,
+            final_cost,
+            iterations: self.history.len(),
+            history: self.history,
+            times: self.times,
+            solve_seconds: self.start.elapsed().as_secs_f64(),
+            termination,
+            symbolic_reused: sys.symbolic_reused,
+            warnings: Vec::new(),
+        }
     }
 }
 
@@ -151,17 +182,9 @@ impl Optimizer for GaussNewton {
 
     fn optimize(&mut self, graph: &FactorGraph, values: &mut Values) -> Result<Report, SolveError> {
         let st = &self.settings.stopping;
-        let start = Instant::now();
-        let mut times = PhaseTimes::default();
-        let (mut sys, mut cost) = LinearSystem::linearized(
-            graph,
-            values,
-            self.cache.take(),
-            st.factorization,
-            &mut times,
-        )?;
-        let initial_cost = cost;
-        let mut history = Vec::new();
+        let mut run = Run::start();
+        let (mut sys, mut cost) =
+            run.linearize(graph, values, self.cache.take(), st.factorization)?;
         let mut delta = vec![0.0; sys.structure.n_scalar()];
         let mut candidate = values.clone();
         let mut termination = Termination::MaxIterations;
@@ -172,10 +195,10 @@ impl Optimizer for GaussNewton {
                 // Linearise at the estimate the last iteration accepted (its cost is known).
                 let t = Instant::now();
                 sys.linearize(graph, values)?;
-                times.linearize += t.elapsed().as_secs_f64();
+                run.times.linearize += t.elapsed().as_secs_f64();
             }
             // Rank first: an exact fit with a free direction is still under-constrained.
-            factorize_checked(&mut sys, graph, st.rank_tolerance, &mut times)?;
+            factorize_checked(&mut sys, graph, st.rank_tolerance, &mut run.times)?;
             let gmax = sys.gradient_max();
             if gmax <= st.gradient_tolerance {
                 termination = Termination::Gradient;
@@ -183,22 +206,22 @@ impl Optimizer for GaussNewton {
             }
             let t = Instant::now();
             sys.solve_step(&mut delta);
-            times.solve += t.elapsed().as_secs_f64();
+            run.times.solve += t.elapsed().as_secs_f64();
             let t = Instant::now();
             sys.retract_into(values, &delta, &mut candidate);
             let new_cost = sys.cost(graph, &candidate);
-            times.evaluate += t.elapsed().as_secs_f64();
+            run.times.evaluate += t.elapsed().as_secs_f64();
             let new_cost = new_cost?;
             if !new_cost.is_finite() {
                 return Err(SolveError::Diverged {
                     iteration: it,
                     cost: new_cost,
-                    initial: initial_cost,
+                    initial: run.initial_cost,
                 });
             }
             let step = norm(&delta);
             let accepted = new_cost <= cost;
-            history.push(Iteration {
+            run.history.push(Iteration {
                 iteration: it,
                 cost: if accepted { new_cost } else { cost },
                 gradient_max: gmax,
@@ -222,16 +245,7 @@ impl Optimizer for GaussNewton {
                 break;
             }
         }
-        let report = finish_report(
-            "gauss-newton",
-            &sys,
-            initial_cost,
-            cost,
-            history,
-            times,
-            start,
-            termination,
-        );
+        let report = run.finish("gauss-newton", &sys, cost, termination);
         self.cache = Some(sys);
         Ok(report)
     }

@@ -14,7 +14,7 @@ use fg_core::{FieldError, Schema};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SolveError;
-use crate::gauss_newton::{anchored, factorize_checked, finish_report};
+use crate::gauss_newton::{anchored, factorize_checked, Run};
 use crate::report::{Iteration, PhaseTimes, Report, Termination};
 use crate::settings::Stopping;
 use crate::system::{norm, Damping, LinearSystem};
@@ -90,12 +90,7 @@ impl LevenbergMarquardtSettings {
                 format!("must be greater than 1, got {}", self.lambda_factor),
             ));
         }
-        if !(self.min_gain_ratio.is_finite() && (0.0..1.0).contains(&self.min_gain_ratio)) {
-            return Err(FieldError::new(
-                "min_gain_ratio",
-                format!("must be in [0, 1), got {}", self.min_gain_ratio),
-            ));
-        }
+        FieldError::fraction("min_gain_ratio", self.min_gain_ratio)?;
         if !(self.lambda_min >= 0.0 && self.lambda_min <= self.lambda_initial) {
             return Err(FieldError::new(
                 "lambda_min",
@@ -128,21 +123,13 @@ impl Optimizer for LevenbergMarquardt {
     fn optimize(&mut self, graph: &FactorGraph, values: &mut Values) -> Result<Report, SolveError> {
         let cfg = &self.settings;
         let st = &cfg.stopping;
-        let start = Instant::now();
-        let mut times = PhaseTimes::default();
-        let (mut sys, mut cost) = LinearSystem::linearized(
-            graph,
-            values,
-            self.cache.take(),
-            st.factorization,
-            &mut times,
-        )?;
+        let mut run = Run::start();
+        let (mut sys, mut cost) =
+            run.linearize(graph, values, self.cache.take(), st.factorization)?;
         let warnings = match cfg.rank_check {
-            true => rank_warning(&mut sys, graph, st.rank_tolerance, &mut times)?,
+            true => rank_warning(&mut sys, graph, st.rank_tolerance, &mut run.times)?,
             false => Vec::new(),
         };
-        let initial_cost = cost;
-        let mut history = Vec::new();
         let mut delta = vec![0.0; sys.structure.n_scalar()];
         let mut candidate = values.clone();
         let mut schedule = Schedule::new(cfg);
@@ -153,7 +140,7 @@ impl Optimizer for LevenbergMarquardt {
             if stale {
                 let t = Instant::now();
                 sys.linearize(graph, values)?;
-                times.linearize += t.elapsed().as_secs_f64();
+                run.times.linearize += t.elapsed().as_secs_f64();
             }
             let gmax = sys.gradient_max();
             if gmax <= st.gradient_tolerance {
@@ -168,7 +155,7 @@ impl Optimizer for LevenbergMarquardt {
                     values,
                     candidate: &mut candidate,
                     delta: &mut delta,
-                    times: &mut times,
+                    times: &mut run.times,
                 };
                 let outcome = trial.run(cfg, schedule.lambda, cost, &mut solves);
                 let record = |cost, step_norm, lambda, gain_ratio: Option<f64>| Iteration {
@@ -188,7 +175,8 @@ impl Optimizer for LevenbergMarquardt {
                         rho,
                     } => {
                         let step = norm(&delta);
-                        history.push(record(new_cost, step, schedule.lambda, Some(rho)));
+                        run.history
+                            .push(record(new_cost, step, schedule.lambda, Some(rho)));
                         schedule.accept(rho);
                         std::mem::swap(values, &mut candidate);
                         let prev = std::mem::replace(&mut cost, new_cost);
@@ -200,13 +188,14 @@ impl Optimizer for LevenbergMarquardt {
                         break;
                     }
                     Outcome::Negligible => {
-                        history.push(record(cost, norm(&delta), schedule.lambda, None));
+                        run.history
+                            .push(record(cost, norm(&delta), schedule.lambda, None));
                         termination = Termination::RelativeDecrease;
                         break 'outer;
                     }
                     Outcome::Rejected => {
                         if schedule.reject() {
-                            history.push(record(cost, 0.0, schedule.lambda, None));
+                            run.history.push(record(cost, 0.0, schedule.lambda, None));
                             termination = Termination::LambdaMax;
                             break 'outer;
                         }
@@ -214,16 +203,7 @@ impl Optimizer for LevenbergMarquardt {
                 }
             }
         }
-        let mut report = finish_report(
-            "levenberg-marquardt",
-            &sys,
-            initial_cost,
-            cost,
-            history,
-            times,
-            start,
-            termination,
-        );
+        let mut report = run.finish("levenberg-marquardt", &sys, cost, termination);
         report.warnings = warnings;
         self.cache = Some(sys);
         Ok(report)

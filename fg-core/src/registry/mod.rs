@@ -149,6 +149,14 @@ impl FieldError {
         }
     }
 
+    /// `v` in `[0, 1)` (a fraction), or the error naming `path`.
+    pub fn fraction(path: &str, v: f64) -> Result<(), FieldError> {
+        match (0.0..1.0).contains(&v) {
+            true => Ok(()),
+            false => Err(Self::new(path, format!("must be in [0, 1), got {v}"))),
+        }
+    }
+
     /// The same error one level down: `inner` + `mu_step` is `inner.mu_step`.
     pub fn under(self, parent: &str) -> Self {
         let path = match self.path.is_empty() {

@@ -22,7 +22,7 @@ use fg_core::{FieldError, Schema};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SolveError;
-use crate::gauss_newton::finish_report;
+use crate::gauss_newton::Run;
 use crate::linear::Factorization;
 use crate::report::{Iteration, PhaseTimes, Report, Termination};
 use crate::settings::Stopping;
@@ -75,13 +75,7 @@ impl ConstrainedSettings {
         ] {
             FieldError::positive(name, v)?;
         }
-        if !(0.0..1.0).contains(&self.acceptance) {
-            return Err(FieldError::new(
-                "acceptance",
-                format!("must be in [0, 1), got {}", self.acceptance),
-            ));
-        }
-        Ok(())
+        FieldError::fraction("acceptance", self.acceptance)
     }
 }
 
@@ -274,26 +268,18 @@ impl Optimizer for Constrained {
     }
 
     fn optimize(&mut self, graph: &FactorGraph, values: &mut Values) -> Result<Report, SolveError> {
+        let mut run = Run::start();
         let cfg = &self.settings;
         let st = &cfg.stopping;
-        let start = Instant::now();
-        let mut times = PhaseTimes::default();
         let built = build_constraints(&cfg.constraints, values)?;
         let cons: Vec<&dyn Constraint> = built
             .iter()
             .chain(&self.extra)
             .map(|c| c.as_ref())
             .collect();
-        let (mut sys, mut cost) = LinearSystem::linearized(
-            graph,
-            values,
-            self.cache.take(),
-            Factorization::Auto,
-            &mut times,
-        )?;
+        let (mut sys, mut cost) =
+            run.linearize(graph, values, self.cache.take(), Factorization::Auto)?;
         let mut lin = linearize_constraints(&cons, &sys, values)?;
-        let initial_cost = cost;
-        let mut history = Vec::new();
         let n = sys.structure.n_scalar();
         let mut delta = vec![0.0; n];
         let mut candidate = values.clone();
@@ -305,7 +291,7 @@ impl Optimizer for Constrained {
             let gmax = sys.gradient_max();
             let t = Instant::now();
             let ymax = solve_qp(&sys, &lin, radius, cfg.qp_tolerance, &mut delta)?;
-            times.solve += t.elapsed().as_secs_f64();
+            run.times.solve += t.elapsed().as_secs_f64();
             mu = mu.max(2.0 * ymax + 1e-6);
             // Predicted merit decrease: −gᵀδ − ½δᵀHδ + μ (‖c‖₁ − ‖c + Cδ‖₁).
             let quad = quadratic(&sys, &delta);
@@ -313,7 +299,7 @@ impl Optimizer for Constrained {
             let t = Instant::now();
             sys.retract_into(values, &delta, &mut candidate);
             let new_cost = sys.cost(graph, &candidate);
-            times.evaluate += t.elapsed().as_secs_f64();
+            run.times.evaluate += t.elapsed().as_secs_f64();
             let mut new_cost = new_cost?;
             let merit = cost + mu * lin.l1();
             // The candidate's constraint values (Jacobians are recomputed on acceptance).
@@ -333,7 +319,7 @@ impl Optimizer for Constrained {
                     radius,
                     tolerance: cfg.qp_tolerance,
                 };
-                let soc = at.second_order_correction(&lin, &cand_lin, &delta, &mut times)?;
+                let soc = at.second_order_correction(&lin, &cand_lin, &delta, &mut run.times)?;
                 if let Some((soc, soc_values, soc_cost, soc_l1)) = soc {
                     let soc_merit = soc_cost + mu * soc_l1;
                     let soc_rho = (merit - soc_merit) / predicted;
@@ -351,7 +337,7 @@ impl Optimizer for Constrained {
             let accepted = new_cost.is_finite()
                 && (rho > cfg.acceptance
                     || (predicted.abs() < 1e-14 * merit.abs().max(1.0) && new_merit <= merit));
-            history.push(Iteration {
+            run.history.push(Iteration {
                 iteration: it,
                 cost: if accepted { new_cost } else { cost },
                 gradient_max: gmax,
@@ -368,7 +354,7 @@ impl Optimizer for Constrained {
                 let prev = cost;
                 let t = Instant::now();
                 cost = sys.linearize(graph, values)?;
-                times.linearize += t.elapsed().as_secs_f64();
+                run.times.linearize += t.elapsed().as_secs_f64();
                 lin = linearize_constraints(&cons, &sys, values)?;
                 if lin.violation() <= cfg.constraint_tolerance {
                     if let Some(term) = st.converged(prev, cost, step) {
@@ -384,16 +370,7 @@ impl Optimizer for Constrained {
                 }
             }
         }
-        let report = finish_report(
-            "constrained",
-            &sys,
-            initial_cost,
-            cost,
-            history,
-            times,
-            start,
-            termination,
-        );
+        let report = run.finish("constrained", &sys, cost, termination);
         self.cache = Some(sys);
         Ok(report)
     }
