@@ -26,8 +26,24 @@ struct AugmentedLagrangian {
     mu: f64,
     lambda: Vec<f64>,
     noise: NoiseModel,
+    /// Every row active, as for an equality: with `λ = 0`, `μ = 1` the factor is `c` itself.
+    all_active: bool,
     #[serde(skip)]
     c: Option<Arc<dyn Constraint>>,
+}
+
+impl AugmentedLagrangian {
+    /// The term of `c` with penalty `mu` and multipliers `lambda`.
+    fn new(c: &Arc<dyn Constraint>, mu: f64, lambda: Vec<f64>, all_active: bool) -> Self {
+        Self {
+            keys: c.keys().to_vec(),
+            mu,
+            lambda,
+            noise: NoiseModel::isotropic(c.dim(), 1.0).unwrap(),
+            all_active,
+            c: Some(c.clone()),
+        }
+    }
 }
 
 impl Factor for AugmentedLagrangian {
@@ -59,7 +75,7 @@ impl Factor for AugmentedLagrangian {
         let s = self.mu.sqrt();
         for i in 0..m {
             let shifted = r[i] + self.lambda[i] / self.mu;
-            let active = c.is_equality() || shifted > 0.0;
+            let active = self.all_active || c.is_equality() || shifted > 0.0;
             r[i] = if active { s * shifted } else { 0.0 };
             if let Some(j) = jac.as_deref_mut() {
                 for col in 0..j.len() / m {
@@ -85,14 +101,8 @@ fn augmented_lagrangian(graph: &FactorGraph, values: &mut Values, cons: Vec<Arc<
     for _ in 0..60 {
         let mut g = graph.clone();
         for (c, l) in cons.iter().zip(&lambdas) {
-            g.add(Box::new(AugmentedLagrangian {
-                keys: c.keys().to_vec(),
-                mu,
-                lambda: l.clone(),
-                noise: NoiseModel::isotropic(c.dim(), 1.0).unwrap(),
-                c: Some(c.clone()),
-            }))
-            .unwrap();
+            g.add(Box::new(AugmentedLagrangian::new(c, mu, l.clone(), false)))
+                .unwrap();
         }
         build_solver("levenberg-marquardt", &strict)
             .unwrap()
@@ -221,51 +231,12 @@ fn constraint_jacobians_match_central_differences() {
             ),
         ];
         for (c, vals) in cases {
-            let f = AugmentedLagrangian {
-                keys: c.keys().to_vec(),
-                mu: 1.0,
-                lambda: vec![0.0; c.dim()],
-                noise: NoiseModel::isotropic(c.dim(), 1.0).unwrap(),
-                c: Some(c.clone()),
-            };
-            // With λ = 0, μ = 1 and an equality the factor is c itself; for inequalities only the
-            // active rows are c, so check the constraint through an equality view.
-            let rep = check_jacobians(&EqualityView(f), vals, &CheckOptions::default()).unwrap();
+            // With λ = 0, μ = 1 and every row active the factor is c itself (an inequality's
+            // inactive rows would be 0).
+            let f = AugmentedLagrangian::new(&c, 1.0, vec![0.0; c.dim()], true);
+            let rep = check_jacobians(&f, vals, &CheckOptions::default()).unwrap();
             assert!(rep.passed(), "{}:\n{rep}", c.kind());
         }
-    }
-}
-
-/// The constraint's raw `c(x)` as a factor.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-struct EqualityView(AugmentedLagrangian);
-
-impl Factor for EqualityView {
-    fn kind(&self) -> &'static str {
-        "test_equality_view"
-    }
-    fn keys(&self) -> &[Key] {
-        &self.0.keys
-    }
-    fn dim(&self) -> usize {
-        self.0.lambda.len()
-    }
-    fn noise(&self) -> &NoiseModel {
-        &self.0.noise
-    }
-    fn evaluate(
-        &self,
-        v: &Values,
-        r: &mut [f64],
-        j: Option<&mut [f64]>,
-    ) -> Result<(), FactorError> {
-        self.0.c.as_ref().unwrap().evaluate(v, r, j)
-    }
-    fn validate(&self) -> Result<(), FactorError> {
-        Ok(())
-    }
-    fn clone_box(&self) -> Box<dyn Factor> {
-        Box::new(self.clone())
     }
 }
 
