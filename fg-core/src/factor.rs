@@ -162,38 +162,27 @@ pub fn linearize(
         f.dim() * jacobian_cols(f, values)?,
         jacobian.len(),
     )?;
-    f.evaluate(values, residual, Some(jacobian))?;
-    finish(f, residual, Some(jacobian))
+    evaluate_whitened(f, values, residual, Some(jacobian))
 }
 
-/// As [`linearize`], for callers that sized `jacobian` from the structure themselves
-/// (`dim() × Σ_k dim(key_k)`); only the residual length is checked.
-pub fn linearize_sized(
+/// Writes the whitened, weighted residual `√s W r` (and Jacobian `√s W J` when given, sized
+/// by the caller: `dim() × Σ_k dim(key_k)`) and returns the cost `w ρ(‖W r‖)`; only the
+/// residual length is checked. Without a Jacobian, `residual` is scratch of length `dim()`.
+pub fn evaluate_whitened(
     f: &dyn Factor,
     values: &Values,
     residual: &mut [f64],
-    jacobian: &mut [f64],
+    mut jacobian: Option<&mut [f64]>,
 ) -> Result<f64, FactorError> {
     check_len("residual", f.dim(), residual.len())?;
-    f.evaluate(values, residual, Some(jacobian))?;
-    finish(f, residual, Some(jacobian))
+    f.evaluate(values, residual, jacobian.as_deref_mut())?;
+    finish(f, residual, jacobian)
 }
 
-/// The factor's cost `w ρ(‖W r‖)` at `values`; `residual` is scratch of length `dim()`.
-pub fn error_with(
-    f: &dyn Factor,
-    values: &Values,
-    residual: &mut [f64],
-) -> Result<f64, FactorError> {
-    check_len("residual", f.dim(), residual.len())?;
-    f.evaluate(values, residual, None)?;
-    finish(f, residual, None)
-}
-
-/// The factor's cost (allocates a residual; use [`error_with`] in loops).
+/// The factor's cost (allocates a residual; use [`evaluate_whitened`] in loops).
 pub fn error(f: &dyn Factor, values: &Values) -> Result<f64, FactorError> {
     let mut r = vec![0.0; f.dim()];
-    error_with(f, values, &mut r)
+    evaluate_whitened(f, values, &mut r, None)
 }
 
 fn check_len(what: &'static str, expected: usize, found: usize) -> Result<(), FactorError> {

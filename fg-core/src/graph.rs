@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::factor::{error_with, format_keys, validate_factor, Factor, FactorError};
+use crate::factor::{evaluate_whitened, format_keys, validate_factor, Factor, FactorError};
 use crate::key::Key;
 use crate::values::Values;
 
@@ -148,11 +148,13 @@ impl FactorGraph {
         let mut total = 0.0;
         for (id, f) in self.iter() {
             buf.resize(f.dim(), 0.0);
-            total += error_with(f, values, &mut buf).map_err(|source| GraphError::Factor {
-                id,
-                kind: f.kind(),
-                keys: format_keys(f.keys()),
-                source,
+            total += evaluate_whitened(f, values, &mut buf, None).map_err(|source| {
+                GraphError::Factor {
+                    id,
+                    kind: f.kind(),
+                    keys: format_keys(f.keys()),
+                    source,
+                }
             })?;
         }
         Ok(total)

@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-use fg_core::factor::{error_with, linearize_sized};
+use fg_core::factor::evaluate_whitened;
 use fg_core::{FactorGraph, GraphError, Values};
 use serde::{Deserialize, Serialize};
 
@@ -338,7 +338,7 @@ fn linearize_chunk(
             .expect("structure matches graph");
         let r = &mut residuals[slot.res_off - r0..slot.res_off - r0 + slot.rows];
         let j = &mut jacobians[slot.jac_off - j0..slot.jac_off - j0 + slot.rows * slot.width];
-        cost += linearize_sized(f, values, r, j).map_err(|e| factor_error(slot, f, e))?;
+        cost += evaluate_whitened(f, values, r, Some(j)).map_err(|e| factor_error(slot, f, e))?;
     }
     Ok(cost)
 }
@@ -361,7 +361,7 @@ fn cost_chunk(
             big.resize(slot.rows, 0.0);
             &mut big[..]
         };
-        cost += error_with(f, values, r).map_err(|e| factor_error(slot, f, e))?;
+        cost += evaluate_whitened(f, values, r, None).map_err(|e| factor_error(slot, f, e))?;
     }
     Ok(cost)
 }

@@ -33,7 +33,7 @@ use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
 };
 use faer::{Accum, MatMut, MatRef, Par};
-use fg_core::factor::{format_keys, linearize_sized};
+use fg_core::factor::{evaluate_whitened, format_keys};
 use fg_core::values::KeyHasher;
 use fg_core::{Factor, FactorGraph, FactorId, GraphError, Key, KeyMap, Value, Values};
 use nalgebra::{DMatrix, DVector};

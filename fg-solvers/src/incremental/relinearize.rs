@@ -45,11 +45,11 @@ impl IncrementalSmoother {
             let m = f.dim();
             self.residual.resize(m, 0.0);
             self.jacobian.resize(m * w, 0.0);
-            let cost = linearize_sized(
+            let cost = evaluate_whitened(
                 f,
                 &self.linearization,
                 &mut self.residual,
-                &mut self.jacobian,
+                Some(&mut self.jacobian),
             );
             let cost = match cost {
                 Ok(c) => c,
