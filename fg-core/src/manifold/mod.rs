@@ -87,71 +87,44 @@ pub trait Variable: Clone + std::fmt::Debug + Send + Sync + 'static {
     fn into_value(self) -> Value;
 }
 
-impl Variable for Rot3 {
-    const KIND: VariableKind = VariableKind::Rot3;
-    fn dim(&self) -> usize {
-        3
-    }
-    fn retract(&self, d: &[f64]) -> Self {
-        Rot3::retract(self, &Vector3::from_column_slice(d))
-    }
-    fn local(&self, other: &Self, out: &mut [f64]) {
-        out.copy_from_slice(Rot3::local(self, other).as_slice());
-    }
-    fn from_value(v: &Value) -> Option<&Self> {
-        match v {
-            Value::Rot3(x) => Some(x),
-            _ => None,
+/// `from_value` and `into_value` of a type stored as `Value::$variant`.
+macro_rules! stored_as {
+    ($variant:ident) => {
+        fn from_value(v: &Value) -> Option<&Self> {
+            match v {
+                Value::$variant(x) => Some(x),
+                _ => None,
+            }
         }
-    }
-    fn into_value(self) -> Value {
-        Value::Rot3(self)
-    }
+        fn into_value(self) -> Value {
+            Value::$variant(self)
+        }
+    };
 }
 
-impl Variable for Pose3 {
-    const KIND: VariableKind = VariableKind::Pose3;
-    fn dim(&self) -> usize {
-        6
-    }
-    fn retract(&self, d: &[f64]) -> Self {
-        Pose3::retract(self, &Vector6::from_column_slice(d))
-    }
-    fn local(&self, other: &Self, out: &mut [f64]) {
-        out.copy_from_slice(Pose3::local(self, other).as_slice());
-    }
-    fn from_value(v: &Value) -> Option<&Self> {
-        match v {
-            Value::Pose3(x) => Some(x),
-            _ => None,
+/// A Lie group with a `$dim`-vector tangent: `x ⊕ δ` and `local` are the type's own
+/// (right perturbation `x · Exp(δ)`).
+macro_rules! lie_variable {
+    ($ty:ident, $dim:literal, $tangent:ident) => {
+        impl Variable for $ty {
+            const KIND: VariableKind = VariableKind::$ty;
+            fn dim(&self) -> usize {
+                $dim
+            }
+            fn retract(&self, d: &[f64]) -> Self {
+                $ty::retract(self, &$tangent::from_column_slice(d))
+            }
+            fn local(&self, other: &Self, out: &mut [f64]) {
+                out.copy_from_slice($ty::local(self, other).as_slice());
+            }
+            stored_as!($ty);
         }
-    }
-    fn into_value(self) -> Value {
-        Value::Pose3(self)
-    }
+    };
 }
 
-impl Variable for Pose2 {
-    const KIND: VariableKind = VariableKind::Pose2;
-    fn dim(&self) -> usize {
-        3
-    }
-    fn retract(&self, d: &[f64]) -> Self {
-        Pose2::retract(self, &Vector3::from_column_slice(d))
-    }
-    fn local(&self, other: &Self, out: &mut [f64]) {
-        out.copy_from_slice(Pose2::local(self, other).as_slice());
-    }
-    fn from_value(v: &Value) -> Option<&Self> {
-        match v {
-            Value::Pose2(x) => Some(x),
-            _ => None,
-        }
-    }
-    fn into_value(self) -> Value {
-        Value::Pose2(self)
-    }
-}
+lie_variable!(Rot3, 3, Vector3);
+lie_variable!(Pose3, 6, Vector6);
+lie_variable!(Pose2, 3, Vector3);
 
 macro_rules! additive_variable {
     ($ty:ty, $variant:ident, $kind:ident) => {
@@ -172,15 +145,7 @@ macro_rules! additive_variable {
                     *o = b - a;
                 }
             }
-            fn from_value(v: &Value) -> Option<&Self> {
-                match v {
-                    Value::$variant(x) => Some(x),
-                    _ => None,
-                }
-            }
-            fn into_value(self) -> Value {
-                Value::$variant(self)
-            }
+            stored_as!($variant);
         }
     };
 }

@@ -162,14 +162,7 @@ impl SparseCholesky {
         let n = self.n;
         match &mut self.inner {
             Inner::Sparse(f) => {
-                let SparseFactor {
-                    symbolic,
-                    l_values,
-                    mem,
-                    nnz_a,
-                    ..
-                } = f.as_mut();
-                debug_assert_eq!(values.len(), *nnz_a);
+                debug_assert_eq!(values.len(), f.nnz_a);
                 let a = SparseColMatRef::new(
                     SymbolicSparseColMatRef::new_checked(n, n, col_ptr, None, row_idx),
                     values,
@@ -178,9 +171,9 @@ impl SparseCholesky {
                     dynamic_regularization_delta: 0.0,
                     dynamic_regularization_epsilon: 0.0,
                 };
-                let stack = MemStack::new(mem);
-                match symbolic.factorize_numeric_llt(
-                    l_values,
+                let stack = MemStack::new(&mut f.mem);
+                match f.symbolic.factorize_numeric_llt(
+                    &mut f.l_values,
                     a,
                     Side::Upper,
                     reg,
