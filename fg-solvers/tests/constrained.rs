@@ -4,13 +4,13 @@
 
 use std::sync::Arc;
 
+use crate::common::{pose_between, pose_prior};
+
 use fg_core::factor::{Factor, FactorError};
 use fg_core::{
-    check_jacobians, random, CheckOptions, FactorGraph, Key, NoiseModel, Pose2, Pose3, PoseChart,
+    check_jacobians, random, CheckOptions, FactorGraph, Key, NoiseModel, Pose2, Pose3,
     RobustKernel, Rot3, Values,
 };
-use fg_factors::between::{BetweenPose2, BetweenPose3};
-use fg_factors::prior::{PriorPose2, PriorPose3};
 use fg_solvers::constrained::constraints::{build_constraints, BoxBounds, MaxRange, Planar};
 use fg_solvers::{build_solver, Constrained, ConstrainedSettings, Constraint, Optimizer};
 use nalgebra::{Vector3, Vector6};
@@ -128,16 +128,11 @@ fn pose3_graph(seed: u64, planar_truth: bool) -> (FactorGraph, Values) {
     let k = |i: u64| Key::pose(0, i);
     let noise = NoiseModel::diagonal(&[0.05, 0.05, 0.05, 0.1, 0.1, 0.1]).unwrap();
     let mut x = Pose3::identity();
-    g.add(Box::new(PriorPose3 {
-        keys: [k(0)],
-        model: fg_factors::prior::Prior {
-            z: x,
-            chart: PoseChart::Lie,
-        },
-        noise: NoiseModel::diagonal(&[0.01; 6]).unwrap(),
-        robust: None,
-        weight: 1.0,
-    }))
+    g.add(Box::new(pose_prior(
+        k(0),
+        x,
+        NoiseModel::diagonal(&[0.01; 6]).unwrap(),
+    )))
     .unwrap();
     v.set(k(0), x);
     let mut truth = vec![x];
@@ -155,16 +150,11 @@ fn pose3_graph(seed: u64, planar_truth: bool) -> (FactorGraph, Values) {
         x = x.compose(&step);
         truth.push(x);
         let noisy = step.retract(&Vector6::from_fn(|_, _| 0.02 * random::normal(&mut rng)));
-        g.add(Box::new(BetweenPose3 {
-            keys: [k(i - 1), k(i)],
-            model: fg_factors::between::Between {
-                z: noisy,
-                chart: PoseChart::Lie,
-            },
-            noise: noise.clone(),
-            robust: None,
-            weight: 1.0,
-        }))
+        g.add(Box::new(pose_between(
+            [k(i - 1), k(i)],
+            noisy,
+            noise.clone(),
+        )))
         .unwrap();
         v.set(
             k(i),
@@ -174,17 +164,8 @@ fn pose3_graph(seed: u64, planar_truth: bool) -> (FactorGraph, Values) {
     let z = truth[1]
         .between(&truth[7])
         .retract(&Vector6::from_fn(|_, _| 0.02 * random::normal(&mut rng)));
-    g.add(Box::new(BetweenPose3 {
-        keys: [k(1), k(7)],
-        model: fg_factors::between::Between {
-            z,
-            chart: PoseChart::Lie,
-        },
-        noise,
-        robust: None,
-        weight: 1.0,
-    }))
-    .unwrap();
+    g.add(Box::new(pose_between([k(1), k(7)], z, noise)))
+        .unwrap();
     (g, v)
 }
 
@@ -317,38 +298,23 @@ fn active_box_and_range_inequalities() {
     let mut g = FactorGraph::new();
     let (a, b) = (Key::pose(0, 0), Key::pose(1, 0));
     let noise = NoiseModel::diagonal(&[0.5, 0.5, 0.1]).unwrap();
-    g.add(Box::new(PriorPose2 {
-        keys: [a],
-        model: fg_factors::prior::Prior {
-            z: Pose2::new(5.0, 1.0, 0.2),
-            chart: PoseChart::Lie,
-        },
-        noise: noise.clone(),
-        robust: None,
-        weight: 1.0,
-    }))
+    g.add(Box::new(pose_prior(
+        a,
+        Pose2::new(5.0, 1.0, 0.2),
+        noise.clone(),
+    )))
     .unwrap();
-    g.add(Box::new(PriorPose2 {
-        keys: [b],
-        model: fg_factors::prior::Prior {
-            z: Pose2::new(15.0, -1.0, -0.3),
-            chart: PoseChart::Lie,
-        },
-        noise: noise.clone(),
-        robust: None,
-        weight: 1.0,
-    }))
+    g.add(Box::new(pose_prior(
+        b,
+        Pose2::new(15.0, -1.0, -0.3),
+        noise.clone(),
+    )))
     .unwrap();
-    g.add(Box::new(BetweenPose2 {
-        keys: [a, b],
-        model: fg_factors::between::Between {
-            z: Pose2::new(10.0, -2.0, -0.5),
-            chart: PoseChart::Lie,
-        },
+    g.add(Box::new(pose_between(
+        [a, b],
+        Pose2::new(10.0, -2.0, -0.5),
         noise,
-        robust: None,
-        weight: 1.0,
-    }))
+    )))
     .unwrap();
     let mut v0 = Values::new();
     v0.set(a, Pose2::new(0.0, 0.0, 0.0));

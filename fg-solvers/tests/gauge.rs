@@ -4,12 +4,11 @@
 //! Jacobian the window's factors, relinearised around the prior, raise it; with the transported
 //! one it never rises.
 
+use crate::common::{pose_between, pose_prior};
 use fg_core::factor::linearize;
 use fg_core::manifold::adjoint2;
-use fg_core::{random, Factor, FactorGraph, Key, NoiseModel, Pose2, PoseChart, Value, Values};
-use fg_factors::between::BetweenPose2;
+use fg_core::{random, Factor, FactorGraph, Key, NoiseModel, Pose2, Value, Values};
 use fg_factors::linearized_prior::PriorJacobian;
-use fg_factors::prior::PriorPose2;
 use fg_factors::range::RangePose2;
 use fg_solvers::{build_solver, FixedLagSmoother};
 use nalgebra::{DMatrix, Matrix3};
@@ -71,16 +70,11 @@ fn largest_rise(jacobian: PriorJacobian) -> f64 {
             let key = Key::pose(r, k as u64);
             if k == 0 {
                 vals.push((key, Value::Pose2(truth(r, 0))));
-                fs.push(Box::new(PriorPose2 {
-                    keys: [key],
-                    model: fg_factors::prior::Prior {
-                        z: truth(r, 0),
-                        chart: PoseChart::Lie,
-                    },
-                    noise: NoiseModel::diagonal(&[0.1, 0.1, 0.05]).unwrap(),
-                    robust: None,
-                    weight: 1.0,
-                }));
+                fs.push(Box::new(pose_prior(
+                    key,
+                    truth(r, 0),
+                    NoiseModel::diagonal(&[0.1, 0.1, 0.05]).unwrap(),
+                )));
                 continue;
             }
             let step = truth(r, k - 1).between(&truth(r, k));
@@ -93,16 +87,11 @@ fn largest_rise(jacobian: PriorJacobian) -> f64 {
                 panic!("the previous pose")
             };
             vals.push((key, Value::Pose2(last.compose(&z))));
-            fs.push(Box::new(BetweenPose2 {
-                keys: [Key::pose(r, k as u64 - 1), key],
-                model: fg_factors::between::Between {
-                    z,
-                    chart: PoseChart::Lie,
-                },
-                noise: odo.clone(),
-                robust: None,
-                weight: 1.0,
-            }));
+            fs.push(Box::new(pose_between(
+                [Key::pose(r, k as u64 - 1), key],
+                z,
+                odo.clone(),
+            )));
         }
         let d = truth(0, k).t - truth(1, k).t;
         fs.push(Box::new(RangePose2 {

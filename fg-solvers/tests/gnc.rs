@@ -2,24 +2,19 @@
 //! Levenberg-Marquardt metres away lose their weight, and the trajectory is recovered, with
 //! either loss, the odometry given as known inliers.
 
-use fg_core::{FactorGraph, Key, NoiseModel, Pose2, PoseChart, Values};
+use crate::common::{pose_between, pose_prior};
+use fg_core::{FactorGraph, Key, NoiseModel, Pose2, Values};
 use fg_factors::between::BetweenPose2;
-use fg_factors::prior::PriorPose2;
 use fg_solvers::{build_solver, Gnc, GncLoss, GncSettings, Optimizer};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
 fn between(a: u64, b: u64, z: Pose2, sigma: f64) -> Box<BetweenPose2> {
-    Box::new(BetweenPose2 {
-        keys: [Key::pose(0, a), Key::pose(0, b)],
-        model: fg_factors::between::Between {
-            z,
-            chart: PoseChart::Lie,
-        },
-        noise: NoiseModel::diagonal(&[sigma, sigma, 0.2 * sigma]).unwrap(),
-        robust: None,
-        weight: 1.0,
-    })
+    Box::new(pose_between(
+        [Key::pose(0, a), Key::pose(0, b)],
+        z,
+        NoiseModel::diagonal(&[sigma, sigma, 0.2 * sigma]).unwrap(),
+    ))
 }
 
 /// A 60-pose loop with true closures every 6 poses, `outliers` wrong closures (the last
@@ -38,16 +33,11 @@ fn problem(outliers: usize) -> (FactorGraph, Values, Vec<Pose2>, usize) {
         })
         .collect();
     let mut g = FactorGraph::new();
-    g.add(Box::new(PriorPose2 {
-        keys: [Key::pose(0, 0)],
-        model: fg_factors::prior::Prior {
-            z: truth[0],
-            chart: PoseChart::Lie,
-        },
-        noise: NoiseModel::diagonal(&[1e-3; 3]).unwrap(),
-        robust: None,
-        weight: 1.0,
-    }))
+    g.add(Box::new(pose_prior(
+        Key::pose(0, 0),
+        truth[0],
+        NoiseModel::diagonal(&[1e-3; 3]).unwrap(),
+    )))
     .unwrap();
     for i in 1..n {
         g.add(between(

@@ -4,15 +4,28 @@
 
 use std::path::Path;
 
-use crate::common::{dense_system, linear_problem};
-use fg_core::{random, FactorGraph, Key, NoiseModel, Point2, Pose2, PoseChart, Values};
-use fg_factors::between::BetweenPose2;
+use crate::common::{dense_system, linear_problem, pose_between, pose_prior};
+use fg_core::{random, FactorGraph, Key, NoiseModel, Point2, Pose2, Values};
 use fg_factors::io::{read_pose_graph, ReadOptions};
-use fg_factors::prior::{PriorPoint2, PriorPose2};
+use fg_factors::prior::PriorPoint2;
 use fg_solvers::{build_solver, Marginals, SolveError, Termination};
 use nalgebra::DMatrix;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
+
+/// The error `solver` (default settings) stops with on `g` from `v`.
+fn solve_error(solver: &str, g: &FactorGraph, v: &mut Values) -> SolveError {
+    build_solver(solver, &serde_json::json!({}))
+        .unwrap()
+        .optimize(g, v)
+        .unwrap_err()
+}
+
+/// Asserts that the error `solver` stops with on `g` from `v` says every one of `parts`.
+fn assert_error_says(solver: &str, g: &FactorGraph, v: &mut Values, parts: &[&str]) {
+    let msg = solve_error(solver, g, v).to_string();
+    assert!(parts.iter().all(|p| msg.contains(p)), "{msg}");
+}
 
 fn fixture(name: &str) -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -54,16 +67,11 @@ fn marginals_equal_the_dense_inverse() {
     let mut v = Values::new();
     let k = |i: usize| Key::pose(1, i as u64);
     let mut truth = Pose2::identity();
-    g.add(Box::new(PriorPose2 {
-        keys: [k(0)],
-        model: fg_factors::prior::Prior {
-            z: truth,
-            chart: PoseChart::Lie,
-        },
-        noise: NoiseModel::diagonal(&[0.01, 0.01, 0.005]).unwrap(),
-        robust: None,
-        weight: 1.0,
-    }))
+    g.add(Box::new(pose_prior(
+        k(0),
+        truth,
+        NoiseModel::diagonal(&[0.01, 0.01, 0.005]).unwrap(),
+    )))
     .unwrap();
     v.set(k(0), truth);
     let mut poses = vec![truth];
@@ -81,29 +89,19 @@ fn marginals_equal_the_dense_inverse() {
         );
         let info =
             DMatrix::from_row_slice(3, 3, &[100.0, 10.0, 0.0, 10.0, 80.0, 5.0, 0.0, 5.0, 400.0]);
-        g.add(Box::new(BetweenPose2 {
-            keys: [k(i - 1), k(i)],
-            model: fg_factors::between::Between {
-                z: step,
-                chart: PoseChart::Lie,
-            },
-            noise: NoiseModel::information(&info).unwrap(),
-            robust: None,
-            weight: 1.0,
-        }))
+        g.add(Box::new(pose_between(
+            [k(i - 1), k(i)],
+            step,
+            NoiseModel::information(&info).unwrap(),
+        )))
         .unwrap();
         if i >= 4 && i % 4 == 0 {
             let z = poses[i - 4].between(&poses[i]);
-            g.add(Box::new(BetweenPose2 {
-                keys: [k(i - 4), k(i)],
-                model: fg_factors::between::Between {
-                    z,
-                    chart: PoseChart::Lie,
-                },
-                noise: NoiseModel::diagonal(&[0.2, 0.2, 0.05]).unwrap(),
-                robust: None,
-                weight: 1.0,
-            }))
+            g.add(Box::new(pose_between(
+                [k(i - 4), k(i)],
+                z,
+                NoiseModel::diagonal(&[0.2, 0.2, 0.05]).unwrap(),
+            )))
             .unwrap();
         }
     }
@@ -132,16 +130,11 @@ fn marginals_equal_the_dense_inverse() {
 fn lm_and_gn_agree_and_reuse_the_symbolic_factorisation() {
     let pg = read_pose_graph(&fixture("w100.graph"), &ReadOptions::default()).unwrap();
     let mut g = pg.graph;
-    g.add(Box::new(PriorPose2 {
-        keys: [Key::plain(0).unwrap()],
-        model: fg_factors::prior::Prior {
-            z: Pose2::identity(),
-            chart: PoseChart::Lie,
-        },
-        noise: NoiseModel::diagonal(&[1e-3, 1e-3, 1e-4]).unwrap(),
-        robust: None,
-        weight: 1.0,
-    }))
+    g.add(Box::new(pose_prior(
+        Key::plain(0).unwrap(),
+        Pose2::identity(),
+        NoiseModel::diagonal(&[1e-3, 1e-3, 1e-4]).unwrap(),
+    )))
     .unwrap();
     let strict = serde_json::json!({"relative_tolerance": 1e-12, "absolute_tolerance": 1e-12});
     let (mut a, mut b) = (pg.values.clone(), pg.values.clone());
@@ -212,10 +205,7 @@ fn gauge_freedom_is_reported_with_the_variables() {
     let pg = read_pose_graph(&fixture("w100.graph"), &ReadOptions::default()).unwrap();
     for name in ["gauss-newton", "levenberg-marquardt"] {
         let mut v = pg.values.clone();
-        let e = build_solver(name, &serde_json::json!({}))
-            .unwrap()
-            .optimize(&pg.graph, &mut v)
-            .unwrap_err();
+        let e = solve_error(name, &pg.graph, &mut v);
         match &e {
             SolveError::Unconstrained { variables } => assert!(!variables.is_empty()),
             other => panic!("{name}: expected Unconstrained, got {other}"),
@@ -236,15 +226,7 @@ fn gauge_freedom_is_reported_with_the_variables() {
 fn a_variable_no_factor_touches_is_named() {
     let (g, mut v) = linear_problem(5, 2);
     v.set(Key::landmark(9), Point2::new(1.0, 2.0));
-    let e = build_solver("gauss-newton", &serde_json::json!({}))
-        .unwrap()
-        .optimize(&g, &mut v)
-        .unwrap_err();
-    let msg = e.to_string();
-    assert!(
-        msg.contains("l9") && msg.contains("no factor touches it"),
-        "{msg}"
-    );
+    assert_error_says("gauss-newton", &g, &mut v, &["l9", "no factor touches it"]);
 }
 
 #[test]
@@ -263,27 +245,15 @@ fn an_unobservable_direction_is_named() {
         weight: 1.0,
     }))
     .unwrap();
-    let e = build_solver("gauss-newton", &serde_json::json!({}))
-        .unwrap()
-        .optimize(&g, &mut v)
-        .unwrap_err();
-    let msg = e.to_string();
-    assert!(msg.contains("l2 (tangent directions [1]"), "{msg}");
+    assert_error_says("gauss-newton", &g, &mut v, &["l2 (tangent directions [1]"]);
 }
 
 #[test]
 fn non_finite_values_name_the_factor() {
     let (g, mut v) = linear_problem(5, 4);
     v.set(Key::pose(0, 3), Point2::new(f64::NAN, 0.0));
-    let e = build_solver("levenberg-marquardt", &serde_json::json!({}))
-        .unwrap()
-        .optimize(&g, &mut v)
-        .unwrap_err();
-    let msg = e.to_string();
-    assert!(
-        msg.contains("test_point_difference on [x0:2, x0:3]") && msg.contains("non-finite"),
-        "{msg}"
-    );
+    let parts = ["test_point_difference on [x0:2, x0:3]", "non-finite"];
+    assert_error_says("levenberg-marquardt", &g, &mut v, &parts);
 }
 
 #[test]
@@ -350,16 +320,11 @@ fn dense_and_sparse_paths_agree_and_both_detect_rank_deficiency() {
     for i in 0..5u64 {
         v.set(Key::pose(0, i), Pose2::new(i as f64, 0.1, 0.0));
         if i > 0 {
-            g.add(Box::new(BetweenPose2 {
-                keys: [Key::pose(0, i - 1), Key::pose(0, i)],
-                model: fg_factors::between::Between {
-                    z: Pose2::new(1.0, 0.0, 0.0),
-                    chart: PoseChart::Lie,
-                },
-                noise: NoiseModel::diagonal(&[0.1, 0.1, 0.05]).unwrap(),
-                robust: None,
-                weight: 1.0,
-            }))
+            g.add(Box::new(pose_between(
+                [Key::pose(0, i - 1), Key::pose(0, i)],
+                Pose2::new(1.0, 0.0, 0.0),
+                NoiseModel::diagonal(&[0.1, 0.1, 0.05]).unwrap(),
+            )))
             .unwrap();
         }
     }
@@ -379,28 +344,18 @@ fn an_anchored_but_ill_conditioned_system_is_solved_by_lm_with_a_warning() {
     // determined (as at the far end of a 10^6-pose chain).
     let k = |i| Key::pose(0, i);
     let between = |a, b, z: Pose2, sigma: f64| {
-        Box::new(BetweenPose2 {
-            keys: [k(a), k(b)],
-            model: fg_factors::between::Between {
-                z,
-                chart: PoseChart::Lie,
-            },
-            noise: NoiseModel::diagonal(&[sigma; 3]).unwrap(),
-            robust: None,
-            weight: 1.0,
-        })
+        Box::new(pose_between(
+            [k(a), k(b)],
+            z,
+            NoiseModel::diagonal(&[sigma; 3]).unwrap(),
+        ))
     };
     let mut g = FactorGraph::new();
-    g.add(Box::new(PriorPose2 {
-        keys: [k(0)],
-        model: fg_factors::prior::Prior {
-            z: Pose2::identity(),
-            chart: PoseChart::Lie,
-        },
-        noise: NoiseModel::diagonal(&[1e-3; 3]).unwrap(),
-        robust: None,
-        weight: 1.0,
-    }))
+    g.add(Box::new(pose_prior(
+        k(0),
+        Pose2::identity(),
+        NoiseModel::diagonal(&[1e-3; 3]).unwrap(),
+    )))
     .unwrap();
     g.add(between(0, 1, Pose2::new(1.0, 0.0, 0.1), 1e-3))
         .unwrap();

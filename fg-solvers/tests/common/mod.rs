@@ -4,8 +4,12 @@
 
 use fg_core::factor::{linearize, Factor};
 use fg_core::typed::{Inputs, Jacobians, NoConfig};
-use fg_core::{random, FactorGraph, Key, Model, NoiseModel, Point2, Schema, Typed, Values};
-use fg_factors::prior::PriorPoint2;
+use fg_core::{
+    random, FactorGraph, Key, Model, NoiseModel, Point2, PoseChart, Schema, Typed, Values,
+};
+use fg_factors::between::Between;
+use fg_factors::pose::Pose;
+use fg_factors::prior::{Prior, PriorPoint2};
 use nalgebra::{DMatrix, Matrix2, Vector2};
 use rand::rngs::StdRng;
 use rand::{RngCore, SeedableRng};
@@ -50,6 +54,31 @@ pub fn difference(keys: [Key; 2], z: Point2, noise: NoiseModel) -> PointDifferen
         robust: None,
         weight: 1.0,
     }
+}
+
+/// The prior `r = Log(Z⁻¹ X)` (Lie chart) on the pose `key`, no kernel, weight 1.
+pub fn pose_prior<P: Pose>(key: Key, z: P, noise: NoiseModel) -> Typed<Prior<P>> {
+    Typed::new(
+        [key],
+        Prior {
+            z,
+            chart: PoseChart::Lie,
+        },
+        noise,
+    )
+}
+
+/// The between factor `r = Log(Z⁻¹ X_i⁻¹ X_j)` (Lie chart) on `keys = [i, j]`, no kernel,
+/// weight 1.
+pub fn pose_between<P: Pose>(keys: [Key; 2], z: P, noise: NoiseModel) -> Typed<Between<P>> {
+    Typed::new(
+        keys,
+        Between {
+            z,
+            chart: PoseChart::Lie,
+        },
+        noise,
+    )
 }
 
 /// A random linear-Gaussian chain-and-loops problem on Point2 with correlated noise.
