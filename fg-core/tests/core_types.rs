@@ -147,6 +147,17 @@ struct WrongJacobian {
     robust: Option<RobustKernel>,
 }
 
+impl WrongJacobian {
+    /// On `key`, isotropic noise `sigma`.
+    fn new(key: Key, sigma: f64, robust: Option<RobustKernel>) -> Self {
+        Self {
+            keys: [key],
+            noise: NoiseModel::isotropic(3, sigma).unwrap(),
+            robust,
+        }
+    }
+}
+
 impl Factor for WrongJacobian {
     fn kind(&self) -> &'static str {
         "test_wrong_jacobian"
@@ -191,11 +202,7 @@ impl Factor for WrongJacobian {
 #[test]
 fn checker_reports_a_wrong_jacobian_with_key_and_entry() {
     let key = Key::landmark(3);
-    let f = WrongJacobian {
-        keys: [key],
-        noise: NoiseModel::isotropic(3, 1.0).unwrap(),
-        robust: None,
-    };
+    let f = WrongJacobian::new(key, 1.0, None);
     let mut v = Values::new();
     v.set(key, Point3::new(1.0, -2.0, 0.5));
     let rep = check_jacobians(&f, &v, &CheckOptions::default()).unwrap();
@@ -214,13 +221,7 @@ fn checker_reports_a_wrong_jacobian_with_key_and_entry() {
 fn graph_handles_cost_and_robust_reweighting() {
     let key = Key::landmark(0);
     let mut g = FactorGraph::new();
-    let mk = |robust| {
-        Box::new(WrongJacobian {
-            keys: [key],
-            noise: NoiseModel::isotropic(3, 0.5).unwrap(),
-            robust,
-        }) as Box<dyn Factor>
-    };
+    let mk = |robust| Box::new(WrongJacobian::new(key, 0.5, robust)) as Box<dyn Factor>;
     let a = g.add(mk(None)).unwrap();
     let b = g.add(mk(Some(RobustKernel::Huber { k: 1.0 }))).unwrap();
     let mut v = Values::new();
@@ -256,13 +257,7 @@ fn graph_handles_cost_and_robust_reweighting() {
 #[test]
 fn graph_handles_survive_a_sliding_window() {
     let key = Key::landmark(0);
-    let mk = || {
-        Box::new(WrongJacobian {
-            keys: [key],
-            noise: NoiseModel::isotropic(3, 1.0).unwrap(),
-            robust: None,
-        }) as Box<dyn Factor>
-    };
+    let mk = || Box::new(WrongJacobian::new(key, 1.0, None)) as Box<dyn Factor>;
     let mut g = FactorGraph::new();
     // A long-lived factor at the front, then a window of 3 sliding over 100 additions.
     let pinned = g.add(mk()).unwrap();
@@ -302,11 +297,7 @@ fn graph_handles_survive_a_sliding_window() {
 #[test]
 fn non_finite_residuals_name_the_factor() {
     let key = Key::landmark(0);
-    let f = WrongJacobian {
-        keys: [key],
-        noise: NoiseModel::isotropic(3, 1.0).unwrap(),
-        robust: None,
-    };
+    let f = WrongJacobian::new(key, 1.0, None);
     let mut v = Values::new();
     v.set(key, Point3::new(f64::INFINITY, 0.0, 0.0));
     let e = error(&f, &v).unwrap_err();
