@@ -101,6 +101,7 @@ fn container(c: &mut Criterion) {
     group.finish();
 }
 
+/// One sliding-window step of the batch window (10 keyframes, Gauss-Newton, marginalising).
 fn bench_window(
     group: &mut criterion::BenchmarkGroup<'_, WallTime>,
     id: &str,
@@ -192,22 +193,7 @@ fn window_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("window_step");
     for (name, k) in [("multirobot_N3_K200", 200), ("multirobot_N10_K200", 200)] {
         let Some((g, v)) = load(name) else { continue };
-        let steps = split_by_step(&g, &v, k);
-        let fresh = || {
-            FixedLagSmoother::new(
-                build_solver("gauss-newton", &serde_json::json!({})).unwrap(),
-                10,
-                true,
-            )
-        };
-        group.bench_function(name, |b| {
-            b.iter_custom(|iters| {
-                replay(iters, &steps, fresh, |sm, st| {
-                    sm.update(st.predicted_values(&sm.values), st.factors())
-                        .unwrap();
-                })
-            })
-        });
+        bench_window(&mut group, name, &split_by_step(&g, &v, k));
     }
     group.finish();
 }
