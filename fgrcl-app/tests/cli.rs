@@ -17,6 +17,13 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
+/// Runs `fgrcl` with `args`, which must succeed, and reads the JSON file it wrote at `path`.
+fn run_and_read(args: &[&str], path: &Path) -> serde_json::Value {
+    let o = fgrcl(args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).to_string()
 }
@@ -221,16 +228,16 @@ fn rmse_from_tum(est: &Path, gt: &Path) -> f64 {
 #[test]
 fn run_writes_summary_trajectories_plots_and_report() {
     let d = tmp("run");
-    let o = fgrcl(&[
-        "run",
-        "--set",
-        "source.simulation.steps=40",
-        "--out",
-        d.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
+    let s = run_and_read(
+        &[
+            "run",
+            "--set",
+            "source.simulation.steps=40",
+            "--out",
+            d.to_str().unwrap(),
+        ],
+        &d.join("summary.json"),
+    );
     let rows = s["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 3);
     for (r, row) in rows.iter().enumerate() {
@@ -353,16 +360,16 @@ fn graph_writes_the_centralized_problem() {
     let out = tmp("graph").join("g.json");
     std::fs::create_dir_all(out.parent().unwrap()).unwrap();
     let o_s = out.to_string_lossy().to_string();
-    let o = fgrcl(&[
-        "graph",
-        "--set",
-        "source.simulation.steps=40",
-        "--out",
-        &o_s,
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let g: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let g = run_and_read(
+        &[
+            "graph",
+            "--set",
+            "source.simulation.steps=40",
+            "--out",
+            &o_s,
+        ],
+        &out,
+    );
     assert_eq!(g["format"], "fgrcl-graph");
     let (n, k) = (
         g["robots"].as_u64().unwrap() as usize,
@@ -381,18 +388,18 @@ fn graph_writes_the_centralized_problem() {
     assert_eq!(g["detection_sigmas"].as_array().unwrap().len(), 1);
     assert_eq!(g["false_detections"], 0);
     // The false detections, each given to the team mate nearest in true bearing.
-    let o = fgrcl(&[
-        "graph",
-        "--false-detections",
-        "nearest",
-        "--set",
-        "source.simulation.steps=40",
-        "--out",
-        &o_s,
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let h: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let h = run_and_read(
+        &[
+            "graph",
+            "--false-detections",
+            "nearest",
+            "--set",
+            "source.simulation.steps=40",
+            "--out",
+            &o_s,
+        ],
+        &out,
+    );
     let all = h["detections"].as_array().unwrap();
     let (wrong, right): (Vec<_>, Vec<_>) = all.iter().partition(|d| d["false"] == true);
     assert_eq!(right.len(), dets.len());
