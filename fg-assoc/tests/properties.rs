@@ -114,10 +114,16 @@ fn brute_force(h: &Hypotheses) -> (Vec<Vec<f64>>, Vec<f64>) {
     (beta, beta0)
 }
 
+/// The association of the scan `v` (its JSON) by `method` with its default settings.
 fn assoc(method: &str, v: &serde_json::Value) -> Association {
+    associate(method, &Scan::from_json(v).unwrap())
+}
+
+/// The association of `scan` by `method` with its default settings.
+fn associate(method: &str, scan: &Scan) -> Association {
     build_associator(method, &json!({}))
         .unwrap()
-        .associate(&Scan::from_json(v).unwrap())
+        .associate(scan)
         .unwrap()
 }
 
@@ -423,10 +429,7 @@ fn weight_rules() {
     let v = json!({"d": 1, "space": "bearing", "targets": [{"id": 0, "zhat": [3.1], "S": [[0.01]]}],
         "detections": [[3.12], [-3.12], [1.0]], "p_d": 0.9, "p_g": 0.99, "clutter_density": 0.05});
     let scan = Scan::from_json(&v).unwrap();
-    let a = build_associator("jpda", &json!({}))
-        .unwrap()
-        .associate(&scan)
-        .unwrap();
+    let a = associate("jpda", &scan);
     let per = factor_weights(&scan, &a, WeightRule::PerDetection, 1e-9);
     assert_eq!(
         per.len(),
@@ -449,10 +452,7 @@ fn weight_rules() {
     let v = json!({"d": 3, "space": "direction", "targets": [{"id": 0, "zhat": [1.0, 0.0, 0.0], "S": [[0.0, 0.0, 0.0], [0.0, 0.01, 0.0], [0.0, 0.0, 0.01]]}],
         "detections": [[0.995, 0.0998, 0.0], [0.995, -0.0998, 0.0]], "p_d": 0.9, "p_g": 0.99, "clutter_density": 0.05});
     let scan = Scan::from_json(&v).unwrap();
-    let a = build_associator("jpda", &json!({}))
-        .unwrap()
-        .associate(&scan)
-        .unwrap();
+    let a = associate("jpda", &scan);
     let comb = factor_weights(&scan, &a, WeightRule::Combined, 1e-9);
     assert!((comb[0].z.norm() - 1.0).abs() < 1e-12);
 }
@@ -463,10 +463,7 @@ fn clustering_splits_independent_targets_without_changing_beta() {
     let v = json!({"d": 1, "targets": [{"id": 0, "zhat": [0.0], "S": [[1.0]]}, {"id": 1, "zhat": [0.5], "S": [[1.0]]}, {"id": 2, "zhat": [100.0], "S": [[1.0]]}],
         "detections": [[0.2], [0.4], [100.3]], "p_d": 0.9, "p_g": 0.99, "clutter_density": 0.05});
     let scan = Scan::from_json(&v).unwrap();
-    let a = build_associator("jpda", &json!({}))
-        .unwrap()
-        .associate(&scan)
-        .unwrap();
+    let a = associate("jpda", &scan);
     assert_eq!(a.clusters, 2);
     let (b, b0) = brute_force(&Hypotheses::new(&scan));
     for t in 0..3 {
