@@ -9,34 +9,35 @@ fn read(text: &str) -> Result<fg_factors::io::PoseGraph, String> {
     read_pose_graph_str(text, "test.g2o", &ReadOptions::default()).map_err(|e| e.to_string())
 }
 
+/// The message reading `text` fails with.
+fn read_err(text: &str) -> String {
+    read(text).err().unwrap()
+}
+
 #[test]
 fn malformed_lines_give_file_line_and_token() {
-    let e = read("VERTEX_SE2 0 0 0 0\nEDGE_SE2 0 1 1.0 zero 0 1 0 0 1 0 1\n")
-        .err()
-        .unwrap();
+    let e = read_err("VERTEX_SE2 0 0 0 0\nEDGE_SE2 0 1 1.0 zero 0 1 0 0 1 0 1\n");
     assert!(e.starts_with("test.g2o:2:") && e.contains("`zero`"), "{e}");
-    let e = read("VERTEX_SE2 0 0 0\n").err().unwrap();
+    let e = read_err("VERTEX_SE2 0 0 0\n");
     assert!(
         e.starts_with("test.g2o:1:") && e.contains("expects 4 fields, found 3"),
         "{e}"
     );
-    let e = read("\n\nVERTEX_XY 3 1 2\n").err().unwrap();
+    let e = read_err("\n\nVERTEX_XY 3 1 2\n");
     assert!(
         e.starts_with("test.g2o:3:") && e.contains("unsupported line type `VERTEX_XY`"),
         "{e}"
     );
-    let e = read("EDGE_SE2 0 1 1 0 0 1 0 0 -1 0 1\n").err().unwrap();
+    let e = read_err("EDGE_SE2 0 1 1 0 0 1 0 0 -1 0 1\n");
     assert!(
         e.contains("test.g2o:1:") && e.contains("not positive definite"),
         "{e}"
     );
-    let e = read("VERTEX_SE2 x 0 0 0\n").err().unwrap();
+    let e = read_err("VERTEX_SE2 x 0 0 0\n");
     assert!(e.contains("expected a vertex id, found `x`"), "{e}");
-    let e = read("VERTEX_SE2 0 0 0 nan\n").err().unwrap();
+    let e = read_err("VERTEX_SE2 0 0 0 nan\n");
     assert!(e.contains("expected a finite number, found `nan`"), "{e}");
-    let e = read("VERTEX_SE2 0 0 0 0\nVERTEX_SE2 0 1 0 0\n")
-        .err()
-        .unwrap();
+    let e = read_err("VERTEX_SE2 0 0 0 0\nVERTEX_SE2 0 1 0 0\n");
     assert!(
         e.contains("test.g2o:2:") && e.contains("defined twice"),
         "{e}"
@@ -225,14 +226,12 @@ fn a_prior_before_its_vertex_and_a_prior_alone_both_work() {
 
 #[test]
 fn self_loops_name_their_line_and_a_byte_order_mark_is_skipped() {
-    let e = read("VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 0 0 0\nEDGE_SE2 1 1 1 0 0 1 0 0 1 0 1\n")
-        .err()
-        .unwrap();
+    let e = read_err("VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 0 0 0\nEDGE_SE2 1 1 1 0 0 1 0 0 1 0 1\n");
     assert!(
         e.starts_with("test.g2o:3:") && e.contains("joins vertex 1 to itself"),
         "{e}"
     );
-    let e = read("EDGE_RANGE 4 4 1.0 0.1\n").err().unwrap();
+    let e = read_err("EDGE_RANGE 4 4 1.0 0.1\n");
     assert!(e.starts_with("test.g2o:1:"), "{e}");
     let pg = read("\u{feff}VERTEX_SE2 0 0 0 0\n").unwrap();
     assert_eq!(pg.summary.vertices, 1);
@@ -241,8 +240,8 @@ fn self_loops_name_their_line_and_a_byte_order_mark_is_skipped() {
 #[test]
 fn long_bad_values_are_cut_in_messages() {
     let long = "9".repeat(3000) + "x";
-    let e = read(&format!("VERTEX_SE2 {long} 0 0 0\n")).err().unwrap();
+    let e = read_err(&format!("VERTEX_SE2 {long} 0 0 0\n"));
     assert!(e.contains("(3001 characters)") && e.len() < 200, "{e}");
-    let e = read(&format!("{long}\n")).err().unwrap();
+    let e = read_err(&format!("{long}\n"));
     assert!(e.contains("(3001 characters)") && e.len() < 200, "{e}");
 }
