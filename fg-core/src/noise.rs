@@ -113,6 +113,14 @@ fn square(what: &'static str, m: &[Vec<f64>]) -> Result<DMatrix<f64>, NoiseError
     Ok(DMatrix::from_fn(n, n, |i, j| 0.5 * (m[i][j] + m[j][i])))
 }
 
+/// The lower Cholesky factor `L` of the square, symmetric `m = L Lᵀ`.
+fn cholesky_lower(what: &'static str, m: &[Vec<f64>]) -> Result<DMatrix<f64>, NoiseError> {
+    Ok(square(what, m)?
+        .cholesky()
+        .ok_or(NoiseError::NotPositiveDefinite { what })?
+        .l())
+}
+
 fn positive(what: &'static str, v: f64) -> Result<f64, NoiseError> {
     if v.is_finite() && v > 0.0 {
         Ok(v)
@@ -142,26 +150,16 @@ impl NoiseModel {
             }
             NoiseSpec::Covariance { matrix } => {
                 let what = "covariance matrix";
-                let s = square(what, matrix)?;
-                let n = s.nrows();
-                let l = s
-                    .cholesky()
-                    .ok_or(NoiseError::NotPositiveDefinite { what })?
-                    .l();
+                let l = cholesky_lower(what, matrix)?;
+                let n = l.nrows();
                 let w = l
                     .solve_lower_triangular(&DMatrix::identity(n, n))
                     .ok_or(NoiseError::NotPositiveDefinite { what })?;
                 (n, Whitener::Triangular(row_major(&w)))
             }
             NoiseSpec::Information { matrix } => {
-                let what = "information matrix";
-                let o = square(what, matrix)?;
-                let n = o.nrows();
-                let c = o
-                    .cholesky()
-                    .ok_or(NoiseError::NotPositiveDefinite { what })?
-                    .l();
-                (n, Whitener::Triangular(row_major(&c.transpose())))
+                let c = cholesky_lower("information matrix", matrix)?;
+                (c.nrows(), Whitener::Triangular(row_major(&c.transpose())))
             }
         };
         Ok(Self {
