@@ -285,11 +285,11 @@ pub fn array1<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_slice(py, v)
 }
 
+/// A NumPy `float64` matrix.
+pub type Matrix<'py> = Bound<'py, PyArray2<f64>>;
+
 /// A column-major nalgebra matrix as a 2-D numpy array.
-pub fn array2<'py>(
-    py: Python<'py>,
-    m: &nalgebra::DMatrix<f64>,
-) -> PyResult<Bound<'py, PyArray2<f64>>> {
+pub fn array2<'py>(py: Python<'py>, m: &nalgebra::DMatrix<f64>) -> PyResult<Matrix<'py>> {
     if m.nrows() == 0 || m.ncols() == 0 {
         return Ok(PyArray2::zeros(py, [m.nrows(), m.ncols()], false));
     }

@@ -8,7 +8,9 @@ use fg_solvers::{FixedLagSmoother, IncrementalSettings, IncrementalSmoother, Opt
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{array2, config_err, from_json, key_of, keys_of, settings_json, solve_err};
+use crate::convert::{
+    array2, config_err, from_json, key_of, keys_of, settings_json, solve_err, Matrix,
+};
 use crate::graph::FactorGraph;
 use crate::values::{value_of, Values};
 
@@ -131,27 +133,21 @@ impl Marginals {
         Ok(Self(Mutex::new(m)))
     }
     /// The `d × d` covariance of one key.
-    fn covariance<'py>(
-        &self,
-        py: Python<'py>,
-        key: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyAny>> {
-        let k = key_of(key)?;
-        self.joint(py, &[k])
+    fn covariance<'py>(&self, py: Python<'py>, key: &Bound<'_, PyAny>) -> PyResult<Matrix<'py>> {
+        self.joint(py, &[key_of(key)?])
     }
     /// The joint covariance of several keys, blocks in the given order.
     fn joint_covariance<'py>(
         &self,
         py: Python<'py>,
         keys: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyAny>> {
-        let ks = keys_of(keys)?;
-        self.joint(py, &ks)
+    ) -> PyResult<Matrix<'py>> {
+        self.joint(py, &keys_of(keys)?)
     }
 }
 
 impl Marginals {
-    fn joint<'py>(&self, py: Python<'py>, keys: &[Key]) -> PyResult<Bound<'py, PyAny>> {
+    fn joint<'py>(&self, py: Python<'py>, keys: &[Key]) -> PyResult<Matrix<'py>> {
         let m = &self.0;
         let c = py
             .detach(|| {
@@ -160,7 +156,7 @@ impl Marginals {
                     .joint_covariance(keys)
             })
             .map_err(solve_err)?;
-        Ok(array2(py, &c)?.into_any())
+        array2(py, &c)
     }
 }
 
@@ -293,13 +289,13 @@ impl Smoother {
         &self,
         py: Python<'py>,
         keys: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyAny>> {
+    ) -> PyResult<Matrix<'py>> {
         let ks = keys_of(keys)?;
         let c = self.detached(py, |s| {
             let mut c = s.covariances()?;
             s.joint_covariance(&mut c, &ks)
         })?;
-        Ok(array2(py, &c)?.into_any())
+        array2(py, &c)
     }
 }
 
