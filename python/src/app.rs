@@ -363,9 +363,8 @@ impl Associator {
         &self,
         py: Python<'py>,
         scan: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyAny>> {
-        let v = to_json(scan)?;
-        let s = Scan::from_json(&v).map_err(|e| input_err(format!("scan: {e}")))?;
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let s = Scan::from_json(&to_json(scan)?).map_err(|e| input_err(format!("scan: {e}")))?;
         let inner = &self.inner;
         let r = py
             .detach(|| inner.associate(&s))
@@ -393,7 +392,7 @@ impl Associator {
         if let Some(m) = r.covered_mass {
             d.set_item("covered_mass", m)?;
         }
-        Ok(d.into_any())
+        Ok(d)
     }
 }
 
