@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use crate::common::{batch_solution, difference, linear_stream};
+use crate::common::{difference, WindowProblem};
 use fg_core::{Key, NoiseModel, Point2, Pose3, Value};
 use fg_factors::io::{read_pose_graph, ReadOptions};
 use fg_solvers::window::split_by_step;
@@ -23,23 +23,15 @@ fn settings(threshold: f64) -> IncrementalSettings {
 
 #[test]
 fn window_equals_batch_on_a_linear_gaussian_problem() {
-    let n = 40;
-    let window = 7;
-    let (factors, initial, newest) = linear_stream(n, 9);
-    let batch = batch_solution(&factors, &initial);
+    let p = WindowProblem::new();
+    let (n, window) = (p.n, p.window);
     let k = |i: usize| Key::pose(0, i as u64);
     for threshold in [1e9, 0.0, 0.05] {
         let mut sm = IncrementalSmoother::new(settings(threshold), window).unwrap();
         let mut marginalized = 0;
         for i in 0..n {
-            let fs = factors
-                .iter()
-                .zip(&newest)
-                .filter(|(_, &t)| t == i)
-                .map(|(f, _)| f.clone())
-                .collect();
-            let value = initial.value(k(i)).unwrap().clone();
-            let r = sm.update(vec![(k(i), value)], fs).unwrap();
+            let value = p.initial.value(k(i)).unwrap().clone();
+            let r = sm.update(vec![(k(i), value)], p.arriving(i)).unwrap();
             marginalized += r.marginalized.len();
             // Without relinearisation only the columns from the oldest step a new factor
             // touches are redone (the loop factors reach back 5 steps).
@@ -53,7 +45,7 @@ fn window_equals_batch_on_a_linear_gaussian_problem() {
         for i in n - window..n {
             let (a, b) = (
                 sm.values().get::<Point2>(k(i)).unwrap(),
-                batch.get::<Point2>(k(i)).unwrap(),
+                p.batch.get::<Point2>(k(i)).unwrap(),
             );
             assert!(
                 (a - b).norm() < 1e-9,

@@ -1,17 +1,15 @@
 //! Sliding-window marginalisation: on a linear-Gaussian problem the window's estimate equals
 //! the batch solution; the prior it leaves is a registered, serialisable factor.
 
-use crate::common::{batch_solution, linear_stream};
+use crate::common::{linear_stream, WindowProblem};
 use fg_core::{FactorGraph, Key, Point2, Values};
 use fg_factors::linearized_prior::PriorJacobian;
 use fg_solvers::{build_solver, marginalize};
 
 #[test]
 fn windowed_solution_equals_batch_on_a_linear_gaussian_problem() {
-    let n = 40;
-    let window = 7;
-    let (factors, initial, newest) = linear_stream(n, 9);
-    let batch = batch_solution(&factors, &initial);
+    let p = WindowProblem::new();
+    let (n, window) = (p.n, p.window);
     // Window: add each variable and its factors, solve, marginalise the oldest beyond `window`.
     let mut g = FactorGraph::new();
     let mut v = Values::new();
@@ -20,11 +18,9 @@ fn windowed_solution_equals_batch_on_a_linear_gaussian_problem() {
     let mut oldest = 0;
     let mut marginalised = 0;
     for i in 0..n {
-        v.set(k(i), *initial.get::<Point2>(k(i)).unwrap());
-        for (f, &t) in factors.iter().zip(&newest) {
-            if t == i {
-                g.add(f.clone()).unwrap();
-            }
+        v.set(k(i), *p.initial.get::<Point2>(k(i)).unwrap());
+        for f in p.arriving(i) {
+            g.add(f).unwrap();
         }
         gn.optimize(&g, &mut v).unwrap();
         if i + 1 - oldest > window {
@@ -40,7 +36,7 @@ fn windowed_solution_equals_batch_on_a_linear_gaussian_problem() {
     for i in oldest..n {
         let (a, b) = (
             v.get::<Point2>(k(i)).unwrap(),
-            batch.get::<Point2>(k(i)).unwrap(),
+            p.batch.get::<Point2>(k(i)).unwrap(),
         );
         assert!((a - b).norm() < 1e-9, "{}: window {a} vs batch {b}", k(i));
     }

@@ -131,6 +131,44 @@ pub fn linear_stream(n: usize, seed: u64) -> (Vec<Box<dyn Factor>>, Values, Vec<
     (fs, v, newest)
 }
 
+/// The window tests' problem: [`linear_stream`]`(40, 9)`, a window of 7 steps, and the batch
+/// solution of all its factors.
+pub struct WindowProblem {
+    pub n: usize,
+    pub window: usize,
+    pub factors: Vec<Box<dyn Factor>>,
+    pub initial: Values,
+    /// Per factor, the newest step it needs.
+    pub newest: Vec<usize>,
+    pub batch: Values,
+}
+
+impl WindowProblem {
+    pub fn new() -> Self {
+        let n = 40;
+        let (factors, initial, newest) = linear_stream(n, 9);
+        let batch = batch_solution(&factors, &initial);
+        Self {
+            n,
+            window: 7,
+            factors,
+            initial,
+            newest,
+            batch,
+        }
+    }
+
+    /// The factors whose newest step is `i`, in order.
+    pub fn arriving(&self, i: usize) -> Vec<Box<dyn Factor>> {
+        self.factors
+            .iter()
+            .zip(&self.newest)
+            .filter(|(_, &t)| t == i)
+            .map(|(f, _)| f.clone())
+            .collect()
+    }
+}
+
 /// The Gauss-Newton solution of all `factors` from `initial` (the batch reference of the
 /// window tests).
 pub fn batch_solution(factors: &[Box<dyn Factor>], initial: &Values) -> Values {
