@@ -27,6 +27,11 @@ fn assert_error_says(solver: &str, g: &FactorGraph, v: &mut Values, parts: &[&st
     assert!(parts.iter().all(|p| msg.contains(p)), "{msg}");
 }
 
+/// The message building `solver` with `settings` fails with.
+fn settings_error(solver: &str, settings: &serde_json::Value) -> String {
+    build_solver(solver, settings).err().unwrap().to_string()
+}
+
 fn fixture(name: &str) -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/fixtures")
@@ -259,39 +264,27 @@ fn non_finite_values_name_the_factor() {
 #[test]
 fn solver_registry_and_settings_errors() {
     fg_solvers::link();
-    let e = build_solver("newton", &serde_json::json!({}))
-        .err()
-        .unwrap()
-        .to_string();
+    let e = settings_error("newton", &serde_json::json!({}));
     assert!(
         e.contains("unknown solver `newton`")
             && e.contains("levenberg-marquardt")
             && e.contains("gauss-newton"),
         "{e}"
     );
-    let e = build_solver(
+    let e = settings_error(
         "levenberg-marquardt",
         &serde_json::json!({"lambda_factor": 0.5}),
-    )
-    .err()
-    .unwrap()
-    .to_string();
+    );
     assert!(
         e.contains("lambda_factor") && e.contains("greater than 1"),
         "{e}"
     );
-    let e = build_solver("gauss-newton", &serde_json::json!({"max_iter": 3}))
-        .err()
-        .unwrap()
-        .to_string();
+    let e = settings_error("gauss-newton", &serde_json::json!({"max_iter": 3}));
     assert!(e.contains("unknown field `max_iter`"), "{e}");
-    let e = build_solver(
+    let e = settings_error(
         "gauss-newton",
         &serde_json::json!({"relative_tolerance": -1.0}),
-    )
-    .err()
-    .unwrap()
-    .to_string();
+    );
     assert!(e.contains("relative_tolerance"), "{e}");
 }
 
