@@ -13,7 +13,7 @@ use std::fmt::Debug;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
-use crate::registry::{FieldDoc, Plugin, RegistryError, Schema};
+use crate::registry::{FieldDoc, RegistryError, Schema};
 use crate::values::Value;
 
 /// A variable type defined outside fg-core. Its stored fields are its serde form, documented by
@@ -164,29 +164,12 @@ pub struct VariablePlugin {
 
 inventory::collect!(VariablePlugin);
 
-impl Debug for VariablePlugin {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("VariablePlugin")
-            .field("name", &self.name)
-            .finish_non_exhaustive()
-    }
-}
-
-impl Plugin for VariablePlugin {
-    const CATEGORY: &'static str = "variable";
-    fn name(&self) -> &'static str {
-        self.name
-    }
-    fn description(&self) -> &'static str {
-        self.description
-    }
-    fn config_fields(&self) -> Vec<FieldDoc> {
-        (self.fields)()
-    }
-    fn default_config(&self) -> serde_json::Value {
-        serde_json::Value::Null
-    }
-}
+crate::registry_entry!(
+    VariablePlugin,
+    "variable",
+    |self| (self.fields)(),
+    serde_json::Value::Null
+);
 
 fn load<T: Manifold>(v: serde_json::Value) -> Result<Value, String> {
     let x: T =

@@ -304,29 +304,12 @@ pub struct FactorPlugin {
 
 inventory::collect!(FactorPlugin);
 
-impl std::fmt::Debug for FactorPlugin {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("FactorPlugin")
-            .field("name", &self.name)
-            .finish_non_exhaustive()
-    }
-}
-
-impl Plugin for FactorPlugin {
-    const CATEGORY: &'static str = "factor";
-    fn name(&self) -> &'static str {
-        self.name
-    }
-    fn description(&self) -> &'static str {
-        self.description
-    }
-    fn config_fields(&self) -> Vec<FieldDoc> {
-        (self.config_fields)()
-    }
-    fn default_config(&self) -> serde_json::Value {
-        (self.default_config)()
-    }
-}
+crate::registry_entry!(
+    FactorPlugin,
+    "factor",
+    |self| (self.config_fields)(),
+    (self.default_config)()
+);
 
 /// A factor type that registers itself: implement this and call [`crate::register_factor!`].
 pub trait FactorKind: Factor + Clone + DeserializeOwned + Sized + 'static {
@@ -497,9 +480,42 @@ macro_rules! register_factor {
     };
 }
 
+/// `Debug` (the type and the entry's name) and [`Plugin`] for a registry entry type `$ty` with
+/// `name` and `description` fields: `$fields` and `$default` give its configuration's
+/// documented fields and default, read from the entry `$s` (`self`).
+#[doc(hidden)]
+#[macro_export]
+macro_rules! registry_entry {
+    ($ty:ident, $category:literal, |$s:ident| $fields:expr, $default:expr) => {
+        impl ::std::fmt::Debug for $ty {
+            fn fmt(&self, f: &mut ::std::fmt::Formatter<'_>) -> ::std::fmt::Result {
+                f.debug_struct(stringify!($ty))
+                    .field("name", &self.name)
+                    .finish_non_exhaustive()
+            }
+        }
+
+        impl $crate::Plugin for $ty {
+            const CATEGORY: &'static str = $category;
+            fn name(&self) -> &'static str {
+                self.name
+            }
+            fn description(&self) -> &'static str {
+                self.description
+            }
+            fn config_fields(&$s) -> Vec<$crate::FieldDoc> {
+                $fields
+            }
+            fn default_config(&$s) -> $crate::serde_json::Value {
+                $default
+            }
+        }
+    };
+}
+
 /// Declares a plugin category: a registry entry struct `$name` (`name`, `description`,
 /// `config_fields`, `default_config`, and `build` of type `$build`), collected by `inventory`,
-/// implementing [`Plugin`], with `$name::all()` listing the registered entries by name and
+/// implementing `Debug` and [`Plugin`], with `$name::all()` listing the registered entries by name and
 /// `$name::find(name)` looking one up (an unknown name lists the known ones).
 ///
 /// `fg_core::plugin_category!(/// doc
@@ -520,21 +536,12 @@ macro_rules! plugin_category {
 
         $crate::inventory::collect!($name);
 
-        impl $crate::Plugin for $name {
-            const CATEGORY: &'static str = $category;
-            fn name(&self) -> &'static str {
-                self.name
-            }
-            fn description(&self) -> &'static str {
-                self.description
-            }
-            fn config_fields(&self) -> Vec<$crate::FieldDoc> {
-                (self.config_fields)()
-            }
-            fn default_config(&self) -> $crate::serde_json::Value {
-                (self.default_config)()
-            }
-        }
+        $crate::registry_entry!(
+            $name,
+            $category,
+            |self| (self.config_fields)(),
+            (self.default_config)()
+        );
 
         impl $name {
             /// Every registered entry of this category, sorted by name.
