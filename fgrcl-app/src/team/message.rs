@@ -230,15 +230,7 @@ impl TeamMessage {
     /// The checks every received message passes before it reaches an estimator.
     pub fn validate(&self, rx: &Receiver) -> Result<(), MessageError> {
         let h = &self.header;
-        if h.schema != SCHEMA {
-            return Err(MessageError::Schema { found: h.schema });
-        }
-        if h.team != rx.team {
-            return Err(MessageError::Team {
-                found: cut(&h.team),
-                expected: rx.team.clone(),
-            });
-        }
+        check_schema_and_team((h.schema, SCHEMA), (&h.team, &rx.team))?;
         let sender = h.robot as usize;
         if sender >= rx.robots {
             return Err(MessageError::Roster {
@@ -418,6 +410,24 @@ pub(crate) fn decode_versioned<T: serde::de::DeserializeOwned>(
 }
 
 /// A foreign string cut for an error message.
+/// The first checks of a received message: its schema `(found, expected)`, and its team
+/// `(found, the receiver's)`.
+pub(crate) fn check_schema_and_team(
+    schema: (u16, u16),
+    team: (&str, &str),
+) -> Result<(), MessageError> {
+    if schema.0 != schema.1 {
+        return Err(MessageError::Schema { found: schema.0 });
+    }
+    if team.0 != team.1 {
+        return Err(MessageError::Team {
+            found: cut(team.0),
+            expected: team.1.to_string(),
+        });
+    }
+    Ok(())
+}
+
 pub(crate) fn cut(s: &str) -> String {
     if s.chars().count() <= 40 {
         s.to_string()

@@ -17,7 +17,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::message::{cut, decode_versioned, encode, Encoding, MessageError};
+use super::message::{check_schema_and_team, decode_versioned, encode, Encoding, MessageError};
 
 /// The sensor schema this build writes and reads.
 pub const SENSOR_SCHEMA: u16 = 1;
@@ -178,15 +178,7 @@ impl SensorMessage {
     }
 
     fn validate(&self, on: Stream, rx: &SensorReceiver) -> Result<(), MessageError> {
-        if self.schema != SENSOR_SCHEMA {
-            return Err(MessageError::Schema { found: self.schema });
-        }
-        if self.team != rx.team {
-            return Err(MessageError::Team {
-                found: cut(&self.team),
-                expected: rx.team.clone(),
-            });
-        }
+        check_schema_and_team((self.schema, SENSOR_SCHEMA), (&self.team, &rx.team))?;
         if self.robot as usize != rx.me {
             return Err(MessageError::Inconsistent(format!(
                 "sensor message of robot {} on robot {}'s key",
