@@ -287,6 +287,13 @@ mod tests {
         assert!(oracle < none, "oracle {oracle} none {none}");
     }
 
+    /// The MRCLAM fixture run (one thread) with `sets`, every measurement accounted for.
+    fn mrclam_run(sets: &[&str]) -> RunResult {
+        let r = run1(&mrclam(sets)).unwrap();
+        balanced(&r);
+        r
+    }
+
     fn mrclam(sets: &[&str]) -> Config {
         fg_factors::link();
         fg_solvers::link();
@@ -309,12 +316,10 @@ mod tests {
         assert_eq!(r.robots.len(), 5);
         // About 60 s at 5 Hz.
         assert!((300..=310).contains(&r.times.len()), "{}", r.times.len());
-        let alone = run1(&mrclam(&[
+        let alone = mrclam_run(&[
             "front_end.uwb.enabled=false",
             "front_end.detection.enabled=false",
-        ]))
-        .unwrap();
-        balanced(&alone);
+        ]);
         for (i, (e, a)) in r.errors.iter().zip(&alone.errors).enumerate() {
             assert!(e.finite && e.position_rmse < 0.5, "robot {i}: {e:?}");
             // Cooperation keeps the formation far better than odometry alone.
@@ -342,8 +347,7 @@ mod tests {
             }
         }
         // Landmarks as a map: every landmark observation becomes a factor.
-        let m = run1(&mrclam(&["source.mrclam.landmarks=\"map\""])).unwrap();
-        balanced(&m);
+        let m = mrclam_run(&["source.mrclam.landmarks=\"map\""]);
         assert!(
             m.robots
                 .iter()
@@ -425,8 +429,7 @@ mod tests {
     #[test]
     fn self_calibrating_odometry_on_real_data() {
         let sets = ["front_end.odometry.kind=\"between_pose2_scaled\""];
-        let r = run1(&mrclam(&sets)).unwrap();
-        balanced(&r);
+        let r = mrclam_run(&sets);
         for (i, (t, e)) in r.robots.iter().zip(&r.errors).enumerate() {
             assert!(e.finite && e.position_rmse < 0.5, "robot {i}: {e:?}");
             // Weakly observable in 60 s (the whole dataset gives 0.92-0.96 forward, 0.85-0.94
@@ -462,12 +465,10 @@ mod tests {
     #[test]
     fn incremental_smoother_matches_the_batch_window_on_real_data() {
         let batch = run1(&mrclam(&[])).unwrap();
-        let inc = run1(&mrclam(&[
+        let inc = mrclam_run(&[
             "back_end.smoother=\"incremental\"",
             "back_end.incremental.max_iterations=5",
-        ]))
-        .unwrap();
-        balanced(&inc);
+        ]);
         for (i, (a, b)) in inc.errors.iter().zip(&batch.errors).enumerate() {
             assert!(a.finite, "robot {i}: {a:?}");
             assert!(
@@ -505,8 +506,7 @@ mod tests {
         // the same association, and the estimates of the planar range-bearing pipeline.
         let odo = "front_end.odometry.kind=\"between_pose2\"";
         let m2 = run1(&mrclam(&[odo])).unwrap();
-        let m3 = run1(&mrclam(&[odo, "back_end.state=\"pose3\""])).unwrap();
-        balanced(&m3);
+        let m3 = mrclam_run(&[odo, "back_end.state=\"pose3\""]);
         for (t2, t3) in m2.robots.iter().zip(&m3.robots) {
             assert_eq!(t2.detections_validated, t3.detections_validated);
         }
