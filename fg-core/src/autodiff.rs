@@ -8,8 +8,6 @@
 //! of block `k` is the derivative part of `r_i`. One pass per variable, each carrying as many
 //! derivative directions as that variable's tangent dimension.
 
-use std::ops::Mul;
-
 use nalgebra::{Matrix3, RealField, SMatrix, SVector, Vector2, Vector3};
 pub use num_dual::DualSVec64;
 use num_dual::{Derivative, DualVec};
@@ -17,16 +15,15 @@ use num_dual::{Derivative, DualVec};
 use crate::manifold::{Point2, Point3, Pose2, Pose3, PoseChart, Rot3};
 use crate::typed::{Fixed, Inputs, Jacobians, Model, Vars};
 
-/// A scalar a residual can be written over: `f64`, or a dual number (`x * a` with `a: f64`
-/// scales the value and every derivative).
-pub trait Real: RealField + Copy + Mul<f64, Output = Self> {
+/// A scalar a residual can be written over: `f64`, or a dual number.
+pub trait Real: RealField + Copy {
     /// The constant `x`.
     fn c(x: f64) -> Self {
         nalgebra::convert(x)
     }
 }
 
-impl<T: RealField + Copy + Mul<f64, Output = T>> Real for T {}
+impl<T: RealField + Copy> Real for T {}
 
 /// A variable that autodiff can perturb: its value over a scalar `T`.
 pub trait Lift: Fixed {

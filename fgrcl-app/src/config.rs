@@ -109,6 +109,9 @@ pub struct FrontEndConfig {
     pub detection: FactorRole,
     /// Known-map landmark observations (sources with a map).
     pub landmark: FactorRole,
+    /// Gate probability of a landmark observation: the χ² quantile (2 degrees of freedom) on
+    /// its innovation at the predicted pose; 1 disables the gate.
+    pub landmark_gate: f64,
     /// σ (m, m, rad) of the prior on every robot's known start pose (the gauge).
     pub start_prior_sigmas: [f64; 3],
     /// Pose3 state: σ of roll, pitch (rad) and z (m) in the odometry and priors.
@@ -127,6 +130,7 @@ impl Default for FrontEndConfig {
             uwb: FactorRole::new("range_pose2"),
             detection: FactorRole::new("bearing_world_pose2"),
             landmark: FactorRole::new("range_bearing_landmark2"),
+            landmark_gate: 0.999,
             start_prior_sigmas: [0.01, 0.01, 0.001],
             out_of_plane_sigma: 0.001,
             odometry_scale_sigmas: [0.1, 0.1],

@@ -56,6 +56,7 @@ outcomes! {
     LandmarkRejectedAfterLastKeyframe = "landmark.rejected.after_last_keyframe",
     LandmarkRejectedBetweenKeyframes = "landmark.rejected.between_keyframes",
     LandmarkRejectedDisabled = "landmark.rejected.disabled",
+    LandmarkRejectedGatedOut = "landmark.rejected.gated_out",
     LandmarkRejectedIgnored = "landmark.rejected.ignored",
     LandmarkRejectedLate = "landmark.rejected.late",
     LandmarkRejectedNodeDown = "landmark.rejected.node_down",

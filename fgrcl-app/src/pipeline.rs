@@ -346,7 +346,7 @@ mod tests {
                 assert_eq!(a.estimate, b.estimate, "{threads} threads");
             }
         }
-        // Landmarks as a map: every landmark observation becomes a factor.
+        // Landmarks as a map: the landmark observations become factors.
         let m = mrclam_run(&["source.mrclam.landmarks=\"map\""]);
         assert!(
             m.robots
@@ -526,5 +526,52 @@ mod tests {
             .unwrap_err()
             .to_string()
             .starts_with("source.mrclam.landmarks"));
+    }
+
+    /// A landmark observation the map contradicts (a planted copy of one with its bearing
+    /// turned by π, like the dataset's barcodes seen behind the camera) is gated out and
+    /// counted; with the gate off it is used.
+    #[test]
+    fn a_landmark_observation_the_map_contradicts_is_gated_out() {
+        let fixture = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mrclam6_60s");
+        let dir = std::env::temp_dir().join(format!("fgrcl-gate-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for e in std::fs::read_dir(fixture).unwrap() {
+            let e = e.unwrap();
+            std::fs::copy(e.path(), dir.join(e.file_name())).unwrap();
+        }
+        // Robot 0's first observation of landmark 14 (barcode 61) 30 s in, then its copy.
+        let path = dir.join("Robot1_Measurement.dat");
+        let mut planted = false;
+        let mut out = String::new();
+        for line in std::fs::read_to_string(&path).unwrap().lines() {
+            out += line;
+            out += "\n";
+            let v: Vec<f64> = line
+                .split_whitespace()
+                .filter_map(|x| x.parse().ok())
+                .collect();
+            if !planted && v.len() == 4 && v[1] == 61.0 && v[0] > 1248444220.0 {
+                let b = fg_core::manifold::wrap_angle(v[3] + std::f64::consts::PI);
+                out += &format!("{:.3}\t61\t{}\t{b:.3}\n", v[0], v[2]);
+                planted = true;
+            }
+        }
+        assert!(planted);
+        std::fs::write(&path, out).unwrap();
+        let at = format!("source.mrclam.path=\"{}\"", dir.display());
+        let map = "source.mrclam.landmarks=\"map\"";
+        let gated = mrclam_run(&[&at, map]);
+        let open = mrclam_run(&[&at, map, "front_end.landmark_gate=1.0"]);
+        std::fs::remove_dir_all(&dir).unwrap();
+        let count = |r: &RunResult, i: usize, what: &str| r.robots[i].counts.get(what);
+        assert!(count(&gated, 0, "landmark.rejected.gated_out") >= 1);
+        for i in 0..5 {
+            assert_eq!(count(&open, i, "landmark.rejected.gated_out"), 0);
+        }
+        assert_eq!(
+            count(&open, 0, "landmark.used"),
+            count(&gated, 0, "landmark.used") + count(&gated, 0, "landmark.rejected.gated_out")
+        );
     }
 }

@@ -36,6 +36,10 @@ fn set_overrides_and_errors_name_the_path() {
     for (set, want) in [
         ("association.p_d=1.5", "association.p_d"),
         ("association.pd=0.5", "association"),
+        (
+            "front_end.landmark_gate=0.0",
+            "front_end.landmark_gate: must be in (0, 1]",
+        ),
         ("back_end.window=0", "back_end.window"),
         ("back_end.window=\"ten\"", "back_end.window"),
         ("association.method=magic", "association.method"),

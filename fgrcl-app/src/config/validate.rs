@@ -77,6 +77,13 @@ impl FrontEndConfig {
         if self.keyframe_every == 0 {
             return Err(field("front_end.keyframe_every", "must be at least 1"));
         }
+        let g = self.landmark_gate;
+        if !(g.is_finite() && g > 0.0 && g <= 1.0) {
+            return Err(field(
+                "front_end.landmark_gate",
+                format!("must be in (0, 1], got {g}"),
+            ));
+        }
         let indexed = |name: &'static str, v: &[f64]| {
             let v: Vec<(String, f64)> = v
                 .iter()

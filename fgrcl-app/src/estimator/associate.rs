@@ -17,7 +17,7 @@ use fg_solvers::Covariances;
 
 /// The validation gate `γ` for gate probability `p_g` on a `dim`-dimensional measurement: the
 /// χ² quantile with `dim` degrees of freedom (range and bearing: 2); none for `p_g = 1`.
-fn gate(p_g: f64, dim: usize) -> f64 {
+pub(super) fn gate(p_g: f64, dim: usize) -> f64 {
     if p_g < 1.0 {
         chi2_quantile(p_g, dim as f64)
     } else {

@@ -4,9 +4,11 @@
 
 use std::time::Instant;
 
+use fg_core::factor::Factor;
 use fg_core::manifold::se2::adjoint2;
 use fg_core::{Key, Pose2};
 use fg_solvers::Covariances;
+use nalgebra::{DMatrix, DVector, Matrix3};
 
 use super::cpu::thread_cpu_seconds;
 use super::inputs::RobotStream;
@@ -72,9 +74,65 @@ impl RobotEstimator {
                 continue;
             }
             let f = self.front.landmark(pose(me, k), key, o.range, o.bearing)?;
+            if !self.landmark_in_gate(k, own, f.as_ref()) {
+                self.track.counts.add(Outcome::LandmarkRejectedGatedOut, 1);
+                continue;
+            }
             self.add_or_wait(k, vec![pose(me, k), key], f, LANDMARK)?;
         }
         Ok(())
+    }
+
+    /// The own pose's covariance at keyframe `k` before its update: the last one propagated
+    /// through this keyframe's odometry, `Ad(z⁻¹) P Ad(z⁻¹)ᵀ + Q` (conservative).
+    fn predicted_own_cov(&self, k: usize, own: &RobotStream) -> Matrix3<f64> {
+        match &own.odometry[k] {
+            Some(odo) => {
+                let ad = adjoint2(&self.scaled(self.id, &odo.z).inverse());
+                ad * self.own_cov * ad.transpose() + odo.cov
+            }
+            None => self.own_cov,
+        }
+    }
+
+    /// Whether a landmark observation's factor `f` on (own pose, landmark) is inside the gate
+    /// `rᵀ S⁻¹ r ≤ γ` at the predicted pose: `r` its whitened residual, `S = I + J P Jᵀ` with `J`
+    /// the whitened Jacobian of the pose block and `P` the predicted own covariance (the map's
+    /// landmarks are held by surveyed priors: their uncertainty is left out). A factor whose
+    /// variables are not all in the window yet is not gated here.
+    fn landmark_in_gate(&self, k: usize, own: &RobotStream, f: &dyn Factor) -> bool {
+        if self.landmark_gate.is_infinite() {
+            return true;
+        }
+        let values = self.smoother.values();
+        let dims: Result<Vec<usize>, _> = f
+            .keys()
+            .iter()
+            .map(|&key| values.value(key).map(|v| v.dim()))
+            .collect();
+        let Ok(dims) = dims else {
+            return true;
+        };
+        if dims.first() != Some(&3) {
+            // The gate is planar, as the known map is (`back_end.state = "pose2"`).
+            return true;
+        }
+        let (m, cols) = (f.dim(), dims.iter().sum::<usize>());
+        let (mut r, mut j) = (vec![0.0; m], vec![0.0; m * cols]);
+        if f.evaluate(values, &mut r, Some(&mut j)).is_err() {
+            return false;
+        }
+        f.noise().whiten(&mut r);
+        f.noise().whiten_jacobian(&mut j);
+        let jp = DMatrix::from_column_slice(m, 3, &j[..3 * m]);
+        let p = self.predicted_own_cov(k, own);
+        let p = DMatrix::from_fn(3, 3, |a, b| p[(a, b)]);
+        let s = DMatrix::identity(m, m) + &jp * p * jp.transpose();
+        let r = DVector::from_vec(r);
+        match s.cholesky() {
+            Some(c) => r.dot(&c.solve(&r)) <= self.landmark_gate,
+            None => false,
+        }
     }
 
     /// Pending factors whose poses arrived are added; those that fell out of the window are
@@ -148,12 +206,7 @@ impl RobotEstimator {
             .and_then(|m| self.smoother.joint_covariance(m, &[pose(me, k)]).ok())
         {
             Some(c) => self.own_cov = to_matrix3(&self.planar(c, 1)),
-            None => {
-                if let Some(odo) = &own.odometry[k] {
-                    let ad = adjoint2(&self.scaled(me, &odo.z).inverse());
-                    self.own_cov = ad * self.own_cov * ad.transpose() + odo.cov;
-                }
-            }
+            None => self.own_cov = self.predicted_own_cov(k, own),
         }
         self.track.estimate.push(x);
         self.track.odometry_scale = self

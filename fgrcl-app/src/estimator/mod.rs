@@ -160,6 +160,8 @@ pub struct RobotEstimator {
     own_cov: Matrix3<f64>,
     start_poses: Vec<Pose2>,
     landmarks: Vec<crate::scenario::recording::MapLandmark>,
+    /// The χ² threshold of a landmark observation's innovation (`front_end.landmark_gate`).
+    landmark_gate: f64,
     half_fov: f64,
     detection_range: f64,
     pub track: RobotTrack,
@@ -238,6 +240,7 @@ impl RobotEstimator {
             )),
             start_poses: setup.start_poses.clone(),
             landmarks: setup.landmarks.clone(),
+            landmark_gate: associate::gate(c.front_end.landmark_gate, 2),
             half_fov: setup.half_fov,
             detection_range: setup.detection_range,
             track,
