@@ -12,71 +12,10 @@ impl IncrementalSmoother {
             .collect();
         touching.sort_unstable();
         touching.dedup();
-        // Blanket in (step, offset) order.
-        let mut blanket: Vec<Key> = Vec::new();
-        for &id in &touching {
-            for k in self.graph.get(id).expect("live factor").keys() {
-                if self.vars[k].step != self.blocks[0].step && !blanket.contains(k) {
-                    blanket.push(*k);
-                }
-            }
-        }
-        blanket.sort_by_key(|k| (self.vars[k].step, self.vars[k].off));
-        let mut boff = vec![0];
-        for k in &blanket {
-            boff.push(boff.last().unwrap() + self.vars[k].dim);
-        }
+        let (blanket, boff) = self.blanket(&touching);
         let nb = *boff.last().unwrap();
-        let index: KeyMap<usize> = blanket.iter().enumerate().map(|(i, &k)| (k, i)).collect();
-        let mut lambda = DMatrix::<f64>::zeros(nb, nb);
-        let mut gamma = DVector::<f64>::zeros(nb);
-        // Σ_{f∋M} H_f|_BB, g_f|_B.
-        let mut at: Vec<(usize, usize, usize)> = Vec::new();
-        for &id in &touching {
-            let f = self.graph.get(id).expect("live factor");
-            let lin = &self.lins[&id];
-            at.clear();
-            let mut c = 0;
-            for k in f.keys() {
-                let d = self.vars[k].dim;
-                if let Some(&i) = index.get(k) {
-                    at.push((boff[i], d, c));
-                }
-                c += d;
-            }
-            let w = c;
-            for &(ob, db, cb) in &at {
-                for q in 0..db {
-                    gamma[ob + q] += lin.g[cb + q];
-                    for &(oa, da, ca) in &at {
-                        for r in 0..da {
-                            lambda[(oa + r, ob + q)] += lin.h[(cb + q) * w + ca + r];
-                        }
-                    }
-                }
-            }
-        }
-        // U_MB = L_BMᵀ: the blanket's columns of the leaving block's U.
-        let b0 = &self.blocks[0];
-        let n0 = b0.dim;
-        let mut umb = vec![0.0; n0 * nb];
-        for (i, k) in blanket.iter().enumerate() {
-            let v = &self.vars[k];
-            let r = b0
-                .rows
-                .binary_search(&v.step)
-                .expect("blanket in the pattern");
-            let src = &b0.right[r][v.off * n0..(v.off + v.dim) * n0];
-            umb[boff[i] * n0..(boff[i] + v.dim) * n0].copy_from_slice(src);
-        }
-        let umb = MatRef::from_column_major_slice(&umb, n0, nb);
-        {
-            let lam = MatMut::from_column_major_slice_mut(lambda.as_mut_slice(), nb, nb);
-            matmul(lam, Accum::Add, umb.transpose(), umb, -1.0, Par::Seq);
-            let gam = MatMut::from_column_major_slice_mut(gamma.as_mut_slice(), nb, 1);
-            let y0 = MatRef::from_column_major_slice(&b0.y, n0, 1);
-            matmul(gam, Accum::Add, umb.transpose(), y0, 1.0, Par::Seq);
-        }
+        let (mut lambda, mut gamma) = self.blanket_information(&touching, &blanket, &boff);
+        self.subtract_leaving(&blanket, &boff, &mut lambda, &mut gamma);
         let lambda = DMatrix::from_fn(nb, nb, |a, b| 0.5 * (lambda[(a, b)] + lambda[(b, a)]));
         let blanket_values: Vec<Value> = blanket
             .iter()
@@ -129,5 +68,93 @@ impl IncrementalSmoother {
             None => {}
         }
         Ok(out)
+    }
+
+    /// The Markov blanket of the leaving step (the other variables of the factors touching
+    /// it), in (step, offset) order, and each one's offset in the blanket's vector.
+    fn blanket(&self, touching: &[FactorId]) -> (Vec<Key>, Vec<usize>) {
+        let mut blanket: Vec<Key> = Vec::new();
+        for &id in touching {
+            for k in self.graph.get(id).expect("live factor").keys() {
+                if self.vars[k].step != self.blocks[0].step && !blanket.contains(k) {
+                    blanket.push(*k);
+                }
+            }
+        }
+        blanket.sort_by_key(|k| (self.vars[k].step, self.vars[k].off));
+        let mut boff = vec![0];
+        for k in &blanket {
+            boff.push(boff.last().unwrap() + self.vars[k].dim);
+        }
+        (blanket, boff)
+    }
+
+    /// `Σ_{f∋M} H_f|_BB` and `g_f|_B`: the touching factors' information on the blanket.
+    fn blanket_information(
+        &self,
+        touching: &[FactorId],
+        blanket: &[Key],
+        boff: &[usize],
+    ) -> (DMatrix<f64>, DVector<f64>) {
+        let nb = *boff.last().unwrap();
+        let index: KeyMap<usize> = blanket.iter().enumerate().map(|(i, &k)| (k, i)).collect();
+        let mut lambda = DMatrix::<f64>::zeros(nb, nb);
+        let mut gamma = DVector::<f64>::zeros(nb);
+        let mut at: Vec<(usize, usize, usize)> = Vec::new();
+        for &id in touching {
+            let f = self.graph.get(id).expect("live factor");
+            let lin = &self.lins[&id];
+            at.clear();
+            let mut c = 0;
+            for k in f.keys() {
+                let d = self.vars[k].dim;
+                if let Some(&i) = index.get(k) {
+                    at.push((boff[i], d, c));
+                }
+                c += d;
+            }
+            let w = c;
+            for &(ob, db, cb) in &at {
+                for q in 0..db {
+                    gamma[ob + q] += lin.g[cb + q];
+                    for &(oa, da, ca) in &at {
+                        for r in 0..da {
+                            lambda[(oa + r, ob + q)] += lin.h[(cb + q) * w + ca + r];
+                        }
+                    }
+                }
+            }
+        }
+        (lambda, gamma)
+    }
+
+    /// `Λ −= U_MBᵀ U_MB`, `γ += U_MBᵀ y_M`, with `U_MB = L_BMᵀ` the blanket's columns of the
+    /// leaving block's row of the factor and `y_M` its right-hand side.
+    fn subtract_leaving(
+        &self,
+        blanket: &[Key],
+        boff: &[usize],
+        lambda: &mut DMatrix<f64>,
+        gamma: &mut DVector<f64>,
+    ) {
+        let nb = *boff.last().unwrap();
+        let b0 = &self.blocks[0];
+        let n0 = b0.dim;
+        let mut umb = vec![0.0; n0 * nb];
+        for (i, k) in blanket.iter().enumerate() {
+            let v = &self.vars[k];
+            let r = b0
+                .rows
+                .binary_search(&v.step)
+                .expect("blanket in the pattern");
+            let src = &b0.right[r][v.off * n0..(v.off + v.dim) * n0];
+            umb[boff[i] * n0..(boff[i] + v.dim) * n0].copy_from_slice(src);
+        }
+        let umb = MatRef::from_column_major_slice(&umb, n0, nb);
+        let lam = MatMut::from_column_major_slice_mut(lambda.as_mut_slice(), nb, nb);
+        matmul(lam, Accum::Add, umb.transpose(), umb, -1.0, Par::Seq);
+        let gam = MatMut::from_column_major_slice_mut(gamma.as_mut_slice(), nb, 1);
+        let y0 = MatRef::from_column_major_slice(&b0.y, n0, 1);
+        matmul(gam, Accum::Add, umb.transpose(), y0, 1.0, Par::Seq);
     }
 }
