@@ -151,9 +151,10 @@ impl FieldError {
 
     /// `v` in `[0, 1)` (a fraction), or the error naming `path`.
     pub fn fraction(path: &str, v: f64) -> Result<(), FieldError> {
-        match (0.0..1.0).contains(&v) {
-            true => Ok(()),
-            false => Err(Self::new(path, format!("must be in [0, 1), got {v}"))),
+        if (0.0..1.0).contains(&v) {
+            Ok(())
+        } else {
+            Err(Self::new(path, format!("must be in [0, 1), got {v}")))
         }
     }
 

@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-use fg_core::factor::Factor;
+use fg_core::factor::{jacobian_cols, Factor};
 use fg_core::manifold::se2::adjoint2;
 use fg_core::{Key, Pose2};
 use fg_solvers::Covariances;
@@ -67,14 +67,20 @@ impl RobotEstimator {
             let f = self.front.uwb(pose(r.a, k), pose(r.b, k), r.range)?;
             self.add_or_wait(k, vec![pose(r.a, k), pose(r.b, k)], f, UWB)?;
         }
-        for o in &own.landmark_observations[k] {
+        let observations = &own.landmark_observations[k];
+        let p = if observations.is_empty() {
+            Matrix3::zeros()
+        } else {
+            self.predicted_own_cov(k, own)
+        };
+        for o in observations {
             let key = Key::landmark(o.landmark as u64);
             if !self.has(key) {
                 self.track.counts.add(Outcome::LandmarkRejectedNotInMap, 1);
                 continue;
             }
             let f = self.front.landmark(pose(me, k), key, o.range, o.bearing)?;
-            if !self.landmark_in_gate(k, own, f.as_ref()) {
+            if !self.landmark_in_gate(f.as_ref(), &p) {
                 self.track.counts.add(Outcome::LandmarkRejectedGatedOut, 1);
                 continue;
             }
@@ -100,24 +106,20 @@ impl RobotEstimator {
     /// the whitened Jacobian of the pose block and `P` the predicted own covariance (the map's
     /// landmarks are held by surveyed priors: their uncertainty is left out). A factor whose
     /// variables are not all in the window yet is not gated here.
-    fn landmark_in_gate(&self, k: usize, own: &RobotStream, f: &dyn Factor) -> bool {
+    fn landmark_in_gate(&self, f: &dyn Factor, p: &Matrix3<f64>) -> bool {
         if self.landmark_gate.is_infinite() {
             return true;
         }
         let values = self.smoother.values();
-        let dims: Result<Vec<usize>, _> = f
-            .keys()
-            .iter()
-            .map(|&key| values.value(key).map(|v| v.dim()))
-            .collect();
-        let Ok(dims) = dims else {
+        let Ok(cols) = jacobian_cols(f, values) else {
             return true;
         };
-        if dims.first() != Some(&3) {
+        let pose = f.keys().first().and_then(|&key| values.value(key).ok());
+        if pose.map(|v| v.dim()) != Some(3) {
             // The gate is planar, as the known map is (`back_end.state = "pose2"`).
             return true;
         }
-        let (m, cols) = (f.dim(), dims.iter().sum::<usize>());
+        let m = f.dim();
         let (mut r, mut j) = (vec![0.0; m], vec![0.0; m * cols]);
         if f.evaluate(values, &mut r, Some(&mut j)).is_err() {
             return false;
@@ -125,7 +127,6 @@ impl RobotEstimator {
         f.noise().whiten(&mut r);
         f.noise().whiten_jacobian(&mut j);
         let jp = DMatrix::from_column_slice(m, 3, &j[..3 * m]);
-        let p = self.predicted_own_cov(k, own);
         let p = DMatrix::from_fn(3, 3, |a, b| p[(a, b)]);
         let s = DMatrix::identity(m, m) + &jp * p * jp.transpose();
         let r = DVector::from_vec(r);

@@ -409,7 +409,6 @@ pub(crate) fn decode_versioned<T: serde::de::DeserializeOwned>(
     }
 }
 
-/// A foreign string cut for an error message.
 /// The first checks of a received message: its schema `(found, expected)`, and its team
 /// `(found, the receiver's)`.
 pub(crate) fn check_schema_and_team(
@@ -428,6 +427,7 @@ pub(crate) fn check_schema_and_team(
     Ok(())
 }
 
+/// A foreign string cut for an error message.
 pub(crate) fn cut(s: &str) -> String {
     if s.chars().count() <= 40 {
         s.to_string()
