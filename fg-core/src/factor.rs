@@ -39,6 +39,9 @@ pub enum FactorError {
     },
 }
 
+/// What evaluating or validating a factor returns.
+pub type FactorResult<T = ()> = Result<T, FactorError>;
+
 /// Formats keys as `x0:1, x0:2`.
 pub fn format_keys(keys: &[Key]) -> String {
     keys.iter()
@@ -74,7 +77,7 @@ pub trait Factor: erased_serde::Serialize + Send + Sync + std::fmt::Debug {
         values: &Values,
         residual: &mut [f64],
         jacobian: Option<&mut [f64]>,
-    ) -> Result<(), FactorError>;
+    ) -> FactorResult;
     /// Checks the measurement (finite, right dimensions); the noise dimension is checked by
     /// [`validate_factor`].
     fn validate(&self) -> Result<(), FactorError>;

@@ -36,7 +36,7 @@ pub mod typed;
 pub mod values;
 
 pub use builder::{FactorBuilder, Measured, Reading};
-pub use factor::{Factor, FactorError};
+pub use factor::{Factor, FactorError, FactorResult};
 pub use fg_derive::Schema;
 pub use graph::{FactorGraph, FactorId, GraphError};
 pub use jacobian_check::{check_jacobians, CheckOptions, JacobianReport};

@@ -1,6 +1,6 @@
 //! Keys, values, noise models, robust kernels, the graph and the Jacobian checker.
 
-use fg_core::factor::{error, linearize, put_block, Factor, FactorError};
+use fg_core::factor::{error, linearize, put_block, Factor, FactorError, FactorResult};
 use fg_core::{
     check_jacobians, CheckOptions, FactorGraph, FactorId, Key, NoiseModel, NoiseSpec, Point3,
     Pose3, RobustKernel, Values, ValuesError, VariableKind,
@@ -174,12 +174,7 @@ impl Factor for WrongJacobian {
     fn robust(&self) -> Option<&RobustKernel> {
         self.robust.as_ref()
     }
-    fn evaluate(
-        &self,
-        values: &Values,
-        r: &mut [f64],
-        j: Option<&mut [f64]>,
-    ) -> Result<(), FactorError> {
+    fn evaluate(&self, values: &Values, r: &mut [f64], j: Option<&mut [f64]>) -> FactorResult {
         let p: &Point3 = values.get(self.keys[0])?;
         let q = p.map(|x| x * x);
         r.copy_from_slice(q.as_slice());

@@ -10,7 +10,7 @@
 //! points), or, with [`PriorJacobian::Transported`], `R_{:,k} · Ad(x̄_k⁻¹ x_k)` for poses and
 //! rotations. `R` and `e` are already whitened: the noise model is the identity.
 
-use fg_core::factor::{check_finite, Factor, FactorError};
+use fg_core::factor::{check_finite, Factor, FactorError, FactorResult};
 use fg_core::{random, FactorKind, Key, NoiseModel, RobustKernel, Schema, Value, Values};
 use nalgebra::{DMatrix, DVector};
 use rand::RngCore;
@@ -238,12 +238,7 @@ impl Factor for LinearizedPrior {
         Box::new(self.clone())
     }
 
-    fn evaluate(
-        &self,
-        values: &Values,
-        res: &mut [f64],
-        jac: Option<&mut [f64]>,
-    ) -> Result<(), FactorError> {
+    fn evaluate(&self, values: &Values, res: &mut [f64], jac: Option<&mut [f64]>) -> FactorResult {
         let n = *self.offsets.last().unwrap_or(&0);
         let mut delta = DVector::zeros(n);
         for (k, (&key, xbar)) in self.keys.iter().zip(&self.linearization).enumerate() {

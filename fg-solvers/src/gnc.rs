@@ -18,7 +18,7 @@
 //! solve's (its initial cost the unweighted start's, a warning line counting the down-weighted
 //! factors), and [`Gnc::weights`] keeps the final weights.
 
-use fg_core::factor::{Factor, FactorError};
+use fg_core::factor::{Factor, FactorError, FactorResult};
 use fg_core::{FactorGraph, Key, NoiseModel, RobustKernel, Values};
 use fg_core::{FieldError, Schema};
 use serde::{Deserialize, Serialize};
@@ -157,12 +157,7 @@ impl Factor for Weighted {
         let w = self.weights[self.index].load(std::sync::atomic::Ordering::Relaxed);
         self.inner.weight() * f64::from_bits(w)
     }
-    fn evaluate(
-        &self,
-        values: &Values,
-        r: &mut [f64],
-        j: Option<&mut [f64]>,
-    ) -> Result<(), FactorError> {
+    fn evaluate(&self, values: &Values, r: &mut [f64], j: Option<&mut [f64]>) -> FactorResult {
         self.inner.evaluate(values, r, j)
     }
     fn validate(&self) -> Result<(), FactorError> {

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use crate::common::{pose_between, pose_prior};
 
-use fg_core::factor::{Factor, FactorError};
+use fg_core::factor::{Factor, FactorError, FactorResult};
 use fg_core::{
     check_jacobians, random, CheckOptions, FactorGraph, Key, NoiseModel, Pose2, Pose3,
     RobustKernel, Rot3, Values,
@@ -62,12 +62,7 @@ impl Factor for AugmentedLagrangian {
     fn robust(&self) -> Option<&RobustKernel> {
         None
     }
-    fn evaluate(
-        &self,
-        v: &Values,
-        r: &mut [f64],
-        j: Option<&mut [f64]>,
-    ) -> Result<(), FactorError> {
+    fn evaluate(&self, v: &Values, r: &mut [f64], j: Option<&mut [f64]>) -> FactorResult {
         let c = self.c.as_ref().expect("constraint");
         let m = self.lambda.len();
         let mut jac = j;

@@ -23,7 +23,7 @@ use serde_json::Value as Json;
 
 pub use entry::plugin;
 
-use crate::factor::{Factor, FactorError};
+use crate::factor::{Factor, FactorError, FactorResult};
 use crate::key::Key;
 use crate::manifold::{Point2, Point3, Pose2, Pose3, Rot3, Variable};
 use crate::noise::{NoiseError, NoiseModel};
@@ -274,12 +274,7 @@ impl<M: Named> Factor for Typed<M> {
     fn weight(&self) -> f64 {
         self.weight
     }
-    fn evaluate(
-        &self,
-        values: &Values,
-        r: &mut [f64],
-        j: Option<&mut [f64]>,
-    ) -> Result<(), FactorError> {
+    fn evaluate(&self, values: &Values, r: &mut [f64], j: Option<&mut [f64]>) -> FactorResult {
         let x = M::Vars::fetch(values, &self.keys)?;
         if r.len() != M::Residual::DIM {
             return Err(FactorError::Buffer {

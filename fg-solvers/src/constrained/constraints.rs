@@ -8,7 +8,7 @@
 //! | `box` | Pose3/Pose2/points: `[p − max; min − p] ≤ 0` per axis; `∂p/∂v = R` (`I` for points) |
 //! | `max_range` | `‖p_j − p_i‖ − r_max ≤ 0`; `∂/∂v_i = −uᵀR_i`, `∂/∂v_j = uᵀR_j` |
 
-use fg_core::factor::FactorError;
+use fg_core::factor::{FactorError, FactorResult};
 use fg_core::manifold::skew;
 use fg_core::registry::{deserialize_section, BuildError};
 use fg_core::Schema;
@@ -28,7 +28,7 @@ pub trait Constraint: Send + Sync + std::fmt::Debug {
         values: &Values,
         c: &mut [f64],
         jacobian: Option<&mut [f64]>,
-    ) -> Result<(), FactorError>;
+    ) -> FactorResult;
 }
 
 /// Builds constraints from a configuration over the variables of `values`.
@@ -188,12 +188,7 @@ impl Constraint for Planar {
     fn is_equality(&self) -> bool {
         true
     }
-    fn evaluate(
-        &self,
-        values: &Values,
-        c: &mut [f64],
-        jac: Option<&mut [f64]>,
-    ) -> Result<(), FactorError> {
+    fn evaluate(&self, values: &Values, c: &mut [f64], jac: Option<&mut [f64]>) -> FactorResult {
         let x: &fg_core::Pose3 = values.get(self.keys[0])?;
         let r = x.rot.matrix();
         c[0] = x.t.z - self.height;
@@ -273,12 +268,7 @@ impl Constraint for BoxBounds {
     fn is_equality(&self) -> bool {
         false
     }
-    fn evaluate(
-        &self,
-        values: &Values,
-        c: &mut [f64],
-        jac: Option<&mut [f64]>,
-    ) -> Result<(), FactorError> {
+    fn evaluate(&self, values: &Values, c: &mut [f64], jac: Option<&mut [f64]>) -> FactorResult {
         let v = values.value(self.keys[0])?;
         let (p, dp) = position(v).ok_or(FactorError::Invalid {
             field: "keys".into(),
@@ -382,12 +372,7 @@ impl Constraint for MaxRange {
     fn is_equality(&self) -> bool {
         false
     }
-    fn evaluate(
-        &self,
-        values: &Values,
-        c: &mut [f64],
-        jac: Option<&mut [f64]>,
-    ) -> Result<(), FactorError> {
+    fn evaluate(&self, values: &Values, c: &mut [f64], jac: Option<&mut [f64]>) -> FactorResult {
         let (a, b) = (values.value(self.keys[0])?, values.value(self.keys[1])?);
         let none = |v: &Value| FactorError::Invalid {
             field: "pairs".into(),
