@@ -6,6 +6,8 @@ Retractions are the framework's: right perturbations ``x * Exp(delta)`` for pose
 rotations (``Pose3`` tangent ``[omega; v]``, rotation first), addition for points and vectors.
 """
 
+from typing import Any, Dict, Mapping, Sequence
+
 from ._native import (
     Associator,
     Config,
@@ -47,39 +49,41 @@ __all__ = [
     "write_g2o", "write_toro",
 ]
 
-__version__ = "0.1.0"
+__version__: str = "0.1.0"
 
 
-def isotropic(dim, sigma):
+def isotropic(dim: int, sigma: float) -> Dict[str, Any]:
     """Noise model: the same sigma (residual units) for every component."""
     return {"type": "isotropic", "dim": int(dim), "sigma": float(sigma)}
 
 
-def diagonal(sigmas):
+def diagonal(sigmas: Sequence[float]) -> Dict[str, Any]:
     """Noise model: one sigma per residual component."""
     return {"type": "diagonal", "sigmas": [float(s) for s in sigmas]}
 
 
-def covariance(matrix):
+def covariance(matrix: Sequence[Sequence[float]]) -> Dict[str, Any]:
     """Noise model from the covariance matrix (rows)."""
     return {"type": "covariance", "matrix": [[float(x) for x in row] for row in matrix]}
 
 
-def information(matrix):
+def information(matrix: Sequence[Sequence[float]]) -> Dict[str, Any]:
     """Noise model from the information matrix (rows)."""
     return {"type": "information", "matrix": [[float(x) for x in row] for row in matrix]}
 
 
-def huber(k):
+def huber(k: float) -> Dict[str, Any]:
     """Huber kernel with threshold k (whitened units)."""
     return {"type": "huber", "k": float(k)}
 
 
-def optimize(graph, values, solver="levenberg-marquardt", **settings):
+def optimize(
+    graph: FactorGraph, values: Values, solver: str = "levenberg-marquardt", **settings: Any
+) -> Result:
     """Optimises a copy of ``values`` with a registered solver; returns ``Result``."""
     return Solver(solver, settings).optimize(graph, values)
 
 
-def associate(scan, method="jpda", **settings):
+def associate(scan: Mapping[str, Any], method: str = "jpda", **settings: Any) -> Dict[str, Any]:
     """Associates one scan with a registered method (see ``Associator.associate``)."""
     return Associator(method, settings).associate(scan)

@@ -22,7 +22,7 @@ use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
-use fg_core::factor::FactorError;
+use fg_core::factor::{FactorError, FactorResult};
 use fg_core::{Key, NoiseModel, RobustKernel, Values, VariableKind};
 use pyo3::prelude::*;
 use serde::Serialize;
@@ -316,12 +316,7 @@ impl fg_core::Factor for PyFactor {
     fn robust(&self) -> Option<&RobustKernel> {
         self.batch.robust.as_ref()
     }
-    fn evaluate(
-        &self,
-        values: &Values,
-        r: &mut [f64],
-        jac: Option<&mut [f64]>,
-    ) -> Result<(), FactorError> {
+    fn evaluate(&self, values: &Values, r: &mut [f64], jac: Option<&mut [f64]>) -> FactorResult {
         self.batch.evaluate(self.index, values, r, jac)
     }
     fn validate(&self) -> Result<(), FactorError> {
