@@ -51,7 +51,7 @@ pub use registry::{
     RegistryError, Schema,
 };
 pub use robust::RobustKernel;
-pub use typed::{Inputs, Jacobians, Model, NoConfig, Typed};
+pub use typed::{Inputs, Jacobians, JacobiansOut, Model, NoConfig, Typed};
 pub use values::{KeyMap, Value, Values, ValuesError};
 
 #[doc(hidden)]

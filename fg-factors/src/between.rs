@@ -8,7 +8,7 @@
 //! chart's derivative at `E = Z⁻¹ T_i⁻¹ T_j`.
 
 use fg_core::factor::FactorError;
-use fg_core::typed::{Inputs, Jacobians};
+use fg_core::typed::{Inputs, JacobiansOut};
 use fg_core::{Model, Pose2, Pose3, PoseChart, Schema, Typed};
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
@@ -47,7 +47,7 @@ impl<P: Pose> Model for Between<P> {
         Ok(())
     }
 
-    fn residual(&self, (xi, xj): Inputs<'_, Self>, j: Option<&mut Jacobians<Self>>) -> P::Tangent {
+    fn residual(&self, (xi, xj): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> P::Tangent {
         let Some(j) = j else {
             return xi.between_residual(xj, &self.z, self.chart);
         };

@@ -14,7 +14,7 @@
 
 use fg_core::factor::FactorError;
 use fg_core::manifold::se2::adjoint2;
-use fg_core::typed::{Inputs, Jacobians};
+use fg_core::typed::{Inputs, JacobiansOut};
 use fg_core::{random, Capabilities, Model, Point2, Pose2, PoseChart, Schema};
 use nalgebra::{Matrix3x2, Vector2, Vector3};
 use rand::{Rng, RngCore};
@@ -58,11 +58,7 @@ impl Model for ScaledBetween {
         Ok(())
     }
 
-    fn residual(
-        &self,
-        (xi, xj, c): Inputs<'_, Self>,
-        j: Option<&mut Jacobians<Self>>,
-    ) -> Vector3<f64> {
+    fn residual(&self, (xi, xj, c): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector3<f64> {
         let zc = Self::scaled(&self.z, c);
         let (e, hi, hj) = xi.between_error(xj, &zc, self.chart);
         if let Some((ji, jj, jc)) = j {

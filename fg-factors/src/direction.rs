@@ -19,7 +19,7 @@ use std::marker::PhantomData;
 
 use fg_core::factor::FactorError;
 use fg_core::manifold::skew;
-use fg_core::typed::{Inputs, Jacobians, NoConfig};
+use fg_core::typed::{Inputs, JacobiansOut, NoConfig};
 use fg_core::{random, Capabilities, Model, Pose3, Schema};
 use nalgebra::{Matrix3, SMatrix, Vector3, Vector4};
 use rand::RngCore;
@@ -149,11 +149,7 @@ impl<F: Frame> Model for Direction<F> {
         Ok(())
     }
 
-    fn residual(
-        &self,
-        (xi, xj): Inputs<'_, Self>,
-        j: Option<&mut Jacobians<Self>>,
-    ) -> Vector3<f64> {
+    fn residual(&self, (xi, xj): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector3<f64> {
         F::predict(xi, xj, j) - self.z
     }
 
@@ -219,11 +215,7 @@ impl Model for RangeDirection {
         Ok(())
     }
 
-    fn residual(
-        &self,
-        (xi, xj): Inputs<'_, Self>,
-        j: Option<&mut Jacobians<Self>>,
-    ) -> Vector4<f64> {
+    fn residual(&self, (xi, xj): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector4<f64> {
         let (b, u, d) = body_direction(xi, xj);
         if let Some((hi, hj)) = j {
             let (bi, bj) = body_blocks(xi, xj, &b, &projector(&u, d));

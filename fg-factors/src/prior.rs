@@ -2,7 +2,7 @@
 //! `E = Z⁻¹ X`, right perturbation), `r = p − z` on every [`Point`] type (Jacobian `I`).
 
 use fg_core::factor::{check_finite, FactorError};
-use fg_core::typed::{Inputs, Jacobians, NoConfig};
+use fg_core::typed::{Inputs, JacobiansOut, NoConfig};
 use fg_core::{Model, Point2, Point3, Pose2, Pose3, PoseChart, Schema, Typed};
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
@@ -40,7 +40,7 @@ impl<P: Pose> Model for Prior<P> {
         Ok(())
     }
 
-    fn residual(&self, (x,): Inputs<'_, Self>, j: Option<&mut Jacobians<Self>>) -> P::Tangent {
+    fn residual(&self, (x,): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> P::Tangent {
         let (e, h) = x.prior_error(&self.z, self.chart);
         if let Some(j) = j {
             *j = h;
@@ -85,7 +85,7 @@ impl<P: Point> Model for PointPrior<P> {
     const DESCRIPTION: &'static str = "Prior on a point: p - z";
     const SIGMAS: &'static [f64] = P::SIGMAS;
 
-    fn residual(&self, (p,): Inputs<'_, Self>, j: Option<&mut Jacobians<Self>>) -> P::Diff {
+    fn residual(&self, (p,): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> P::Diff {
         if let Some(j) = j {
             *j = P::identity();
         }

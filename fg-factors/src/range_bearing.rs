@@ -15,7 +15,7 @@ use std::marker::PhantomData;
 
 use fg_core::factor::{check_finite, FactorError};
 use fg_core::manifold::wrap_angle;
-use fg_core::typed::{Fixed, Inputs, Jacobians, NoConfig};
+use fg_core::typed::{Fixed, Inputs, JacobiansOut, NoConfig};
 use fg_core::{random, Capabilities, Model, Point2, Pose2, Schema};
 use nalgebra::{Matrix2, SMatrix, Vector1, Vector2};
 use rand::RngCore;
@@ -128,11 +128,7 @@ impl<T: Target> Model for RangeBearing<T> {
         ..Capabilities::NONE
     };
 
-    fn residual(
-        &self,
-        (xi, xj): Inputs<'_, Self>,
-        j: Option<&mut Jacobians<Self>>,
-    ) -> Vector2<f64> {
+    fn residual(&self, (xi, xj): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector2<f64> {
         let (q, dqi, dqj) = body_target(xi, xj);
         let (rho, beta, dr, db) = polar(&q);
         if let Some((hi, hj)) = j {
@@ -178,11 +174,7 @@ impl Model for Bearing {
         "Planar visual detection: bearing from one Pose2 to another, wrap(beta - z)";
     const SIGMAS: &'static [f64] = &[0.01];
 
-    fn residual(
-        &self,
-        (xi, xj): Inputs<'_, Self>,
-        j: Option<&mut Jacobians<Self>>,
-    ) -> Vector1<f64> {
+    fn residual(&self, (xi, xj): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector1<f64> {
         let (q, dqi, dqj) = body_target(xi, xj);
         let (_, beta, _, db) = polar(&q);
         if let Some((hi, hj)) = j {
@@ -230,11 +222,7 @@ impl Model for BearingWorld {
         ..Capabilities::NONE
     };
 
-    fn residual(
-        &self,
-        (xi, xj): Inputs<'_, Self>,
-        j: Option<&mut Jacobians<Self>>,
-    ) -> Vector1<f64> {
+    fn residual(&self, (xi, xj): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector1<f64> {
         let (_, alpha, _, da) = polar(&(xj.t - xi.t));
         if let Some((hi, hj)) = j {
             *hi = Pose2::block(&-(da * xi.rotation()));

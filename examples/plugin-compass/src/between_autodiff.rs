@@ -2,7 +2,7 @@
 //! `r = Log(Z⁻¹ T_i⁻¹ T_j)` (the full SE(3) log; `fg-factors` has the hand-written form).
 
 use fg_core::autodiff::{self, AutoDiff, Lift, Pose3Of, Real};
-use fg_core::{random, Inputs, Jacobians, Model, NoConfig, Pose3, Schema};
+use fg_core::{random, Inputs, JacobiansOut, Model, NoConfig, Pose3, Schema};
 use nalgebra::{SVector, Vector6};
 use serde::{Deserialize, Serialize};
 
@@ -27,7 +27,7 @@ impl Model for BetweenAutodiff {
     const DESCRIPTION: &'static str = "Example plugin: between_pose3 by automatic differentiation";
     const SIGMAS: &'static [f64] = &[0.01; 6];
 
-    fn residual(&self, x: Inputs<'_, Self>, j: Option<&mut Jacobians<Self>>) -> Vector6<f64> {
+    fn residual(&self, x: Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector6<f64> {
         autodiff::evaluate(self, x, j)
     }
 

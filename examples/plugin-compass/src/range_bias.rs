@@ -3,7 +3,9 @@
 //! `r = ‖t_j − t_i‖ + b − z`. With `t ← t + R v` and `u = (t_j − t_i)/‖t_j − t_i‖`:
 //! `∂r/∂v_i = −uᵀ R_i`, `∂r/∂v_j = uᵀ R_j`, `∂r/∂b = 1`; zero on the rotations.
 
-use fg_core::{random, FactorError, Inputs, Jacobians, Manifold, Model, NoConfig, Pose3, Schema};
+use fg_core::{
+    random, FactorError, Inputs, JacobiansOut, Manifold, Model, NoConfig, Pose3, Schema,
+};
 use nalgebra::Vector1;
 use serde::{Deserialize, Serialize};
 
@@ -45,11 +47,7 @@ impl Model for BiasedRange {
     const DESCRIPTION: &'static str = "Example plugin: UWB range of two Pose3 with a bias variable";
     const SIGMAS: &'static [f64] = &[0.1];
 
-    fn residual(
-        &self,
-        (a, b, c): Inputs<'_, Self>,
-        j: Option<&mut Jacobians<Self>>,
-    ) -> Vector1<f64> {
+    fn residual(&self, (a, b, c): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector1<f64> {
         let d = b.t - a.t;
         let n = d.norm().max(1e-9);
         if let Some((ja, jb, jc)) = j {

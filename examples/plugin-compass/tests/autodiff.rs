@@ -6,7 +6,8 @@ use fg_core::factor::linearize;
 use fg_core::jacobian_check::{check_jacobians, CheckOptions};
 use fg_core::registry::factor_plugin;
 use fg_core::{
-    random, Inputs, Jacobians, Key, Model, NoConfig, NoiseModel, Point3, Pose2, Rot3, Typed, Values,
+    random, Inputs, JacobiansOut, Key, Model, NoConfig, NoiseModel, Point3, Pose2, Rot3, Typed,
+    Values,
 };
 use nalgebra::{Matrix3, SVector, Vector2, Vector3};
 
@@ -49,7 +50,7 @@ impl Model for Mixed {
     const DESCRIPTION: &'static str = "test: rotation, point and planar pose by autodiff";
     const SIGMAS: &'static [f64] = &[0.1; 5];
 
-    fn residual(&self, x: Inputs<'_, Self>, j: Option<&mut Jacobians<Self>>) -> SVector<f64, 5> {
+    fn residual(&self, x: Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> SVector<f64, 5> {
         autodiff::evaluate(self, x, j)
     }
 

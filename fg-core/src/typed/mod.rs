@@ -157,6 +157,8 @@ impl<const R: usize> Residual for SVector<f64, R> {
 pub type Inputs<'a, M> = <<M as Model>::Vars as Vars>::Refs<'a>;
 /// The Jacobian blocks a model's residual fills: `(R × D_A, R × D_B)` matrices.
 pub type Jacobians<M> = <<M as Model>::Residual as Residual>::Blocks<<M as Model>::Vars>;
+/// The blocks to fill when the caller asks for them (`None`: the residual only).
+pub type JacobiansOut<'a, M> = Option<&'a mut Jacobians<M>>;
 
 /// A measurement model: one measurement's values (its fields are the measurement's, with
 /// their [`Schema`]) and its residual.
@@ -176,7 +178,7 @@ pub trait Model:
     const CAPABILITIES: Capabilities = Capabilities::NONE;
 
     /// `r(x)` and, when `j` is given, `∂r/∂δ_k` into its blocks (they start at zero).
-    fn residual(&self, x: Inputs<'_, Self>, j: Option<&mut Jacobians<Self>>) -> Self::Residual;
+    fn residual(&self, x: Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Self::Residual;
     /// Takes the configuration's settings (and normalises measured values) when a measurement
     /// is built; a saved factor is loaded as it was saved.
     fn configure(&mut self, config: &Self::Config) -> Result<(), FactorError> {

@@ -3,7 +3,7 @@
 #![allow(dead_code)]
 
 use fg_core::factor::{linearize, Factor};
-use fg_core::typed::{Inputs, Jacobians, NoConfig};
+use fg_core::typed::{Inputs, JacobiansOut, NoConfig};
 use fg_core::{
     random, FactorGraph, Key, Model, NoiseModel, Point2, PoseChart, Schema, Typed, Values,
 };
@@ -28,7 +28,7 @@ impl Model for Difference {
     const DESCRIPTION: &'static str = "test: p_j - p_i - z";
     const SIGMAS: &'static [f64] = &[1.0, 1.0];
 
-    fn residual(&self, (a, b): Inputs<'_, Self>, j: Option<&mut Jacobians<Self>>) -> Vector2<f64> {
+    fn residual(&self, (a, b): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector2<f64> {
         if let Some(j) = j {
             *j = (-Matrix2::identity(), Matrix2::identity());
         }
