@@ -2,7 +2,7 @@
 //! Levenberg-Marquardt metres away lose their weight, and the trajectory is recovered, with
 //! either loss, the odometry given as known inliers.
 
-use crate::common::{pose_between, pose_prior};
+use crate::common::{pose_between, pose_prior, position_rmse};
 use fg_core::{FactorGraph, Key, NoiseModel, Pose2, Values};
 use fg_factors::between::BetweenPose2;
 use fg_solvers::{build_solver, Gnc, GncLoss, GncSettings, Optimizer};
@@ -82,15 +82,6 @@ fn problem(outliers: usize) -> (FactorGraph, Values, Vec<Pose2>, usize) {
     (g, v, truth, added)
 }
 
-fn rmse(v: &Values, truth: &[Pose2]) -> f64 {
-    let s: f64 = truth
-        .iter()
-        .enumerate()
-        .map(|(i, t)| (v.get::<Pose2>(Key::pose(0, i as u64)).unwrap().t - t.t).norm_squared())
-        .sum();
-    (s / truth.len() as f64).sqrt()
-}
-
 #[test]
 fn gnc_rejects_wrong_loop_closures() {
     fg_solvers::link();
@@ -100,7 +91,7 @@ fn gnc_rejects_wrong_loop_closures() {
         .unwrap()
         .optimize(&g, &mut lm)
         .unwrap();
-    let lm_err = rmse(&lm, &truth);
+    let lm_err = position_rmse(&lm, &truth);
     assert!(lm_err > 0.5, "the outliers pull plain LM away: {lm_err}");
     let n = g.len();
     for loss in [GncLoss::GemanMcclure, GncLoss::TruncatedLeastSquares] {
@@ -120,7 +111,7 @@ fn gnc_rejects_wrong_loop_closures() {
         });
         let mut v = v0.clone();
         gnc.optimize(&g, &mut v).unwrap();
-        let err = rmse(&v, &truth);
+        let err = position_rmse(&v, &truth);
         assert!(err < 1e-3, "{loss:?}: {err} (LM {lm_err})");
         // The wrong closures (the last factors) end with small weights, the rest near 1.
         let w = &gnc.weights;
@@ -143,7 +134,7 @@ fn gnc_rejects_wrong_loop_closures() {
         .optimize(&g, &mut b)
         .unwrap();
     let (_, _, truth0, _) = problem(0);
-    assert!(rmse(&b, &truth0) < 1e-6);
+    assert!(position_rmse(&b, &truth0) < 1e-6);
     for (k, _) in a.iter() {
         let d = a.get::<Pose2>(k).unwrap().local(b.get::<Pose2>(k).unwrap());
         assert!(d.norm() < 1e-9, "{k}: {d:?}");

@@ -1,5 +1,6 @@
 //! The integration tests, one module per concern, in one test binary.
 
+mod calibration;
 mod common;
 mod constrained;
 mod gauge;

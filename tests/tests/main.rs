@@ -1,5 +1,4 @@
 //! The integration tests, one module per concern, in one test binary.
 
-mod calibration;
 mod manifold_fixture;
 mod plugins;

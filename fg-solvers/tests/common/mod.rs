@@ -5,7 +5,7 @@
 use fg_core::factor::{linearize, Factor};
 use fg_core::typed::{Inputs, JacobiansOut, NoConfig};
 use fg_core::{
-    random, FactorGraph, Key, Model, NoiseModel, Point2, PoseChart, Schema, Typed, Values,
+    random, FactorGraph, Key, Model, NoiseModel, Point2, Pose2, PoseChart, Schema, Typed, Values,
 };
 use fg_factors::between::Between;
 use fg_factors::pose::Pose;
@@ -14,6 +14,16 @@ use nalgebra::{DMatrix, Matrix2, Vector2};
 use rand::rngs::StdRng;
 use rand::{RngCore, SeedableRng};
 use serde::{Deserialize, Serialize};
+
+/// `√(Σ_i ‖t_i − t̂_i‖² / n)` over robot 0's poses `x0:i` of `v` against `truth`.
+pub fn position_rmse(v: &Values, truth: &[Pose2]) -> f64 {
+    let s: f64 = truth
+        .iter()
+        .enumerate()
+        .map(|(i, t)| (v.get::<Pose2>(Key::pose(0, i as u64)).unwrap().t - t.t).norm_squared())
+        .sum();
+    (s / truth.len() as f64).sqrt()
+}
 
 /// A linear model `r = p_j − p_i − z` on Point2 (for linear-Gaussian tests).
 #[derive(Clone, Debug, Serialize, Deserialize, Schema)]

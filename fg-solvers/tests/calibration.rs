@@ -1,6 +1,7 @@
 //! Self-calibrating wheel odometry (`between_pose2_scaled`): with an absolute reference the
 //! scale of a biased odometry is recovered, and the trajectory with it.
 
+use crate::common::position_rmse;
 use fg_core::registry::build_factor;
 use fg_core::{FactorGraph, Key, Point2, Pose2, Values};
 use rand::rngs::StdRng;
@@ -73,15 +74,6 @@ fn solve(scaled: bool) -> (Vec<Pose2>, Values, FactorGraph) {
     (truth, v, g)
 }
 
-fn rmse(truth: &[Pose2], v: &Values) -> f64 {
-    let sq: f64 = truth
-        .iter()
-        .enumerate()
-        .map(|(k, t)| (v.get::<Pose2>(Key::pose(0, k as u64)).unwrap().t - t.t).norm_squared())
-        .sum();
-    (sq / truth.len() as f64).sqrt()
-}
-
 #[test]
 fn a_biased_odometry_scale_is_recovered() {
     let (truth, v, _) = solve(true);
@@ -89,7 +81,10 @@ fn a_biased_odometry_scale_is_recovered() {
     assert!((c.x - 1.1).abs() < 0.01, "forward scale {}", c.x);
     assert!((c.y - 0.9).abs() < 0.01, "yaw scale {}", c.y);
     let (truth_plain, plain, _) = solve(false);
-    let (cal, unc) = (rmse(&truth, &v), rmse(&truth_plain, &plain));
+    let (cal, unc) = (
+        position_rmse(&v, &truth),
+        position_rmse(&plain, &truth_plain),
+    );
     assert!(
         cal < 0.05 && cal < 0.5 * unc,
         "calibrated {cal} m, plain {unc} m"
