@@ -51,12 +51,7 @@ impl Stopping {
             ("gradient_tolerance", self.gradient_tolerance),
             ("rank_tolerance", self.rank_tolerance),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(FieldError::new(
-                    name,
-                    format!("must be finite and non-negative, got {v}"),
-                ));
-            }
+            FieldError::non_negative(name, v)?;
         }
         if self.max_iterations == 0 {
             return Err(FieldError::new("max_iterations", "must be at least 1"));

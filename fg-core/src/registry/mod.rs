@@ -149,6 +149,17 @@ impl FieldError {
         }
     }
 
+    /// `v` finite and `≥ 0`, or the error naming `path`.
+    pub fn non_negative(path: &str, v: f64) -> Result<(), FieldError> {
+        match v.is_finite() && v >= 0.0 {
+            true => Ok(()),
+            false => Err(Self::new(
+                path,
+                format!("must be finite and non-negative, got {v}"),
+            )),
+        }
+    }
+
     /// `v` in `[0, 1)` (a fraction), or the error naming `path`.
     pub fn fraction(path: &str, v: f64) -> Result<(), FieldError> {
         if (0.0..1.0).contains(&v) {

@@ -245,12 +245,7 @@ impl MrclamConfig {
             ("duration", self.duration),
             ("odometry_lag", self.odometry_lag.abs()),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(FieldError::new(
-                    name,
-                    format!("must be finite and non-negative, got {v}"),
-                ));
-            }
+            FieldError::non_negative(name, v)?;
         }
         for (i, (a, b)) in self
             .odometry_sigma_floor
