@@ -21,6 +21,31 @@ fn p3(p: &Pose3) -> Value {
     json!({ "rotation": m3(&p.rot), "translation": [p.t.x, p.t.y, p.t.z] })
 }
 
+/// The object `$own` with the group operations of `$a`, `$b` and the tangent `$d` added,
+/// group elements encoded by `$enc`: `compose`, `inverse`, `between`, `retract`, `local`,
+/// `log`, `exp` (of `$d`).
+macro_rules! with_group_ops {
+    ($t:ty, $a:ident, $b:ident, $d:ident, $enc:ident, $own:tt) => {
+        merged(
+            json!($own),
+            json!({
+                "compose": $enc(&$a.compose(&$b)), "inverse": $enc(&$a.inverse()),
+                "between": $enc(&$a.between(&$b)), "retract": $enc(&$a.retract(&$d)),
+                "local": $a.local(&$b).as_slice(), "log": $a.log().as_slice(),
+                "exp": $enc(&<$t>::exp(&$d)),
+            }),
+        )
+    };
+}
+
+/// `a` with the entries of `b` added (both objects).
+fn merged(mut a: Value, b: Value) -> Value {
+    if let (Value::Object(a), Value::Object(b)) = (&mut a, b) {
+        a.extend(b);
+    }
+    a
+}
+
 fn ops() -> Value {
     let (a, b) = (Pose2::new(1.0, -2.0, 0.7), Pose2::new(-0.3, 0.5, -2.9));
     let d2 = Vector3::new(0.1, -0.2, 0.3);
@@ -37,35 +62,23 @@ fn ops() -> Value {
     let d6 = Vector6::new(0.05, -0.1, 0.2, 0.3, -0.4, 0.5);
     let pt3 = Vector3::new(0.3, -0.7, 1.1);
     json!({
-        "pose2": {
+        "pose2": with_group_ops!(Pose2, a, b, d2, p2, {
             "a": p2(&a), "b": p2(&b), "delta": d2.as_slice(), "point": pt2.as_slice(),
-            "compose": p2(&a.compose(&b)), "inverse": p2(&a.inverse()),
-            "between": p2(&a.between(&b)), "retract": p2(&a.retract(&d2)),
-            "local": a.local(&b).as_slice(), "log": a.log().as_slice(),
-            "exp": p2(&Pose2::exp(&d2)),
             "transform_from": a.transform_from(&pt2).as_slice(),
             "transform_to": a.transform_to(&pt2).as_slice(),
-        },
-        "rot3": {
+        }),
+        "rot3": with_group_ops!(Rot3, ra, rb, w, m3, {
             "a_rpy": [0.1, -0.4, 2.0], "b_rpy": [-1.2, 0.3, -0.5], "delta": w.as_slice(),
             "point": pt3.as_slice(),
             "a": m3(&ra), "b": m3(&rb), "quaternion": ra.wxyz(),
-            "compose": m3(&ra.compose(&rb)), "inverse": m3(&ra.inverse()),
-            "between": m3(&ra.between(&rb)), "retract": m3(&ra.retract(&w)),
-            "local": ra.local(&rb).as_slice(), "log": ra.log().as_slice(),
-            "exp": m3(&Rot3::exp(&w)),
             "rotate": ra.rotate(&pt3).as_slice(), "unrotate": ra.unrotate(&pt3).as_slice(),
-        },
-        "pose3": {
+        }),
+        "pose3": with_group_ops!(Pose3, ta, tb, d6, p3, {
             "a_t": [1.0, 2.0, -3.0], "b_t": [-0.5, 0.25, 4.0], "delta": d6.as_slice(),
             "point": pt3.as_slice(),
-            "compose": p3(&ta.compose(&tb)), "inverse": p3(&ta.inverse()),
-            "between": p3(&ta.between(&tb)), "retract": p3(&ta.retract(&d6)),
-            "local": ta.local(&tb).as_slice(), "log": ta.log().as_slice(),
-            "exp": p3(&Pose3::exp(&d6)),
             "transform_from": ta.transform_from(&pt3).as_slice(),
             "transform_to": ta.transform_to(&pt3).as_slice(),
-        },
+        }),
     })
 }
 
