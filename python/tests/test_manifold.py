@@ -21,17 +21,23 @@ def pose3(d):
     return fgrcl.Pose3(np.array(d["rotation"]), d["translation"])
 
 
+def close_group_ops(cls, a, b, o, coords):
+    """compose (also as `*`), inverse, between, retract, local, log and exp against `o`, the
+    group elements compared through `coords`."""
+    close(coords(a.compose(b)), o["compose"])
+    close(coords(a * b), o["compose"])
+    close(coords(a.inverse()), o["inverse"])
+    close(coords(a.between(b)), o["between"])
+    close(coords(a.retract(o["delta"])), o["retract"])
+    close(a.local(b), o["local"])
+    close(a.log(), o["log"])
+    close(coords(cls.exp(o["delta"])), o["exp"])
+
+
 def test_pose2_operations():
     o = OPS["pose2"]
     a, b = fgrcl.Pose2(*o["a"]), fgrcl.Pose2(*o["b"])
-    close(a.compose(b).vector(), o["compose"])
-    close((a * b).vector(), o["compose"])
-    close(a.inverse().vector(), o["inverse"])
-    close(a.between(b).vector(), o["between"])
-    close(a.retract(o["delta"]).vector(), o["retract"])
-    close(a.local(b), o["local"])
-    close(a.log(), o["log"])
-    close(fgrcl.Pose2.exp(o["delta"]).vector(), o["exp"])
+    close_group_ops(fgrcl.Pose2, a, b, o, fgrcl.Pose2.vector)
     close(a.transform_from(o["point"]), o["transform_from"])
     close(a.transform_to(o["point"]), o["transform_to"])
     m = a.matrix()
@@ -48,13 +54,7 @@ def test_rot3_operations():
     close(a.quaternion(), o["quaternion"])
     close(fgrcl.Rot3.from_quaternion(*o["quaternion"]).matrix(), o["a"])
     close(fgrcl.Rot3(np.array(o["a"])).matrix(), o["a"])
-    close(a.compose(b).matrix(), o["compose"])
-    close(a.inverse().matrix(), o["inverse"])
-    close(a.between(b).matrix(), o["between"])
-    close(a.retract(o["delta"]).matrix(), o["retract"])
-    close(a.local(b), o["local"])
-    close(a.log(), o["log"])
-    close(fgrcl.Rot3.exp(o["delta"]).matrix(), o["exp"])
+    close_group_ops(fgrcl.Rot3, a, b, o, fgrcl.Rot3.matrix)
     close(a.rotate(o["point"]), o["rotate"])
     close(a.unrotate(o["point"]), o["unrotate"])
 
