@@ -385,48 +385,6 @@ mod tests {
     }
 
     #[test]
-    fn mrclam_malformed_lines_name_file_line_and_token() {
-        let src = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mrclam6_60s");
-        let dir = std::env::temp_dir().join(format!("fgrcl-mrclam-bad-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        for e in std::fs::read_dir(src).unwrap() {
-            let e = e.unwrap();
-            std::fs::copy(e.path(), dir.join(e.file_name())).unwrap();
-        }
-        let f = dir.join("Robot3_Measurement.dat");
-        let mut text = std::fs::read_to_string(&f).unwrap();
-        text.push_str("1248444200.5 \t 14 \t 2.5x \t 0.1\n");
-        std::fs::write(&f, &text).unwrap();
-        let lines = text.lines().count();
-        let e = crate::scenario::mrclam::MrclamData::read(&dir, &[1, 2, 3]).unwrap_err();
-        let msg = e.to_string();
-        assert!(
-            msg.contains(&format!("Robot3_Measurement.dat:{lines}")) && msg.contains("`2.5x`"),
-            "{msg}"
-        );
-        std::fs::write(&f, "1 2 3\n").unwrap();
-        let msg = crate::scenario::mrclam::MrclamData::read(&dir, &[3])
-            .unwrap_err()
-            .to_string();
-        assert!(
-            msg.contains("Robot3_Measurement.dat:1") && msg.contains("expected 4 columns"),
-            "{msg}"
-        );
-        // An empty odometry file is named as itself (not the ground truth read after it).
-        std::fs::copy(format!("{src}/Robot3_Measurement.dat"), &f).unwrap();
-        std::fs::write(dir.join("Robot2_Odometry.dat"), "# header only\n").unwrap();
-        let msg = crate::scenario::mrclam::MrclamData::read(&dir, &[1, 2])
-            .unwrap_err()
-            .to_string();
-        assert!(
-            msg.contains("Robot2_Odometry.dat") && msg.contains("no odometry rows"),
-            "{msg}"
-        );
-        let _ = std::fs::remove_dir_all(&dir);
-    }
-
-    #[test]
     fn self_calibrating_odometry_on_real_data() {
         let sets = ["front_end.odometry.kind=\"between_pose2_scaled\""];
         let r = mrclam_run(&sets);

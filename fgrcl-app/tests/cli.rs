@@ -1,7 +1,10 @@
-//! The `fgrcl` binary end to end: config errors, `run` and `ablate` outputs.
+//! The `fgrcl` binary end to end: config errors, `run` and `ablate` outputs; and the MRCLAM
+//! reader on spoiled copies of the fixture.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+
+use fgrcl_app::scenario::mrclam::MrclamData;
 
 fn fgrcl(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_fgrcl"))
@@ -848,18 +851,63 @@ fn an_unusable_output_folder_fails_before_the_run_and_a_closed_pipe_is_no_panic(
     assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
 }
 
-#[test]
-fn a_bad_dataset_file_fails_the_command_before_any_run() {
-    let src = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mrclam6_60s");
-    let d = tmp("bad-dataset");
-    for e in std::fs::read_dir(src).unwrap() {
+/// The 60 s MRCLAM fixture.
+const MRCLAM: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mrclam6_60s");
+
+/// A fresh copy of the MRCLAM fixture with `line` appended to `file`: the copy and the spoiled
+/// file's text.
+fn spoiled_mrclam(name: &str, file: &str, line: &str) -> (PathBuf, String) {
+    let d = tmp(name);
+    for e in std::fs::read_dir(MRCLAM).unwrap() {
         let e = e.unwrap();
         std::fs::copy(e.path(), d.join(e.file_name())).unwrap();
     }
-    let f = d.join("Robot2_Odometry.dat");
+    let f = d.join(file);
     let mut text = std::fs::read_to_string(&f).unwrap();
-    text.push_str("1248444300.0 9.5 0.0\n");
+    text.push_str(line);
     std::fs::write(&f, &text).unwrap();
+    (d, text)
+}
+
+#[test]
+fn mrclam_malformed_lines_name_file_line_and_token() {
+    let (dir, text) = spoiled_mrclam(
+        "mrclam-bad",
+        "Robot3_Measurement.dat",
+        "1248444200.5 \t 14 \t 2.5x \t 0.1\n",
+    );
+    let f = dir.join("Robot3_Measurement.dat");
+    let lines = text.lines().count();
+    let e = MrclamData::read(&dir, &[1, 2, 3]).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.contains(&format!("Robot3_Measurement.dat:{lines}")) && msg.contains("`2.5x`"),
+        "{msg}"
+    );
+    std::fs::write(&f, "1 2 3\n").unwrap();
+    let msg = MrclamData::read(&dir, &[3]).unwrap_err().to_string();
+    assert!(
+        msg.contains("Robot3_Measurement.dat:1") && msg.contains("expected 4 columns"),
+        "{msg}"
+    );
+    // An empty odometry file is named as itself (not the ground truth read after it).
+    std::fs::copy(format!("{MRCLAM}/Robot3_Measurement.dat"), &f).unwrap();
+    std::fs::write(dir.join("Robot2_Odometry.dat"), "# header only\n").unwrap();
+    let msg = MrclamData::read(&dir, &[1, 2]).unwrap_err().to_string();
+    assert!(
+        msg.contains("Robot2_Odometry.dat") && msg.contains("no odometry rows"),
+        "{msg}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_bad_dataset_file_fails_the_command_before_any_run() {
+    let (d, text) = spoiled_mrclam(
+        "bad-dataset",
+        "Robot2_Odometry.dat",
+        "1248444300.0 9.5 0.0\n",
+    );
     let config = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/mrclam.toml");
     let path = format!("source.mrclam.path={:?}", d.display().to_string());
     let out = d.join("out");
