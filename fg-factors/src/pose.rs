@@ -6,7 +6,7 @@
 
 use fg_core::typed::{Fixed, Residual};
 use fg_core::{random, Point2, Point3, Pose2, Pose3, PoseChart};
-use nalgebra::{Matrix2, Matrix3, SMatrix, Vector2, Vector3, Vector6};
+use nalgebra::{SMatrix, SVector, Vector3};
 use rand::RngCore;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
@@ -44,71 +44,56 @@ pub trait Pose: Fixed + Serialize + DeserializeOwned {
     fn random(rng: &mut dyn RngCore) -> Self;
 }
 
-impl Pose for Pose3 {
-    type Tangent = Vector6<f64>;
-    const SIGMAS: &'static [f64] = &[0.01; 6];
-    fn between_error(
-        &self,
-        other: &Self,
-        z: &Self,
-        chart: PoseChart,
-    ) -> (Vector6<f64>, (SMatrix<f64, 6, 6>, SMatrix<f64, 6, 6>)) {
-        let (r, hi, hj) = Pose3::between_error(self, other, z, chart);
-        (r, (hi, hj))
-    }
-    fn between_residual(&self, other: &Self, z: &Self, chart: PoseChart) -> Vector6<f64> {
-        Pose3::between_residual(self, other, z, chart)
-    }
-    fn prior_error(&self, z: &Self, chart: PoseChart) -> (Vector6<f64>, (SMatrix<f64, 6, 6>,)) {
-        let (r, h) = Pose3::chart_coordinates(&z.between(self), chart);
-        (r, (h,))
-    }
-    fn compose(&self, other: &Self) -> Self {
-        Pose3::compose(self, other)
-    }
-    fn inverse(&self) -> Self {
-        Pose3::inverse(self)
-    }
-    fn between(&self, other: &Self) -> Self {
-        Pose3::between(self, other)
-    }
-    fn random(rng: &mut dyn RngCore) -> Self {
-        random::pose3(rng)
-    }
+/// [`Pose`] from a pose type's own operations: `$n` tangent axes, `$residual` its
+/// `between_residual`, `$random` its sampler.
+macro_rules! pose_impl {
+    ($p:ident, $n:literal, $residual:path, $random:path) => {
+        impl Pose for $p {
+            type Tangent = SVector<f64, $n>;
+            const SIGMAS: &'static [f64] = &[0.01; $n];
+            fn between_error(
+                &self,
+                other: &Self,
+                z: &Self,
+                chart: PoseChart,
+            ) -> (Self::Tangent, Binary<Self::Tangent, Self, Self>) {
+                let (r, hi, hj) = $p::between_error(self, other, z, chart);
+                (r, (hi, hj))
+            }
+            fn between_residual(&self, other: &Self, z: &Self, chart: PoseChart) -> Self::Tangent {
+                $residual(self, other, z, chart)
+            }
+            fn prior_error(
+                &self,
+                z: &Self,
+                chart: PoseChart,
+            ) -> (Self::Tangent, Unary<Self::Tangent, Self>) {
+                let (r, h) = $p::chart_coordinates(&z.between(self), chart);
+                (r, (h,))
+            }
+            fn compose(&self, other: &Self) -> Self {
+                $p::compose(self, other)
+            }
+            fn inverse(&self) -> Self {
+                $p::inverse(self)
+            }
+            fn between(&self, other: &Self) -> Self {
+                $p::between(self, other)
+            }
+            fn random(rng: &mut dyn RngCore) -> Self {
+                $random(rng)
+            }
+        }
+    };
 }
 
-impl Pose for Pose2 {
-    type Tangent = Vector3<f64>;
-    const SIGMAS: &'static [f64] = &[0.01; 3];
-    fn between_error(
-        &self,
-        other: &Self,
-        z: &Self,
-        chart: PoseChart,
-    ) -> (Vector3<f64>, (Matrix3<f64>, Matrix3<f64>)) {
-        let (r, hi, hj) = Pose2::between_error(self, other, z, chart);
-        (r, (hi, hj))
-    }
-    fn between_residual(&self, other: &Self, z: &Self, chart: PoseChart) -> Vector3<f64> {
-        Pose2::between_error(self, other, z, chart).0
-    }
-    fn prior_error(&self, z: &Self, chart: PoseChart) -> (Vector3<f64>, (Matrix3<f64>,)) {
-        let (r, h) = Pose2::chart_coordinates(&z.between(self), chart);
-        (r, (h,))
-    }
-    fn compose(&self, other: &Self) -> Self {
-        Pose2::compose(self, other)
-    }
-    fn inverse(&self) -> Self {
-        Pose2::inverse(self)
-    }
-    fn between(&self, other: &Self) -> Self {
-        Pose2::between(self, other)
-    }
-    fn random(rng: &mut dyn RngCore) -> Self {
-        random::pose2(rng)
-    }
+/// `r = chart(Z⁻¹ T⁻¹ S)` of `Pose2::between_error` without its blocks.
+fn pose2_between_residual(a: &Pose2, b: &Pose2, z: &Pose2, chart: PoseChart) -> Vector3<f64> {
+    Pose2::between_error(a, b, z, chart).0
 }
+
+pose_impl!(Pose3, 6, Pose3::between_residual, random::pose3);
+pose_impl!(Pose2, 3, pose2_between_residual, random::pose2);
 
 /// A variable with a position in the world (`[x, y, 0]` for planar types).
 pub trait Position: Fixed {
@@ -184,36 +169,27 @@ pub trait Point: Fixed + Serialize + DeserializeOwned {
     fn random(rng: &mut dyn RngCore) -> Self;
 }
 
-impl Point for Point2 {
-    type Diff = Vector2<f64>;
-    const SIGMAS: &'static [f64] = &[0.1; 2];
-    fn minus(&self, z: &Self) -> Vector2<f64> {
-        self - z
-    }
-    fn identity() -> (Matrix2<f64>,) {
-        (Matrix2::identity(),)
-    }
-    fn entries(&self) -> &[f64] {
-        self.as_slice()
-    }
-    fn random(rng: &mut dyn RngCore) -> Self {
-        random::point2(rng)
-    }
+/// [`Point`] for the `$n`-vector point type `$p`, `$random` its sampler.
+macro_rules! point_impl {
+    ($p:ident, $n:literal, $random:path) => {
+        impl Point for $p {
+            type Diff = SVector<f64, $n>;
+            const SIGMAS: &'static [f64] = &[0.1; $n];
+            fn minus(&self, z: &Self) -> SVector<f64, $n> {
+                self - z
+            }
+            fn identity() -> (SMatrix<f64, $n, $n>,) {
+                (SMatrix::identity(),)
+            }
+            fn entries(&self) -> &[f64] {
+                self.as_slice()
+            }
+            fn random(rng: &mut dyn RngCore) -> Self {
+                $random(rng)
+            }
+        }
+    };
 }
 
-impl Point for Point3 {
-    type Diff = Vector3<f64>;
-    const SIGMAS: &'static [f64] = &[0.1; 3];
-    fn minus(&self, z: &Self) -> Vector3<f64> {
-        self - z
-    }
-    fn identity() -> (Matrix3<f64>,) {
-        (Matrix3::identity(),)
-    }
-    fn entries(&self) -> &[f64] {
-        self.as_slice()
-    }
-    fn random(rng: &mut dyn RngCore) -> Self {
-        random::point3(rng)
-    }
-}
+point_impl!(Point2, 2, random::point2);
+point_impl!(Point3, 3, random::point3);
