@@ -157,6 +157,44 @@ pub struct AssociationConfig {
     /// A robot is a target of a scan when its predicted bearing lies inside the field of view
     /// widened by this many predicted standard deviations (and within range).
     pub fov_margin_sigmas: f64,
+    /// Static clutter tracks (`estimator/clutter.rs`).
+    pub clutter_tracks: ClutterTrackConfig,
+}
+
+/// The settings of the static clutter tracks (off by default).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ClutterTrackConfig {
+    /// Keep static clutter tracks (needs detections with a range).
+    pub enabled: bool,
+    /// Hits with no team mate's estimate within `mate_radius` of the point before a track is
+    /// a target of the association (a team mate standing still is not clutter).
+    pub confirm_hits: u32,
+    /// How near a team mate's estimated position keeps a hit from counting (m).
+    pub mate_radius: f64,
+    /// Keyframes without a hit before a track is dropped.
+    pub max_age_steps: usize,
+    /// Gate probability of merging an unassociated detection into a track (χ², 2 dof).
+    pub merge_gate: f64,
+    /// Growth of a track's position σ per keyframe without a hit (m): the drift of the
+    /// observer's own estimate.
+    pub growth_sigma: f64,
+    /// Tracks kept at most per observer (the oldest hit is dropped first).
+    pub max_tracks: usize,
+}
+
+impl Default for ClutterTrackConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            confirm_hits: 3,
+            mate_radius: 0.5,
+            max_age_steps: 25,
+            merge_gate: 0.99,
+            growth_sigma: 0.1,
+            max_tracks: 128,
+        }
+    }
 }
 
 impl Default for AssociationConfig {
@@ -170,6 +208,7 @@ impl Default for AssociationConfig {
             weight_rule: fg_assoc::weights::WeightRule::Combined,
             min_weight: 0.01,
             fov_margin_sigmas: 2.0,
+            clutter_tracks: ClutterTrackConfig::default(),
         }
     }
 }

@@ -35,6 +35,7 @@ outcomes! {
     DetectionRejectedAsClutter = "detection.rejected.as_clutter",
     DetectionRejectedAssociationFailed = "detection.rejected.association_failed",
     DetectionRejectedBetweenKeyframes = "detection.rejected.between_keyframes",
+    DetectionRejectedClutterTrack = "detection.rejected.clutter_track",
     DetectionRejectedDisabled = "detection.rejected.disabled",
     DetectionRejectedLate = "detection.rejected.late",
     DetectionRejectedNoCovariance = "detection.rejected.no_covariance",

@@ -532,4 +532,38 @@ mod tests {
             count(&gated, 0, "landmark.used") + count(&gated, 0, "landmark.rejected.gated_out")
         );
     }
+
+    /// Static clutter tracks take landmark detections on the fixture and not the team mates':
+    /// no more clutter accepted as robots and at most 5% more true detections missed than
+    /// without them; every outcome still counted.
+    #[test]
+    fn clutter_tracks_take_landmarks_not_team_mates() {
+        let plain = mrclam_run(&[]);
+        let tracks = mrclam_run(&["association.clutter_tracks.enabled=true"]);
+        let sum = |r: &RunResult, f: fn(&fg_assoc::metrics::IdentityMetrics) -> usize| {
+            r.robots.iter().map(|x| f(&x.identity)).sum::<usize>()
+        };
+        let taken: usize = (0..5)
+            .map(|i| {
+                tracks.robots[i]
+                    .counts
+                    .get("detection.rejected.clutter_track")
+            })
+            .sum();
+        assert!(taken > 100, "{taken}");
+        assert!(sum(&tracks, |m| m.clutter_accepted) <= sum(&plain, |m| m.clutter_accepted));
+        let true_detections = sum(&plain, |m| m.correct + m.wrong_target + m.missed);
+        let missed = (sum(&plain, |m| m.missed), sum(&tracks, |m| m.missed));
+        assert!(
+            missed.1 <= missed.0 + true_detections / 20,
+            "{missed:?} of {true_detections}"
+        );
+        // Tracks need a range: the simulation's bearings refuse them, naming the setting.
+        fg_factors::link();
+        fg_assoc::link();
+        fg_solvers::link();
+        let c = Config::load(None, &["association.clutter_tracks.enabled=true".into()]).unwrap();
+        let e = run1(&c).unwrap_err().to_string();
+        assert!(e.contains("association.clutter_tracks.enabled"), "{e}");
+    }
 }

@@ -41,6 +41,14 @@ fn set_overrides_and_errors_name_the_path() {
             "front_end.landmark_gate: must be in (0, 1]",
         ),
         ("back_end.window=0", "back_end.window"),
+        (
+            "association.clutter_tracks.merge_gate=1.0",
+            "association.clutter_tracks.merge_gate: must be in (0, 1)",
+        ),
+        (
+            "association.clutter_tracks.confirm_hits=0",
+            "association.clutter_tracks.confirm_hits",
+        ),
         ("back_end.window=\"ten\"", "back_end.window"),
         ("association.method=magic", "association.method"),
         ("back_end.solver=magic", "back_end.solver"),

@@ -136,6 +136,43 @@ impl AssociationConfig {
                 format!("must be in [0, 1), got {}", self.min_weight),
             ));
         }
+        self.clutter_tracks.check()
+    }
+}
+
+impl ClutterTrackConfig {
+    fn check(&self) -> Result<(), ConfigError> {
+        let at = |name: &str| format!("association.clutter_tracks.{name}");
+        if self.confirm_hits == 0 || self.max_age_steps == 0 {
+            return Err(field(
+                at(if self.confirm_hits == 0 {
+                    "confirm_hits"
+                } else {
+                    "max_age_steps"
+                }),
+                "must be at least 1",
+            ));
+        }
+        if !(1..=4096).contains(&self.max_tracks) {
+            return Err(field(
+                at("max_tracks"),
+                format!("must be in [1, 4096], got {}", self.max_tracks),
+            ));
+        }
+        if !(self.merge_gate > 0.0 && self.merge_gate < 1.0) {
+            return Err(field(
+                at("merge_gate"),
+                format!("must be in (0, 1), got {}", self.merge_gate),
+            ));
+        }
+        for (name, v) in [
+            ("growth_sigma", self.growth_sigma),
+            ("mate_radius", self.mate_radius),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(field(at(name), "must be finite and at least 0"));
+            }
+        }
         Ok(())
     }
 }

@@ -43,18 +43,21 @@ impl RobotEstimator {
         marginals: &mut Covariances,
     ) -> Result<bool, EstimatorError> {
         let dets = &own.detections[u];
-        let Predicted { targets, ids } = self.predict(u, k, marginals)?;
-        if targets.is_empty() {
+        let Predicted { mut targets, ids } = self.predict(u, k, marginals)?;
+        let mates = targets.len();
+        if mates == 0 {
             self.track
                 .counts
                 .add(Outcome::DetectionRejectedNoTargetInView, dets.len());
+            self.take_clutter(u, own, &vec![None; dets.len()], 0, &[]);
             return Ok(false);
         }
+        let tracked = self.clutter_targets(u, &mut targets);
         let truth: Vec<Option<usize>> = dets
             .iter()
             .map(|d| d.truth.and_then(|t| ids.iter().position(|&j| j == t)))
             .collect();
-        let scan = self.scan(own, u, targets, truth.clone());
+        let mut scan = self.scan(own, u, targets, truth.clone());
         let assoc = match self.associator.associate(&scan) {
             Ok(x) => x,
             Err(e) => {
@@ -65,7 +68,12 @@ impl RobotEstimator {
                 return Ok(false);
             }
         };
-        self.count_decisions(u, &scan, &assoc, ids.len());
+        // The clutter tracks' columns leave the association: what they took is clutter.
+        let full = decisions(&assoc);
+        let assoc = team_mates_only(assoc, mates);
+        scan.targets.truncate(mates);
+        self.count_decisions(u, &scan, &assoc, mates, &full);
+        self.take_clutter(u, own, &full, mates, &tracked);
         self.track.identity.add(&identity_metrics(&assoc, &truth));
         let a = &self.assoc;
         let weighted = factor_weights(&scan, &assoc, a.weight_rule, a.min_weight);
@@ -186,14 +194,77 @@ impl RobotEstimator {
         }
     }
 
-    /// Counts each detection's outcome (validated, gated out, rejected as clutter).
-    fn count_decisions(&mut self, u: usize, scan: &Scan, assoc: &Association, targets: usize) {
+    /// The confirmed clutter tracks in view of keyframe `u`, appended to `targets` after the
+    /// team mates; returns their track indices.
+    fn clutter_targets(&mut self, u: usize, targets: &mut Vec<Target>) -> Vec<usize> {
+        let (half_fov, range) = (self.half_fov, self.detection_range);
+        match self.estimate(self.id, u) {
+            Some(x) if self.clutter.enabled() => {
+                let in_view = |z: &nalgebra::Vector2<f64>| z[1].abs() <= half_fov && z[0] <= range;
+                let (t, tracked) = self.clutter.targets(u, &x, in_view);
+                targets.extend(t);
+                tracked
+            }
+            _ => Vec::new(),
+        }
+    }
+
+    /// The detections of keyframe `u` into the clutter tracks: `decided[j]` is the
+    /// association's target of detection `j` (the `mates_n` team mates, then the clutter
+    /// tracks `tracked`).
+    fn take_clutter(
+        &mut self,
+        u: usize,
+        own: &RobotStream,
+        decided: &[Option<usize>],
+        mates_n: usize,
+        tracked: &[usize],
+    ) {
+        if !self.clutter.enabled() {
+            return;
+        }
+        let Some(x) = self.estimate(self.id, u) else {
+            return;
+        };
+        let mates: Vec<nalgebra::Vector2<f64>> = (0..self.n)
+            .filter(|&j| j != self.id)
+            .filter_map(|j| self.estimate(j, u).map(|e| e.t))
+            .collect();
+        // Hits of existing tracks first: a new track may displace the oldest.
+        for hits in [true, false] {
+            for (d, det) in decided.iter().zip(&own.detections[u]) {
+                let Some(range) = det.range else { continue };
+                let track = match *d {
+                    Some(t) if t >= mates_n => tracked.get(t - mates_n).copied(),
+                    _ => None,
+                };
+                if track.is_some() == hits {
+                    let z = nalgebra::Vector2::new(range, det.bearing);
+                    self.clutter.take(u, &x, &z, track, &mates);
+                }
+            }
+        }
+    }
+
+    /// Counts each detection's outcome (validated, gated out, rejected as clutter, taken by a
+    /// clutter track); `full` are the decisions with the clutter tracks' columns.
+    fn count_decisions(
+        &mut self,
+        u: usize,
+        scan: &Scan,
+        assoc: &Association,
+        targets: usize,
+        full: &[Option<usize>],
+    ) {
         let hyp = Hypotheses::new(scan);
         let decided = decisions(assoc);
         for (jd, d) in decided.iter().enumerate() {
             let gated = (0..targets).any(|t| hyp.gated(jd, t));
             let why = match (d, gated) {
                 (Some(_), _) => Outcome::DetectionValidated,
+                (None, _) if full[jd].is_some_and(|t| t >= targets) => {
+                    Outcome::DetectionRejectedClutterTrack
+                }
                 (None, false) => Outcome::DetectionGatedOut,
                 (None, true) => Outcome::DetectionRejectedAsClutter,
             };
@@ -250,6 +321,18 @@ impl RobotEstimator {
         }
         Ok(added)
     }
+}
+
+/// The association without its columns after the first `mates` (the clutter tracks').
+fn team_mates_only(mut a: Association, mates: usize) -> Association {
+    for row in &mut a.beta {
+        row.truncate(mates);
+    }
+    a.beta0.truncate(mates);
+    if let Some(assignment) = &mut a.assignment {
+        assignment.truncate(mates);
+    }
+    a
 }
 
 #[cfg(test)]

@@ -20,6 +20,7 @@
 //! their keyframe leaves the window. Every measurement ends in [`Counts`].
 
 mod associate;
+mod clutter;
 mod cpu;
 mod error;
 pub mod frontend;
@@ -132,6 +133,8 @@ pub struct RobotEstimator {
     front: FrontEnd,
     associator: Box<dyn Associator>,
     assoc: AssociationConfig,
+    /// Static clutter tracks of the own detections (`association.clutter_tracks`).
+    clutter: clutter::ClutterTracks,
     init: Initialization,
     timeout: usize,
     /// Newest keyframe of each robot's chain in this window.
@@ -175,6 +178,32 @@ fn to_matrix3(m: &DMatrix<f64>) -> Matrix3<f64> {
     Matrix3::from_fn(|i, j| m[(i, j)])
 }
 
+/// The clutter tracks of `association.clutter_tracks`, with the detection factor's noise
+/// (the same for every pair of robots); they need detections with a range.
+fn clutter_tracks(c: &Config, front: &FrontEnd) -> Result<clutter::ClutterTracks, ConfigError> {
+    let cfg = c.association.clutter_tracks.clone();
+    let mut r = nalgebra::Matrix2::identity();
+    if cfg.enabled {
+        if !front.detection_range {
+            return Err(crate::config::field(
+                "association.clutter_tracks.enabled",
+                format!(
+                    "needs a detection kind with a range (e.g. range_bearing_pose2), not {}",
+                    c.front_end.detection.kind
+                ),
+            ));
+        }
+        let probe = front
+            .body_probe(Key::pose(0, 0), Key::pose(1, 0))
+            .map_err(|e| crate::config::field("front_end.detection.config.noise", e.to_string()))?;
+        let info = probe.noise().information_matrix();
+        if let Some(cov) = info.try_inverse().filter(|m| m.nrows() == 2) {
+            r = nalgebra::Matrix2::from_fn(|i, j| cov[(i, j)]);
+        }
+    }
+    Ok(clutter::ClutterTracks::new(cfg, r))
+}
+
 impl RobotEstimator {
     /// Robot `id`'s estimator; `counts` are its stream's measurements removed before
     /// estimation.
@@ -212,13 +241,16 @@ impl RobotEstimator {
             ..Default::default()
         };
         track.counts.0.retain(|_, v| *v > 0);
+        let front = FrontEnd::new(c, &setup.noise)?;
+        let clutter = clutter_tracks(c, &front)?;
         Ok(Self {
             id,
             n,
             smoother,
-            front: FrontEnd::new(c, &setup.noise)?,
+            front,
             associator,
             assoc: c.association.clone(),
+            clutter,
             init: c.back_end.initialization,
             timeout: c.communication.timeout_steps,
             chain: vec![None; n],
