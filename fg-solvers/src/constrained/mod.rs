@@ -305,11 +305,16 @@ impl Optimizer for Constrained {
             // The candidate's constraint values (Jacobians are recomputed on acceptance).
             let cand_lin = linearize_constraints(&cons, &sys, &candidate)?;
             let mut new_merit = new_cost + mu * cand_lin.l1();
-            let mut rho = if predicted > 0.0 {
-                (merit - new_merit) / predicted
-            } else {
-                f64::NAN
+            // A step the model says does not decrease the merit (an inexact QP solution near
+            // the optimum) has no ratio: it is rejected, whatever the merit does.
+            let ratio = |new_merit: f64| {
+                if predicted > 0.0 {
+                    (merit - new_merit) / predicted
+                } else {
+                    f64::NAN
+                }
             };
+            let mut rho = ratio(new_merit);
             if (rho.is_nan() || rho <= 0.25) && lin.eq.len() + lin.ineq.len() > 0 {
                 let at = Point {
                     sys: &sys,
@@ -322,7 +327,7 @@ impl Optimizer for Constrained {
                 let soc = at.second_order_correction(&lin, &cand_lin, &delta, &mut run.times)?;
                 if let Some((soc, soc_values, soc_cost, soc_l1)) = soc {
                     let soc_merit = soc_cost + mu * soc_l1;
-                    let soc_rho = (merit - soc_merit) / predicted;
+                    let soc_rho = ratio(soc_merit);
                     if soc_rho > rho || rho.is_nan() {
                         rho = soc_rho;
                         new_cost = soc_cost;
