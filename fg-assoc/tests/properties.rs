@@ -4,15 +4,12 @@
 use fg_assoc::assignment::{murty, FORBIDDEN};
 use fg_assoc::gating::Hypotheses;
 use fg_assoc::{build_associator, jpda, Association, JpdaSettings, Scan};
+use fg_core::random::normal;
 use proptest::prelude::*;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde_json::json;
 
-fn normal(rng: &mut StdRng) -> f64 {
-    let (u1, u2): (f64, f64) = (1.0 - rng.random::<f64>(), rng.random());
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-}
 
 /// A random scan with overlapping gates: targets near each other, detections near targets or
 /// anywhere (clutter).

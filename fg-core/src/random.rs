@@ -8,14 +8,13 @@ use std::f64::consts::PI;
 
 use nalgebra::{Vector2, Vector3};
 use rand::Rng;
+use rand_distr::StandardNormal;
 
 use crate::manifold::{wrap_angle, Point2, Point3, Pose2, Pose3, Rot3};
 
-/// A standard normal sample (Box-Muller).
+/// A standard normal sample (`rand_distr`'s ziggurat).
 pub fn normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
-    let u1: f64 = 1.0 - rng.random::<f64>();
-    let u2: f64 = rng.random::<f64>();
-    (-2.0 * u1.ln()).sqrt() * (2.0 * PI * u2).cos()
+    rng.sample(StandardNormal)
 }
 
 /// Uniform on `[lo, hi)`.
