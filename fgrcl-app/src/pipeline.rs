@@ -533,13 +533,14 @@ mod tests {
         );
     }
 
-    /// Static clutter tracks take landmark detections on the fixture and not the team mates':
+    /// Static clutter tracks (on in the shipped setup) take landmark detections on the fixture
+    /// and not the team mates':
     /// no more clutter accepted as robots and at most 5% more true detections missed than
     /// without them; every outcome still counted.
     #[test]
     fn clutter_tracks_take_landmarks_not_team_mates() {
-        let plain = mrclam_run(&[]);
-        let tracks = mrclam_run(&["association.clutter_tracks.enabled=true"]);
+        let plain = mrclam_run(&["association.clutter_tracks.enabled=false"]);
+        let tracks = mrclam_run(&[]);
         let sum = |r: &RunResult, f: fn(&fg_assoc::metrics::IdentityMetrics) -> usize| {
             r.robots.iter().map(|x| f(&x.identity)).sum::<usize>()
         };
