@@ -98,10 +98,19 @@ done
 log "docs/mrclam.md: Pose2 or Pose3"
 ablate "${M[@]}" --seeds 3 --out "$O/mrclam-pose3-range" \
     --case "pose2-range:$P" --case "pose3-gn-range:$P;back_end.state=pose3"
-D='front_end.detection.kind="bearing_pose2"'
+D='front_end.detection.kind="bearing_pose2";association.clutter_tracks.enabled=false'
 ablate "${M[@]}" --seeds 1 --out "$O/mrclam-pose3" \
     --case "pose2-bearing:$P;$D" --case "pose3-gn-bearing:$P;$D;back_end.state=pose3" \
     --case "pose3-planar-bearing:$P;$D;back_end.state=pose3;back_end.solver=constrained;back_end.settings={constraints=[{kind=\"planar\"}]}"
+
+log "docs/solvers.md: the incremental smoother in the application"
+"$B" ablate --out "$O/sim-incremental" --set back_end.smoother=incremental \
+    --set back_end.incremental.max_iterations=5 2>&1 | grep -E '^\||runs in' | tee -a "$O/figures.md"
+I='back_end.smoother="incremental"'
+ablate "${M[@]}" --seeds 3 --out "$O/mrclam-incremental" \
+    --case 'batch:association.method=jpda' \
+    --case "incremental:$I;back_end.incremental.max_iterations=5" \
+    --case "incremental-fine:$I;back_end.incremental.max_iterations=20;back_end.incremental.relinearize_threshold=0.001;back_end.incremental.relinearize_skip=1"
 
 [ -n "$V" ] || { log "GTSAM rows skipped (VENV unset)"; exit 0; }
 

@@ -368,6 +368,13 @@ impl Optimizer for Constrained {
                     }
                 }
             } else {
+                // At a feasible point where the model sees no decrease worth a step, the
+                // estimate is converged to the model's accuracy.
+                if predicted <= st.absolute_tolerance && lin.violation() <= cfg.constraint_tolerance
+                {
+                    termination = Termination::AbsoluteDecrease;
+                    break;
+                }
                 radius *= 0.25;
                 if radius < 1e-14 {
                     termination = Termination::StepSize;
