@@ -10,7 +10,6 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde_json::json;
 
-
 /// A random scan with overlapping gates: targets near each other, detections near targets or
 /// anywhere (clutter).
 fn random_scan(seed: u64, max_t: usize, max_d: usize) -> serde_json::Value {
