@@ -174,10 +174,10 @@ pub struct ClutterTrackConfig {
     pub mate_radius: f64,
     /// Keyframes without a hit before a track is dropped.
     pub max_age_steps: usize,
-    /// Gate probability of merging an unassociated detection into a track (χ², 2 dof).
+    /// Gate probability of merging a detection into a track (χ², 2 dof).
     pub merge_gate: f64,
-    /// Growth of a track's position σ per keyframe without a hit (m): the drift of the
-    /// observer's own estimate.
+    /// `g` (m): a track's covariance is `Σ + (1 + a) g² I` after `a` keyframes without a
+    /// hit, for the jitter and drift of the observer's own estimate.
     pub growth_sigma: f64,
     /// Tracks kept at most per observer (the oldest hit is dropped first).
     pub max_tracks: usize,
