@@ -37,7 +37,8 @@ for r in 0 1 2; do
     connect=()
     for j in 0 1 2; do [ "$j" != "$r" ] && connect+=(--connect "tls/localhost:$((base + j))"); done
     "$F" node "${sets[@]}" --robot "$r" --listen "tls/localhost:$((base + r))" "${connect[@]}" \
-        --zenoh-config "$d/tls.json5" --start-timeout 20 --out "$d/tls" 2> "$d/node$r.log" &
+        --zenoh-config "$d/tls.json5" --start-timeout 20 --peer-timeout 20 --out "$d/tls" \
+        2> "$d/node$r.log" &
 done
 wait
 python3 - "$d" <<'PY'
