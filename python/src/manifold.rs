@@ -43,7 +43,26 @@ fn mat3(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Matrix3<f64>> {
 
 /// The group operations of a manifold class, in one `#[pymethods]` block with the class's own
 /// methods: `compose` (`*`), `inverse`, `between`, `exp`, `log`, `retract` and `local`.
+///
+/// `pose $d` adds a pose's `translation`, `transform_from` and `transform_to` (on points of
+/// dimension `$d`).
 macro_rules! lie_group {
+    ($ty:ident, $inner:ty, $tangent:ident, $n:literal, pose $d:literal, { $($own:tt)* }) => {
+        lie_group!($ty, $inner, $tangent, $n, {
+            fn translation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+                array1(py, self.0.t.as_slice())
+            }
+            /// `R p + t`.
+            fn transform_from<'py>(&self, py: Python<'py>, p: &Bound<'_, PyAny>) -> PyResult<Array<'py>> {
+                map_vector::<$d>(py, p, "point", |p| self.0.transform_from(&p))
+            }
+            /// `Rᵀ (p − t)`.
+            fn transform_to<'py>(&self, py: Python<'py>, p: &Bound<'_, PyAny>) -> PyResult<Array<'py>> {
+                map_vector::<$d>(py, p, "point", |p| self.0.transform_to(&p))
+            }
+            $($own)*
+        });
+    };
     ($ty:ident, $inner:ty, $tangent:ident, $n:literal, { $($own:tt)* }) => {
         #[pymethods]
         impl $ty {
@@ -99,7 +118,7 @@ macro_rules! lie_group {
 #[derive(Clone, Copy, Debug)]
 pub struct Pose2(pub fg_core::Pose2);
 
-lie_group!(Pose2, fg_core::Pose2, Vector3, 3, {
+lie_group!(Pose2, fg_core::Pose2, Vector3, 3, pose 2, {
     #[new]
     #[pyo3(signature = (x = 0.0, y = 0.0, theta = 0.0))]
     fn new(x: f64, y: f64, theta: f64) -> PyResult<Self> {
@@ -139,9 +158,6 @@ lie_group!(Pose2, fg_core::Pose2, Vector3, 3, {
     fn theta(&self) -> f64 {
         self.0.theta
     }
-    fn translation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        array1(py, self.0.t.as_slice())
-    }
     /// `[x, y, θ]`.
     fn vector<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         array1(py, &[self.0.t.x, self.0.t.y, self.0.theta])
@@ -155,14 +171,6 @@ lie_group!(Pose2, fg_core::Pose2, Vector3, 3, {
             vec![0.0, 0.0, 1.0],
         ];
         Ok(PyArray2::from_vec2(py, &rows)?)
-    }
-    /// `R p + t`.
-    fn transform_from<'py>(&self, py: Python<'py>, p: &Bound<'_, PyAny>) -> PyResult<Array<'py>> {
-        map_vector::<2>(py, p, "point", |p| self.0.transform_from(&p))
-    }
-    /// `Rᵀ (p − t)`.
-    fn transform_to<'py>(&self, py: Python<'py>, p: &Bound<'_, PyAny>) -> PyResult<Array<'py>> {
-        map_vector::<2>(py, p, "point", |p| self.0.transform_to(&p))
     }
     fn __repr__(&self) -> String {
         format!(
@@ -267,7 +275,7 @@ lie_group!(Rot3, fg_core::Rot3, Vector3, 3, {
 #[derive(Clone, Copy, Debug)]
 pub struct Pose3(pub fg_core::Pose3);
 
-lie_group!(Pose3, fg_core::Pose3, Vector6, 6, {
+lie_group!(Pose3, fg_core::Pose3, Vector6, 6, pose 3, {
     /// From a rotation (a `Rot3` or a 3×3 matrix) and a translation.
     #[new]
     #[pyo3(signature = (rotation = None, translation = None))]
@@ -309,9 +317,6 @@ lie_group!(Pose3, fg_core::Pose3, Vector6, 6, {
     fn rotation(&self) -> Rot3 {
         Rot3(self.0.rot)
     }
-    fn translation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        array1(py, self.0.t.as_slice())
-    }
     /// The 4×4 homogeneous matrix.
     fn matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let r = self.0.rot.matrix();
@@ -321,14 +326,6 @@ lie_group!(Pose3, fg_core::Pose3, Vector6, 6, {
         }
         rows.push(vec![0.0, 0.0, 0.0, 1.0]);
         Ok(PyArray2::from_vec2(py, &rows)?)
-    }
-    /// `R p + t`.
-    fn transform_from<'py>(&self, py: Python<'py>, p: &Bound<'_, PyAny>) -> PyResult<Array<'py>> {
-        map_vector::<3>(py, p, "point", |p| self.0.transform_from(&p))
-    }
-    /// `Rᵀ (p − t)`.
-    fn transform_to<'py>(&self, py: Python<'py>, p: &Bound<'_, PyAny>) -> PyResult<Array<'py>> {
-        map_vector::<3>(py, p, "point", |p| self.0.transform_to(&p))
     }
     fn __repr__(&self) -> String {
         let q = self.0.rot.wxyz();
