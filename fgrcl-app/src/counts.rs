@@ -171,50 +171,30 @@ impl Outcome {
         }
     }
 
-    /// `<stream>.rejected.<why>`.
+    /// `<stream>.rejected.<why>`: `Outcome::<Stream>Rejected<Why>`, for every stream and
+    /// every [`Why`].
     pub fn rejected(s: Sensed, why: Why) -> Outcome {
-        match (s, why) {
-            (Sensed::Odometry, Why::OutOfOrder) => Outcome::OdometryRejectedOutOfOrder,
-            (Sensed::Odometry, Why::BetweenKeyframes) => Outcome::OdometryRejectedBetweenKeyframes,
-            (Sensed::Odometry, Why::Late) => Outcome::OdometryRejectedLate,
-            (Sensed::Odometry, Why::Disabled) => Outcome::OdometryRejectedDisabled,
-            (Sensed::Odometry, Why::SensorOff) => Outcome::OdometryRejectedSensorOff,
-            (Sensed::Odometry, Why::AfterLastKeyframe) => {
-                Outcome::OdometryRejectedAfterLastKeyframe
-            }
-            (Sensed::Odometry, Why::NodeDown) => Outcome::OdometryRejectedNodeDown,
-            (Sensed::Odometry, Why::Relocalizing) => Outcome::OdometryRejectedRelocalizing,
-            (Sensed::Uwb, Why::OutOfOrder) => Outcome::UwbRejectedOutOfOrder,
-            (Sensed::Uwb, Why::BetweenKeyframes) => Outcome::UwbRejectedBetweenKeyframes,
-            (Sensed::Uwb, Why::Late) => Outcome::UwbRejectedLate,
-            (Sensed::Uwb, Why::Disabled) => Outcome::UwbRejectedDisabled,
-            (Sensed::Uwb, Why::SensorOff) => Outcome::UwbRejectedSensorOff,
-            (Sensed::Uwb, Why::AfterLastKeyframe) => Outcome::UwbRejectedAfterLastKeyframe,
-            (Sensed::Uwb, Why::NodeDown) => Outcome::UwbRejectedNodeDown,
-            (Sensed::Uwb, Why::Relocalizing) => Outcome::UwbRejectedRelocalizing,
-            (Sensed::Detection, Why::OutOfOrder) => Outcome::DetectionRejectedOutOfOrder,
-            (Sensed::Detection, Why::BetweenKeyframes) => {
-                Outcome::DetectionRejectedBetweenKeyframes
-            }
-            (Sensed::Detection, Why::Late) => Outcome::DetectionRejectedLate,
-            (Sensed::Detection, Why::Disabled) => Outcome::DetectionRejectedDisabled,
-            (Sensed::Detection, Why::SensorOff) => Outcome::DetectionRejectedSensorOff,
-            (Sensed::Detection, Why::AfterLastKeyframe) => {
-                Outcome::DetectionRejectedAfterLastKeyframe
-            }
-            (Sensed::Detection, Why::NodeDown) => Outcome::DetectionRejectedNodeDown,
-            (Sensed::Detection, Why::Relocalizing) => Outcome::DetectionRejectedRelocalizing,
-            (Sensed::Landmark, Why::OutOfOrder) => Outcome::LandmarkRejectedOutOfOrder,
-            (Sensed::Landmark, Why::BetweenKeyframes) => Outcome::LandmarkRejectedBetweenKeyframes,
-            (Sensed::Landmark, Why::Late) => Outcome::LandmarkRejectedLate,
-            (Sensed::Landmark, Why::Disabled) => Outcome::LandmarkRejectedDisabled,
-            (Sensed::Landmark, Why::SensorOff) => Outcome::LandmarkRejectedSensorOff,
-            (Sensed::Landmark, Why::AfterLastKeyframe) => {
-                Outcome::LandmarkRejectedAfterLastKeyframe
-            }
-            (Sensed::Landmark, Why::NodeDown) => Outcome::LandmarkRejectedNodeDown,
-            (Sensed::Landmark, Why::Relocalizing) => Outcome::LandmarkRejectedRelocalizing,
+        macro_rules! by_stream {
+            ($($stream:ident),*; $whys:tt) => {
+                match s {
+                    $(Sensed::$stream => by_why!($stream $whys),)*
+                }
+            };
         }
+        macro_rules! by_why {
+            ($stream:ident [$($why:ident),*]) => {
+                paste::paste! {
+                    match why {
+                        $(Why::$why => Outcome::[<$stream Rejected $why>],)*
+                    }
+                }
+            };
+        }
+        by_stream!(
+            Odometry, Uwb, Detection, Landmark;
+            [OutOfOrder, BetweenKeyframes, Late, Disabled, SensorOff,
+             AfterLastKeyframe, NodeDown, Relocalizing]
+        )
     }
 }
 
