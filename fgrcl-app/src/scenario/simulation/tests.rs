@@ -128,43 +128,17 @@ fn noise_has_the_configured_spread() {
 
 #[test]
 fn bad_settings_are_named() {
-    for (c, want) in [
-        (
-            SimulationConfig {
-                robots: 1,
-                ..Default::default()
-            },
-            "robots",
-        ),
-        (
-            SimulationConfig {
-                uwb_sigma: -1.0,
-                ..Default::default()
-            },
-            "uwb_sigma",
-        ),
-        (
-            SimulationConfig {
-                field_of_view_deg: 0.0,
-                ..Default::default()
-            },
-            "field_of_view_deg",
-        ),
-        (
-            SimulationConfig {
-                detections_min: 5,
-                ..Default::default()
-            },
-            "detections_min",
-        ),
-        (
-            SimulationConfig {
-                uwb_rate_hz: 10.0,
-                ..Default::default()
-            },
-            "uwb_rate_hz",
-        ),
-    ] {
+    type Change = fn(&mut SimulationConfig);
+    let cases: [(Change, &str); 5] = [
+        (|c| c.robots = 1, "robots"),
+        (|c| c.uwb_sigma = -1.0, "uwb_sigma"),
+        (|c| c.field_of_view_deg = 0.0, "field_of_view_deg"),
+        (|c| c.detections_min = 5, "detections_min"),
+        (|c| c.uwb_rate_hz = 10.0, "uwb_rate_hz"),
+    ];
+    for (set, want) in cases {
+        let mut c = SimulationConfig::default();
+        set(&mut c);
         assert!(Simulation::generate(&c).unwrap_err().path == want, "{want}");
     }
 }
