@@ -44,15 +44,8 @@ impl Default for Stopping {
 
 impl Stopping {
     pub fn validate(&self) -> Result<(), FieldError> {
-        for (name, v) in [
-            ("relative_tolerance", self.relative_tolerance),
-            ("absolute_tolerance", self.absolute_tolerance),
-            ("step_tolerance", self.step_tolerance),
-            ("gradient_tolerance", self.gradient_tolerance),
-            ("rank_tolerance", self.rank_tolerance),
-        ] {
-            FieldError::non_negative(name, v)?;
-        }
+        fg_core::check_fields!(self, FieldError::non_negative: relative_tolerance,
+            absolute_tolerance, step_tolerance, gradient_tolerance, rank_tolerance);
         if self.max_iterations == 0 {
             return Err(FieldError::new("max_iterations", "must be at least 1"));
         }

@@ -188,6 +188,16 @@ impl FieldError {
     }
 }
 
+/// One check on each named field of a settings value, the first failure returned naming its
+/// field: `check_fields!(self, FieldError::positive: a, b)` is
+/// `FieldError::positive("a", self.a)?; FieldError::positive("b", self.b)?;`.
+#[macro_export]
+macro_rules! check_fields {
+    ($s:expr, $check:path: $($field:ident),+ $(,)?) => {
+        $($check(stringify!($field), $s.$field)?;)+
+    };
+}
+
 /// Why a plugin could not be built from its configuration.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum BuildError {

@@ -67,14 +67,8 @@ impl Default for ConstrainedSettings {
 impl ConstrainedSettings {
     pub fn validate(&self) -> Result<(), FieldError> {
         self.stopping.validate()?;
-        for (name, v) in [
-            ("trust_radius_initial", self.trust_radius_initial),
-            ("trust_radius_max", self.trust_radius_max),
-            ("constraint_tolerance", self.constraint_tolerance),
-            ("qp_tolerance", self.qp_tolerance),
-        ] {
-            FieldError::positive(name, v)?;
-        }
+        fg_core::check_fields!(self, FieldError::positive: trust_radius_initial, trust_radius_max,
+            constraint_tolerance, qp_tolerance);
         FieldError::fraction("acceptance", self.acceptance)
     }
 }

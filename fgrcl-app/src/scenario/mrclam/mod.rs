@@ -229,17 +229,8 @@ impl MrclamConfig {
 
     /// Rates, sigmas and spans: finite, and positive or non-negative as each needs.
     fn check_values(&self) -> Result<(), FieldError> {
-        for (name, v) in [
-            ("keyframe_rate_hz", self.keyframe_rate_hz),
-            ("range_sigma", self.range_sigma),
-            ("bearing_sigma", self.bearing_sigma),
-            ("field_of_view_deg", self.field_of_view_deg),
-            ("detection_range", self.detection_range),
-            ("uwb_rate_hz", self.uwb_rate_hz),
-            ("uwb_sigma", self.uwb_sigma),
-        ] {
-            FieldError::positive(name, v)?;
-        }
+        fg_core::check_fields!(self, FieldError::positive: keyframe_rate_hz, range_sigma,
+            bearing_sigma, field_of_view_deg, detection_range, uwb_rate_hz, uwb_sigma);
         for (name, v) in [
             ("start", self.start),
             ("duration", self.duration),

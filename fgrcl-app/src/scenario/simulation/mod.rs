@@ -171,14 +171,8 @@ impl SimulationConfig {
                 ),
             ));
         }
-        for (name, v) in [
-            ("vo_sigma_xy", self.vo_sigma_xy),
-            ("vo_sigma_theta", self.vo_sigma_theta),
-            ("uwb_sigma", self.uwb_sigma),
-            ("bearing_sigma", self.bearing_sigma),
-        ] {
-            crate::error::check_sigma(name, v)?;
-        }
+        fg_core::check_fields!(self, crate::error::check_sigma: vo_sigma_xy, vo_sigma_theta,
+            uwb_sigma, bearing_sigma);
         pos("detection_range", self.detection_range)?;
         pos("speed", self.speed)?;
         pos("spacing", self.spacing)?;
