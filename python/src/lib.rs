@@ -74,30 +74,17 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ConfigError", py.get_type::<convert::ConfigError>())?;
     m.add("InputError", py.get_type::<convert::InputError>())?;
     m.add("SolveError", py.get_type::<convert::SolveError>())?;
-    m.add_class::<manifold::Pose2>()?;
-    m.add_class::<manifold::Pose3>()?;
-    m.add_class::<manifold::Rot3>()?;
-    m.add_class::<values::Values>()?;
-    m.add_class::<graph::Factor>()?;
-    m.add_class::<graph::FactorGraph>()?;
-    m.add_class::<custom::CustomFactors>()?;
-    m.add_function(wrap_pyfunction!(custom::custom_factor, m)?)?;
-    m.add_function(wrap_pyfunction!(graph::check_jacobians, m)?)?;
-    m.add_class::<solve::Solver>()?;
-    m.add_class::<solve::Result_>()?;
-    m.add_class::<solve::Marginals>()?;
-    m.add_class::<solve::Smoother>()?;
-    m.add_class::<app::Config>()?;
-    m.add_class::<app::Associator>()?;
-    m.add_function(wrap_pyfunction!(app::run, m)?)?;
-    m.add_function(wrap_pyfunction!(app::ablate, m)?)?;
-    m.add_function(wrap_pyfunction!(app::read_g2o, m)?)?;
-    m.add_function(wrap_pyfunction!(app::write_g2o_file, m)?)?;
-    m.add_function(wrap_pyfunction!(app::write_toro, m)?)?;
-    m.add_function(wrap_pyfunction!(app::plugins, m)?)?;
-    m.add_function(wrap_pyfunction!(factor_kinds, m)?)?;
-    m.add_function(wrap_pyfunction!(solvers, m)?)?;
-    m.add_function(wrap_pyfunction!(associators, m)?)?;
-    m.add_function(wrap_pyfunction!(check_registered_jacobians, m)?)?;
+    macro_rules! add {
+        (classes: $($class:path),*; functions: $($function:path),*) => {
+            $(m.add_class::<$class>()?;)*
+            $(m.add_function(wrap_pyfunction!($function, m)?)?;)*
+        };
+    }
+    add!(classes: manifold::Pose2, manifold::Pose3, manifold::Rot3, values::Values, graph::Factor,
+        graph::FactorGraph, custom::CustomFactors, solve::Solver, solve::Result_, solve::Marginals,
+        solve::Smoother, app::Config, app::Associator;
+        functions: custom::custom_factor, graph::check_jacobians, app::run, app::ablate,
+        app::read_g2o, app::write_g2o_file, app::write_toro, app::plugins, factor_kinds, solvers,
+        associators, check_registered_jacobians);
     Ok(())
 }
