@@ -4,6 +4,44 @@
 //! `x ⊕ local(x, y) = y`. Poses and rotations use right perturbations (`x · Exp(δ)`), points and
 //! vectors addition. Factors give their Jacobians with respect to this retraction.
 
+/// The canonical chart of a Lie group type, the right perturbation: `x ⊕ δ = x · Exp(δ)` and
+/// its inverse `local(x, y) = Log(x⁻¹ y)`, from the type's `compose`, `between`, `exp` and
+/// `log`. With `$jacobian` and the adjoint `$adjoint`, a pose's `between_error` too.
+macro_rules! right_perturbation {
+    ($ty:ident, $tangent:ty) => {
+        impl $ty {
+            /// Canonical retraction `x · Exp(δ)`.
+            pub fn retract(&self, xi: &$tangent) -> Self {
+                self.compose(&Self::exp(xi))
+            }
+
+            #[doc = concat!("Inverse of [`", stringify!($ty), "::retract`]: `Log(x⁻¹ y)`.")]
+            pub fn local(&self, other: &Self) -> $tangent {
+                self.between(other).log()
+            }
+        }
+    };
+    ($ty:ident, $tangent:ty, $jacobian:ty, $adjoint:path) => {
+        right_perturbation!($ty, $tangent);
+
+        impl $ty {
+            /// `r = chart(Z⁻¹ T⁻¹ S)` with the Jacobians with respect to right perturbations of
+            /// `T` and `S`: `H_S = H_E`, `H_T = −H_E Ad((T⁻¹S)⁻¹)`. This is the between residual.
+            pub fn between_error(
+                &self,
+                other: &Self,
+                measured: &Self,
+                chart: PoseChart,
+            ) -> ($tangent, $jacobian, $jacobian) {
+                let b = self.between(other);
+                let e = measured.between(&b);
+                let (r, he) = Self::chart_coordinates(&e, chart);
+                (r, -he * $adjoint(&b.inverse()), he)
+            }
+        }
+    };
+}
+
 mod coefficients;
 mod custom;
 pub mod se2;

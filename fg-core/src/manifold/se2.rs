@@ -131,16 +131,6 @@ impl Pose2 {
         Vector3::new(v.x, v.y, t)
     }
 
-    /// Canonical retraction `T · Exp(ξ)`.
-    pub fn retract(&self, xi: &Vector3<f64>) -> Self {
-        self.compose(&Self::exp(xi))
-    }
-
-    /// Inverse of [`Pose2::retract`]: `Log(T⁻¹ S)`.
-    pub fn local(&self, other: &Self) -> Vector3<f64> {
-        self.between(other).log()
-    }
-
     /// Retraction of a chart: `Lie` is [`Pose2::retract`]; `Product` is `(t + R v, θ + ω)`.
     pub fn retract_chart(&self, chart: PoseChart, xi: &Vector3<f64>) -> Self {
         match chart {
@@ -172,18 +162,6 @@ impl Pose2 {
     pub fn local_chart(&self, chart: PoseChart, other: &Self) -> Vector3<f64> {
         Self::chart_coordinates(&self.between(other), chart).0
     }
-
-    /// `r = chart(Z⁻¹ T⁻¹ S)` with the Jacobians with respect to right perturbations of `T`
-    /// and `S`: `H_S = H_E`, `H_T = −H_E Ad((T⁻¹S)⁻¹)`.
-    pub fn between_error(
-        &self,
-        other: &Self,
-        measured: &Self,
-        chart: PoseChart,
-    ) -> (Vector3<f64>, Matrix3<f64>, Matrix3<f64>) {
-        let b = self.between(other);
-        let e = measured.between(&b);
-        let (r, he) = Self::chart_coordinates(&e, chart);
-        (r, -he * adjoint2(&b.inverse()), he)
-    }
 }
+
+right_perturbation!(Pose2, Vector3<f64>, Matrix3<f64>, adjoint2);

@@ -154,16 +154,6 @@ impl Pose3 {
         Vector6::new(w.x, w.y, w.z, v.x, v.y, v.z)
     }
 
-    /// Canonical retraction `T · Exp(ξ)`.
-    pub fn retract(&self, xi: &Vector6<f64>) -> Self {
-        self.compose(&Self::exp(xi))
-    }
-
-    /// Inverse of [`Pose3::retract`]: `Log(T⁻¹ S)`.
-    pub fn local(&self, other: &Self) -> Vector6<f64> {
-        self.between(other).log()
-    }
-
     /// Retraction of a chart: `Lie` is [`Pose3::retract`]; `Product` is `(R Exp(ω), p + R v)`.
     pub fn retract_chart(&self, chart: PoseChart, xi: &Vector6<f64>) -> Self {
         match chart {
@@ -223,19 +213,6 @@ impl Pose3 {
     ) -> Vector6<f64> {
         Self::chart_point(&measured.between(&self.between(other)), chart)
     }
-
-    /// `r = chart(Z⁻¹ T⁻¹ S)` with the Jacobians with respect to right perturbations of
-    /// `T` and `S`: `H_S = H_E`, `H_T = −H_E Ad((T⁻¹S)⁻¹)`. This is the between residual.
-    pub fn between_error(
-        &self,
-        other: &Self,
-        measured: &Self,
-        chart: PoseChart,
-    ) -> (Vector6<f64>, Matrix6<f64>, Matrix6<f64>) {
-        let b = self.between(other);
-        let e = measured.between(&b);
-        let (r, he) = Self::chart_coordinates(&e, chart);
-        let h_self = -he * adjoint(&b.inverse());
-        (r, h_self, he)
-    }
 }
+
+right_perturbation!(Pose3, Vector6<f64>, Matrix6<f64>, adjoint);

@@ -156,14 +156,6 @@ impl Rot3 {
         self.log().norm()
     }
 
-    pub fn retract(&self, w: &Vector3<f64>) -> Self {
-        self.compose(&Self::exp(w))
-    }
-
-    pub fn local(&self, other: &Self) -> Vector3<f64> {
-        self.between(other).log()
-    }
-
     /// Yaw of `R = Rz(yaw) Ry(pitch) Rx(roll)`.
     pub fn yaw(&self) -> f64 {
         let m = self.matrix();
@@ -181,6 +173,8 @@ impl Rot3 {
         ]
     }
 }
+
+right_perturbation!(Rot3, Vector3<f64>);
 
 /// Right Jacobian of SO(3): `Exp(ω + δ) ≈ Exp(ω) Exp(Jr(ω) δ)`.
 /// `Jr(ω) = I − a ⌊ω⌋× + b ⌊ω⌋×²`, `a = (1 − cos θ)/θ²`, `b = (θ − sin θ)/θ³`.
