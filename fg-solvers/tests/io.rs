@@ -16,32 +16,42 @@ fn read_err(text: &str) -> String {
 
 #[test]
 fn malformed_lines_give_file_line_and_token() {
-    let e = read_err("VERTEX_SE2 0 0 0 0\nEDGE_SE2 0 1 1.0 zero 0 1 0 0 1 0 1\n");
-    assert!(e.starts_with("test.g2o:2:") && e.contains("`zero`"), "{e}");
-    let e = read_err("VERTEX_SE2 0 0 0\n");
-    assert!(
-        e.starts_with("test.g2o:1:") && e.contains("expects 4 fields, found 3"),
-        "{e}"
-    );
-    let e = read_err("\n\nVERTEX_XY 3 1 2\n");
-    assert!(
-        e.starts_with("test.g2o:3:") && e.contains("unsupported line type `VERTEX_XY`"),
-        "{e}"
-    );
-    let e = read_err("EDGE_SE2 0 1 1 0 0 1 0 0 -1 0 1\n");
-    assert!(
-        e.contains("test.g2o:1:") && e.contains("not positive definite"),
-        "{e}"
-    );
-    let e = read_err("VERTEX_SE2 x 0 0 0\n");
-    assert!(e.contains("expected a vertex id, found `x`"), "{e}");
-    let e = read_err("VERTEX_SE2 0 0 0 nan\n");
-    assert!(e.contains("expected a finite number, found `nan`"), "{e}");
-    let e = read_err("VERTEX_SE2 0 0 0 0\nVERTEX_SE2 0 1 0 0\n");
-    assert!(
-        e.contains("test.g2o:2:") && e.contains("defined twice"),
-        "{e}"
-    );
+    // (text, the line its message starts with, what the message says)
+    for (text, line, says) in [
+        (
+            "VERTEX_SE2 0 0 0 0\nEDGE_SE2 0 1 1.0 zero 0 1 0 0 1 0 1\n",
+            2,
+            "`zero`",
+        ),
+        ("VERTEX_SE2 0 0 0\n", 1, "expects 4 fields, found 3"),
+        (
+            "\n\nVERTEX_XY 3 1 2\n",
+            3,
+            "unsupported line type `VERTEX_XY`",
+        ),
+        (
+            "EDGE_SE2 0 1 1 0 0 1 0 0 -1 0 1\n",
+            1,
+            "not positive definite",
+        ),
+        ("VERTEX_SE2 x 0 0 0\n", 1, "expected a vertex id, found `x`"),
+        (
+            "VERTEX_SE2 0 0 0 nan\n",
+            1,
+            "expected a finite number, found `nan`",
+        ),
+        (
+            "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 0 1 0 0\n",
+            2,
+            "defined twice",
+        ),
+    ] {
+        let e = read_err(text);
+        assert!(
+            e.starts_with(&format!("test.g2o:{line}:")) && e.contains(says),
+            "{e}"
+        );
+    }
 }
 
 #[test]
