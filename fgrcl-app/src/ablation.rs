@@ -162,12 +162,15 @@ pub struct Row {
     pub aligned_position_rmse: Stats,
     /// Per-keyframe aligned formation RMSE.
     pub formation_rmse: Stats,
+    /// Heading after each keyframe's formation alignment (deg).
+    pub formation_heading_rmse_deg: Stats,
     /// Relative positions in the world frame.
     pub relative_position_rmse: Stats,
     /// Of the fixed-lag estimates (each keyframe as it left the window).
     pub smoothed_position_rmse: Stats,
     pub smoothed_heading_rmse_deg: Stats,
     pub smoothed_formation_rmse: Stats,
+    pub smoothed_formation_heading_rmse_deg: Stats,
     pub heading_rmse_deg: Stats,
     pub max_position_error: f64,
     pub step_ms_median: f64,
@@ -401,10 +404,12 @@ fn summarise(cases: &[Case], runs: &[Vec<RunResult>]) -> Vec<Row> {
                 position_rmse: Stats::of(&pos),
                 aligned_position_rmse: of(&|e| e.aligned_position_rmse),
                 formation_rmse: of(&|e| e.formation_rmse),
+                formation_heading_rmse_deg: of(&|e| e.formation_heading_rmse_deg),
                 relative_position_rmse: of(&|e| e.relative_position_rmse),
                 smoothed_position_rmse: of(&|e| e.smoothed_position_rmse),
                 smoothed_heading_rmse_deg: of(&|e| e.smoothed_heading_rmse_deg),
                 smoothed_formation_rmse: of(&|e| e.smoothed_formation_rmse),
+                smoothed_formation_heading_rmse_deg: of(&|e| e.smoothed_formation_heading_rmse_deg),
                 heading_rmse_deg: Stats::of(&head),
                 max_position_error: per
                     .iter()

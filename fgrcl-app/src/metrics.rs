@@ -1,6 +1,7 @@
 //! Errors of a run against ground truth: per robot the position and heading RMSE, the RMSE
 //! after one alignment of the whole run, the formation RMSE (each keyframe's team aligned to
-//! that keyframe's truth) and the relative position RMSE (world frame).
+//! that keyframe's truth), the heading RMSE after that alignment, and the relative position
+//! RMSE (world frame).
 
 use fg_core::manifold::wrap_angle;
 use fg_core::Pose2;
@@ -18,6 +19,9 @@ pub struct RobotErrors {
     /// Formation RMSE: at each keyframe the team's own estimates rigidly aligned (SE(2), no
     /// scale) to that keyframe's ground truth; this robot's residuals over its keyframes.
     pub formation_rmse: f64,
+    /// Heading RMSE after each keyframe's formation alignment, `wrap(θ̂ + φ_k − θ)` with `φ_k`
+    /// the alignment's rotation: the team's common heading drift removed (deg).
+    pub formation_heading_rmse_deg: f64,
     /// Of the positions relative to every other robot in the world frame (includes the
     /// team's common heading drift).
     pub relative_position_rmse: f64,
@@ -26,6 +30,7 @@ pub struct RobotErrors {
     pub smoothed_position_rmse: f64,
     pub smoothed_heading_rmse_deg: f64,
     pub smoothed_formation_rmse: f64,
+    pub smoothed_formation_heading_rmse_deg: f64,
     pub max_position_error: f64,
     /// Position error per keyframe (m).
     pub position_error: Vec<f64>,
@@ -43,34 +48,40 @@ impl RobotErrors {
         if estimate.is_empty() {
             // A robot without estimates (its node was killed): no figures.
             return Self {
-                position_rmse: f64::NAN,
-                aligned_position_rmse: f64::NAN,
-                formation_rmse: f64::NAN,
-                relative_position_rmse: f64::NAN,
-                heading_rmse_deg: f64::NAN,
-                smoothed_position_rmse: f64::NAN,
-                smoothed_heading_rmse_deg: f64::NAN,
-                smoothed_formation_rmse: f64::NAN,
-                max_position_error: f64::NAN,
                 position_error,
-                finite: false,
+                ..Self::none()
             };
         }
         let (position_rmse, heading_rmse_deg) = rmse(estimate, truth);
         Self {
             position_rmse,
-            aligned_position_rmse: f64::NAN,
-            formation_rmse: f64::NAN,
-            relative_position_rmse: f64::NAN,
             heading_rmse_deg,
-            smoothed_position_rmse: f64::NAN,
-            smoothed_heading_rmse_deg: f64::NAN,
-            smoothed_formation_rmse: f64::NAN,
             max_position_error: position_error.iter().fold(0.0, |a, &b| a.max(b)),
             finite: estimate
                 .iter()
                 .all(|e| e.t.iter().all(|v| v.is_finite()) && e.theta.is_finite()),
             position_error,
+            ..Self::none()
+        }
+    }
+
+    /// No figures (NaN); the team's ([`team_errors`]) are set later.
+    fn none() -> Self {
+        let v = f64::NAN;
+        Self {
+            position_rmse: v,
+            aligned_position_rmse: v,
+            formation_rmse: v,
+            formation_heading_rmse_deg: v,
+            relative_position_rmse: v,
+            heading_rmse_deg: v,
+            smoothed_position_rmse: v,
+            smoothed_heading_rmse_deg: v,
+            smoothed_formation_rmse: v,
+            smoothed_formation_heading_rmse_deg: v,
+            max_position_error: v,
+            position_error: Vec::new(),
+            finite: false,
         }
     }
 }
@@ -94,7 +105,7 @@ fn rmse(estimate: &[Pose2], truth: &[Pose2]) -> (f64, f64) {
 type Pair = (Vector2<f64>, Vector2<f64>);
 
 /// The SE(2) transform `(R, t)` minimising `Σ ‖R p̂ + t − p‖²` (2-D Umeyama, no scale).
-fn align(pairs: &[(Vector2<f64>, Vector2<f64>)]) -> (Matrix2<f64>, Vector2<f64>) {
+fn align(pairs: &[Pair]) -> (Matrix2<f64>, Vector2<f64>) {
     let n = pairs.len().max(1) as f64;
     let ce = pairs.iter().fold(Vector2::zeros(), |a, p| a + p.0) / n;
     let ct = pairs.iter().fold(Vector2::zeros(), |a, p| a + p.1) / n;
@@ -112,7 +123,7 @@ fn align(pairs: &[(Vector2<f64>, Vector2<f64>)]) -> (Matrix2<f64>, Vector2<f64>)
 /// its `first_keyframe`).
 pub fn team_errors(tracks: &[RobotTrack], truth: &[Vec<Pose2>], errors: &mut [RobotErrors]) {
     let own = |i: usize| truth[i].get(tracks[i].first_keyframe..).unwrap_or(&[]);
-    let pairs: Vec<(Vector2<f64>, Vector2<f64>)> = (0..tracks.len())
+    let pairs: Vec<Pair> = (0..tracks.len())
         .flat_map(|i| {
             tracks[i]
                 .estimate
@@ -136,18 +147,14 @@ pub fn team_errors(tracks: &[RobotTrack], truth: &[Vec<Pose2>], errors: &mut [Ro
             .map(|(x, g)| (r * x.t + t - g.t).norm_squared())
             .sum();
         e.aligned_position_rmse = (sq / k).sqrt();
-        let of = |(sq, m): (f64, usize)| {
-            if m == 0 {
-                f64::NAN
-            } else {
-                (sq / m as f64).sqrt()
-            }
-        };
-        e.formation_rmse = of(formation[i]);
+        (e.formation_rmse, e.formation_heading_rmse_deg) = formation[i].rmse();
         if tracks[i].smoothed.len() == est.len() {
             (e.smoothed_position_rmse, e.smoothed_heading_rmse_deg) =
                 rmse(&tracks[i].smoothed, own(i));
-            e.smoothed_formation_rmse = of(smoothed[i]);
+            (
+                e.smoothed_formation_rmse,
+                e.smoothed_formation_heading_rmse_deg,
+            ) = smoothed[i].rmse();
         }
         let (mut f, mut m) = (0.0, 0usize);
         let fi = tracks[i].first_keyframe;
@@ -165,35 +172,57 @@ pub fn team_errors(tracks: &[RobotTrack], truth: &[Vec<Pose2>], errors: &mut [Ro
     }
 }
 
-/// Per robot, the sum of `‖R_k x̂_ik + t_k − x_ik‖²` and its count over the keyframes `k`
-/// with at least two robots' estimates, `(R_k, t_k)` aligning that keyframe's team to its
-/// ground truth.
+/// Per robot, over the keyframes `k` with at least two robots' estimates, `(R_k, t_k)`
+/// aligning that keyframe's team to its ground truth: the sums of `‖R_k x̂_ik + t_k − x_ik‖²`
+/// and of `wrap(θ̂_ik + φ_k − θ_ik)²` (`φ_k` the angle of `R_k`), and their count.
+#[derive(Clone, Copy, Debug, Default)]
+struct Formation {
+    position: f64,
+    heading: f64,
+    n: usize,
+}
+
+impl Formation {
+    /// The position RMSE (m) and the heading RMSE (deg); NaN without a keyframe.
+    fn rmse(&self) -> (f64, f64) {
+        if self.n == 0 {
+            return (f64::NAN, f64::NAN);
+        }
+        let n = self.n as f64;
+        (
+            (self.position / n).sqrt(),
+            (self.heading / n).sqrt().to_degrees(),
+        )
+    }
+}
+
 fn formation_errors(
     tracks: &[RobotTrack],
     truth: &[Vec<Pose2>],
     poses: impl Fn(&RobotTrack) -> &Vec<Pose2>,
-) -> Vec<(f64, usize)> {
-    let mut out = vec![(0.0, 0usize); tracks.len()];
+) -> Vec<Formation> {
+    let mut out = vec![Formation::default(); tracks.len()];
     let keyframes = truth.iter().map(Vec::len).max().unwrap_or(0);
     let at = |i: usize, k: usize| {
         let tr = &tracks[i];
         k.checked_sub(tr.first_keyframe)
             .and_then(|s| poses(tr).get(s))
             .zip(truth[i].get(k))
-            .map(|(e, g)| (e.t, g.t))
     };
     for k in 0..keyframes {
-        let present: Vec<(usize, Pair)> = (0..tracks.len())
+        let present: Vec<(usize, (&Pose2, &Pose2))> = (0..tracks.len())
             .filter_map(|i| at(i, k).map(|p| (i, p)))
             .collect();
         if present.len() < 2 {
             continue;
         }
-        let pairs: Vec<_> = present.iter().map(|(_, p)| *p).collect();
+        let pairs: Vec<Pair> = present.iter().map(|(_, (e, g))| (e.t, g.t)).collect();
         let (r, t) = align(&pairs);
+        let phi = r[(1, 0)].atan2(r[(0, 0)]);
         for (i, (e, g)) in present {
-            out[i].0 += (r * e + t - g).norm_squared();
-            out[i].1 += 1;
+            out[i].position += (r * e.t + t - g.t).norm_squared();
+            out[i].heading += wrap_angle(e.theta + phi - g.theta).powi(2);
+            out[i].n += 1;
         }
     }
     out
@@ -233,6 +262,9 @@ mod tests {
         team_errors(&tracks, &truth, &mut e);
         for x in &e {
             assert!(x.formation_rmse < 1e-12, "{x:?}");
+            // The team's common heading is removed with the alignment.
+            assert!(x.formation_heading_rmse_deg < 1e-9, "{x:?}");
+            assert!(x.heading_rmse_deg > 30.0, "{x:?}");
             assert!(x.relative_position_rmse > 1.0, "{x:?}");
         }
         // Two robots, one keyframe: robot 1's estimate 0.2 m farther along the baseline;
@@ -252,6 +284,23 @@ mod tests {
         for x in &e {
             assert!((x.formation_rmse - 0.1).abs() < 1e-12, "{x:?}");
         }
+        // Positions exact, robot 1's heading 0.2 rad off: the alignment does not rotate, and
+        // only robot 1 has a formation heading error, of 0.2 rad.
+        let tracks = vec![
+            track(0, vec![Pose2::new(0.0, 0.0, 0.0)]),
+            track(0, vec![Pose2::new(2.0, 0.0, 0.2)]),
+        ];
+        let mut e: Vec<RobotErrors> = (0..2)
+            .map(|i| RobotErrors::of(&tracks[i].estimate, &truth[i]))
+            .collect();
+        team_errors(&tracks, &truth, &mut e);
+        assert!(e[0].formation_heading_rmse_deg.abs() < 1e-9, "{:?}", e[0]);
+        let want = 0.2f64.to_degrees();
+        assert!(
+            (e[1].formation_heading_rmse_deg - want).abs() < 1e-9,
+            "{:?}",
+            e[1]
+        );
         // A keyframe with one robot's estimate only (the other restarted later) is left out.
         let truth = vec![
             vec![Pose2::new(0.0, 0.0, 0.0); 2],
@@ -265,9 +314,9 @@ mod tests {
             track(1, vec![Pose2::new(2.2, 0.0, 0.0)]),
         ];
         let f = formation_errors(&tracks, &truth, |t| &t.estimate);
-        assert_eq!(f[0].1, 1);
+        assert_eq!(f[0].n, 1);
         assert!(
-            (f[0].0 - 0.01).abs() < 1e-12 && (f[1].0 - 0.01).abs() < 1e-12,
+            (f[0].position - 0.01).abs() < 1e-12 && (f[1].position - 0.01).abs() < 1e-12,
             "{f:?}"
         );
     }

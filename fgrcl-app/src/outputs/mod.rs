@@ -65,7 +65,7 @@ pub fn read_tum(text: &str) -> Vec<(f64, f64, f64, f64)> {
         .collect()
 }
 
-const CSV_HEADER: [&str; 29] = [
+const CSV_HEADER: [&str; 31] = [
     "case",
     "robot",
     "seeds",
@@ -83,6 +83,8 @@ const CSV_HEADER: [&str; 29] = [
     "heading_rmse_deg_std",
     "heading_rmse_deg_min",
     "heading_rmse_deg_max",
+    "formation_heading_rmse_deg_mean",
+    "smoothed_formation_heading_rmse_deg_mean",
     "max_position_error",
     "step_ms_median",
     "step_ms_p99",
@@ -120,6 +122,8 @@ fn csv_row(r: &Row) -> [String; CSV_HEADER.len()] {
         f4(r.heading_rmse_deg.std),
         f4(r.heading_rmse_deg.min),
         f4(r.heading_rmse_deg.max),
+        f4(r.formation_heading_rmse_deg.mean),
+        f4(r.smoothed_formation_heading_rmse_deg.mean),
         f4(r.max_position_error),
         f4(r.step_ms_median),
         f4(r.step_ms_p99),
