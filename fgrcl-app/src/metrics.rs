@@ -240,6 +240,15 @@ mod tests {
         }
     }
 
+    /// Every robot's errors, the team's included.
+    fn errors(tracks: &[RobotTrack], truth: &[Vec<Pose2>]) -> Vec<RobotErrors> {
+        let mut e: Vec<RobotErrors> = (0..tracks.len())
+            .map(|i| RobotErrors::of(&tracks[i].estimate, &truth[i]))
+            .collect();
+        team_errors(tracks, truth, &mut e);
+        e
+    }
+
     #[test]
     fn formation_rmse_aligns_each_keyframe() {
         // Three robots over two keyframes; the estimates are the truth moved rigidly, by a
@@ -256,11 +265,7 @@ mod tests {
             .iter()
             .map(|t| track(0, t.iter().enumerate().map(|(k, p)| moved(k, p)).collect()))
             .collect();
-        let mut e: Vec<RobotErrors> = (0..3)
-            .map(|i| RobotErrors::of(&tracks[i].estimate, &truth[i]))
-            .collect();
-        team_errors(&tracks, &truth, &mut e);
-        for x in &e {
+        for x in &errors(&tracks, &truth) {
             assert!(x.formation_rmse < 1e-12, "{x:?}");
             // The team's common heading is removed with the alignment.
             assert!(x.formation_heading_rmse_deg < 1e-9, "{x:?}");
@@ -277,11 +282,7 @@ mod tests {
             track(0, vec![Pose2::new(0.0, 0.0, 0.0)]),
             track(0, vec![Pose2::new(2.2, 0.0, 0.0)]),
         ];
-        let mut e: Vec<RobotErrors> = (0..2)
-            .map(|i| RobotErrors::of(&tracks[i].estimate, &truth[i]))
-            .collect();
-        team_errors(&tracks, &truth, &mut e);
-        for x in &e {
+        for x in &errors(&tracks, &truth) {
             assert!((x.formation_rmse - 0.1).abs() < 1e-12, "{x:?}");
         }
         // Positions exact, robot 1's heading 0.2 rad off: the alignment does not rotate, and
@@ -290,10 +291,7 @@ mod tests {
             track(0, vec![Pose2::new(0.0, 0.0, 0.0)]),
             track(0, vec![Pose2::new(2.0, 0.0, 0.2)]),
         ];
-        let mut e: Vec<RobotErrors> = (0..2)
-            .map(|i| RobotErrors::of(&tracks[i].estimate, &truth[i]))
-            .collect();
-        team_errors(&tracks, &truth, &mut e);
+        let e = errors(&tracks, &truth);
         assert!(e[0].formation_heading_rmse_deg.abs() < 1e-9, "{:?}", e[0]);
         let want = 0.2f64.to_degrees();
         assert!(
