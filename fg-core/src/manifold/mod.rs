@@ -83,7 +83,7 @@ impl serde::Serialize for VariableKind {
 }
 
 impl VariableKind {
-    pub fn name(self) -> &'static str {
+    pub const fn name(self) -> &'static str {
         match self {
             Self::Rot3 => "rot3",
             Self::Pose2 => "pose2",

@@ -11,6 +11,7 @@ use super::{default_noise, keys_field, Model, Named, Residual, Typed, Vars};
 use crate::builder::{deserialize_fields, FactorBuilder, Reading};
 use crate::factor::{validate_factor, Factor};
 use crate::key::Key;
+use crate::manifold::VariableKind;
 use crate::noise::NoiseModel;
 use crate::registry::{
     deserialize_section, path_message, BuildError, FactorPlugin, FactorSample, FieldDoc,
@@ -301,15 +302,82 @@ fn config_fields<M: Model>() -> Vec<FieldDoc> {
     v
 }
 
-fn measurement_fields<M: Model>() -> Vec<FieldDoc> {
-    let (name, ty) = match M::Vars::N {
-        1 => ("key", "key"),
-        2 => ("keys", "[key, key]"),
-        _ => ("keys", "[key, key, key]"),
+/// Text put together at compile time, for the `&'static str` of a registry entry.
+struct Text {
+    bytes: [u8; 256],
+    len: usize,
+}
+
+impl Text {
+    const fn new() -> Self {
+        Self {
+            bytes: [0; 256],
+            len: 0,
+        }
+    }
+
+    const fn push(mut self, s: &str) -> Self {
+        let s = s.as_bytes();
+        assert!(
+            self.len + s.len() <= self.bytes.len(),
+            "a registry text of over 256 bytes"
+        );
+        let mut i = 0;
+        while i < s.len() {
+            self.bytes[self.len + i] = s[i];
+            i += 1;
+        }
+        self.len += s.len();
+        self
+    }
+
+    /// Each kind's name followed by `suffix`, joined by `", "`.
+    const fn kinds(mut self, kinds: &[VariableKind], suffix: &str) -> Self {
+        let mut i = 0;
+        while i < kinds.len() {
+            if i > 0 {
+                self = self.push(", ");
+            }
+            self = self.push(kinds[i].name()).push(suffix);
+            i += 1;
+        }
+        self
+    }
+
+    const fn as_str(&'static self) -> &'static str {
+        match std::str::from_utf8(self.bytes.split_at(self.len).0) {
+            Ok(s) => s,
+            Err(_) => panic!("registry text is not UTF-8"),
+        }
+    }
+}
+
+/// The texts of a model's entry that name its variables' kinds: one generic model registers
+/// several kinds (`prior_pose2`, `prior_pose3`), and each kind's texts tell which it is.
+struct KindTexts<M>(std::marker::PhantomData<M>);
+
+impl<M: Model> KindTexts<M> {
+    /// `DESCRIPTION [pose2, point2]`.
+    const DESCRIPTION: &'static Text = &Text::new()
+        .push(M::DESCRIPTION)
+        .push(" [")
+        .kinds(M::Vars::KINDS, "")
+        .push("]");
+    /// `pose2 key` or `[pose2 key, point2 key]`.
+    const KEYS_TYPE: &'static Text = &match M::Vars::N {
+        1 => Text::new().kinds(M::Vars::KINDS, " key"),
+        _ => Text::new()
+            .push("[")
+            .kinds(M::Vars::KINDS, " key")
+            .push("]"),
     };
+}
+
+fn measurement_fields<M: Model>() -> Vec<FieldDoc> {
+    let name = if M::Vars::N == 1 { "key" } else { "keys" };
     let mut v = vec![FieldDoc {
         name,
-        ty,
+        ty: KindTexts::<M>::KEYS_TYPE.as_str(),
         default: Cow::Borrowed("required"),
         doc: "the variables, in the model's order",
     }];
@@ -366,7 +434,7 @@ pub const fn plugin<M: Named>() -> FactorPlugin {
     }
     FactorPlugin {
         name: M::NAME,
-        description: M::DESCRIPTION,
+        description: KindTexts::<M>::DESCRIPTION.as_str(),
         config_fields: config_fields::<M>,
         measurement_fields: measurement_fields::<M>,
         capabilities,

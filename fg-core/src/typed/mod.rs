@@ -25,7 +25,7 @@ pub use entry::plugin;
 
 use crate::factor::{Factor, FactorError, FactorResult};
 use crate::key::Key;
-use crate::manifold::{Point2, Point3, Pose2, Pose3, Rot3, Variable};
+use crate::manifold::{Point2, Point3, Pose2, Pose3, Rot3, Variable, VariableKind};
 use crate::noise::{NoiseError, NoiseModel};
 use crate::registry::{Capabilities, Schema};
 use crate::robust::RobustKernel;
@@ -64,6 +64,8 @@ fixed!(Rot3 => 3, Pose2 => 3, Pose3 => 6, Point2 => 2, Point3 => 3);
 /// The variables a model reads: `(A,)`, `(A, B)` or `(A, B, C)` of [`Fixed`] types.
 pub trait Vars: 'static {
     const N: usize;
+    /// The variables' kinds, in order.
+    const KINDS: &'static [VariableKind];
     /// `[Key; N]`.
     type Keys: AsRef<[Key]> + Clone + std::fmt::Debug + Send + Sync;
     /// `(&A, &B, …)`.
@@ -86,6 +88,7 @@ macro_rules! vars {
     ($n:literal; $($v:ident $i:tt),+) => {
         impl<$($v: Fixed),+> Vars for ($($v,)+) {
             const N: usize = $n;
+            const KINDS: &'static [VariableKind] = &[$($v::KIND),+];
             type Keys = [Key; $n];
             type Refs<'a> = ($(&'a $v,)+);
             type Blocks<const R: usize> = ($(<$v as Fixed>::Block<R>,)+);
@@ -171,6 +174,8 @@ pub trait Model:
     type Residual: Residual;
     /// Settings shared by many measurements, besides noise and kernel ([`NoConfig`] if none).
     type Config: Serialize + DeserializeOwned + Default + Schema + Send + Sync + 'static;
+    /// One line for `fgrcl plugins`; the registry entry appends the variables' kinds
+    /// (`[pose2, pose2]`).
     const DESCRIPTION: &'static str;
     /// The default noise: `σ` per residual component (diagonal).
     const SIGMAS: &'static [f64];
