@@ -1,11 +1,12 @@
 //! Keys, values, noise models, robust kernels, the graph and the Jacobian checker.
 
-use fg_core::factor::{error, linearize, put_block, Factor, FactorError, FactorResult};
+use fg_core::factor::{error, linearize, Factor, FactorError};
 use fg_core::{
-    check_jacobians, CheckOptions, FactorGraph, FactorId, Key, NoiseModel, NoiseSpec, Point3,
-    Pose3, RobustKernel, Values, ValuesError, VariableKind,
+    check_jacobians, CheckOptions, FactorGraph, FactorId, Inputs, JacobiansOut, Key, Model,
+    NoConfig, NoiseModel, NoiseSpec, Point3, Pose3, RobustKernel, Schema, Typed, Values,
+    ValuesError, VariableKind,
 };
-use nalgebra::{DMatrix, Matrix3};
+use nalgebra::{DMatrix, Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 #[test]
@@ -139,65 +140,47 @@ fn robust_weights_are_the_derivative_of_the_loss() {
     assert!(RobustKernel::Huber { k: -1.0 }.validate().is_err());
 }
 
-/// A point prior with a deliberately wrong Jacobian, to show the checker catches it.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-struct WrongJacobian {
-    keys: [Key; 1],
-    noise: NoiseModel,
-    robust: Option<RobustKernel>,
-}
+/// The residual `p²` (per axis) of a point with a deliberately wrong Jacobian, to show the
+/// checker catches it.
+#[derive(Clone, Debug, Serialize, Deserialize, Schema)]
+struct WrongJacobian {}
 
-impl WrongJacobian {
-    /// On `key`, isotropic noise `sigma`.
-    fn new(key: Key, sigma: f64, robust: Option<RobustKernel>) -> Self {
-        Self {
-            keys: [key],
-            noise: NoiseModel::isotropic(3, sigma).unwrap(),
-            robust,
-        }
-    }
-}
-
-impl Factor for WrongJacobian {
-    fn kind(&self) -> &'static str {
-        "test_wrong_jacobian"
-    }
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
-    fn dim(&self) -> usize {
-        3
-    }
-    fn noise(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn robust(&self) -> Option<&RobustKernel> {
-        self.robust.as_ref()
-    }
-    fn evaluate(&self, values: &Values, r: &mut [f64], j: Option<&mut [f64]>) -> FactorResult {
-        let p: &Point3 = values.get(self.keys[0])?;
-        let q = p.map(|x| x * x);
-        r.copy_from_slice(q.as_slice());
-        if let Some(j) = j {
+impl Model for WrongJacobian {
+    type Vars = (Point3,);
+    type Residual = Vector3<f64>;
+    type Config = NoConfig;
+    const DESCRIPTION: &'static str = "test: p² with a wrong Jacobian";
+    const SIGMAS: &'static [f64] = &[1.0; 3];
+    fn residual(&self, (p,): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector3<f64> {
+        if let Some((h,)) = j {
             // Correct would be diag(2p); this is diag(2p) plus a wrong off-diagonal entry.
-            let mut m = Matrix3::from_diagonal(&(p * 2.0));
-            m[(0, 1)] = 0.25;
-            put_block(j, 0, &m);
+            *h = Matrix3::from_diagonal(&(p * 2.0));
+            h[(0, 1)] = 0.25;
         }
-        Ok(())
+        p.map(|x| x * x)
     }
-    fn validate(&self) -> Result<(), FactorError> {
-        Ok(())
+    fn sample(_: &mut dyn rand::RngCore) -> (Self, (Point3,)) {
+        (Self {}, (Point3::zeros(),))
     }
-    fn clone_box(&self) -> Box<dyn Factor> {
-        Box::new(self.clone())
+}
+
+fg_core::register_model!("test_wrong_jacobian" => WrongJacobian);
+
+/// The factor on `key`, isotropic noise `sigma`.
+fn wrong_jacobian(key: Key, sigma: f64, robust: Option<RobustKernel>) -> Typed<WrongJacobian> {
+    Typed {
+        keys: [key],
+        model: WrongJacobian {},
+        noise: NoiseModel::isotropic(3, sigma).unwrap(),
+        robust,
+        weight: 1.0,
     }
 }
 
 #[test]
 fn checker_reports_a_wrong_jacobian_with_key_and_entry() {
     let key = Key::landmark(3);
-    let f = WrongJacobian::new(key, 1.0, None);
+    let f = wrong_jacobian(key, 1.0, None);
     let mut v = Values::new();
     v.set(key, Point3::new(1.0, -2.0, 0.5));
     let rep = check_jacobians(&f, &v, &CheckOptions::default()).unwrap();
@@ -216,7 +199,7 @@ fn checker_reports_a_wrong_jacobian_with_key_and_entry() {
 fn graph_handles_cost_and_robust_reweighting() {
     let key = Key::landmark(0);
     let mut g = FactorGraph::new();
-    let mk = |robust| Box::new(WrongJacobian::new(key, 0.5, robust)) as Box<dyn Factor>;
+    let mk = |robust| Box::new(wrong_jacobian(key, 0.5, robust)) as Box<dyn Factor>;
     let a = g.add(mk(None)).unwrap();
     let b = g.add(mk(Some(RobustKernel::Huber { k: 1.0 }))).unwrap();
     let mut v = Values::new();
@@ -252,7 +235,7 @@ fn graph_handles_cost_and_robust_reweighting() {
 #[test]
 fn graph_handles_survive_a_sliding_window() {
     let key = Key::landmark(0);
-    let mk = || Box::new(WrongJacobian::new(key, 1.0, None)) as Box<dyn Factor>;
+    let mk = || Box::new(wrong_jacobian(key, 1.0, None)) as Box<dyn Factor>;
     let mut g = FactorGraph::new();
     // A long-lived factor at the front, then a window of 3 sliding over 100 additions.
     let pinned = g.add(mk()).unwrap();
@@ -292,7 +275,7 @@ fn graph_handles_survive_a_sliding_window() {
 #[test]
 fn non_finite_residuals_name_the_factor() {
     let key = Key::landmark(0);
-    let f = WrongJacobian::new(key, 1.0, None);
+    let f = wrong_jacobian(key, 1.0, None);
     let mut v = Values::new();
     v.set(key, Point3::new(f64::INFINITY, 0.0, 0.0));
     let e = error(&f, &v).unwrap_err();
