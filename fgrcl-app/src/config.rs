@@ -260,7 +260,7 @@ pub struct BackEndConfig {
 }
 
 /// Which sliding window the estimators run.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum SmootherKind {
     /// The window re-solved by `back_end.solver` at every keyframe.

@@ -327,13 +327,8 @@ pub fn write_toro(
 }
 
 fn toro3_of(s: &str) -> PyResult<Toro3Info> {
-    match s {
-        "pose" => Ok(Toro3Info::Pose),
-        "gtsam" => Ok(Toro3Info::Gtsam),
-        o => Err(config_err(format!(
-            "toro3_info: unknown `{o}`, expected pose or gtsam"
-        ))),
-    }
+    serde_json::from_value(serde_json::Value::String(s.to_string()))
+        .map_err(|e| config_err(format!("toro3_info: {e}")))
 }
 
 /// A configured association method (`fgrcl.associators()`).

@@ -16,6 +16,7 @@ use fg_solvers::window::split_by_step;
 use fg_solvers::{FixedLagSmoother, IncrementalSettings, IncrementalSmoother, Smoother};
 use serde_json::json;
 
+use crate::config::SmootherKind;
 use crate::EXIT_BAD_INPUT;
 
 #[derive(clap::Args, Debug)]
@@ -31,8 +32,8 @@ pub struct BenchWindowArgs {
     pub steps: Option<u64>,
     /// `batch` (re-solve the window with `--solver`) or `incremental` (keep it factorised,
     /// relinearise what moved; `--settings` are then the incremental smoother's).
-    #[arg(long, default_value = "batch")]
-    pub smoother: String,
+    #[arg(long, value_enum, default_value = "batch")]
+    pub smoother: SmootherKind,
     #[arg(long, default_value = "gauss-newton")]
     pub solver: String,
     /// Ground-truth poses (`multirobot_..._gt.g2o`) for the estimate's RMSE.
@@ -42,8 +43,8 @@ pub struct BenchWindowArgs {
     #[arg(long, default_value = "{}")]
     pub settings: String,
     /// The marginal priors' Jacobian: `transported` or `exact` (see `back_end.prior_jacobian`).
-    #[arg(long, default_value = "transported")]
-    pub prior_jacobian: String,
+    #[arg(long, default_value = "transported", value_parser = super::by_name::<PriorJacobian>)]
+    pub prior_jacobian: PriorJacobian,
     /// Drop leaving variables instead of marginalising them.
     #[arg(long)]
     pub no_marginalize: bool,
@@ -103,7 +104,6 @@ pub fn run(a: &BenchWindowArgs) -> ExitCode {
 struct Problem {
     k_steps: u64,
     settings: serde_json::Value,
-    prior_jacobian: PriorJacobian,
     graph: fg_factors::io::PoseGraph,
     truth: Option<Values>,
 }
@@ -138,25 +138,9 @@ fn problem(a: &BenchWindowArgs) -> Result<Problem, String> {
         .as_deref()
         .map(read_ground_truth)
         .transpose()?;
-    if a.smoother != "batch" && a.smoother != "incremental" {
-        return Err(format!(
-            "--smoother {}: unknown (known: batch, incremental)",
-            a.smoother
-        ));
-    }
-    let prior_jacobian = match a.prior_jacobian.as_str() {
-        "exact" => PriorJacobian::Exact,
-        "transported" => PriorJacobian::Transported,
-        other => {
-            return Err(format!(
-                "--prior-jacobian {other}: known: exact, transported"
-            ))
-        }
-    };
     Ok(Problem {
         k_steps,
         settings,
-        prior_jacobian,
         graph,
         truth,
     })
@@ -164,11 +148,11 @@ fn problem(a: &BenchWindowArgs) -> Result<Problem, String> {
 
 /// A new smoother of the kind and settings asked for.
 fn smoother(a: &BenchWindowArgs, p: &Problem) -> Result<Box<dyn Smoother>, String> {
-    if a.smoother == "batch" {
+    if a.smoother == SmootherKind::Batch {
         let solver = fg_solvers::build_solver(&a.solver, &p.settings)
             .map_err(|e| format!("--solver {}: {e}", a.solver))?;
         let mut w = FixedLagSmoother::new(solver, a.window, !a.no_marginalize);
-        w.prior_jacobian = p.prior_jacobian;
+        w.prior_jacobian = a.prior_jacobian;
         return Ok(Box::new(w));
     }
     if a.no_marginalize {
@@ -177,7 +161,7 @@ fn smoother(a: &BenchWindowArgs, p: &Problem) -> Result<Box<dyn Smoother>, Strin
     let st: IncrementalSettings = serde_json::from_value(p.settings.clone())
         .map_err(|e| format!("--settings (incremental smoother): {e}"))?;
     let st = IncrementalSettings {
-        prior_jacobian: p.prior_jacobian,
+        prior_jacobian: a.prior_jacobian,
         ..st
     };
     IncrementalSmoother::new(st, a.window)

@@ -24,13 +24,13 @@ pub struct SolveArgs {
     pub solver: String,
     /// Residual chart of between and prior factors: se3 (full log, GTSAM's) or so3xr3.
     #[arg(long, default_value = "se3")]
-    pub chart: String,
+    pub chart: PoseChart,
     /// Solver settings as JSON, e.g. '{"max_iterations": 50}'.
     #[arg(long, default_value = "{}")]
     pub settings: String,
     /// Information order of TORO EDGE3 lines: pose (TORO's) or gtsam (rotation first).
-    #[arg(long, default_value = "pose")]
-    pub toro3_info: String,
+    #[arg(long, default_value = "pose", value_parser = super::by_name::<Toro3Info>)]
+    pub toro3_info: Toro3Info,
     #[arg(long)]
     pub json: bool,
     /// Write the optimised graph as g2o.
@@ -69,19 +69,7 @@ pub fn add_gauge_prior(graph: &mut FactorGraph, values: &Values, chart: PoseChar
 }
 
 pub fn run(a: &SolveArgs) -> ExitCode {
-    let chart: PoseChart = match a.chart.parse() {
-        Ok(c) => c,
-        Err(e) => return bad(format!("--chart: {e}")),
-    };
-    let toro3_info = match a.toro3_info.as_str() {
-        "pose" => Toro3Info::Pose,
-        "gtsam" => Toro3Info::Gtsam,
-        other => {
-            return bad(format!(
-                "--toro3-info: unknown `{other}`, expected pose or gtsam"
-            ))
-        }
-    };
+    let (chart, toro3_info) = (a.chart, a.toro3_info);
     let settings: serde_json::Value = match fg_core::text::parse_json(&a.settings) {
         Ok(v) => v,
         Err(e) => return bad(format!("--settings: not JSON: {e}")),
