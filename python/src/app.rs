@@ -327,8 +327,7 @@ pub fn write_toro(
 }
 
 fn toro3_of(s: &str) -> PyResult<Toro3Info> {
-    serde_json::from_value(serde_json::Value::String(s.to_string()))
-        .map_err(|e| config_err(format!("toro3_info: {e}")))
+    fgrcl_app::commands::by_name(s).map_err(|e| config_err(format!("toro3_info: {e}")))
 }
 
 /// A configured association method (`fgrcl.associators()`).
