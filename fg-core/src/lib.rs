@@ -37,7 +37,7 @@ pub mod values;
 
 pub use builder::{FactorBuilder, Measured, Reading};
 pub use factor::{Factor, FactorError, FactorResult};
-pub use fg_derive::Schema;
+pub use fg_derive::{model, Schema};
 pub use graph::{FactorGraph, FactorId, GraphError};
 pub use jacobian_check::{check_jacobians, CheckOptions, JacobianReport};
 pub use key::Key;

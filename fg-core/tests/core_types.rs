@@ -3,8 +3,8 @@
 use fg_core::factor::{error, linearize, Factor, FactorError};
 use fg_core::{
     check_jacobians, CheckOptions, FactorGraph, FactorId, Inputs, JacobiansOut, Key, Model,
-    NoConfig, NoiseModel, NoiseSpec, Point3, Pose3, RobustKernel, Schema, Typed, Values,
-    ValuesError, VariableKind,
+    NoiseModel, NoiseSpec, Point3, Pose3, RobustKernel, Schema, Typed, Values, ValuesError,
+    VariableKind,
 };
 use nalgebra::{DMatrix, Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -145,12 +145,9 @@ fn robust_weights_are_the_derivative_of_the_loss() {
 #[derive(Clone, Debug, Serialize, Deserialize, Schema)]
 struct WrongJacobian {}
 
+/// test: p² with a wrong Jacobian
+#[fg_core::model(vars = (Point3,), sigmas = [1.0; 3])]
 impl Model for WrongJacobian {
-    type Vars = (Point3,);
-    type Residual = Vector3<f64>;
-    type Config = NoConfig;
-    const DESCRIPTION: &'static str = "test: p² with a wrong Jacobian";
-    const SIGMAS: &'static [f64] = &[1.0; 3];
     fn residual(&self, (p,): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector3<f64> {
         if let Some((h,)) = j {
             // Correct would be diag(2p); this is diag(2p) plus a wrong off-diagonal entry.

@@ -1,7 +1,7 @@
 //! The start-up check refuses a kind whose own field takes a name the container reads: a
 //! measurement's `weight` would be read as the association weight and never reach the model.
 
-use fg_core::{Inputs, JacobiansOut, Model, NoConfig, Point2, Schema};
+use fg_core::{Inputs, JacobiansOut, Model, Point2, Schema};
 use nalgebra::Vector1;
 use serde::{Deserialize, Serialize};
 
@@ -13,12 +13,9 @@ struct Scale {
     robust: f64,
 }
 
+/// test: a field under a reserved name
+#[fg_core::model(vars = (Point2,), sigmas = [1.0])]
 impl Model for Scale {
-    type Vars = (Point2,);
-    type Residual = Vector1<f64>;
-    type Config = NoConfig;
-    const DESCRIPTION: &'static str = "test: a field under a reserved name";
-    const SIGMAS: &'static [f64] = &[1.0];
     fn residual(&self, (p,): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector1<f64> {
         if let Some((h,)) = j {
             h[0] = 1.0;
@@ -72,12 +69,9 @@ struct Shifted {
     shift: f64,
 }
 
+/// test: settings read over their default
+#[fg_core::model(vars = (Point2,), config = Offsets, sigmas = [1.0])]
 impl Model for Shifted {
-    type Vars = (Point2,);
-    type Residual = Vector1<f64>;
-    type Config = Offsets;
-    const DESCRIPTION: &'static str = "test: settings read over their default";
-    const SIGMAS: &'static [f64] = &[1.0];
     fn residual(&self, (p,): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector1<f64> {
         if let Some((h,)) = j {
             h[0] = 1.0;

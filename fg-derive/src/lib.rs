@@ -1,5 +1,6 @@
-//! `#[derive(Schema)]`: the documented fields of a configuration or a measurement, from its
-//! type, for `fgrcl plugins` and the plugin registries.
+//! `#[model(...)]`: a measurement model's header (its variables, residual, settings, default
+//! noise and description) in one line. `#[derive(Schema)]`: the documented fields of a
+//! configuration or a measurement, from its type, for `fgrcl plugins` and the registries.
 //!
 //! Each named field becomes a `fg_core::FieldDoc`: its serde name (`#[serde(rename)]`), its
 //! type as written (or `#[schema(ty = "...")]`), its doc comment, and its default as JSON,
@@ -8,6 +9,8 @@
 //! function of `#[serde(default = "f")]`, `null` for an `Option` without one, else
 //! `"required"`. `#[serde(flatten)]` splices the inner type's fields; `#[serde(skip)]` and
 //! `#[schema(skip)]` leave a field out.
+
+mod model;
 
 use proc_macro::TokenStream;
 use proc_macro2::TokenStream as Tokens;
@@ -21,6 +24,19 @@ pub fn derive_schema(input: TokenStream) -> TokenStream {
         Ok(t) => t.into(),
         Err(e) => e.to_compile_error().into(),
     }
+}
+
+/// `#[model(vars = (A, B), sigmas = [σ, …])]` on `impl Model for T`: the header of a
+/// measurement model (see the `model` module).
+#[proc_macro_attribute]
+pub fn model(args: TokenStream, item: TokenStream) -> TokenStream {
+    let mut parsed = model::Args::default();
+    let parser = syn::meta::parser(|meta| parsed.parse(meta));
+    parse_macro_input!(args with parser);
+    let item = parse_macro_input!(item as syn::ItemImpl);
+    model::expand(parsed, item)
+        .unwrap_or_else(|e| e.to_compile_error())
+        .into()
 }
 
 #[derive(Default)]

@@ -34,14 +34,9 @@ pub type BetweenPose2 = Typed<Between<Pose2>>;
 /// The `between_pose3` factor.
 pub type BetweenPose3 = Typed<Between<Pose3>>;
 
+/// Odometry / local state estimation / pose-graph edge: chart(Z^-1 T_i^-1 T_j)
+#[fg_core::model(vars = (P, P), residual = P::Tangent, config = PoseSettings, sigmas = P::SIGMAS)]
 impl<P: Pose> Model for Between<P> {
-    type Vars = (P, P);
-    type Residual = P::Tangent;
-    type Config = PoseSettings;
-    const DESCRIPTION: &'static str =
-        "Odometry / local state estimation / pose-graph edge: chart(Z^-1 T_i^-1 T_j)";
-    const SIGMAS: &'static [f64] = P::SIGMAS;
-
     fn configure(&mut self, c: &PoseSettings) -> Result<(), FactorError> {
         self.chart = c.chart;
         Ok(())

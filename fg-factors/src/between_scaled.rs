@@ -41,13 +41,9 @@ impl ScaledBetween {
     }
 }
 
+/// SE(2) wheel odometry with an estimated [forward, yaw] scale c: chart(Z(c)^-1 T_i^-1 T_j)
+#[fg_core::model(vars = (Pose2, Pose2, Point2), config = PoseSettings, sigmas = [0.01; 3])]
 impl Model for ScaledBetween {
-    type Vars = (Pose2, Pose2, Point2);
-    type Residual = Vector3<f64>;
-    type Config = PoseSettings;
-    const DESCRIPTION: &'static str =
-        "SE(2) wheel odometry with an estimated [forward, yaw] scale c: chart(Z(c)^-1 T_i^-1 T_j)";
-    const SIGMAS: &'static [f64] = &[0.01; 3];
     const CAPABILITIES: Capabilities = Capabilities {
         scale_key: true,
         ..Capabilities::NONE

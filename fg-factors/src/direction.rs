@@ -136,12 +136,9 @@ pub type DirectionWorld = Direction<World>;
 /// The `direction_body` model.
 pub type DirectionBody = Direction<Body>;
 
+#[fg_core::model(vars = (Pose3, Pose3), sigmas = [SIGMA; 3])]
 impl<F: Frame> Model for Direction<F> {
-    type Vars = (Pose3, Pose3);
-    type Residual = Vector3<f64>;
-    type Config = NoConfig;
     const DESCRIPTION: &'static str = F::DESCRIPTION;
-    const SIGMAS: &'static [f64] = &[SIGMA; 3];
     const CAPABILITIES: Capabilities = F::CAPABILITIES;
 
     fn configure(&mut self, _: &NoConfig) -> Result<(), FactorError> {
@@ -198,13 +195,9 @@ pub struct RangeDirection {
     pub range: f64,
 }
 
+/// Visual detection with range in 3-D: [R_i^T (p_j - p_i)/d - b; d - range]
+#[fg_core::model(vars = (Pose3, Pose3), sigmas = [SIGMA; 4])]
 impl Model for RangeDirection {
-    type Vars = (Pose3, Pose3);
-    type Residual = Vector4<f64>;
-    type Config = NoConfig;
-    const DESCRIPTION: &'static str =
-        "Visual detection with range in 3-D: [R_i^T (p_j - p_i)/d - b; d - range]";
-    const SIGMAS: &'static [f64] = &[SIGMA; 4];
     const CAPABILITIES: Capabilities = Capabilities {
         takes_range: true,
         ..Capabilities::NONE

@@ -2,7 +2,7 @@
 //! `E = Z⁻¹ X`, right perturbation), `r = p − z` on every [`Point`] type (Jacobian `I`).
 
 use fg_core::factor::{check_finite, FactorError};
-use fg_core::typed::{Inputs, JacobiansOut, NoConfig};
+use fg_core::typed::{Inputs, JacobiansOut};
 use fg_core::{Model, Point2, Point3, Pose2, Pose3, PoseChart, Schema, Typed};
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
@@ -28,13 +28,9 @@ pub type PriorPose2 = Typed<Prior<Pose2>>;
 /// The `prior_pose3` factor.
 pub type PriorPose3 = Typed<Prior<Pose3>>;
 
+/// Prior on a pose: chart(Z^-1 X)
+#[fg_core::model(vars = (P,), residual = P::Tangent, config = PoseSettings, sigmas = P::SIGMAS)]
 impl<P: Pose> Model for Prior<P> {
-    type Vars = (P,);
-    type Residual = P::Tangent;
-    type Config = PoseSettings;
-    const DESCRIPTION: &'static str = "Prior on a pose: chart(Z^-1 X)";
-    const SIGMAS: &'static [f64] = P::SIGMAS;
-
     fn configure(&mut self, c: &PoseSettings) -> Result<(), FactorError> {
         self.chart = c.chart;
         Ok(())
@@ -78,13 +74,9 @@ pub type PriorPoint2 = Typed<PointPrior<Point2>>;
 /// The `prior_point3` factor.
 pub type PriorPoint3 = Typed<PointPrior<Point3>>;
 
+/// Prior on a point: p - z
+#[fg_core::model(vars = (P,), residual = P::Diff, sigmas = P::SIGMAS)]
 impl<P: Point> Model for PointPrior<P> {
-    type Vars = (P,);
-    type Residual = P::Diff;
-    type Config = NoConfig;
-    const DESCRIPTION: &'static str = "Prior on a point: p - z";
-    const SIGMAS: &'static [f64] = P::SIGMAS;
-
     fn residual(&self, (p,): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> P::Diff {
         if let Some(j) = j {
             *j = P::identity();

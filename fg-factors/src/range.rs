@@ -9,7 +9,7 @@
 use std::marker::PhantomData;
 
 use fg_core::factor::{check_finite, FactorError};
-use fg_core::typed::{Inputs, JacobiansOut, NoConfig};
+use fg_core::typed::{Inputs, JacobiansOut};
 use fg_core::{random, Model, Pose2, Pose3, Schema, Typed};
 use nalgebra::{Vector1, Vector3};
 use rand::RngCore;
@@ -42,13 +42,9 @@ pub type RangePose2 = Typed<Range<Pose2>>;
 /// The `range_pose3` factor.
 pub type RangePose3 = Typed<Range<Pose3>>;
 
+/// UWB range between two positions: |p_j - p_i| - z
+#[fg_core::model(vars = (A, B), sigmas = [0.1])]
 impl<A: Position, B: Position> Model for Range<A, B> {
-    type Vars = (A, B);
-    type Residual = Vector1<f64>;
-    type Config = NoConfig;
-    const DESCRIPTION: &'static str = "UWB range between two positions: |p_j - p_i| - z";
-    const SIGMAS: &'static [f64] = &[0.1];
-
     fn residual(&self, (xi, xj): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector1<f64> {
         let (u, d) = unit3(&(xj.position() - xi.position()));
         if let Some((ji, jj)) = j {

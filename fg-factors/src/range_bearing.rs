@@ -15,7 +15,7 @@ use std::marker::PhantomData;
 
 use fg_core::factor::{check_finite, FactorError};
 use fg_core::manifold::wrap_angle;
-use fg_core::typed::{Fixed, Inputs, JacobiansOut, NoConfig};
+use fg_core::typed::{Fixed, Inputs, JacobiansOut};
 use fg_core::{random, Capabilities, Model, Point2, Pose2, Schema};
 use nalgebra::{Matrix2, SMatrix, Vector1, Vector2};
 use rand::RngCore;
@@ -116,13 +116,9 @@ impl<T> RangeBearing<T> {
     }
 }
 
+/// Camera range and bearing from a Pose2 to a Pose2 or a landmark: [rho - z; wrap(beta - z)]
+#[fg_core::model(vars = (Pose2, T), sigmas = [0.1, 0.01])]
 impl<T: Target> Model for RangeBearing<T> {
-    type Vars = (Pose2, T);
-    type Residual = Vector2<f64>;
-    type Config = NoConfig;
-    const DESCRIPTION: &'static str =
-        "Camera range and bearing from a Pose2 to a Pose2 or a landmark: [rho - z; wrap(beta - z)]";
-    const SIGMAS: &'static [f64] = &[0.1, 0.01];
     const CAPABILITIES: Capabilities = Capabilities {
         takes_range: true,
         ..Capabilities::NONE
@@ -166,14 +162,9 @@ pub struct Bearing {
     pub bearing: f64,
 }
 
+/// Planar visual detection: bearing from one Pose2 to another, wrap(beta - z)
+#[fg_core::model(vars = (Pose2, Pose2), sigmas = [0.01])]
 impl Model for Bearing {
-    type Vars = (Pose2, Pose2);
-    type Residual = Vector1<f64>;
-    type Config = NoConfig;
-    const DESCRIPTION: &'static str =
-        "Planar visual detection: bearing from one Pose2 to another, wrap(beta - z)";
-    const SIGMAS: &'static [f64] = &[0.01];
-
     fn residual(&self, (xi, xj): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector1<f64> {
         let (q, dqi, dqj) = body_target(xi, xj);
         let (_, beta, _, db) = polar(&q);
@@ -210,13 +201,9 @@ pub struct BearingWorld {
     pub bearing: f64,
 }
 
+/// The paper's planar visual detection: world-frame bearing between two Pose2 positions
+#[fg_core::model(vars = (Pose2, Pose2), sigmas = [0.01])]
 impl Model for BearingWorld {
-    type Vars = (Pose2, Pose2);
-    type Residual = Vector1<f64>;
-    type Config = NoConfig;
-    const DESCRIPTION: &'static str =
-        "The paper's planar visual detection: world-frame bearing between two Pose2 positions";
-    const SIGMAS: &'static [f64] = &[0.01];
     const CAPABILITIES: Capabilities = Capabilities {
         world_frame_bearing: true,
         ..Capabilities::NONE

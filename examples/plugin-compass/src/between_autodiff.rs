@@ -2,7 +2,7 @@
 //! `r = Log(Z⁻¹ T_i⁻¹ T_j)` (the full SE(3) log; `fg-factors` has the hand-written form).
 
 use fg_core::autodiff::{self, AutoDiff, Lift, Pose3Of, Real};
-use fg_core::{random, Inputs, JacobiansOut, Model, NoConfig, Pose3, Schema};
+use fg_core::{random, Inputs, JacobiansOut, Model, Pose3, Schema};
 use nalgebra::{SVector, Vector6};
 use serde::{Deserialize, Serialize};
 
@@ -20,13 +20,9 @@ impl AutoDiff<6> for BetweenAutodiff {
     }
 }
 
+/// Example plugin: between_pose3 by automatic differentiation
+#[fg_core::model(vars = (Pose3, Pose3), sigmas = [0.01; 6])]
 impl Model for BetweenAutodiff {
-    type Vars = (Pose3, Pose3);
-    type Residual = Vector6<f64>;
-    type Config = NoConfig;
-    const DESCRIPTION: &'static str = "Example plugin: between_pose3 by automatic differentiation";
-    const SIGMAS: &'static [f64] = &[0.01; 6];
-
     fn residual(&self, x: Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector6<f64> {
         autodiff::evaluate(self, x, j)
     }

@@ -5,7 +5,7 @@
 //! ±90° (`R₀₀² + R₁₀² < 10⁻¹²`), where the heading is undefined.
 
 use fg_core::manifold::wrap_angle;
-use fg_core::{random, FactorError, Inputs, JacobiansOut, Model, NoConfig, Pose3, Rot3, Schema};
+use fg_core::{random, FactorError, Inputs, JacobiansOut, Model, Pose3, Rot3, Schema};
 use nalgebra::Vector1;
 use serde::{Deserialize, Serialize};
 
@@ -16,13 +16,9 @@ pub struct Compass {
     pub heading: f64,
 }
 
+/// Example plugin: compass heading of a Pose3
+#[fg_core::model(vars = (Pose3,), sigmas = [0.05])]
 impl Model for Compass {
-    type Vars = (Pose3,);
-    type Residual = Vector1<f64>;
-    type Config = NoConfig;
-    const DESCRIPTION: &'static str = "Example plugin: compass heading of a Pose3";
-    const SIGMAS: &'static [f64] = &[0.05];
-
     fn residual(&self, (x,): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector1<f64> {
         let m = x.rot.matrix();
         let n2 = m[(0, 0)].powi(2) + m[(1, 0)].powi(2);

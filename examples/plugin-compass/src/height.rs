@@ -1,7 +1,7 @@
 //! A barometric height difference between two Pose3: `r = (t_j − t_i)_z − Δz`. With
 //! `t ← t + R v`, `∂r/∂v_i = −e₃ᵀ R_i`, `∂r/∂v_j = e₃ᵀ R_j`; zero on the rotations.
 
-use fg_core::{random, Inputs, JacobiansOut, Model, NoConfig, Pose3, Schema};
+use fg_core::{random, Inputs, JacobiansOut, Model, Pose3, Schema};
 use nalgebra::Vector1;
 use serde::{Deserialize, Serialize};
 
@@ -12,14 +12,9 @@ pub struct Height {
     pub dz: f64,
 }
 
+/// Example plugin: height difference of two Pose3, dz(j - i) - z
+#[fg_core::model(vars = (Pose3, Pose3), sigmas = [0.05])]
 impl Model for Height {
-    type Vars = (Pose3, Pose3);
-    type Residual = Vector1<f64>;
-    type Config = NoConfig;
-    const DESCRIPTION: &'static str =
-        "Example plugin: height difference of two Pose3, dz(j - i) - z";
-    const SIGMAS: &'static [f64] = &[0.05];
-
     fn residual(&self, (a, b): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector1<f64> {
         if let Some((ja, jb)) = j {
             ja.fixed_view_mut::<1, 3>(0, 3)

@@ -3,9 +3,7 @@
 //! `r = ‖t_j − t_i‖ + b − z`. With `t ← t + R v` and `u = (t_j − t_i)/‖t_j − t_i‖`:
 //! `∂r/∂v_i = −uᵀ R_i`, `∂r/∂v_j = uᵀ R_j`, `∂r/∂b = 1`; zero on the rotations.
 
-use fg_core::{
-    random, FactorError, Inputs, JacobiansOut, Manifold, Model, NoConfig, Pose3, Schema,
-};
+use fg_core::{random, FactorError, Inputs, JacobiansOut, Manifold, Model, Pose3, Schema};
 use nalgebra::Vector1;
 use serde::{Deserialize, Serialize};
 
@@ -40,13 +38,9 @@ pub struct BiasedRange {
     pub range: f64,
 }
 
+/// Example plugin: UWB range of two Pose3 with a bias variable
+#[fg_core::model(vars = (Pose3, Pose3, RangeBias), sigmas = [0.1])]
 impl Model for BiasedRange {
-    type Vars = (Pose3, Pose3, RangeBias);
-    type Residual = Vector1<f64>;
-    type Config = NoConfig;
-    const DESCRIPTION: &'static str = "Example plugin: UWB range of two Pose3 with a bias variable";
-    const SIGMAS: &'static [f64] = &[0.1];
-
     fn residual(&self, (a, b, c): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector1<f64> {
         let d = b.t - a.t;
         let n = d.norm().max(1e-9);

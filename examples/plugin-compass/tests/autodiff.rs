@@ -6,8 +6,7 @@ use fg_core::factor::linearize;
 use fg_core::jacobian_check::{check_jacobians, CheckOptions};
 use fg_core::registry::factor_plugin;
 use fg_core::{
-    random, Inputs, JacobiansOut, Key, Model, NoConfig, NoiseModel, Point3, Pose2, Rot3, Typed,
-    Values,
+    random, Inputs, JacobiansOut, Key, Model, NoiseModel, Point3, Pose2, Rot3, Typed, Values,
 };
 use nalgebra::{Matrix3, SVector, Vector2, Vector3};
 
@@ -43,13 +42,9 @@ impl autodiff::AutoDiff<5> for Mixed {
     }
 }
 
+/// test: rotation, point and planar pose by autodiff
+#[fg_core::model(vars = (Rot3, Point3, Pose2), sigmas = [0.1; 5])]
 impl Model for Mixed {
-    type Vars = (Rot3, Point3, Pose2);
-    type Residual = SVector<f64, 5>;
-    type Config = NoConfig;
-    const DESCRIPTION: &'static str = "test: rotation, point and planar pose by autodiff";
-    const SIGMAS: &'static [f64] = &[0.1; 5];
-
     fn residual(&self, x: Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> SVector<f64, 5> {
         autodiff::evaluate(self, x, j)
     }

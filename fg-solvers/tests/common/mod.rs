@@ -3,7 +3,7 @@
 #![allow(dead_code)]
 
 use fg_core::factor::{linearize, Factor};
-use fg_core::typed::{Inputs, JacobiansOut, NoConfig};
+use fg_core::typed::{Inputs, JacobiansOut};
 use fg_core::{
     random, FactorGraph, Key, Model, NoiseModel, Point2, Pose2, PoseChart, Schema, Typed, Values,
 };
@@ -31,13 +31,9 @@ pub struct Difference {
     pub z: Point2,
 }
 
+/// test: p_j - p_i - z
+#[fg_core::model(vars = (Point2, Point2), sigmas = [1.0, 1.0])]
 impl Model for Difference {
-    type Vars = (Point2, Point2);
-    type Residual = Vector2<f64>;
-    type Config = NoConfig;
-    const DESCRIPTION: &'static str = "test: p_j - p_i - z";
-    const SIGMAS: &'static [f64] = &[1.0, 1.0];
-
     fn residual(&self, (a, b): Inputs<'_, Self>, j: JacobiansOut<'_, Self>) -> Vector2<f64> {
         if let Some(j) = j {
             *j = (-Matrix2::identity(), Matrix2::identity());

@@ -1,0 +1,276 @@
+//! `#[model(...)]` on `impl Model for T`: the model's header from one line.
+//!
+//! `vars = (A, B)` is `type Vars`; `sigmas = [σ₁, …]` (or `[σ; n]`) is `SIGMAS`, and the
+//! residual is `SVector<f64, n>` for its `n` entries unless `residual = R` says otherwise (it
+//! must where `sigmas` is not an array, e.g. `P::SIGMAS`); `config = C` is `type Config`
+//! (default `NoConfig`); the impl's doc comment is `DESCRIPTION`. An item the impl's body
+//! writes itself is not generated, and may not be given in the attribute too.
+
+use proc_macro2::{Span, TokenStream as Tokens};
+use quote::quote;
+use syn::meta::ParseNestedMeta;
+use syn::{Expr, ImplItem, ItemImpl, Type};
+
+#[derive(Default)]
+pub struct Args {
+    vars: Option<Type>,
+    residual: Option<Type>,
+    config: Option<Type>,
+    sigmas: Option<Expr>,
+}
+
+impl Args {
+    pub fn parse(&mut self, meta: ParseNestedMeta) -> syn::Result<()> {
+        if meta.path.is_ident("vars") {
+            self.vars = Some(meta.value()?.parse()?);
+        } else if meta.path.is_ident("residual") {
+            self.residual = Some(meta.value()?.parse()?);
+        } else if meta.path.is_ident("config") {
+            self.config = Some(meta.value()?.parse()?);
+        } else if meta.path.is_ident("sigmas") {
+            self.sigmas = Some(meta.value()?.parse()?);
+        } else {
+            return Err(meta.error("expected `vars`, `residual`, `config` or `sigmas`"));
+        }
+        Ok(())
+    }
+}
+
+/// The number of entries of an array literal (`[a, b]` or `[a; n]`), as a const expression.
+fn length(sigmas: &Expr) -> Option<Tokens> {
+    match sigmas {
+        Expr::Array(a) => {
+            let n = a.elems.len();
+            Some(quote!(#n))
+        }
+        Expr::Repeat(r) => {
+            let n = &r.len;
+            Some(quote!({ #n }))
+        }
+        _ => None,
+    }
+}
+
+/// The impl's doc comment as one line.
+fn description(item: &ItemImpl) -> Option<String> {
+    let lines: Vec<String> = item
+        .attrs
+        .iter()
+        .filter(|a| a.path().is_ident("doc"))
+        .filter_map(|a| match &a.meta {
+            syn::Meta::NameValue(nv) => match &nv.value {
+                Expr::Lit(syn::ExprLit {
+                    lit: syn::Lit::Str(s),
+                    ..
+                }) => Some(s.value().trim().to_string()),
+                _ => None,
+            },
+            _ => None,
+        })
+        .filter(|l| !l.is_empty())
+        .collect();
+    (!lines.is_empty()).then(|| lines.join(" "))
+}
+
+fn error(message: &str) -> syn::Error {
+    syn::Error::new(Span::call_site(), format!("#[model]: {message}"))
+}
+
+pub fn expand(args: Args, mut item: ItemImpl) -> syn::Result<Tokens> {
+    let is_model = item
+        .trait_
+        .as_ref()
+        .and_then(|(_, p, _)| p.segments.last())
+        .is_some_and(|s| s.ident == "Model");
+    if !is_model {
+        return Err(error("goes on an `impl Model for T` block"));
+    }
+    let written = |name: &str| {
+        item.items.iter().any(|i| match i {
+            ImplItem::Type(t) => t.ident == name,
+            ImplItem::Const(c) => c.ident == name,
+            _ => false,
+        })
+    };
+    let mut generated: Vec<Tokens> = Vec::new();
+    let mut header = |name: &str, given: Option<Tokens>, default: Option<Tokens>| {
+        if written(name) {
+            return match given {
+                Some(_) => Err(error(&format!(
+                    "{name} is both given and written in the impl"
+                ))),
+                None => Ok(()),
+            };
+        }
+        let t = given
+            .or(default)
+            .ok_or_else(|| error(&format!("{name} is neither given nor written in the impl")))?;
+        generated.push(t);
+        Ok(())
+    };
+    let given_residual = args.residual.as_ref().map(|r| quote!(type Residual = #r;));
+    let sized = args
+        .sigmas
+        .as_ref()
+        .and_then(length)
+        .map(|n| quote!(type Residual = ::fg_core::nalgebra::SVector<f64, #n>;));
+    let sigmas = args.sigmas.as_ref().map(|s| match s {
+        Expr::Array(_) | Expr::Repeat(_) => quote!(const SIGMAS: &'static [f64] = &#s;),
+        _ => quote!(const SIGMAS: &'static [f64] = #s;),
+    });
+    let vars = args.vars.as_ref().map(|v| quote!(type Vars = #v;));
+    let config = args.config.as_ref().map(|c| quote!(type Config = #c;));
+    let no_config = quote!(
+        type Config = ::fg_core::NoConfig;
+    );
+    header("Vars", vars, None)?;
+    header("SIGMAS", sigmas, None)?;
+    header("Residual", given_residual, sized)?;
+    header("Config", config, Some(no_config))?;
+    if !written("DESCRIPTION") {
+        let d = description(&item).ok_or_else(|| {
+            error("the impl's doc comment is the DESCRIPTION: write one (or a `const DESCRIPTION`)")
+        })?;
+        generated.push(quote!(const DESCRIPTION: &'static str = #d;));
+    }
+    let parsed: Vec<ImplItem> = generated
+        .into_iter()
+        .map(syn::parse2)
+        .collect::<syn::Result<_>>()?;
+    item.items.splice(0..0, parsed);
+    Ok(quote!(#item))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use syn::parse::Parser;
+
+    fn run(args: Tokens, item: Tokens) -> Result<String, String> {
+        let mut parsed = Args::default();
+        syn::meta::parser(|m| parsed.parse(m))
+            .parse2(args)
+            .map_err(|e| e.to_string())?;
+        let item = syn::parse2(item).map_err(|e| e.to_string())?;
+        expand(parsed, item)
+            .map(|t| t.to_string())
+            .map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn the_header_follows_from_the_attribute_and_the_doc_comment() {
+        let out = run(
+            quote!(vars = (Pose2, Point2), sigmas = [0.1, 0.01]),
+            quote! {
+                /// Range and bearing:
+                /// `[d - z; b - z]`
+                impl Model for M { fn f() {} }
+            },
+        )
+        .unwrap();
+        for part in [
+            "type Vars = (Pose2 , Point2) ;",
+            "SVector < f64 , 2usize >",
+            "type Config = :: fg_core :: NoConfig ;",
+            "const SIGMAS : & 'static [f64] = & [0.1 , 0.01] ;",
+            "\"Range and bearing: `[d - z; b - z]`\"",
+            "fn f ()",
+        ] {
+            assert!(out.contains(part), "{part} not in {out}");
+        }
+        let repeated = run(
+            quote!(vars = (Pose3,), config = C, sigmas = [S; 4]),
+            quote!(
+                #[doc = "d"]
+                impl fg_core::Model for M {}
+            ),
+        )
+        .unwrap();
+        assert!(
+            repeated.contains("SVector < f64 , { 4 } >") && repeated.contains("type Config = C")
+        );
+    }
+
+    #[test]
+    fn what_the_impl_writes_is_kept_and_may_not_be_given_twice() {
+        let out = run(
+            quote!(vars = (Pose3,), residual = P::Tangent, sigmas = P::SIGMAS),
+            quote!(impl Model for M { const DESCRIPTION: &'static str = F::D; }),
+        )
+        .unwrap();
+        assert!(out.contains("type Residual = P :: Tangent") && out.contains("= P :: SIGMAS ;"));
+        assert_eq!(out.matches("DESCRIPTION").count(), 1, "{out}");
+        let own = run(
+            quote!(vars = (Pose3,), sigmas = [1.0]),
+            quote!(
+                #[doc = "d"]
+                impl Model for M {
+                    type Residual = R;
+                }
+            ),
+        )
+        .unwrap();
+        assert_eq!(own.matches("type Residual").count(), 1, "{own}");
+        let twice = run(
+            quote!(vars = (Pose3,), config = C, sigmas = [1.0]),
+            quote!(
+                #[doc = "d"]
+                impl Model for M {
+                    type Config = C;
+                }
+            ),
+        );
+        assert!(twice
+            .unwrap_err()
+            .contains("Config is both given and written"));
+    }
+
+    #[test]
+    fn a_missing_part_is_an_error_naming_it() {
+        let cases = [
+            (
+                quote!(vars = (A,), sigmas = [1.0]),
+                quote!(impl Model for M {}),
+                "doc comment",
+            ),
+            (
+                quote!(vars = (A,), sigmas = P::S),
+                quote!(
+                    #[doc = "d"]
+                    impl Model for M {}
+                ),
+                "Residual is neither given nor written",
+            ),
+            (
+                quote!(sigmas = [1.0]),
+                quote!(
+                    #[doc = "d"]
+                    impl Model for M {}
+                ),
+                "Vars is neither",
+            ),
+            (
+                quote!(vars = (A,)),
+                quote!(
+                    #[doc = "d"]
+                    impl Model for M {}
+                ),
+                "SIGMAS is neither",
+            ),
+            (
+                quote!(vars = (A,), sigmas = [1.0]),
+                quote!(impl Other for M {}),
+                "impl Model for",
+            ),
+            (
+                quote!(noise = [1.0]),
+                quote!(impl Model for M {}),
+                "expected `vars`",
+            ),
+        ];
+        for (args, item, expected) in cases {
+            let e = run(args, item).unwrap_err();
+            assert!(e.contains(expected), "{e:?} does not say {expected:?}");
+        }
+    }
+}
