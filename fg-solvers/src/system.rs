@@ -151,11 +151,11 @@ impl LinearSystem {
             let jac = &self.jacobians[slot.jac_off..slot.jac_off + m * slot.width];
             let (h, g) = (&mut self.h[..], &mut self.gradient[..]);
             match m {
-                1 => accumulate::<1>(s, slot, r, jac, h, g),
-                2 => accumulate::<2>(s, slot, r, jac, h, g),
-                3 => accumulate::<3>(s, slot, r, jac, h, g),
-                6 => accumulate::<6>(s, slot, r, jac, h, g),
-                _ => accumulate_any(s, slot, r, jac, h, g),
+                1 => accumulate_rows::<1>(s, slot, r, jac, h, g),
+                2 => accumulate_rows::<2>(s, slot, r, jac, h, g),
+                3 => accumulate_rows::<3>(s, slot, r, jac, h, g),
+                6 => accumulate_rows::<6>(s, slot, r, jac, h, g),
+                _ => accumulate_rows::<0>(s, slot, r, jac, h, g),
             }
         }
         for c in 0..s.n_scalar() {
@@ -366,54 +366,56 @@ fn cost_chunk(
     Ok(cost)
 }
 
-/// Adds one factor's `Jᵀr` into `g` and its upper `JᵀJ` blocks into `H`, for `M` rows known at
-/// compile time (the common residual sizes: the dot products unroll).
-#[inline(always)]
-fn accumulate<const M: usize>(
-    s: &Structure,
-    slot: &FactorSlot,
-    r: &[f64],
-    jac: &[f64],
-    h: &mut [f64],
-    g: &mut [f64],
-) {
-    let (Some(r), (cols, [])) = (r.first_chunk::<M>(), jac.as_chunks::<M>()) else {
-        return accumulate_any(s, slot, r, jac, h, g);
-    };
-    let dot_m = |a: &[f64; M], b: &[f64; M]| {
+/// A factor's Jacobian as columns of its `m` rows: fixed-size arrays for the common residual
+/// sizes (the dot products unroll) or slices of any length. (Slices for every size measured
+/// 4-10% more instructions per window step; one generic body, `linearize` 2-5% fewer than two
+/// hand-written copies.)
+trait Columns: Copy {
+    type Col: Copy;
+    /// Columns `start..start + n`.
+    fn range(self, start: usize, n: usize) -> impl Iterator<Item = Self::Col>;
+    fn dot(a: Self::Col, b: Self::Col) -> f64;
+}
+
+#[derive(Clone, Copy)]
+struct Fixed<'a, const M: usize>(&'a [[f64; M]]);
+
+impl<'a, const M: usize> Columns for Fixed<'a, M> {
+    type Col = &'a [f64; M];
+    #[inline(always)]
+    fn range(self, start: usize, n: usize) -> impl Iterator<Item = Self::Col> {
+        self.0[start..start + n].iter()
+    }
+    #[inline(always)]
+    fn dot(a: Self::Col, b: Self::Col) -> f64 {
         let mut acc = 0.0;
         for k in 0..M {
             acc += a[k] * b[k];
         }
         acc
-    };
-    for (i, &a) in slot.vars.iter().enumerate() {
-        let off = s.offsets[a];
-        for (rr, c) in cols[slot.cols[i]..slot.cols[i] + s.dims[a]]
-            .iter()
-            .enumerate()
-        {
-            g[off + rr] += dot_m(c, r);
-        }
-    }
-    for &(i, j, rel) in slot.pairs.iter() {
-        let (a, b) = (slot.vars[i], slot.vars[j]);
-        let (da, db) = (s.dims[a], s.dims[b]);
-        let ci = &cols[slot.cols[i]..slot.cols[i] + da];
-        for cc in 0..db {
-            let jc = &cols[slot.cols[j] + cc];
-            let start = s.col_ptr[s.offsets[b] + cc] + rel;
-            let rows = if a == b { cc + 1 } else { da };
-            for (hv, c) in h[start..start + rows].iter_mut().zip(ci) {
-                *hv += dot_m(c, jc);
-            }
-        }
     }
 }
 
-/// [`accumulate`] for any number of rows. (A single function with `M = 0` for "any" measured
-/// 4-10% more instructions per window step: slices instead of array chunks in the hot loop.)
-fn accumulate_any(
+/// Columns of `m ≥ 1` rows.
+#[derive(Clone, Copy)]
+struct Sliced<'a>(&'a [f64], usize);
+
+impl<'a> Columns for Sliced<'a> {
+    type Col = &'a [f64];
+    #[inline(always)]
+    fn range(self, start: usize, n: usize) -> impl Iterator<Item = Self::Col> {
+        let m = self.1;
+        self.0[start * m..(start + n) * m].chunks_exact(m)
+    }
+    #[inline(always)]
+    fn dot(a: Self::Col, b: Self::Col) -> f64 {
+        dot(a, b)
+    }
+}
+
+/// Adds one factor's `Jᵀr` into `g` and its upper `JᵀJ` blocks into `H`, with its rows known
+/// at compile time when it has `M > 0` of them.
+fn accumulate_rows<const M: usize>(
     s: &Structure,
     slot: &FactorSlot,
     r: &[f64],
@@ -421,23 +423,43 @@ fn accumulate_any(
     h: &mut [f64],
     g: &mut [f64],
 ) {
-    let m = slot.rows;
-    let col = |c: usize| &jac[c * m..(c + 1) * m];
+    if M > 0 {
+        if let (Some(r), (cols, [])) = (r.first_chunk::<M>(), jac.as_chunks::<M>()) {
+            return accumulate(s, slot, Fixed(cols), r, h, g);
+        }
+    }
+    if slot.rows > 0 {
+        accumulate(s, slot, Sliced(jac, slot.rows), r, h, g)
+    }
+}
+
+#[inline(always)]
+fn accumulate<C: Columns>(
+    s: &Structure,
+    slot: &FactorSlot,
+    cols: C,
+    r: C::Col,
+    h: &mut [f64],
+    g: &mut [f64],
+) {
     for (i, &a) in slot.vars.iter().enumerate() {
         let off = s.offsets[a];
-        for rr in 0..s.dims[a] {
-            g[off + rr] += dot(col(slot.cols[i] + rr), r);
+        let gi = &mut g[off..off + s.dims[a]];
+        for (gv, c) in gi.iter_mut().zip(cols.range(slot.cols[i], s.dims[a])) {
+            *gv += C::dot(c, r);
         }
     }
     for &(i, j, rel) in slot.pairs.iter() {
         let (a, b) = (slot.vars[i], slot.vars[j]);
         let (da, db) = (s.dims[a], s.dims[b]);
-        for cc in 0..db {
-            let jc = col(slot.cols[j] + cc);
+        for (cc, jc) in cols.range(slot.cols[j], db).enumerate() {
             let start = s.col_ptr[s.offsets[b] + cc] + rel;
             let rows = if a == b { cc + 1 } else { da };
-            for rr in 0..rows {
-                h[start + rr] += dot(col(slot.cols[i] + rr), jc);
+            for (hv, c) in h[start..start + rows]
+                .iter_mut()
+                .zip(cols.range(slot.cols[i], da))
+            {
+                *hv += C::dot(c, jc);
             }
         }
     }
