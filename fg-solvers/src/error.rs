@@ -1,6 +1,6 @@
 //! Solver errors, naming the variables and factors involved.
 
-use fg_core::{BuildError, GraphError, Key};
+use fg_core::{BuildError, GraphError, Key, ValuesError};
 
 /// A variable the factors do not determine, with the tangent directions left free and the
 /// factors around it.
@@ -56,6 +56,9 @@ pub enum SolveError {
     Settings(String),
     #[error(transparent)]
     Config(#[from] BuildError),
+    /// The values do not have the variables the system was built for.
+    #[error(transparent)]
+    Values(#[from] ValuesError),
     #[error("the graph has no factors")]
     Empty,
 }

@@ -208,7 +208,7 @@ impl Optimizer for GaussNewton {
             sys.solve_step(&mut delta);
             run.times.solve += t.elapsed().as_secs_f64();
             let t = Instant::now();
-            sys.retract_into(values, &delta, &mut candidate);
+            sys.retract_into(values, &delta, &mut candidate)?;
             let new_cost = sys.cost(graph, &candidate);
             run.times.evaluate += t.elapsed().as_secs_f64();
             let new_cost = new_cost?;

@@ -157,7 +157,7 @@ impl Optimizer for LevenbergMarquardt {
                     delta: &mut delta,
                     times: &mut run.times,
                 };
-                let outcome = trial.run(cfg, schedule.lambda, cost, &mut solves);
+                let outcome = trial.run(cfg, schedule.lambda, cost, &mut solves)?;
                 let record = |cost, step_norm, lambda, gain_ratio: Option<f64>| Iteration {
                     iteration: it,
                     cost,
@@ -308,14 +308,14 @@ impl Trial<'_> {
         lambda: f64,
         cost: f64,
         solves: &mut usize,
-    ) -> Outcome {
+    ) -> Result<Outcome, SolveError> {
         let t = Instant::now();
         let fact = self
             .sys
             .factorize(lambda, cfg.damping, cfg.min_diagonal, cfg.max_diagonal);
         self.times.factorize += t.elapsed().as_secs_f64();
         if fact.is_err() {
-            return Outcome::Rejected;
+            return Ok(Outcome::Rejected);
         }
         let t = Instant::now();
         self.sys.solve_step(self.delta);
@@ -324,7 +324,7 @@ impl Trial<'_> {
         let predicted = self.sys.predicted_decrease(self.delta, lambda);
         let t = Instant::now();
         self.sys
-            .retract_into(self.values, self.delta, self.candidate);
+            .retract_into(self.values, self.delta, self.candidate)?;
         let new_cost = self
             .sys
             .cost(self.graph, self.candidate)
@@ -332,20 +332,20 @@ impl Trial<'_> {
             .filter(|c| c.is_finite());
         self.times.evaluate += t.elapsed().as_secs_f64();
         let Some(new_cost) = new_cost else {
-            return Outcome::Rejected;
+            return Ok(Outcome::Rejected);
         };
         let rho = (cost - new_cost) / predicted;
         if rho > cfg.min_gain_ratio && predicted > 0.0 {
-            Outcome::Accepted {
+            Ok(Outcome::Accepted {
                 cost: new_cost,
                 rho,
-            }
+            })
         } else if (cost - new_cost).abs() < cfg.stopping.relative_tolerance * cost {
             // GTSAM's rule: a rejected trial whose cost change is within the relative
             // tolerance means the model has nothing left to gain.
-            Outcome::Negligible
+            Ok(Outcome::Negligible)
         } else {
-            Outcome::Rejected
+            Ok(Outcome::Rejected)
         }
     }
 }

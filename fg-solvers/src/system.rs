@@ -5,7 +5,7 @@
 use std::time::Instant;
 
 use fg_core::factor::evaluate_whitened;
-use fg_core::{FactorGraph, GraphError, Values};
+use fg_core::{FactorGraph, GraphError, Values, ValuesError};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{SolveError, Unconstrained};
@@ -265,12 +265,17 @@ impl LinearSystem {
 
     /// `out = values ⊕ δ` (every variable retracted by its slice of `δ`), reusing `out`'s
     /// allocations.
-    pub fn retract_into(&self, values: &Values, delta: &[f64], out: &mut Values) {
+    pub fn retract_into(
+        &self,
+        values: &Values,
+        delta: &[f64],
+        out: &mut Values,
+    ) -> Result<(), ValuesError> {
         out.clone_from(values);
         for (k, &key) in self.structure.keys.iter().enumerate() {
-            // The structure was built from these values: the key exists with this dimension.
-            let _ = out.retract_key(key, &delta[self.structure.range(k)]);
+            out.retract_key(key, &delta[self.structure.range(k)])?;
         }
+        Ok(())
     }
 
     /// The graph's cost at `values` (two threads on large graphs).

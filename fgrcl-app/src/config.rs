@@ -266,7 +266,7 @@ pub enum SmootherKind {
     /// The window re-solved by `back_end.solver` at every keyframe.
     #[default]
     Batch,
-    /// [`fg_solvers::IncrementalSmoother`].
+    /// The window kept factorised and relinearised where the estimate moved.
     Incremental,
 }
 

@@ -291,7 +291,7 @@ impl Optimizer for Constrained {
             let quad = quadratic(&sys, &delta);
             let predicted = -quad + mu * (lin.l1() - lin.l1_after(&delta));
             let t = Instant::now();
-            sys.retract_into(values, &delta, &mut candidate);
+            sys.retract_into(values, &delta, &mut candidate)?;
             let new_cost = sys.cost(graph, &candidate);
             run.times.evaluate += t.elapsed().as_secs_f64();
             let mut new_cost = new_cost?;
@@ -446,7 +446,7 @@ impl Point<'_> {
             return Ok(None);
         }
         let mut soc_values = self.values.clone();
-        self.sys.retract_into(self.values, &soc, &mut soc_values);
+        self.sys.retract_into(self.values, &soc, &mut soc_values)?;
         let Ok(soc_cost) = self.sys.cost(self.graph, &soc_values) else {
             return Ok(None);
         };
