@@ -15,7 +15,7 @@ use fg_solvers::linear::Factorization;
 use fg_solvers::report::PhaseTimes;
 use fg_solvers::system::{Damping, LinearSystem};
 use fg_solvers::window::split_by_step;
-use fg_solvers::{build_solver, FixedLagSmoother};
+use fg_solvers::{build_solver, FixedLagSmoother, Smoother};
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();

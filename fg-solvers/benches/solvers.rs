@@ -23,7 +23,9 @@ use fg_solvers::linear::Factorization;
 use fg_solvers::report::PhaseTimes;
 use fg_solvers::system::{Damping, LinearSystem};
 use fg_solvers::window::{split_by_step, RecordedStep};
-use fg_solvers::{build_solver, FixedLagSmoother, IncrementalSettings, IncrementalSmoother};
+use fg_solvers::{
+    build_solver, FixedLagSmoother, IncrementalSettings, IncrementalSmoother, Smoother,
+};
 
 fn problems() -> PathBuf {
     std::env::var_os("FG_PROBLEMS")

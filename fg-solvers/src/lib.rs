@@ -42,7 +42,7 @@ pub use marginalization::{marginalize, Marginalized};
 pub use marginals::Marginals;
 pub use report::{Report, Termination};
 pub use smoother::{Covariances, Smoother, UpdateSummary};
-pub use window::{FixedLagSmoother, StepReport};
+pub use window::FixedLagSmoother;
 
 /// A nonlinear least-squares method. `optimize` updates `values` in place and keeps what it
 /// can reuse (the symbolic factorisation) for the next call on a graph of the same pattern.

@@ -2,16 +2,18 @@
 //! by an optimizer at every step) and the incremental one ([`IncrementalSmoother`], which keeps
 //! the window factorised). The estimator and `bench-window` use them through it.
 
+use std::time::Instant;
+
 use fg_core::{Factor, Key, Value, Values};
 use nalgebra::DMatrix;
 
 use crate::error::SolveError;
 use crate::incremental::IncrementalSmoother;
 use crate::marginals::Marginals;
-use crate::report::PhaseTimes;
+use crate::report::{PhaseTimes, Termination};
 use crate::window::FixedLagSmoother;
 
-/// What one [`Smoother::update`] did.
+/// What one [`Smoother::update`] (or its advance or solve) did.
 #[derive(Clone, Debug, Default)]
 pub struct UpdateSummary {
     /// Wall time of the whole update (insert, marginalise, solve).
@@ -23,6 +25,25 @@ pub struct UpdateSummary {
     /// Variables relinearised and block columns refactorised (incremental; zero for batch).
     pub relinearized: usize,
     pub refactored: usize,
+    /// Steps marginalised (or dropped) out of the window.
+    pub marginalized: usize,
+    /// A solve raised the cost and was undone (batch: the solver stopped on
+    /// [`Termination::CostIncreased`]; incremental: `reject_cost_increase`).
+    pub rejected: bool,
+}
+
+impl UpdateSummary {
+    /// `self` followed by `next`: counts and times added.
+    fn then(mut self, next: UpdateSummary) -> UpdateSummary {
+        self.seconds += next.seconds;
+        self.iterations += next.iterations;
+        self.times += &next.times;
+        self.relinearized += next.relinearized;
+        self.refactored += next.refactored;
+        self.marginalized += next.marginalized;
+        self.rejected |= next.rejected;
+        self
+    }
 }
 
 /// Marginal covariances of a solved window, for [`Smoother::joint_covariance`]: a fresh
@@ -56,17 +77,35 @@ pub trait Smoother: Send {
     ) -> Result<(), SolveError>;
     /// Moves the window to `newest`, marginalising the steps that leave (the incremental
     /// smoother also solves in the same pass).
-    fn advance(&mut self, newest: usize) -> Result<(), SolveError>;
+    fn advance(&mut self, newest: usize) -> Result<UpdateSummary, SolveError>;
     /// Solves the window (the incremental smoother only when something was inserted since
     /// its last solve). On failure, or a non-finite estimate, the values stay as they were
     /// and the error is returned.
-    fn solve(&mut self) -> Result<(), SolveError>;
-    /// Inserts a step after the newest, advances to it and solves.
+    fn solve(&mut self) -> Result<UpdateSummary, SolveError>;
+    /// Inserts a step after the newest (step 0 first), advances to it and solves.
     fn update(
         &mut self,
         values: Vec<(Key, Value)>,
         factors: Vec<Box<dyn Factor>>,
-    ) -> Result<UpdateSummary, SolveError>;
+    ) -> Result<UpdateSummary, SolveError> {
+        let start = Instant::now();
+        let step = match self.newest() {
+            None => 0,
+            Some(s) if s < usize::MAX - 1 => s + 1,
+            Some(_) => {
+                return Err(SolveError::Linear(
+                    "step usize::MAX is reserved for variables that never leave".into(),
+                ))
+            }
+        };
+        self.insert(step, values, factors)?;
+        let moved = self.advance(step)?;
+        let summary = moved.then(self.solve()?);
+        Ok(UpdateSummary {
+            seconds: start.elapsed().as_secs_f64(),
+            ..summary
+        })
+    }
     /// The covariances of the window as last solved.
     fn covariances(&self) -> Result<Covariances, SolveError>;
     /// The joint covariance of `keys` (canonical right-perturbation tangent) from `c`, which
@@ -96,16 +135,26 @@ impl Smoother for FixedLagSmoother {
     ) -> Result<(), SolveError> {
         FixedLagSmoother::insert(self, step, values, factors)
     }
-    fn advance(&mut self, newest: usize) -> Result<(), SolveError> {
-        FixedLagSmoother::advance(self, newest).map(|_| ())
+    fn advance(&mut self, newest: usize) -> Result<UpdateSummary, SolveError> {
+        let m = FixedLagSmoother::advance(self, newest)?;
+        Ok(UpdateSummary {
+            marginalized: m.len(),
+            ..UpdateSummary::default()
+        })
     }
-    fn solve(&mut self) -> Result<(), SolveError> {
+    fn solve(&mut self) -> Result<UpdateSummary, SolveError> {
         if self.graph.is_empty() {
-            return Ok(());
+            return Ok(UpdateSummary::default());
         }
         let backup = self.values.clone();
         let res = match FixedLagSmoother::solve(self) {
-            Ok(_) if self.values.iter().all(|(_, v)| v.is_finite()) => Ok(()),
+            Ok(r) if self.values.iter().all(|(_, v)| v.is_finite()) => Ok(UpdateSummary {
+                seconds: r.solve_seconds,
+                iterations: r.iterations,
+                times: r.times,
+                rejected: r.termination == Termination::CostIncreased,
+                ..UpdateSummary::default()
+            }),
             Ok(_) => Err(SolveError::Linear(
                 "the solve gave a non-finite estimate".into(),
             )),
@@ -115,19 +164,6 @@ impl Smoother for FixedLagSmoother {
             self.values = backup;
         }
         res
-    }
-    fn update(
-        &mut self,
-        values: Vec<(Key, Value)>,
-        factors: Vec<Box<dyn Factor>>,
-    ) -> Result<UpdateSummary, SolveError> {
-        let r = FixedLagSmoother::update(self, values, factors)?;
-        Ok(UpdateSummary {
-            seconds: r.seconds,
-            iterations: r.solve.iterations,
-            times: r.solve.times,
-            ..UpdateSummary::default()
-        })
     }
     fn covariances(&self) -> Result<Covariances, SolveError> {
         Marginals::new(&self.graph, &self.values).map(|m| Covariances::Batch(Box::new(m)))
@@ -162,34 +198,25 @@ impl Smoother for IncrementalSmoother {
         values: Vec<(Key, Value)>,
         factors: Vec<Box<dyn Factor>>,
     ) -> Result<(), SolveError> {
-        self.changed = true;
         IncrementalSmoother::insert(self, step, values, factors)
     }
-    fn advance(&mut self, newest: usize) -> Result<(), SolveError> {
-        let r = IncrementalSmoother::advance(self, newest).map(|_| ());
-        self.changed = r.is_err();
-        r
-    }
-    fn solve(&mut self) -> Result<(), SolveError> {
-        match (self.changed, IncrementalSmoother::newest(self)) {
-            (true, Some(k)) => Smoother::advance(self, k),
-            _ => Ok(()),
-        }
-    }
-    fn update(
-        &mut self,
-        values: Vec<(Key, Value)>,
-        factors: Vec<Box<dyn Factor>>,
-    ) -> Result<UpdateSummary, SolveError> {
-        let r = IncrementalSmoother::update(self, values, factors)?;
-        self.changed = false;
+    fn advance(&mut self, newest: usize) -> Result<UpdateSummary, SolveError> {
+        let r = IncrementalSmoother::advance(self, newest)?;
         Ok(UpdateSummary {
             seconds: r.seconds,
             iterations: r.iterations,
             relinearized: r.relinearized,
             refactored: r.refactored,
+            marginalized: r.marginalized.len(),
+            rejected: r.rejected,
             ..UpdateSummary::default()
         })
+    }
+    fn solve(&mut self) -> Result<UpdateSummary, SolveError> {
+        match (self.changed, IncrementalSmoother::newest(self)) {
+            (true, Some(k)) => Smoother::advance(self, k),
+            _ => Ok(UpdateSummary::default()),
+        }
     }
     fn covariances(&self) -> Result<Covariances, SolveError> {
         Ok(Covariances::Own)

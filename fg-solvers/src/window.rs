@@ -5,7 +5,6 @@
 //! factorisation is reused while the window's pattern repeats.
 
 use std::collections::BTreeMap;
-use std::time::Instant;
 
 use fg_core::{Factor, FactorGraph, Key, Value, Values};
 use fg_factors::linearized_prior::PriorJacobian;
@@ -14,15 +13,6 @@ use crate::error::SolveError;
 use crate::marginalization::{marginalize, Marginalized};
 use crate::report::Report;
 use crate::Optimizer;
-
-/// What one update did.
-#[derive(Debug)]
-pub struct StepReport {
-    pub solve: Report,
-    pub marginalized: Vec<Marginalized>,
-    /// Wall time of the whole update (insert, marginalise, solve).
-    pub seconds: f64,
-}
 
 pub struct FixedLagSmoother {
     pub graph: FactorGraph,
@@ -51,25 +41,6 @@ impl FixedLagSmoother {
             rank_tolerance: 1e-12,
             prior_jacobian: PriorJacobian::Exact,
         }
-    }
-
-    /// Adds one step (its new variables with initial values, and the new factors) after the
-    /// newest, moves the window and solves.
-    pub fn update(
-        &mut self,
-        new_values: Vec<(Key, Value)>,
-        new_factors: Vec<Box<dyn Factor>>,
-    ) -> Result<StepReport, SolveError> {
-        let start = Instant::now();
-        let step = self.newest().map_or(0, |s| s + 1);
-        self.insert(step, new_values, new_factors)?;
-        let marginalized = self.advance(step)?;
-        let solve = self.solve()?;
-        Ok(StepReport {
-            solve,
-            marginalized,
-            seconds: start.elapsed().as_secs_f64(),
-        })
     }
 
     /// Adds variables that belong to `step` (which may be older than the newest, for data

@@ -10,7 +10,7 @@ use fg_core::manifold::adjoint2;
 use fg_core::{random, Factor, FactorGraph, Key, NoiseModel, Pose2, Value, Values};
 use fg_factors::linearized_prior::PriorJacobian;
 use fg_factors::range::RangePose2;
-use fg_solvers::{build_solver, FixedLagSmoother};
+use fg_solvers::{build_solver, FixedLagSmoother, Smoother};
 use nalgebra::{DMatrix, Matrix3};
 use rand::rngs::StdRng;
 use rand::SeedableRng;

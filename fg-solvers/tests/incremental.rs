@@ -9,7 +9,7 @@ use fg_core::{Key, NoiseModel, Point2, Pose3, Value};
 use fg_factors::io::{read_pose_graph, ReadOptions};
 use fg_solvers::window::split_by_step;
 use fg_solvers::{
-    build_solver, FixedLagSmoother, IncrementalSettings, IncrementalSmoother, SolveError,
+    build_solver, FixedLagSmoother, IncrementalSettings, IncrementalSmoother, Smoother, SolveError,
 };
 
 /// Relinearisation checked at every update.
@@ -32,7 +32,7 @@ fn window_equals_batch_on_a_linear_gaussian_problem() {
         for i in 0..n {
             let value = p.initial.value(k(i)).unwrap().clone();
             let r = sm.update(vec![(k(i), value)], p.arriving(i)).unwrap();
-            marginalized += r.marginalized.len();
+            marginalized += r.marginalized;
             // Without relinearisation only the columns from the oldest step a new factor
             // touches are redone (the loop factors reach back 5 steps).
             if threshold == 1e9 && i >= window {
@@ -88,7 +88,7 @@ fn with_cost_checks_it_follows_the_batch_window_through_rejected_steps() {
         let ri = inc
             .update(step.predicted_values(inc.values()), step.factors())
             .unwrap();
-        rejected_batch += (rb.solve.termination == fg_solvers::Termination::CostIncreased) as usize;
+        rejected_batch += rb.rejected as usize;
         rejected_inc += ri.rejected as usize;
         for (k, _) in batch.values.iter() {
             let d = inc
@@ -157,7 +157,7 @@ fn relinearising_what_moved_refactorises_only_the_newest_steps() {
                 .unwrap();
             if i >= window {
                 refactored += r.refactored;
-                blocks += r.blocks;
+                blocks += inc.window().count();
             }
             for (k, _) in batch.values.iter() {
                 let (a, b) = (

@@ -327,7 +327,7 @@ class Smoother:
     def update(self, values: Union[Values, Mapping[_KeyLike, Any]], factors: Union[Factor, CustomFactors, Sequence[Union[Factor, CustomFactors]]]) -> Dict[str, Any]:
         """Adds one step after the newest (its new variables with initial values, as `Values` or
         a dict, and its new factors), moves the window and solves; returns the step's summary
-        (`seconds`, `iterations`, `relinearized`, `refactored`).
+        (`seconds`, `iterations`, `relinearized`, `refactored`, `marginalized` steps, `rejected`).
         """
     def insert(self, step: int, values: Union[Values, Mapping[_KeyLike, Any]], factors: Union[Factor, CustomFactors, Sequence[Union[Factor, CustomFactors]]]) -> None:
         """Adds variables of `step` (possibly older than the newest) and factors, without solving."""

@@ -250,7 +250,7 @@ impl Smoother {
     }
     /// Adds one step after the newest (its new variables with initial values, as `Values` or
     /// a dict, and its new factors), moves the window and solves; returns the step's summary
-    /// (`seconds`, `iterations`, `relinearized`, `refactored`).
+    /// (`seconds`, `iterations`, `relinearized`, `refactored`, `marginalized` steps, `rejected`).
     fn update<'py>(
         &self,
         py: Python<'py>,
@@ -262,6 +262,7 @@ impl Smoother {
         let d = serde_json::json!({
             "seconds": r.seconds, "iterations": r.iterations,
             "relinearized": r.relinearized, "refactored": r.refactored,
+            "marginalized": r.marginalized, "rejected": r.rejected,
         });
         from_json(py, &d)
     }
@@ -278,11 +279,11 @@ impl Smoother {
     }
     /// Marginalises every step older than `newest + 1 − lag`.
     fn advance(&self, py: Python<'_>, newest: usize) -> PyResult<()> {
-        self.detached(py, |s| s.advance(newest))
+        self.detached(py, |s| s.advance(newest).map(|_| ()))
     }
     /// Solves the window in place.
     fn solve(&self, py: Python<'_>) -> PyResult<()> {
-        self.detached(py, |s| s.solve())
+        self.detached(py, |s| s.solve().map(|_| ()))
     }
     /// The joint marginal covariance of keys of the window.
     fn joint_covariance<'py>(

@@ -85,7 +85,9 @@ def test_smoothers_track_a_chain(kind):
         f = [fgrcl.Factor("between_pose2", [f"x{k-1}", f"x{k}"], z=fgrcl.Pose2(1, 0, 0.05), config=noise)]
         guess = sm.values()[f"x{k-1}"] * fgrcl.Pose2(1, 0, 0.05).retract(rng.normal(0, 0.05, 3))
         summary = sm.update({f"x{k}": guess}, f)
-        assert summary["seconds"] >= 0
+        assert summary["seconds"] >= 0 and not summary["rejected"]
+        # Steps 0..k are in; a lag of 6 keeps k-5..k, so one step leaves each update from k = 6.
+        assert summary["marginalized"] == (1 if k >= 6 else 0)
     v = sm.values()
     assert len(v) == 6 and sm.newest == 24 and "x18" not in v
     expected = fgrcl.Pose2()

@@ -286,25 +286,6 @@ impl IncrementalSmoother {
         self.blocks.iter().map(|b| &b.keys)
     }
 
-    /// Adds one step after the newest, moves the window and solves.
-    pub fn update(
-        &mut self,
-        new_values: Vec<(Key, Value)>,
-        new_factors: Vec<Box<dyn Factor>>,
-    ) -> Result<IncrementalReport, SolveError> {
-        let start = Instant::now();
-        let step = self.newest().map_or(0, |s| s + 1);
-        if step == usize::MAX {
-            return Err(SolveError::Linear(
-                "step usize::MAX is reserved for variables that never leave".into(),
-            ));
-        }
-        self.insert(step, new_values, new_factors)?;
-        let mut report = self.advance(step)?;
-        report.seconds = start.elapsed().as_secs_f64();
-        Ok(report)
-    }
-
     /// Adds variables that belong to `step` (a value for a key already in the window
     /// re-initialises it) and factors on any variables of the window.
     pub fn insert(
@@ -313,6 +294,7 @@ impl IncrementalSmoother {
         new_values: Vec<(Key, Value)>,
         new_factors: Vec<Box<dyn Factor>>,
     ) -> Result<(), SolveError> {
+        self.changed = true;
         if step != usize::MAX {
             self.last = Some(self.last.map_or(step, |l| l.max(step)));
         }
@@ -541,6 +523,7 @@ impl IncrementalSmoother {
         report.blocks = self.blocks.len();
         report.linearized_cost = self.lins.values().map(|l| l.cost).sum();
         report.seconds = start.elapsed().as_secs_f64();
+        self.changed = false;
         Ok(report)
     }
 
