@@ -5,6 +5,7 @@ use std::sync::Mutex;
 
 use fg_core::Key;
 use fg_solvers::{FixedLagSmoother, IncrementalSettings, IncrementalSmoother, Optimizer};
+use fgrcl_app::config::SmootherKind;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -206,24 +207,21 @@ impl Smoother {
             return Err(config_err("lag: must be at least 1"));
         }
         let s = settings_json(settings)?;
-        let inner: Box<dyn fg_solvers::Smoother> = match kind {
-            "batch" => {
+        let known: SmootherKind =
+            fgrcl_app::commands::by_name(kind).map_err(|e| config_err(format!("kind: {e}")))?;
+        let inner: Box<dyn fg_solvers::Smoother> = match known {
+            SmootherKind::Batch => {
                 let opt = fg_solvers::build_solver(solver, &s)
                     .map_err(|e| config_err(format!("solver {solver}: {e}")))?;
                 Box::new(FixedLagSmoother::new(opt, lag, marginalize))
             }
-            "incremental" => {
+            SmootherKind::Incremental => {
                 if !marginalize {
                     return Err(config_err("marginalize=False is for the batch smoother"));
                 }
                 let st: IncrementalSettings =
                     fg_core::registry::deserialize_section("settings", &s).map_err(config_err)?;
                 Box::new(IncrementalSmoother::new(st, lag).map_err(config_err)?)
-            }
-            other => {
-                return Err(config_err(format!(
-                    "smoother `{other}`: known: batch, incremental"
-                )))
             }
         };
         Ok(Self {

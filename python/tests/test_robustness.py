@@ -123,6 +123,8 @@ def test_bad_keys_values_and_settings_are_exceptions():
         fgrcl.Pose2.from_matrix(np.ones((3, 3)))
     with pytest.raises(fgrcl.ConfigError, match=r"association\.p_d: None"):
         fgrcl.Config.from_dict({"association": {"p_d": None}})
+    with pytest.raises(fgrcl.ConfigError, match="kind: unknown variant `isam`, expected `batch` or `incremental`"):
+        fgrcl.Smoother("isam")
     f = fgrcl.Factor("prior_pose2", ["x0"], z=fgrcl.Pose2())
     with pytest.raises(fgrcl.ConfigError, match="step"):
         fgrcl.check_jacobians(f, fgrcl.Values({"x0": fgrcl.Pose2()}), step=0.0)
