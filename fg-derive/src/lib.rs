@@ -26,8 +26,12 @@ pub fn derive_schema(input: TokenStream) -> TokenStream {
     }
 }
 
-/// `#[model(vars = (A, B), sigmas = [σ, …])]` on `impl Model for T`: the header of a
-/// measurement model (see the `model` module).
+/// `#[fg_core::model(vars = (A, B), sigmas = [σ₁, …])]` on `impl Model for T`: the header of a
+/// measurement model. `vars` is `type Vars`; `sigmas = [σ₁, …]` (or `[σ; n]`) is `SIGMAS`, and
+/// the residual is `SVector<f64, n>` for its `n` entries unless `residual = R` says otherwise
+/// (it must where `sigmas` is not an array, e.g. `P::SIGMAS`); `config = C` is `type Config`
+/// (default `NoConfig`); the impl's doc comment, as one line, is `DESCRIPTION`. An item the
+/// impl writes itself is not generated, and may not be given in the attribute too.
 #[proc_macro_attribute]
 pub fn model(args: TokenStream, item: TokenStream) -> TokenStream {
     let mut parsed = model::Args::default();

@@ -1,10 +1,5 @@
-//! `#[model(...)]` on `impl Model for T`: the model's header from one line.
-//!
-//! `vars = (A, B)` is `type Vars`; `sigmas = [σ₁, …]` (or `[σ; n]`) is `SIGMAS`, and the
-//! residual is `SVector<f64, n>` for its `n` entries unless `residual = R` says otherwise (it
-//! must where `sigmas` is not an array, e.g. `P::SIGMAS`); `config = C` is `type Config`
-//! (default `NoConfig`); the impl's doc comment is `DESCRIPTION`. An item the impl's body
-//! writes itself is not generated, and may not be given in the attribute too.
+//! `#[model(...)]` on `impl Model for T`: the model's header from one line (the syntax is on
+//! the attribute, `fg_core::model`).
 
 use proc_macro2::{Span, TokenStream as Tokens};
 use quote::quote;
@@ -21,24 +16,42 @@ pub struct Args {
 
 impl Args {
     pub fn parse(&mut self, meta: ParseNestedMeta) -> syn::Result<()> {
-        if meta.path.is_ident("vars") {
-            self.vars = Some(meta.value()?.parse()?);
-        } else if meta.path.is_ident("residual") {
-            self.residual = Some(meta.value()?.parse()?);
-        } else if meta.path.is_ident("config") {
-            self.config = Some(meta.value()?.parse()?);
-        } else if meta.path.is_ident("sigmas") {
-            self.sigmas = Some(meta.value()?.parse()?);
-        } else {
-            return Err(meta.error("expected `vars`, `residual`, `config` or `sigmas`"));
+        fn once<T: syn::parse::Parse>(
+            slot: &mut Option<T>,
+            m: &ParseNestedMeta,
+        ) -> syn::Result<()> {
+            if slot.is_some() {
+                return Err(m.error("given twice"));
+            }
+            *slot = Some(m.value()?.parse()?);
+            Ok(())
         }
-        Ok(())
+        if meta.path.is_ident("vars") {
+            once(&mut self.vars, &meta)
+        } else if meta.path.is_ident("residual") {
+            once(&mut self.residual, &meta)
+        } else if meta.path.is_ident("config") {
+            once(&mut self.config, &meta)
+        } else if meta.path.is_ident("sigmas") {
+            once(&mut self.sigmas, &meta)
+        } else {
+            Err(meta.error("expected `vars`, `residual`, `config` or `sigmas`"))
+        }
+    }
+}
+
+/// `sigmas` without the groups a `macro_rules!` argument or parentheses put around it.
+fn bare(sigmas: &Expr) -> &Expr {
+    match sigmas {
+        Expr::Group(g) => bare(&g.expr),
+        Expr::Paren(p) => bare(&p.expr),
+        e => e,
     }
 }
 
 /// The number of entries of an array literal (`[a, b]` or `[a; n]`), as a const expression.
 fn length(sigmas: &Expr) -> Option<Tokens> {
-    match sigmas {
+    match bare(sigmas) {
         Expr::Array(a) => {
             let n = a.elems.len();
             Some(quote!(#n))
@@ -51,25 +64,30 @@ fn length(sigmas: &Expr) -> Option<Tokens> {
     }
 }
 
-/// The impl's doc comment as one line.
-fn description(item: &ItemImpl) -> Option<String> {
-    let lines: Vec<String> = item
-        .attrs
-        .iter()
-        .filter(|a| a.path().is_ident("doc"))
-        .filter_map(|a| match &a.meta {
-            syn::Meta::NameValue(nv) => match &nv.value {
-                Expr::Lit(syn::ExprLit {
-                    lit: syn::Lit::Str(s),
-                    ..
-                }) => Some(s.value().trim().to_string()),
-                _ => None,
-            },
-            _ => None,
-        })
-        .filter(|l| !l.is_empty())
-        .collect();
-    (!lines.is_empty()).then(|| lines.join(" "))
+/// The impl's doc comment as one line (`None` without one); a doc attribute that is not
+/// literal text (`include_str!`) is an error.
+fn description(item: &ItemImpl) -> syn::Result<Option<String>> {
+    let mut lines = Vec::new();
+    for a in item.attrs.iter().filter(|a| a.path().is_ident("doc")) {
+        match &a.meta {
+            syn::Meta::NameValue(syn::MetaNameValue {
+                value:
+                    Expr::Lit(syn::ExprLit {
+                        lit: syn::Lit::Str(s),
+                        ..
+                    }),
+                ..
+            }) => lines.push(s.value().trim().to_string()),
+            _ => {
+                return Err(syn::Error::new_spanned(
+                    a,
+                    "#[model]: the doc comment is the DESCRIPTION and must be literal text",
+                ))
+            }
+        }
+    }
+    lines.retain(|l| !l.is_empty());
+    Ok((!lines.is_empty()).then(|| lines.join(" ")))
 }
 
 fn error(message: &str) -> syn::Error {
@@ -108,13 +126,26 @@ pub fn expand(args: Args, mut item: ItemImpl) -> syn::Result<Tokens> {
         generated.push(t);
         Ok(())
     };
+    if let Some(s) = &args.sigmas {
+        match (bare(s), &args.residual) {
+            (Expr::Array(a), _) if a.elems.is_empty() => {
+                return Err(error("sigmas: at least one (one per residual component)"))
+            }
+            (Expr::Array(_) | Expr::Repeat(_), _) | (_, Some(_)) => {}
+            _ => {
+                return Err(error(
+                    "sigmas is not an array `[a, b]` or `[a; n]`: give `residual = R` too",
+                ))
+            }
+        }
+    }
     let given_residual = args.residual.as_ref().map(|r| quote!(type Residual = #r;));
     let sized = args
         .sigmas
         .as_ref()
         .and_then(length)
         .map(|n| quote!(type Residual = ::fg_core::nalgebra::SVector<f64, #n>;));
-    let sigmas = args.sigmas.as_ref().map(|s| match s {
+    let sigmas = args.sigmas.as_ref().map(|s| match bare(s) {
         Expr::Array(_) | Expr::Repeat(_) => quote!(const SIGMAS: &'static [f64] = &#s;),
         _ => quote!(const SIGMAS: &'static [f64] = #s;),
     });
@@ -128,7 +159,7 @@ pub fn expand(args: Args, mut item: ItemImpl) -> syn::Result<Tokens> {
     header("Residual", given_residual, sized)?;
     header("Config", config, Some(no_config))?;
     if !written("DESCRIPTION") {
-        let d = description(&item).ok_or_else(|| {
+        let d = description(&item)?.ok_or_else(|| {
             error("the impl's doc comment is the DESCRIPTION: write one (or a `const DESCRIPTION`)")
         })?;
         generated.push(quote!(const DESCRIPTION: &'static str = #d;));
@@ -189,6 +220,20 @@ mod tests {
         assert!(
             repeated.contains("SVector < f64 , { 4 } >") && repeated.contains("type Config = C")
         );
+        // As a `macro_rules!` passes it: inside an invisible group.
+        let grouped = proc_macro2::Group::new(proc_macro2::Delimiter::None, quote!([1.0, 2.0]));
+        let from_macro = run(
+            quote!(vars = (A,), sigmas = #grouped),
+            quote!(
+                #[doc = "d"]
+                impl Model for M {}
+            ),
+        )
+        .unwrap();
+        assert!(
+            from_macro.contains("SVector < f64 , 2usize >"),
+            "{from_macro}"
+        );
     }
 
     #[test]
@@ -239,7 +284,7 @@ mod tests {
                     #[doc = "d"]
                     impl Model for M {}
                 ),
-                "Residual is neither given nor written",
+                "give `residual = R` too",
             ),
             (
                 quote!(sigmas = [1.0]),
@@ -266,6 +311,24 @@ mod tests {
                 quote!(noise = [1.0]),
                 quote!(impl Model for M {}),
                 "expected `vars`",
+            ),
+            (
+                quote!(vars = (A,), vars = (B,)),
+                quote!(impl Model for M {}),
+                "given twice",
+            ),
+            (
+                quote!(vars = (A,), sigmas = []),
+                quote!(impl Model for M {}),
+                "at least one",
+            ),
+            (
+                quote!(vars = (A,), sigmas = [1.0]),
+                quote!(
+                    #[doc = include_str!("d.txt")]
+                    impl Model for M {}
+                ),
+                "must be literal text",
             ),
         ];
         for (args, item, expected) in cases {

@@ -16,7 +16,7 @@ use crate::window::FixedLagSmoother;
 /// What one [`Smoother::update`] (or its advance or solve) did.
 #[derive(Clone, Debug, Default)]
 pub struct UpdateSummary {
-    /// Wall time of the whole update (insert, marginalise, solve).
+    /// Wall time of the call (of an update: insert, marginalise and solve).
     pub seconds: f64,
     /// Solver iterations (batch) or solves (incremental).
     pub iterations: usize,
@@ -25,10 +25,12 @@ pub struct UpdateSummary {
     /// Variables relinearised and block columns refactorised (incremental; zero for batch).
     pub relinearized: usize,
     pub refactored: usize,
-    /// Steps marginalised (or dropped) out of the window.
+    /// Steps whose variables were marginalised into a prior on the window (not counted: steps
+    /// dropped, by the batch window without `marginalize` or the incremental smoother's last).
     pub marginalized: usize,
-    /// A solve raised the cost and was undone (batch: the solver stopped on
-    /// [`Termination::CostIncreased`]; incremental: `reject_cost_increase`).
+    /// The solve's last step raised the cost and was undone (batch: the solver ended on
+    /// [`Termination::CostIncreased`], as Gauss-Newton does; incremental: with
+    /// `reject_cost_increase`).
     pub rejected: bool,
 }
 
@@ -136,8 +138,10 @@ impl Smoother for FixedLagSmoother {
         FixedLagSmoother::insert(self, step, values, factors)
     }
     fn advance(&mut self, newest: usize) -> Result<UpdateSummary, SolveError> {
+        let start = Instant::now();
         let m = FixedLagSmoother::advance(self, newest)?;
         Ok(UpdateSummary {
+            seconds: start.elapsed().as_secs_f64(),
             marginalized: m.len(),
             ..UpdateSummary::default()
         })

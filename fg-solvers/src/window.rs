@@ -64,14 +64,15 @@ impl FixedLagSmoother {
         Ok(())
     }
 
-    /// The newest step holding variables.
+    /// The newest step holding variables (step `usize::MAX`, for variables that never leave,
+    /// is not counted).
     pub fn newest(&self) -> Option<usize> {
-        self.steps.keys().next_back().copied()
+        self.steps.range(..usize::MAX).next_back().map(|(&s, _)| s)
     }
 
     /// The oldest step the window keeps when `newest` is the newest: `newest + 1 − lag`.
     pub fn first_kept(&self, newest: usize) -> usize {
-        (newest + 1).saturating_sub(self.lag)
+        newest.saturating_add(1).saturating_sub(self.lag)
     }
 
     /// Marginalises (or drops) the variables of every step older than

@@ -341,3 +341,50 @@ fn both_smoothers_through_one_interface() {
         assert!(a.local(b).iter().all(|x| x.abs() < 1e-8), "{k}");
     }
 }
+
+/// Variables that never leave (step `usize::MAX`) are not the newest step of either smoother:
+/// updates after them number their steps from 0 and marginalise as usual.
+#[test]
+fn steps_number_past_the_variables_that_never_leave() {
+    let noise = || NoiseModel::isotropic(2, 0.1).unwrap();
+    let gn = build_solver("gauss-newton", &serde_json::json!({})).unwrap();
+    let smoothers: [Box<dyn Smoother>; 2] = [
+        Box::new(FixedLagSmoother::new(gn, 2, true)),
+        Box::new(IncrementalSmoother::new(settings(0.0), 2).unwrap()),
+    ];
+    let k = |i: u64| Key::pose(0, i);
+    for mut sm in smoothers {
+        let anchor = Key::landmark(0);
+        let prior = fg_factors::prior::PriorPoint2 {
+            keys: [anchor],
+            model: fg_factors::prior::PointPrior { z: Point2::zeros() },
+            noise: noise(),
+            robust: None,
+            weight: 1.0,
+        };
+        sm.insert(
+            usize::MAX,
+            vec![(anchor, Value::Point2(Point2::zeros()))],
+            vec![Box::new(prior)],
+        )
+        .unwrap();
+        assert_eq!(sm.newest(), None);
+        let mut marginalized = 0;
+        for i in 0..4u64 {
+            let from = if i == 0 { anchor } else { k(i - 1) };
+            let f = difference([from, k(i)], Point2::new(1.0, 0.0), noise());
+            let r = sm
+                .update(
+                    vec![(k(i), Value::Point2(Point2::zeros()))],
+                    vec![Box::new(f)],
+                )
+                .unwrap();
+            assert_eq!(sm.newest(), Some(i as usize));
+            marginalized += r.marginalized;
+        }
+        assert_eq!(marginalized, 2);
+        let x3 = sm.values().get::<Point2>(k(3)).unwrap();
+        assert!((x3 - Point2::new(4.0, 0.0)).norm() < 1e-9, "{x3}");
+        assert!(sm.values().get::<Point2>(anchor).is_ok());
+    }
+}

@@ -270,8 +270,7 @@ impl IncrementalSmoother {
         &self.graph
     }
 
-    /// The newest step given to [`insert`](Self::insert) or [`update`](Self::update), with or
-    /// without variables (step `usize::MAX`, for variables that never leave, is not counted).
+    /// The newest step given to [`insert`](Self::insert), with or without variables (step `usize::MAX`, for variables that never leave, is not counted).
     pub fn newest(&self) -> Option<usize> {
         self.last
     }
@@ -471,6 +470,8 @@ impl IncrementalSmoother {
 
     /// Marginalises the steps older than `newest + 1 − lag`, relinearises and solves.
     pub fn advance(&mut self, newest: usize) -> Result<IncrementalReport, SolveError> {
+        // Cleared on success only: after a failure the next `Smoother::solve` tries again.
+        self.changed = true;
         let start = Instant::now();
         let first_kept = self.first_kept(newest);
         // iSAM2: checked at updates skip, 2·skip, … (the first has nothing to relinearise).
