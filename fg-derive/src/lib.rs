@@ -34,11 +34,7 @@ pub fn derive_schema(input: TokenStream) -> TokenStream {
 /// impl writes itself is not generated, and may not be given in the attribute too.
 #[proc_macro_attribute]
 pub fn model(args: TokenStream, item: TokenStream) -> TokenStream {
-    let mut parsed = model::Args::default();
-    let parser = syn::meta::parser(|meta| parsed.parse(meta));
-    parse_macro_input!(args with parser);
-    let item = parse_macro_input!(item as syn::ItemImpl);
-    model::expand(parsed, item)
+    model::attribute(args.into(), item.into())
         .unwrap_or_else(|e| e.to_compile_error())
         .into()
 }

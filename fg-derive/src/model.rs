@@ -4,10 +4,18 @@
 use proc_macro2::{Span, TokenStream as Tokens};
 use quote::quote;
 use syn::meta::ParseNestedMeta;
+use syn::parse::Parser;
 use syn::{Expr, ImplItem, ItemImpl, Type};
 
+/// The attribute `#[model(args)]` applied to `item`.
+pub fn attribute(args: Tokens, item: Tokens) -> syn::Result<Tokens> {
+    let mut parsed = Args::default();
+    syn::meta::parser(|m| parsed.parse(m)).parse2(args)?;
+    expand(parsed, syn::parse2(item)?)
+}
+
 #[derive(Default)]
-pub struct Args {
+struct Args {
     vars: Option<Type>,
     residual: Option<Type>,
     config: Option<Type>,
@@ -15,7 +23,7 @@ pub struct Args {
 }
 
 impl Args {
-    pub fn parse(&mut self, meta: ParseNestedMeta) -> syn::Result<()> {
+    fn parse(&mut self, meta: ParseNestedMeta) -> syn::Result<()> {
         fn once<T: syn::parse::Parse>(
             slot: &mut Option<T>,
             m: &ParseNestedMeta,
@@ -94,7 +102,7 @@ fn error(message: &str) -> syn::Error {
     syn::Error::new(Span::call_site(), format!("#[model]: {message}"))
 }
 
-pub fn expand(args: Args, mut item: ItemImpl) -> syn::Result<Tokens> {
+fn expand(args: Args, mut item: ItemImpl) -> syn::Result<Tokens> {
     let is_model = item
         .trait_
         .as_ref()
@@ -126,28 +134,22 @@ pub fn expand(args: Args, mut item: ItemImpl) -> syn::Result<Tokens> {
         generated.push(t);
         Ok(())
     };
-    if let Some(s) = &args.sigmas {
-        match (bare(s), &args.residual) {
-            (Expr::Array(a), _) if a.elems.is_empty() => {
-                return Err(error("sigmas: at least one (one per residual component)"))
-            }
-            (Expr::Array(_) | Expr::Repeat(_), _) | (_, Some(_)) => {}
-            _ => {
-                return Err(error(
-                    "sigmas is not an array `[a, b]` or `[a; n]`: give `residual = R` too",
-                ))
-            }
-        }
+    let n = args.sigmas.as_ref().and_then(length);
+    if matches!(args.sigmas.as_ref().map(bare), Some(Expr::Array(a)) if a.elems.is_empty()) {
+        return Err(error("sigmas: at least one (one per residual component)"));
+    }
+    if args.sigmas.is_some() && n.is_none() && args.residual.is_none() {
+        return Err(error(
+            "sigmas is not an array `[a, b]` or `[a; n]`: give `residual = R` too",
+        ));
     }
     let given_residual = args.residual.as_ref().map(|r| quote!(type Residual = #r;));
-    let sized = args
-        .sigmas
+    let sized = n
         .as_ref()
-        .and_then(length)
         .map(|n| quote!(type Residual = ::fg_core::nalgebra::SVector<f64, #n>;));
-    let sigmas = args.sigmas.as_ref().map(|s| match bare(s) {
-        Expr::Array(_) | Expr::Repeat(_) => quote!(const SIGMAS: &'static [f64] = &#s;),
-        _ => quote!(const SIGMAS: &'static [f64] = #s;),
+    let sigmas = args.sigmas.as_ref().map(|s| match n {
+        Some(_) => quote!(const SIGMAS: &'static [f64] = &#s;),
+        None => quote!(const SIGMAS: &'static [f64] = #s;),
     });
     let vars = args.vars.as_ref().map(|v| quote!(type Vars = #v;));
     let config = args.config.as_ref().map(|c| quote!(type Config = #c;));
@@ -175,15 +177,9 @@ pub fn expand(args: Args, mut item: ItemImpl) -> syn::Result<Tokens> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use syn::parse::Parser;
 
     fn run(args: Tokens, item: Tokens) -> Result<String, String> {
-        let mut parsed = Args::default();
-        syn::meta::parser(|m| parsed.parse(m))
-            .parse2(args)
-            .map_err(|e| e.to_string())?;
-        let item = syn::parse2(item).map_err(|e| e.to_string())?;
-        expand(parsed, item)
+        attribute(args, item)
             .map(|t| t.to_string())
             .map_err(|e| e.to_string())
     }

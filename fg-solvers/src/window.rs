@@ -12,7 +12,7 @@ use fg_factors::linearized_prior::PriorJacobian;
 use crate::error::SolveError;
 use crate::marginalization::{marginalize, Marginalized};
 use crate::report::Report;
-use crate::Optimizer;
+use crate::{Optimizer, Smoother};
 
 pub struct FixedLagSmoother {
     pub graph: FactorGraph,
@@ -70,15 +70,10 @@ impl FixedLagSmoother {
         self.steps.range(..usize::MAX).next_back().map(|(&s, _)| s)
     }
 
-    /// The oldest step the window keeps when `newest` is the newest: `newest + 1 − lag`.
-    pub fn first_kept(&self, newest: usize) -> usize {
-        newest.saturating_add(1).saturating_sub(self.lag)
-    }
-
     /// Marginalises (or drops) the variables of every step older than
-    /// [`first_kept`](Self::first_kept)`(newest)`, oldest first.
+    /// [`Smoother::first_kept`]`(newest)`, oldest first.
     pub fn advance(&mut self, newest: usize) -> Result<Vec<Marginalized>, SolveError> {
-        let first = self.first_kept(newest);
+        let first = Smoother::first_kept(self, newest);
         let mut marginalized = Vec::new();
         while let Some(entry) = self.steps.first_entry() {
             if *entry.key() >= first {

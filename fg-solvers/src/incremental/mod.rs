@@ -42,6 +42,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{SolveError, Unconstrained};
 use crate::marginalization::{prior_from_information, Marginalized};
 use crate::system::dot;
+use crate::Smoother;
 use fg_factors::linearized_prior::PriorJacobian;
 
 mod covariance;
@@ -270,14 +271,10 @@ impl IncrementalSmoother {
         &self.graph
     }
 
-    /// The newest step given to [`insert`](Self::insert), with or without variables (step `usize::MAX`, for variables that never leave, is not counted).
+    /// The newest step given to [`insert`](Self::insert), with or without variables (step
+    /// `usize::MAX`, for variables that never leave, is not counted).
     pub fn newest(&self) -> Option<usize> {
         self.last
-    }
-
-    /// The oldest step the window keeps when `newest` is the newest: `newest + 1 − lag`.
-    pub fn first_kept(&self, newest: usize) -> usize {
-        newest.saturating_add(1).saturating_sub(self.lag)
     }
 
     /// Keys of the steps in the window, oldest first.
@@ -473,7 +470,7 @@ impl IncrementalSmoother {
         // Cleared on success only: after a failure the next `Smoother::solve` tries again.
         self.changed = true;
         let start = Instant::now();
-        let first_kept = self.first_kept(newest);
+        let first_kept = Smoother::first_kept(self, newest);
         // iSAM2: checked at updates skip, 2·skip, … (the first has nothing to relinearise).
         self.updates += 1;
         let check = self.updates.is_multiple_of(self.settings.relinearize_skip);
